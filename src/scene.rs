@@ -1,0 +1,346 @@
+//! Scene files: TOML task descriptions read into typed structs, with errors that name the
+//! file, the line and the key.
+//!
+//! A scene is the union of every plugin's configuration (`[table]`, `[cube]`, `[hand]`,
+//! `[sim]` for physics; `[camera]` for the camera) plus the task-level tables owned here:
+//! `[scene]`, `[goal]`, `[demo]` and `[learning]` (Table I). Unknown keys, missing fields and
+//! wrong types are rejected by serde (`deny_unknown_fields`); ranges are checked afterwards by
+//! each plugin's `validate`, and the key it names is located in the text to report its line.
+
+use std::fmt;
+use std::path::{Path, PathBuf};
+
+use serde::Deserialize;
+use vt_camera::CameraConfig;
+use vt_physics::{CubeConfig, HandConfig, PhysicsConfig, SimConfig, TableConfig};
+
+/// Which task a scene describes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Task {
+    /// Pushing the cube along the table (x, y, θ).
+    Push,
+    /// Picking the cube up and placing it (x, z, α).
+    PickPlace,
+}
+
+/// `[scene]`: name and task.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SceneMeta {
+    /// Short name used in reports.
+    pub name: String,
+    /// The task.
+    pub task: Task,
+}
+
+/// `[goal]`: where the cube should end.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct GoalConfig {
+    /// Goal of the cube centre on the table, `[x, y]`, metres.
+    pub position: [f32; 2],
+    /// True-state success radius, metres (cube centre to goal, in the table plane).
+    pub tolerance: f32,
+}
+
+/// `[demo]`: the region of cube starts that demonstrations and the default evaluation grid
+/// cover.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct DemoRegion {
+    /// Range of the cube's start x, metres.
+    pub x_range: [f32; 2],
+    /// Range of the cube's start y, metres.
+    pub y_range: [f32; 2],
+}
+
+/// `[learning]`: every parameter of Table I for the scene's task.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct LearningConfig {
+    /// N_hidden: hidden neurons of the 3-layer network.
+    pub n_hidden: usize,
+    /// N_PC: principal components used as state (eq. 1).
+    pub n_pc: usize,
+    /// N_max: RL episodes.
+    pub n_max: usize,
+    /// β of eq. 5 (critic target step).
+    pub beta: f32,
+    /// ρ of eq. 11 (actor target step).
+    pub rho: f32,
+    /// α_I of eq. 14 (weight of the image distance).
+    pub alpha_i: f32,
+    /// α_H of eq. 14 (weight of the hand distance).
+    pub alpha_h: f32,
+    /// γ: discount factor (eqs. 3, 4).
+    pub gamma: f32,
+    /// σ_normal,i of eq. 15.
+    pub sigma_normal: f32,
+    /// σ_goal,i of eq. 15.
+    pub sigma_goal: f32,
+    /// C_i of eq. 16.
+    pub c: f32,
+    /// r_goal: reward threshold of the goal condition (§VI-B).
+    pub r_goal: f32,
+    /// r_fail: penalty added when t_max is reached (§VI-B).
+    pub r_fail: f32,
+    /// t_max: steps per episode before failure.
+    pub t_max: usize,
+}
+
+/// The whole file, as serde reads it.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+struct SceneFile {
+    scene: SceneMeta,
+    table: TableConfig,
+    cube: CubeConfig,
+    goal: GoalConfig,
+    hand: HandConfig,
+    camera: CameraConfig,
+    sim: SimConfig,
+    demo: DemoRegion,
+    learning: LearningConfig,
+}
+
+/// A loaded, validated scene.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Scene {
+    /// Where it was read from.
+    pub path: PathBuf,
+    /// The file's full text (stored in demo and model files).
+    pub text: String,
+    /// `[scene]`.
+    pub meta: SceneMeta,
+    /// Physics plugin configuration.
+    pub physics: PhysicsConfig,
+    /// Camera plugin configuration.
+    pub camera: CameraConfig,
+    /// `[goal]`.
+    pub goal: GoalConfig,
+    /// `[demo]`.
+    pub demo: DemoRegion,
+    /// `[learning]`.
+    pub learning: LearningConfig,
+}
+
+/// What went wrong reading a scene: the file, the 1-based line (when known), the dotted key
+/// (when known) and the message.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SceneError {
+    /// The file.
+    pub file: PathBuf,
+    /// 1-based line of the offending text.
+    pub line: Option<usize>,
+    /// Dotted key, e.g. `cube.mass`.
+    pub key: Option<String>,
+    /// What is wrong.
+    pub message: String,
+}
+
+impl fmt::Display for SceneError {
+    fn fmt(&self, f: &mut fmt::Formatter<'_>) -> fmt::Result {
+        write!(f, "{}", self.file.display())?;
+        if let Some(l) = self.line {
+            write!(f, ":{l}")?;
+        }
+        if let Some(k) = &self.key {
+            write!(f, ": key `{k}`")?;
+        }
+        write!(f, ": {}", self.message)
+    }
+}
+
+impl std::error::Error for SceneError {}
+
+/// The bundled default scene (pushing).
+pub const DEFAULT_SCENE: &str = "scenes/push.toml";
+
+impl Scene {
+    /// Reads and validates a scene file.
+    pub fn load(path: impl AsRef<Path>) -> Result<Scene, SceneError> {
+        let path = path.as_ref();
+        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
+            file: path.to_path_buf(),
+            line: None,
+            key: None,
+            message: format!("cannot read: {e}"),
+        })?;
+        Scene::parse(path, &text)
+    }
+
+    /// Parses and validates scene text; `path` is used in messages.
+    pub fn parse(path: &Path, text: &str) -> Result<Scene, SceneError> {
+        let f: SceneFile = toml::from_str(text).map_err(|e| {
+            let span = e.span();
+            let msg = e.message().trim().to_string();
+            let (line, mut key) = match &span {
+                Some(s) => (Some(line_of(text, s.start)), key_at(text, s.start)),
+                None => (None, None),
+            };
+            for marker in ["missing field `", "unknown field `"] {
+                if let Some(i) = msg.find(marker) {
+                    let rest = &msg[i + marker.len()..];
+                    if let Some(j) = rest.find('`') {
+                        let field = &rest[..j];
+                        let table = span.as_ref().and_then(|s| table_at(text, s.start));
+                        key = Some(match table {
+                            Some(t) if !t.is_empty() => format!("{t}.{field}"),
+                            _ => field.to_string(),
+                        });
+                    }
+                }
+            }
+            SceneError { file: path.to_path_buf(), line, key, message: msg }
+        })?;
+        let scene = Scene {
+            path: path.to_path_buf(),
+            text: text.to_string(),
+            meta: f.scene,
+            physics: PhysicsConfig { table: f.table, cube: f.cube, hand: f.hand, sim: f.sim },
+            camera: f.camera,
+            goal: f.goal,
+            demo: f.demo,
+            learning: f.learning,
+        };
+        scene.validate().map_err(|(key, message)| SceneError {
+            file: path.to_path_buf(),
+            line: locate_key(text, &key),
+            key: Some(key),
+            message,
+        })?;
+        Ok(scene)
+    }
+
+    fn validate(&self) -> Result<(), (String, String)> {
+        self.physics.validate().map_err(|e| (e.key, e.message))?;
+        self.camera.validate()?;
+        let bad = |k: &str, m: String| Err((k.to_string(), m));
+        if !(self.goal.position.iter().all(|v| v.is_finite())) {
+            return bad("goal.position", "must be finite".into());
+        }
+        if !(self.goal.tolerance > 0.0) {
+            return bad("goal.tolerance", format!("must be positive, got {}", self.goal.tolerance));
+        }
+        for (k, r) in [("demo.x_range", self.demo.x_range), ("demo.y_range", self.demo.y_range)] {
+            if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
+                return bad(k, "must be [low, high] with low ≤ high".into());
+            }
+        }
+        let l = &self.learning;
+        if l.n_hidden == 0 || l.n_hidden > 100_000 {
+            return bad("learning.n_hidden", format!("must be in 1..=100000, got {}", l.n_hidden));
+        }
+        if l.n_pc == 0 || l.n_pc > self.camera.pixels() {
+            return bad("learning.n_pc", format!("must be in 1..=N_pixel, got {}", l.n_pc));
+        }
+        if l.t_max == 0 {
+            return bad("learning.t_max", "must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&l.gamma) {
+            return bad("learning.gamma", format!("must be in [0, 1], got {}", l.gamma));
+        }
+        for (k, v) in [
+            ("learning.beta", l.beta),
+            ("learning.rho", l.rho),
+            ("learning.alpha_i", l.alpha_i),
+            ("learning.alpha_h", l.alpha_h),
+            ("learning.sigma_normal", l.sigma_normal),
+            ("learning.sigma_goal", l.sigma_goal),
+            ("learning.c", l.c),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, format!("must be a finite number ≥ 0, got {v}"));
+            }
+        }
+        if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
+            return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
+        }
+        Ok(())
+    }
+
+    /// One-line summary for `viewteach check`.
+    pub fn summary(&self) -> String {
+        let active: Vec<&str> = self.physics.hand.active.iter().map(|d| d.name()).collect();
+        format!(
+            "{}: {:?} task, active DOFs [{}], camera {}×{}, control step {:.4} s ({} × {:.5} s), t_max {}",
+            self.meta.name,
+            self.meta.task,
+            active.join(", "),
+            self.camera.width,
+            self.camera.height,
+            self.physics.control_dt(),
+            self.physics.sim.substeps,
+            self.physics.sim.dt,
+            self.learning.t_max
+        )
+    }
+}
+
+fn line_of(text: &str, offset: usize) -> usize {
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+}
+
+/// The table header (`[a.b]`) in force at `offset`, without brackets.
+fn table_at(text: &str, offset: usize) -> Option<String> {
+    let before = &text[..offset.min(text.len())];
+    before.lines().rev().find_map(|l| {
+        let t = l.trim();
+        (t.starts_with('[') && t.ends_with(']')).then(|| t.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+    })
+}
+
+/// The dotted key whose `key = value` line contains `offset`.
+fn key_at(text: &str, offset: usize) -> Option<String> {
+    let offset = offset.min(text.len());
+    let start = text[..offset].rfind('\n').map(|i| i + 1).unwrap_or(0);
+    let line = text[start..].lines().next().unwrap_or("");
+    let (k, _) = line.split_once('=')?;
+    let k = k.trim();
+    if k.is_empty() || k.starts_with('#') {
+        return None;
+    }
+    Some(match table_at(text, start) {
+        Some(t) if !t.is_empty() => format!("{t}.{k}"),
+        _ => k.to_string(),
+    })
+}
+
+/// 1-based line of dotted key `table.key` (or of the table header if the key is absent).
+fn locate_key(text: &str, dotted: &str) -> Option<usize> {
+    let (table, key) = dotted.rsplit_once('.')?;
+    let mut current = String::new();
+    let mut header_line = None;
+    for (i, l) in text.lines().enumerate() {
+        let t = l.trim();
+        if t.starts_with('[') && t.ends_with(']') {
+            current = t.trim_matches(|c| c == '[' || c == ']').trim().to_string();
+            if current == table {
+                header_line = Some(i + 1);
+            }
+            continue;
+        }
+        if current == table {
+            if let Some((k, _)) = t.split_once('=') {
+                if k.trim() == key {
+                    return Some(i + 1);
+                }
+            }
+        }
+    }
+    header_line
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn locates_keys_in_tables() {
+        let t = "[a]\nx = 1\n[b]\nx = 2\ny = 3\n";
+        assert_eq!(locate_key(t, "b.x"), Some(4));
+        assert_eq!(locate_key(t, "b.z"), Some(3));
+        assert_eq!(key_at(t, t.find("y =").unwrap() + 4).as_deref(), Some("b.y"));
+    }
+}

@@ -1,0 +1,233 @@
+//! Camera plugin: our own software rasterizer turning every episode's body poses into a
+//! 256 × 256 8-bit grayscale view (paper §IV), written into one contiguous [`FrameBatch`].
+//!
+//! Owns: [`FrameBatch`] (all episodes' images, row `slot`), the camera entities, the camera
+//! intrinsics. Reads: [`vt_core::PoseBatch`] and [`vt_core::SceneShapes`]. Must not touch the
+//! physics. The batch is contiguous because the PCA projection (eq. 1) consumes it as one
+//! `[B × N_pixel]` matrix; rendering runs in parallel over its rows with rayon, each thread
+//! reusing one depth buffer, so a frame allocates nothing after warm-up.
+
+pub mod raster;
+
+use std::cell::RefCell;
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use glam::Vec3;
+use rayon::prelude::*;
+use serde::Deserialize;
+use vt_core::{BatchSize, PoseBatch, SceneShapes, SimSet, Slot};
+
+pub use raster::Intrinsics;
+
+/// The `[camera]` table of a scene file.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CameraConfig {
+    /// Eye position, metres, world frame (z up).
+    pub eye: [f32; 3],
+    /// Point the camera looks at, metres.
+    pub look_at: [f32; 3],
+    /// Up direction (need not be unit).
+    #[serde(default = "default_up")]
+    pub up: [f32; 3],
+    /// Vertical field of view, degrees.
+    pub fov_y_deg: f32,
+    /// Image width, pixels. Default 256 (the paper's N_pixel = 256 × 256).
+    #[serde(default = "default_res")]
+    pub width: u32,
+    /// Image height, pixels.
+    #[serde(default = "default_res")]
+    pub height: u32,
+    /// Near clipping distance, metres.
+    #[serde(default = "default_near")]
+    pub near: f32,
+    /// Far clipping distance, metres.
+    #[serde(default = "default_far")]
+    pub far: f32,
+    /// Direction toward the light (need not be unit).
+    #[serde(default = "default_light")]
+    pub light_dir: [f32; 3],
+    /// Ambient fraction of the shade, 0–1. Default 0.35 so faces turned from the light stay
+    /// distinguishable from the black background.
+    #[serde(default = "default_ambient")]
+    pub ambient: f32,
+    /// Gray level (0–1) where nothing is drawn.
+    #[serde(default)]
+    pub background: f32,
+}
+
+fn default_up() -> [f32; 3] {
+    [0.0, 0.0, 1.0]
+}
+fn default_res() -> u32 {
+    256
+}
+fn default_near() -> f32 {
+    0.05
+}
+fn default_far() -> f32 {
+    5.0
+}
+fn default_light() -> [f32; 3] {
+    [0.4, -0.6, 1.0]
+}
+fn default_ambient() -> f32 {
+    0.35
+}
+
+/// A range violation in [`CameraConfig`]: dotted key and message.
+pub type CameraConfigError = (String, String);
+
+impl CameraConfig {
+    /// Checks the ranges the rasterizer relies on.
+    pub fn validate(&self) -> Result<(), CameraConfigError> {
+        let err = |k: &str, m: &str| Err((format!("camera.{k}"), m.to_string()));
+        let finite = |v: &[f32; 3]| v.iter().all(|x| x.is_finite());
+        if !finite(&self.eye) {
+            return err("eye", "must be finite");
+        }
+        if !finite(&self.look_at) || Vec3::from(self.eye).distance(Vec3::from(self.look_at)) < 1e-4 {
+            return err("look_at", "must be finite and differ from eye");
+        }
+        let fwd = (Vec3::from(self.look_at) - Vec3::from(self.eye)).normalize();
+        if !finite(&self.up) || fwd.cross(Vec3::from(self.up)).length() < 1e-4 {
+            return err("up", "must be finite and not parallel to the view direction");
+        }
+        if !(self.fov_y_deg > 1.0 && self.fov_y_deg < 170.0) {
+            return err("fov_y_deg", "must be in (1, 170) degrees");
+        }
+        if !(8..=2048).contains(&self.width) {
+            return err("width", "must be in 8..=2048 pixels");
+        }
+        if !(8..=2048).contains(&self.height) {
+            return err("height", "must be in 8..=2048 pixels");
+        }
+        if !(self.near > 0.0 && self.near < self.far && self.far.is_finite()) {
+            return err("near", "must satisfy 0 < near < far");
+        }
+        if !finite(&self.light_dir) || Vec3::from(self.light_dir).length() < 1e-6 {
+            return err("light_dir", "must be a finite non-zero vector");
+        }
+        if !(0.0..=1.0).contains(&self.ambient) {
+            return err("ambient", "must be in [0, 1]");
+        }
+        if !(0.0..=1.0).contains(&self.background) {
+            return err("background", "must be in [0, 1]");
+        }
+        Ok(())
+    }
+
+    /// Number of pixels of one image.
+    pub fn pixels(&self) -> usize {
+        self.width as usize * self.height as usize
+    }
+
+    /// The rasterizer's precomputed camera.
+    pub fn intrinsics(&self) -> Intrinsics {
+        let eye = Vec3::from(self.eye);
+        let view = glam::camera::rh::view::look_at_mat4(eye, Vec3::from(self.look_at), Vec3::from(self.up));
+        let aspect = self.width as f32 / self.height as f32;
+        let proj = glam::camera::rh::proj::opengl::perspective(self.fov_y_deg.to_radians(), aspect, self.near, self.far);
+        Intrinsics {
+            width: self.width as usize,
+            height: self.height as usize,
+            view_proj: proj * view,
+            eye,
+            light_dir: Vec3::from(self.light_dir).normalize(),
+            ambient: self.ambient,
+            background: (self.background * 255.0).round() as u8,
+        }
+    }
+}
+
+/// The camera model shared by all episodes.
+#[derive(Resource, Debug, Clone)]
+pub struct CameraModel {
+    /// Scene-file configuration.
+    pub config: CameraConfig,
+    /// Precomputed intrinsics.
+    pub intrinsics: Intrinsics,
+}
+
+/// Every episode's current image: row `slot` is `width × height` bytes, top row first.
+#[derive(Resource, Debug, Clone)]
+pub struct FrameBatch {
+    /// Image width, pixels.
+    pub width: usize,
+    /// Image height, pixels.
+    pub height: usize,
+    /// `batch × width × height` gray levels.
+    pub pixels: Vec<u8>,
+}
+
+impl FrameBatch {
+    /// Pixels per image.
+    pub fn frame_len(&self) -> usize {
+        self.width * self.height
+    }
+    /// The image of one episode.
+    pub fn frame(&self, slot: usize) -> &[u8] {
+        let n = self.frame_len();
+        &self.pixels[slot * n..(slot + 1) * n]
+    }
+}
+
+/// Marker of a camera entity (one per episode, with its [`Slot`]).
+#[derive(Component, Debug, Clone, Copy)]
+pub struct Camera;
+
+/// Adds [`render_views`] in [`SimSet::Render`], the camera entities and the frame batch, and
+/// renders the initial views so frame 0 exists before the first tick.
+pub struct CameraPlugin {
+    /// Validated configuration.
+    pub config: CameraConfig,
+}
+
+impl Plugin for CameraPlugin {
+    fn build(&self, app: &mut App) {
+        let n = app.world().resource::<BatchSize>().0;
+        let intrinsics = self.config.intrinsics();
+        let frames = FrameBatch {
+            width: intrinsics.width,
+            height: intrinsics.height,
+            pixels: vec![0; n * intrinsics.width * intrinsics.height],
+        };
+        for k in 0..n {
+            app.world_mut().spawn((Camera, Slot(k as u32)));
+        }
+        app.insert_resource(CameraModel { config: self.config.clone(), intrinsics })
+            .insert_resource(frames)
+            .add_systems(Update, render_views.in_set(SimSet::Render));
+        let world = app.world_mut();
+        let _ = world.run_system_cached(render_views);
+    }
+}
+
+thread_local! {
+    /// One depth buffer per rayon thread, grown once.
+    static DEPTH: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+}
+
+/// Renders one episode's boxes into `image`, using this thread's depth buffer.
+pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Pose], image: &mut [u8]) {
+    DEPTH.with(|d| {
+        let mut depth = d.borrow_mut();
+        let n = cam.width * cam.height;
+        if depth.len() != n {
+            depth.resize(n, f32::INFINITY);
+        }
+        raster::clear(cam, image, &mut depth);
+        raster::draw_boxes(cam, &shapes.shapes, poses, image, &mut depth);
+    });
+}
+
+/// Rasterizes every episode's view. Reads [`PoseBatch`] and [`SceneShapes`]; writes
+/// [`FrameBatch`]. After the physics stage; in parallel across episodes.
+pub fn render_views(model: Res<CameraModel>, shapes: Res<SceneShapes>, poses: Res<PoseBatch>, mut frames: ResMut<FrameBatch>) {
+    let cam = model.intrinsics;
+    let n = frames.frame_len();
+    frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
+        render_frame(&cam, &shapes, poses.row(slot), image);
+    });
+}

@@ -1,0 +1,203 @@
+//! The software rasterizer: plain functions over caller-owned buffers, no ECS and no allocation.
+//!
+//! Pipeline, one box at a time: the 8 corners go to clip space once (so triangles that share an
+//! edge use bit-identical projected vertices) → faces whose outward normal points away from the
+//! eye are culled → each face gets one Lambert shade (fixed directional light plus ambient) →
+//! triangles are clipped against the near plane in clip space → screen-space triangles are
+//! filled row by row.
+//!
+//! Filling rule: a pixel is covered when its centre (x + ½, y + ½) satisfies
+//! `y_top ≤ y_c < y_bottom` and `x_left ≤ x_c < x_right`, where each edge's crossing x at a row
+//! is computed from the edge's endpoints in a canonical order (sorted by y, then x). Two
+//! triangles sharing an edge therefore compute the same crossing and split the row exactly:
+//! no gaps, no pixel drawn twice. Depth is z_ndc, which is affine in screen space, stepped
+//! along the span with a branch-free compare-and-select loop.
+
+use glam::{Mat4, Vec3, Vec4};
+use vt_core::{BoxShape, Pose};
+
+/// Everything the rasterizer needs to know about the camera, precomputed once.
+#[derive(Debug, Clone, Copy)]
+pub struct Intrinsics {
+    /// Image width, pixels.
+    pub width: usize,
+    /// Image height, pixels.
+    pub height: usize,
+    /// World → clip transform (perspective · view).
+    pub view_proj: Mat4,
+    /// Eye position in world coordinates (for back-face culling).
+    pub eye: Vec3,
+    /// Unit vector toward the light.
+    pub light_dir: Vec3,
+    /// Ambient fraction of the shade, 0–1.
+    pub ambient: f32,
+    /// Gray level of pixels no surface covers, 0–255.
+    pub background: u8,
+}
+
+/// Unit box corner signs and the 6 faces as corner quads (counter-clockwise seen from outside).
+const CORNERS: [[f32; 3]; 8] = [
+    [-1.0, -1.0, -1.0],
+    [1.0, -1.0, -1.0],
+    [1.0, 1.0, -1.0],
+    [-1.0, 1.0, -1.0],
+    [-1.0, -1.0, 1.0],
+    [1.0, -1.0, 1.0],
+    [1.0, 1.0, 1.0],
+    [-1.0, 1.0, 1.0],
+];
+const FACES: [([usize; 4], [f32; 3]); 6] = [
+    ([0, 3, 2, 1], [0.0, 0.0, -1.0]),
+    ([4, 5, 6, 7], [0.0, 0.0, 1.0]),
+    ([0, 1, 5, 4], [0.0, -1.0, 0.0]),
+    ([2, 3, 7, 6], [0.0, 1.0, 0.0]),
+    ([1, 2, 6, 5], [1.0, 0.0, 0.0]),
+    ([0, 4, 7, 3], [-1.0, 0.0, 0.0]),
+];
+
+/// Clears the image to the background and the depth buffer to +∞.
+pub fn clear(cam: &Intrinsics, image: &mut [u8], depth: &mut [f32]) {
+    image.fill(cam.background);
+    depth.fill(f32::INFINITY);
+}
+
+/// Draws the boxes `shapes[i]` at `poses[i]` into `image` (8-bit gray, row-major, top row
+/// first) with z-buffer `depth`. Both buffers are `width × height` and owned by the caller.
+pub fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) {
+    assert_eq!(shapes.len(), poses.len(), "one pose per shape");
+    assert_eq!(image.len(), cam.width * cam.height, "image size");
+    assert_eq!(depth.len(), cam.width * cam.height, "depth size");
+    for (shape, pose) in shapes.iter().zip(poses) {
+        if !pose.is_finite() {
+            continue;
+        }
+        let mut world = [Vec3::ZERO; 8];
+        let mut clip = [Vec4::ZERO; 8];
+        for (k, c) in CORNERS.iter().enumerate() {
+            world[k] = pose.transform_point(Vec3::from(*c) * shape.half_extents);
+            clip[k] = cam.view_proj * world[k].extend(1.0);
+        }
+        for (quad, n) in FACES.iter() {
+            let normal = pose.rotation * Vec3::from(*n);
+            if normal.dot(world[quad[0]] - cam.eye) >= 0.0 {
+                continue; // back face
+            }
+            let lambert = normal.dot(cam.light_dir).max(0.0);
+            let shade = shape.albedo * (cam.ambient + (1.0 - cam.ambient) * lambert);
+            let gray = (shade.clamp(0.0, 1.0) * 255.0).round() as u8;
+            let q = [clip[quad[0]], clip[quad[1]], clip[quad[2]], clip[quad[3]]];
+            draw_clip_triangle(cam, [q[0], q[1], q[2]], gray, image, depth);
+            draw_clip_triangle(cam, [q[0], q[2], q[3]], gray, image, depth);
+        }
+    }
+}
+
+/// Smallest clip-space w a drawn vertex may have (the near plane in clip space).
+const W_NEAR: f32 = 1e-3;
+
+/// Clips a clip-space triangle against w ≥ near (z ≥ −w in GL terms) and fills the result.
+fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8], depth: &mut [f32]) {
+    let inside = |p: Vec4| p.z >= -p.w && p.w > W_NEAR;
+    let n_in = v.iter().filter(|p| inside(**p)).count();
+    if n_in == 3 {
+        let s = [to_screen(cam, v[0]), to_screen(cam, v[1]), to_screen(cam, v[2])];
+        fill_triangle(s, cam.width, cam.height, |row, x0, x1, z0, dzdx| {
+            shade_span(&mut image[row * cam.width..(row + 1) * cam.width], &mut depth[row * cam.width..(row + 1) * cam.width], x0, x1, z0, dzdx, gray)
+        });
+        return;
+    }
+    if n_in == 0 {
+        return;
+    }
+    // Sutherland–Hodgman against the near plane d(p) = z + w ≥ 0.
+    let mut poly = [Vec4::ZERO; 4];
+    let mut n = 0;
+    for i in 0..3 {
+        let a = v[i];
+        let b = v[(i + 1) % 3];
+        let (da, db) = (a.z + a.w, b.z + b.w);
+        if da >= 0.0 {
+            poly[n] = a;
+            n += 1;
+        }
+        if (da >= 0.0) != (db >= 0.0) {
+            let t = da / (da - db);
+            poly[n] = a + (b - a) * t;
+            n += 1;
+        }
+    }
+    for k in 1..n.saturating_sub(1) {
+        let tri = [poly[0], poly[k], poly[k + 1]];
+        if tri.iter().all(|p| p.w > W_NEAR) {
+            let s = [to_screen(cam, tri[0]), to_screen(cam, tri[1]), to_screen(cam, tri[2])];
+            fill_triangle(s, cam.width, cam.height, |row, x0, x1, z0, dzdx| {
+                shade_span(&mut image[row * cam.width..(row + 1) * cam.width], &mut depth[row * cam.width..(row + 1) * cam.width], x0, x1, z0, dzdx, gray)
+            });
+        }
+    }
+}
+
+/// Clip space → screen space: x right and y down in pixels, z = z_ndc.
+fn to_screen(cam: &Intrinsics, p: Vec4) -> Vec3 {
+    let inv_w = 1.0 / p.w;
+    Vec3::new(
+        (p.x * inv_w * 0.5 + 0.5) * cam.width as f32,
+        (0.5 - p.y * inv_w * 0.5) * cam.height as f32,
+        p.z * inv_w,
+    )
+}
+
+/// Depth-tested fill of pixels `x0..x1` of one row with gray level `gray`; `z0` is the depth
+/// at the centre of pixel `x0` and `dzdx` its step per pixel.
+#[inline]
+fn shade_span(image_row: &mut [u8], depth_row: &mut [f32], x0: usize, x1: usize, z0: f32, dzdx: f32, gray: u8) {
+    let d = &mut depth_row[x0..x1];
+    let c = &mut image_row[x0..x1];
+    for (i, (dp, cp)) in d.iter_mut().zip(c.iter_mut()).enumerate() {
+        let z = z0 + i as f32 * dzdx;
+        let nearer = z < *dp;
+        *dp = if nearer { z } else { *dp };
+        *cp = if nearer { gray } else { *cp };
+    }
+}
+
+/// x where the edge a–b crosses the horizontal line y = `yc`, with the endpoints taken in a
+/// canonical order so that every triangle sharing the edge gets the same bits.
+#[inline]
+fn edge_x(a: Vec3, b: Vec3, yc: f32) -> f32 {
+    let (a, b) = if (a.y, a.x) <= (b.y, b.x) { (a, b) } else { (b, a) };
+    a.x + (yc - a.y) * ((b.x - a.x) / (b.y - a.y))
+}
+
+/// Scan-converts a screen-space triangle (x, y in pixels, z depth) and calls
+/// `span(row, x0, x1, z_at_x0, dz_dx)` for every non-empty row span, clipped to the image.
+/// Exposed so coverage can be tested without shading (see the shared-edge test).
+pub fn fill_triangle(v: [Vec3; 3], width: usize, height: usize, mut span: impl FnMut(usize, usize, usize, f32, f32)) {
+    let mut s = v;
+    s.sort_by(|a, b| a.y.total_cmp(&b.y));
+    let [v0, v1, v2] = s;
+    if !(v0.is_finite() && v1.is_finite() && v2.is_finite()) {
+        return;
+    }
+    let area = (v1.x - v0.x) * (v2.y - v0.y) - (v2.x - v0.x) * (v1.y - v0.y);
+    if area.abs() < 1e-9 {
+        return;
+    }
+    // Depth plane z = v0.z + dzdx (x − v0.x) + dzdy (y − v0.y).
+    let dzdx = ((v1.z - v0.z) * (v2.y - v0.y) - (v2.z - v0.z) * (v1.y - v0.y)) / area;
+    let dzdy = ((v2.z - v0.z) * (v1.x - v0.x) - (v1.z - v0.z) * (v2.x - v0.x)) / area;
+    let y_start = ((v0.y - 0.5).ceil().max(0.0)) as usize;
+    let y_end = ((v2.y - 0.5).ceil().min(height as f32)).max(0.0) as usize;
+    for row in y_start..y_end {
+        let yc = row as f32 + 0.5;
+        let xa = edge_x(v0, v2, yc);
+        let xb = if yc < v1.y { edge_x(v0, v1, yc) } else { edge_x(v1, v2, yc) };
+        let (xl, xr) = if xa <= xb { (xa, xb) } else { (xb, xa) };
+        let x0 = (xl - 0.5).ceil().clamp(0.0, width as f32) as usize;
+        let x1 = (xr - 0.5).ceil().clamp(0.0, width as f32) as usize;
+        if x0 < x1 {
+            let z0 = v0.z + dzdx * (x0 as f32 + 0.5 - v0.x) + dzdy * (yc - v0.y);
+            span(row, x0, x1, z0, dzdx);
+        }
+    }
+}

@@ -1,0 +1,211 @@
+//! Shared vocabulary of the viewteach engine: the stage enum that orders every tick, the
+//! per-episode slot index, the five degrees of freedom, the render-facing description of the
+//! scene's bodies, and the seed derivation every random draw goes through.
+//!
+//! This crate owns no simulation state. It exists so that the feature plugins (physics, camera,
+//! and later pca, policy, learning, teaching) can talk to each other without depending on each
+//! other: physics *writes* [`PoseBatch`], the camera *reads* it, and neither knows the other.
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use glam::{Quat, Vec3};
+use serde::Deserialize;
+
+/// The stages of one control step, in order. [`CorePlugin`] chains them once; feature plugins
+/// only put their systems into a stage.
+#[derive(SystemSet, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub enum SimSet {
+    /// Turn each hand's commanded Δx into new PD targets (clamped to the limits).
+    ApplyActions,
+    /// Advance every episode's physics world by one control step (several substeps).
+    StepPhysics,
+    /// Rasterize every episode's camera view into the frame batch.
+    Render,
+    /// Project the frame batch onto the PCA basis (eq. 1).
+    Project,
+    /// Compute rewards and episode ends (eqs. 12–14).
+    Reward,
+    /// Run the actor with exploration noise (eqs. 6–10) to choose the next Δx.
+    Act,
+    /// Learning bookkeeping (TD targets at episode end, eqs. 4, 5, 11).
+    Learn,
+}
+
+/// Root plugin: chains [`SimSet`] in `Update` so that one `App::update()` is one control step.
+pub struct CorePlugin;
+
+impl Plugin for CorePlugin {
+    fn build(&self, app: &mut App) {
+        app.configure_sets(
+            Update,
+            (
+                SimSet::ApplyActions,
+                SimSet::StepPhysics,
+                SimSet::Render,
+                SimSet::Project,
+                SimSet::Reward,
+                SimSet::Act,
+                SimSet::Learn,
+            )
+                .chain(),
+        );
+    }
+}
+
+/// Index of an episode in the batch. Every entity of one episode (hand, cube, camera, agent)
+/// carries the same slot; plugins keep their heavy per-episode buffers (rapier worlds, frames,
+/// factor scores) in slot-indexed batches so that the hot loops run over contiguous memory with
+/// rayon and no per-step allocation.
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
+pub struct Slot(pub u32);
+
+impl Slot {
+    /// The slot as an index into a batch.
+    pub fn index(self) -> usize {
+        self.0 as usize
+    }
+}
+
+/// Number of episodes in the world (fixed when the world is built).
+#[derive(Resource, Debug, Clone, Copy)]
+pub struct BatchSize(pub usize);
+
+/// The hand's five degrees of freedom (paper §IV): translation x, y, z, yaw θ and the finger
+/// bend α that curls both three-joint fingers (Fig. 3).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, serde::Serialize)]
+#[serde(rename_all = "lowercase")]
+pub enum Dof {
+    /// Translation along world x, metres.
+    X,
+    /// Translation along world y, metres.
+    Y,
+    /// Translation along world z (up), metres.
+    Z,
+    /// Yaw about world z, radians.
+    Theta,
+    /// Finger bend, radians per finger joint.
+    Alpha,
+}
+
+/// Number of hand DOFs.
+pub const N_DOF: usize = 5;
+
+impl Dof {
+    /// All DOFs in storage order.
+    pub const ALL: [Dof; N_DOF] = [Dof::X, Dof::Y, Dof::Z, Dof::Theta, Dof::Alpha];
+
+    /// Storage index of this DOF in a `[f32; 5]`.
+    pub fn index(self) -> usize {
+        self as usize
+    }
+
+    /// Lower-case name as written in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            Dof::X => "x",
+            Dof::Y => "y",
+            Dof::Z => "z",
+            Dof::Theta => "theta",
+            Dof::Alpha => "alpha",
+        }
+    }
+
+    /// Whether the DOF is an angle (radians) rather than a length (metres).
+    pub fn is_angle(self) -> bool {
+        matches!(self, Dof::Theta | Dof::Alpha)
+    }
+}
+
+/// A rigid pose: translation (m) and rotation.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Pose {
+    /// Position of the body's origin in world coordinates, metres.
+    pub translation: Vec3,
+    /// Orientation of the body in world coordinates.
+    pub rotation: Quat,
+}
+
+impl Default for Pose {
+    fn default() -> Self {
+        Self::IDENTITY
+    }
+}
+
+impl Pose {
+    /// The identity pose.
+    pub const IDENTITY: Pose = Pose { translation: Vec3::ZERO, rotation: Quat::IDENTITY };
+
+    /// Maps a point from body to world coordinates.
+    pub fn transform_point(&self, p: Vec3) -> Vec3 {
+        self.rotation * p + self.translation
+    }
+
+    /// Whether every component is finite.
+    pub fn is_finite(&self) -> bool {
+        self.translation.is_finite() && self.rotation.is_finite()
+    }
+}
+
+/// One box the camera draws: half extents (m) and the gray level of its material (0–1, before
+/// shading). Everything in the scene is a box: table, cube, palm and the six finger links.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct BoxShape {
+    /// Half extents along the body's local x, y, z axes, metres.
+    pub half_extents: Vec3,
+    /// Albedo: gray level of the material before shading, 0 (black) to 1 (white).
+    pub albedo: f32,
+}
+
+/// Static render description of the scene, shared by all episodes: the boxes, in the order
+/// their poses appear in each episode's row of [`PoseBatch`].
+#[derive(Resource, Debug, Clone)]
+pub struct SceneShapes {
+    /// The boxes, in pose order.
+    pub shapes: Vec<BoxShape>,
+}
+
+/// World poses of every [`SceneShapes`] box for every episode: row `slot` holds
+/// `shapes.len()` poses. Written by the physics plugin after each step, read by the camera.
+#[derive(Resource, Debug, Clone, Default)]
+pub struct PoseBatch {
+    /// Poses per episode (`shapes_per_episode` in a row).
+    pub poses: Vec<Pose>,
+    /// Row length: number of boxes per episode.
+    pub shapes_per_episode: usize,
+}
+
+impl PoseBatch {
+    /// The poses of one episode.
+    pub fn row(&self, slot: usize) -> &[Pose] {
+        &self.poses[slot * self.shapes_per_episode..(slot + 1) * self.shapes_per_episode]
+    }
+}
+
+/// Derives the seed of one stream from a run seed and a stream id (episode, learner, ...), with
+/// the SplitMix64 finaliser, so that nearby ids give unrelated streams. Every random draw in the
+/// engine comes from an RNG seeded through this function.
+pub fn derive_seed(run_seed: u64, stream: u64) -> u64 {
+    let mut z = run_seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x632B_E59B_D9B4_E019);
+    z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
+    z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
+    z ^ (z >> 31)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn derived_seeds_differ_by_stream_and_run() {
+        assert_ne!(derive_seed(1, 0), derive_seed(1, 1));
+        assert_ne!(derive_seed(1, 0), derive_seed(2, 0));
+        assert_eq!(derive_seed(7, 3), derive_seed(7, 3));
+    }
+
+    #[test]
+    fn dof_indices_follow_storage_order() {
+        for (i, d) in Dof::ALL.iter().enumerate() {
+            assert_eq!(d.index(), i);
+        }
+    }
+}

@@ -1,0 +1,236 @@
+//! Typed physics configuration, deserialized from a scene file's `[table]`, `[cube]`, `[hand]`
+//! and `[sim]` tables. SI units, z up. Validation of ranges lives in [`PhysicsConfig::validate`],
+//! which reports the offending key so the scene loader can point at its line.
+
+use serde::Deserialize;
+use vt_core::{Dof, N_DOF};
+
+/// The table the cube rests on: a fixed box whose top face is the plane z = 0.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct TableConfig {
+    /// Full extents of the table top along x and y, metres. Default scenes: 0.8 × 0.8, larger
+    /// than every workspace so the cube cannot fall off in normal use.
+    pub size: [f32; 2],
+    /// Thickness of the table top, metres (it extends from z = −thickness to z = 0).
+    pub thickness: f32,
+    /// Coulomb friction coefficient of the table surface (rapier averages it with the other
+    /// body's coefficient).
+    pub friction: f32,
+    /// Albedo (gray level 0–1) the camera renders the table with.
+    pub albedo: f32,
+}
+
+/// The manipulated cube.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct CubeConfig {
+    /// Edge length, metres. Default 0.05 (the paper's cube, Fig. 2, is about hand-sized).
+    pub size: f32,
+    /// Mass, kilograms. Default 0.1 (a 5 cm cube of wood-like density, 800 kg/m³).
+    pub mass: f32,
+    /// Coulomb friction coefficient.
+    pub friction: f32,
+    /// Initial position of the cube's centre on the table, `[x, y]` in metres (z is set so the
+    /// cube rests on the table).
+    pub position: [f32; 2],
+    /// Initial yaw of the cube about z, radians.
+    pub yaw: f32,
+    /// Albedo (gray level 0–1) the camera renders the cube with.
+    pub albedo: f32,
+}
+
+/// The 5-DOF hand (paper §IV, Figs. 2–3): a palm driven in x, y, z and yaw θ, and two
+/// three-link fingers ("thumb" at −x, "index" at +x in the palm frame) whose six joints all
+/// follow the one bend angle α (the thumb mirrored).
+///
+/// Every array is in DOF order `[x, y, z, theta, alpha]`, metres and radians.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct HandConfig {
+    /// Initial DOF values (and initial PD targets).
+    pub initial: [f32; N_DOF],
+    /// Lower limits of the PD targets.
+    pub lower: [f32; N_DOF],
+    /// Upper limits of the PD targets.
+    pub upper: [f32; N_DOF],
+    /// PD stiffness. x, y, z, θ: acceleration-based, 1/s² (mass-independent, gravity
+    /// compensated). α: force-based, N·m/rad per finger joint, so that a closed hand squeezes
+    /// the cube with a force proportional to the bend error, like a real position-controlled
+    /// gripper.
+    pub stiffness: [f32; N_DOF],
+    /// PD damping, 1/s for x, y, z, θ and N·m·s/rad for α. The defaults are close to critical
+    /// damping (c ≈ 2√k) so a step reaches its target in well under a second without overshoot.
+    pub damping: [f32; N_DOF],
+    /// Command increment: how far one key press (one control step) moves a DOF's target,
+    /// metres or radians. This is the unit of the action Δx.
+    pub increment: [f32; N_DOF],
+    /// Which DOFs the task uses (pushing: x, y, theta; pick-and-place: x, z, alpha).
+    /// Inactive DOFs keep their initial targets.
+    pub active: Vec<Dof>,
+    /// Hand geometry; defaults fit a 5 cm cube.
+    #[serde(default)]
+    pub geometry: HandGeometry,
+}
+
+/// Sizes of the hand's boxes. Defaults: palm 9 × 4 × 2 cm, finger links 1.8 cm long,
+/// 1.2 × 2.4 cm in section, spaced so the open hand clears a 5 cm cube by 8 mm each side.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct HandGeometry {
+    /// Palm half extents, metres.
+    pub palm_half_extents: [f32; 3],
+    /// Length of one finger link, metres.
+    pub link_length: f32,
+    /// Finger link half thickness along the palm's x (the squeezing direction), metres.
+    pub link_half_thickness: f32,
+    /// Finger link half width along the palm's y, metres.
+    pub link_half_width: f32,
+    /// Density of the palm and links, kg/m³ (the hand is gravity-compensated; density sets
+    /// the inertia the PD controllers move).
+    pub density: f32,
+    /// Friction coefficient of the hand.
+    pub friction: f32,
+    /// Albedo (gray level 0–1) of the hand.
+    pub albedo: f32,
+}
+
+impl Default for HandGeometry {
+    fn default() -> Self {
+        Self {
+            palm_half_extents: [0.045, 0.02, 0.01],
+            link_length: 0.018,
+            link_half_thickness: 0.006,
+            link_half_width: 0.012,
+            density: 2000.0,
+            friction: 1.0,
+            albedo: 0.25,
+        }
+    }
+}
+
+/// Simulation timing.
+#[derive(Debug, Clone, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields)]
+pub struct SimConfig {
+    /// Physics time step, seconds. Default 1/120 s: the largest step at which the grasp tests
+    /// still hold the cube (see README, "Choices").
+    pub dt: f32,
+    /// Physics steps per control step. Default 4, so one control step (one recorded image and
+    /// one action Δx) is 1/30 s.
+    pub substeps: u32,
+    /// Gravitational acceleration, m/s², acting along −z.
+    pub gravity: f32,
+    /// Rapier solver iterations per physics step.
+    pub solver_iterations: u32,
+}
+
+/// Everything the physics plugin needs from a scene file.
+#[derive(Debug, Clone, PartialEq)]
+pub struct PhysicsConfig {
+    /// The table.
+    pub table: TableConfig,
+    /// The cube.
+    pub cube: CubeConfig,
+    /// The hand.
+    pub hand: HandConfig,
+    /// The time step.
+    pub sim: SimConfig,
+}
+
+/// A range violation found by [`PhysicsConfig::validate`]: the dotted key and what is wrong.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ConfigError {
+    /// Dotted key, e.g. `cube.mass`.
+    pub key: String,
+    /// What is wrong with its value.
+    pub message: String,
+}
+
+fn check(ok: bool, key: &str, message: impl Into<String>) -> Result<(), ConfigError> {
+    if ok { Ok(()) } else { Err(ConfigError { key: key.to_string(), message: message.into() }) }
+}
+
+fn positive(v: f32, key: &str) -> Result<(), ConfigError> {
+    check(v.is_finite() && v > 0.0, key, format!("must be a positive number, got {v}"))
+}
+
+fn unit(v: f32, key: &str) -> Result<(), ConfigError> {
+    check(v.is_finite() && (0.0..=1.0).contains(&v), key, format!("must be in [0, 1], got {v}"))
+}
+
+impl PhysicsConfig {
+    /// Checks every range the simulation relies on.
+    pub fn validate(&self) -> Result<(), ConfigError> {
+        let t = &self.table;
+        positive(t.size[0], "table.size")?;
+        positive(t.size[1], "table.size")?;
+        positive(t.thickness, "table.thickness")?;
+        check(t.friction >= 0.0 && t.friction.is_finite(), "table.friction", "must be ≥ 0")?;
+        unit(t.albedo, "table.albedo")?;
+        let c = &self.cube;
+        positive(c.size, "cube.size")?;
+        positive(c.mass, "cube.mass")?;
+        check(c.friction >= 0.0 && c.friction.is_finite(), "cube.friction", "must be ≥ 0")?;
+        check(c.position.iter().all(|v| v.is_finite()), "cube.position", "must be finite")?;
+        check(
+            c.position[0].abs() < t.size[0] / 2.0 && c.position[1].abs() < t.size[1] / 2.0,
+            "cube.position",
+            "must lie on the table",
+        )?;
+        check(c.yaw.is_finite(), "cube.yaw", "must be finite")?;
+        unit(c.albedo, "cube.albedo")?;
+        let h = &self.hand;
+        for i in 0..N_DOF {
+            let name = Dof::ALL[i].name();
+            check(h.initial[i].is_finite(), "hand.initial", format!("{name} must be finite"))?;
+            check(
+                h.lower[i].is_finite() && h.upper[i].is_finite() && h.lower[i] <= h.upper[i],
+                "hand.lower",
+                format!("{name}: lower must be ≤ upper"),
+            )?;
+            check(
+                (h.lower[i]..=h.upper[i]).contains(&h.initial[i]),
+                "hand.initial",
+                format!("{name} = {} is outside [{}, {}]", h.initial[i], h.lower[i], h.upper[i]),
+            )?;
+            positive(h.stiffness[i], "hand.stiffness")?;
+            check(h.damping[i].is_finite() && h.damping[i] >= 0.0, "hand.damping", "must be ≥ 0")?;
+            check(h.increment[i].is_finite() && h.increment[i] >= 0.0, "hand.increment", "must be ≥ 0")?;
+        }
+        check(!h.active.is_empty(), "hand.active", "at least one DOF must be active")?;
+        for (i, d) in h.active.iter().enumerate() {
+            check(!h.active[..i].contains(d), "hand.active", format!("{} is listed twice", d.name()))?;
+        }
+        let g = &h.geometry;
+        for v in g.palm_half_extents {
+            positive(v, "hand.geometry.palm_half_extents")?;
+        }
+        positive(g.link_length, "hand.geometry.link_length")?;
+        positive(g.link_half_thickness, "hand.geometry.link_half_thickness")?;
+        positive(g.link_half_width, "hand.geometry.link_half_width")?;
+        positive(g.density, "hand.geometry.density")?;
+        unit(g.albedo, "hand.geometry.albedo")?;
+        let s = &self.sim;
+        positive(s.dt, "sim.dt")?;
+        check(s.dt <= 0.05, "sim.dt", "must be at most 0.05 s")?;
+        check((1..=64).contains(&s.substeps), "sim.substeps", "must be in 1..=64")?;
+        check(s.gravity.is_finite() && s.gravity >= 0.0, "sim.gravity", "must be ≥ 0")?;
+        check((1..=64).contains(&s.solver_iterations), "sim.solver_iterations", "must be in 1..=64")?;
+        Ok(())
+    }
+
+    /// Seconds of simulated time per control step.
+    pub fn control_dt(&self) -> f32 {
+        self.sim.dt * self.sim.substeps as f32
+    }
+
+    /// Mask of active DOFs in storage order.
+    pub fn active_mask(&self) -> [bool; N_DOF] {
+        let mut m = [false; N_DOF];
+        for d in &self.hand.active {
+            m[d.index()] = true;
+        }
+        m
+    }
+}

@@ -1,0 +1,301 @@
+//! The physics kernel: one rapier world per episode, built from a [`PhysicsConfig`], driven by
+//! PD targets and stepped by plain functions (no ECS), so it can be tested and benchmarked alone.
+//!
+//! The hand is one rapier **multibody** (reduced coordinates): a fixed mount, the palm on a
+//! generic joint with free LinX, LinY, LinZ and AngZ (x, y, z, θ), and two chains of three
+//! revolute links. Multibody joints were chosen over impulse joints because, with the gains
+//! tried, only the multibody fingers held the cube against gravity (impulse-joint finger motors
+//! on light links lose to the contact impulses); they cost about 2.6× more per step
+//! (`../shared/MEASURED.md`), which the default 4 substeps per control step still afford.
+//!
+//! Every DOF is a position motor (PD). The palm's motors are acceleration-based and the hand is
+//! gravity-compensated (gravity scale 0), so a free hand holds its targets exactly; the finger
+//! motors are force-based so that the squeeze is a real torque, k·(α_target − α).
+
+use glam::{Quat, Vec3};
+use rapier3d::prelude::*;
+use vt_core::{BoxShape, Dof, N_DOF, Pose};
+
+use crate::config::PhysicsConfig;
+
+/// Number of boxes an episode renders: table, cube, palm, six finger links.
+pub const SHAPES_PER_EPISODE: usize = 9;
+/// Pose-row index of the cube.
+pub const CUBE_SHAPE: usize = 1;
+/// Pose-row index of the palm.
+pub const PALM_SHAPE: usize = 2;
+
+/// Where an episode's cube starts: x, y on the table (m) and yaw (rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CubeStart {
+    /// x of the cube centre, metres.
+    pub x: f32,
+    /// y of the cube centre, metres.
+    pub y: f32,
+    /// Yaw about z, radians.
+    pub yaw: f32,
+}
+
+/// Rapier handles of the hand's parts.
+#[derive(Debug, Clone, Copy)]
+pub struct HandHandles {
+    /// The palm body.
+    pub palm: RigidBodyHandle,
+    /// Joint of the palm to its fixed mount (x, y, z, θ).
+    pub palm_joint: MultibodyJointHandle,
+    /// Finger link bodies: thumb 0..3 (proximal to distal), index 3..6.
+    pub links: [RigidBodyHandle; 6],
+    /// Finger joints in the same order as `links`.
+    pub finger_joints: [MultibodyJointHandle; 6],
+}
+
+/// One episode's physics: the rapier world and the handles into it.
+pub struct EpisodeWorld {
+    /// The rapier world (bodies, colliders, joints, broad and narrow phase, solver scratch).
+    pub world: PhysicsWorld,
+    /// The hand.
+    pub hand: HandHandles,
+    /// The cube body.
+    pub cube: RigidBodyHandle,
+    /// The table body.
+    pub table: RigidBodyHandle,
+    /// The hand's initial DOF values: the palm joint's coordinates are relative to these.
+    pub dof0: [f32; N_DOF],
+}
+
+/// Sign of the bend of finger link `i` (thumb mirrored).
+fn finger_sign(i: usize) -> f32 {
+    if i < 3 { -1.0 } else { 1.0 }
+}
+
+/// The render boxes of a scene, in pose-row order (table, cube, palm, thumb ×3, index ×3).
+pub fn scene_shapes(cfg: &PhysicsConfig) -> Vec<BoxShape> {
+    let g = &cfg.hand.geometry;
+    let link = BoxShape {
+        half_extents: Vec3::new(g.link_half_thickness, g.link_half_width, g.link_length / 2.0),
+        albedo: g.albedo,
+    };
+    let mut v = vec![
+        BoxShape {
+            half_extents: Vec3::new(cfg.table.size[0] / 2.0, cfg.table.size[1] / 2.0, cfg.table.thickness / 2.0),
+            albedo: cfg.table.albedo,
+        },
+        BoxShape { half_extents: Vec3::splat(cfg.cube.size / 2.0), albedo: cfg.cube.albedo },
+        BoxShape { half_extents: Vec3::from(g.palm_half_extents), albedo: g.albedo },
+    ];
+    v.extend(std::iter::repeat_n(link, 6));
+    v
+}
+
+/// Builds one episode's world with the cube at `cube` and the hand at `hand0` (DOF order).
+pub fn build_episode_world(cfg: &PhysicsConfig, cube: CubeStart, hand0: [f32; N_DOF]) -> EpisodeWorld {
+    let mut w = PhysicsWorld::default();
+    w.gravity = Vec3::new(0.0, 0.0, -cfg.sim.gravity);
+    w.integration_parameters.dt = cfg.sim.dt;
+    w.integration_parameters.num_solver_iterations = cfg.sim.solver_iterations as usize;
+    // Objects are centimetre-sized: scale rapier's tolerances (allowed penetration, prediction
+    // distance) to a 10 cm length unit instead of the default 1 m.
+    w.integration_parameters.length_unit = 0.1;
+
+    // Table: a fixed box whose top face is z = 0.
+    let t = &cfg.table;
+    let table = w.bodies.insert(RigidBodyBuilder::fixed().translation(Vec3::new(0.0, 0.0, -t.thickness / 2.0)));
+    let table_col = ColliderBuilder::cuboid(t.size[0] / 2.0, t.size[1] / 2.0, t.thickness / 2.0).friction(t.friction);
+    w.colliders.insert_with_parent(table_col, table, &mut w.bodies);
+
+    // Cube, resting on the table.
+    let c = &cfg.cube;
+    let h = c.size / 2.0;
+    let cube_body = RigidBodyBuilder::dynamic()
+        .translation(Vec3::new(cube.x, cube.y, h))
+        .rotation(Vec3::new(0.0, 0.0, cube.yaw));
+    let cube_h = w.bodies.insert(cube_body);
+    let cube_col = ColliderBuilder::cuboid(h, h, h).mass(c.mass).friction(c.friction);
+    w.colliders.insert_with_parent(cube_col, cube_h, &mut w.bodies);
+
+    // Hand: fixed mount at the initial palm position (identity rotation).
+    let hc = &cfg.hand;
+    let g = &hc.geometry;
+    let p0 = Vec3::new(hand0[0], hand0[1], hand0[2]);
+    let mount = w.bodies.insert(RigidBodyBuilder::fixed().translation(p0));
+    let palm_rb = RigidBodyBuilder::dynamic()
+        .translation(p0)
+        .rotation(Vec3::new(0.0, 0.0, hand0[3]))
+        .gravity_scale(0.0)
+        .can_sleep(false);
+    let palm = w.bodies.insert(palm_rb);
+    let [px, py, pz] = g.palm_half_extents;
+    let palm_col = ColliderBuilder::cuboid(px, py, pz).density(g.density).friction(g.friction);
+    w.colliders.insert_with_parent(palm_col, palm, &mut w.bodies);
+
+    let mut palm_joint = GenericJointBuilder::new(JointAxesMask::ANG_X | JointAxesMask::ANG_Y)
+        // Child frame rotated by −θ0 so that the palm's yaw is θ0 + q_θ.
+        .local_frame2(rapier3d::glamx::Pose3::from_rotation(Quat::from_rotation_z(-hand0[3])))
+        .build();
+    for (axis, d) in [(JointAxis::LinX, 0), (JointAxis::LinY, 1), (JointAxis::LinZ, 2), (JointAxis::AngZ, 3)] {
+        palm_joint.set_motor_model(axis, MotorModel::AccelerationBased);
+        palm_joint.set_motor_position(axis, 0.0, hc.stiffness[d], hc.damping[d]);
+    }
+    let palm_joint = w.multibody_joints.insert(mount, palm, palm_joint, true).expect("palm joint");
+
+    // Fingers: thumb at −x, index at +x, hanging down from the palm's bottom face.
+    let half_len = g.link_length / 2.0;
+    let mut links = [palm; 6];
+    let mut finger_joints = [palm_joint; 6];
+    let rot0 = Quat::from_rotation_z(hand0[3]);
+    for finger in 0..2 {
+        let side = if finger == 0 { -1.0 } else { 1.0 };
+        let mut parent = palm;
+        let mut anchor1 = Vec3::new(side * (px - g.link_half_thickness), 0.0, -pz);
+        for j in 0..3 {
+            let i = finger * 3 + j;
+            let local = Vec3::new(side * (px - g.link_half_thickness), 0.0, -pz - half_len - j as f32 * g.link_length);
+            let rb = RigidBodyBuilder::dynamic()
+                .translation(p0 + rot0 * local)
+                .rotation(Vec3::new(0.0, 0.0, hand0[3]))
+                .gravity_scale(0.0)
+                .can_sleep(false);
+            let body = w.bodies.insert(rb);
+            let col = ColliderBuilder::cuboid(g.link_half_thickness, g.link_half_width, half_len)
+                .density(g.density)
+                .friction(g.friction);
+            w.colliders.insert_with_parent(col, body, &mut w.bodies);
+            let target = finger_sign(i) * hand0[4];
+            let joint = RevoluteJointBuilder::new(Vec3::Y)
+                .local_anchor1(anchor1)
+                .local_anchor2(Vec3::new(0.0, 0.0, half_len))
+                .motor_model(MotorModel::ForceBased)
+                .motor_position(target, hc.stiffness[4], hc.damping[4])
+                .contacts_enabled(false);
+            let jh = w.multibody_joints.insert(parent, body, joint, true).expect("finger joint");
+            links[i] = body;
+            finger_joints[i] = jh;
+            parent = body;
+            anchor1 = Vec3::new(0.0, 0.0, -half_len);
+        }
+    }
+    let mut ep = EpisodeWorld {
+        world: w,
+        hand: HandHandles { palm, palm_joint, links, finger_joints },
+        cube: cube_h,
+        table,
+        dof0: hand0,
+    };
+    // Start with the fingers already at their initial bend.
+    set_initial_bend(&mut ep, hand0[4]);
+    ep
+}
+
+/// Puts the finger joints at bend `alpha` instantly (used once, at construction).
+fn set_initial_bend(ep: &mut EpisodeWorld, alpha: f32) {
+    if alpha == 0.0 {
+        return;
+    }
+    let Some((mb, _)) = ep.world.multibody_joints.get_mut(ep.hand.palm_joint) else { return };
+    let mut disp = [0.0f32; 16];
+    let n = mb.ndofs().min(disp.len());
+    for l in 0..mb.num_links() {
+        let Some(link) = mb.link(l) else { continue };
+        if let Some(i) = ep.hand.links.iter().position(|h| *h == link.rigid_body_handle()) {
+            if link.assembly_id() < n {
+                disp[link.assembly_id()] = finger_sign(i) * alpha;
+            }
+        }
+    }
+    mb.apply_displacements(&disp[..n]);
+    mb.forward_kinematics(&ep.world.bodies, false);
+    mb.update_rigid_bodies(&mut ep.world.bodies, false);
+}
+
+/// Writes the PD targets of all five DOFs into the hand's motors.
+pub fn set_hand_targets(ep: &mut EpisodeWorld, cfg: &PhysicsConfig, target: &[f32; N_DOF]) {
+    let hc = &cfg.hand;
+    if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(ep.hand.palm_joint) {
+        if let Some(link) = mb.link_mut(link_id) {
+            let d = &mut link.joint.data;
+            for (axis, i) in [(JointAxis::LinX, 0), (JointAxis::LinY, 1), (JointAxis::LinZ, 2), (JointAxis::AngZ, 3)] {
+                d.set_motor_position(axis, target[i] - ep.dof0[i], hc.stiffness[i], hc.damping[i]);
+            }
+        }
+    }
+    for i in 0..6 {
+        if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(ep.hand.finger_joints[i]) {
+            if let Some(link) = mb.link_mut(link_id) {
+                link.joint.data.set_motor_position(JointAxis::AngY, finger_sign(i) * target[4], hc.stiffness[4], hc.damping[4]);
+            }
+        }
+    }
+}
+
+/// Advances the world by `substeps` physics steps (one control step).
+pub fn step_episode(ep: &mut EpisodeWorld, substeps: u32) {
+    for _ in 0..substeps {
+        ep.world.step();
+    }
+}
+
+/// The hand's measured DOF values `[x, y, z, θ, α]` (α: mean bend of the six finger joints).
+pub fn read_hand_dofs(ep: &EpisodeWorld) -> [f32; N_DOF] {
+    let mut out = ep.dof0;
+    if let Some((mb, link_id)) = ep.world.multibody_joints.get(ep.hand.palm_joint) {
+        if let Some(link) = mb.link(link_id) {
+            let q = link.joint.coords();
+            out[0] += q[0];
+            out[1] += q[1];
+            out[2] += q[2];
+            out[3] += q[5];
+        }
+    }
+    let mut bend = 0.0;
+    for i in 0..6 {
+        if let Some((mb, link_id)) = ep.world.multibody_joints.get(ep.hand.finger_joints[i]) {
+            if let Some(link) = mb.link(link_id) {
+                bend += finger_sign(i) * link.joint.coords()[4];
+            }
+        }
+    }
+    out[Dof::Alpha.index()] = bend / 6.0;
+    out
+}
+
+fn pose_of(ep: &EpisodeWorld, h: RigidBodyHandle) -> Pose {
+    let p = ep.world.bodies[h].position();
+    Pose { translation: p.translation, rotation: p.rotation }
+}
+
+/// The cube's pose.
+pub fn cube_pose(ep: &EpisodeWorld) -> Pose {
+    pose_of(ep, ep.cube)
+}
+
+/// Writes the world poses of the episode's [`SHAPES_PER_EPISODE`] boxes into `out`.
+pub fn write_poses(ep: &EpisodeWorld, out: &mut [Pose]) {
+    assert_eq!(out.len(), SHAPES_PER_EPISODE, "pose row length");
+    out[0] = pose_of(ep, ep.table);
+    out[CUBE_SHAPE] = pose_of(ep, ep.cube);
+    out[PALM_SHAPE] = pose_of(ep, ep.hand.palm);
+    for i in 0..6 {
+        out[3 + i] = pose_of(ep, ep.hand.links[i]);
+    }
+}
+
+/// Whether the episode's state has gone bad: a non-finite pose or velocity, a speed far beyond
+/// anything the hand can cause, or the cube below the table top. Returns the reason.
+pub fn physics_fault(ep: &EpisodeWorld) -> Option<&'static str> {
+    let cube = &ep.world.bodies[ep.cube];
+    let p = cube.position();
+    if !p.translation.is_finite() || !p.rotation.is_finite() || !cube.linvel().is_finite() {
+        return Some("non-finite cube state");
+    }
+    if cube.linvel().length() > 20.0 {
+        return Some("cube velocity above 20 m/s");
+    }
+    if p.translation.z < -0.005 {
+        return Some("cube below the table top");
+    }
+    let palm = &ep.world.bodies[ep.hand.palm];
+    if !palm.position().translation.is_finite() || !palm.linvel().is_finite() {
+        return Some("non-finite hand state");
+    }
+    None
+}
