@@ -54,13 +54,14 @@ pub struct HandConfig {
     pub lower: [f32; N_DOF],
     /// Upper limits of the PD targets.
     pub upper: [f32; N_DOF],
-    /// PD stiffness. x, y, z, θ: acceleration-based, 1/s² (mass-independent, gravity
-    /// compensated). α: force-based, N·m/rad per finger joint, so that a closed hand squeezes
-    /// the cube with a force proportional to the bend error, like a real position-controlled
-    /// gripper.
+    /// PD stiffness, 1/s² (rapier's acceleration-based motors: mass-independent; the hand is
+    /// gravity-compensated). For α it applies to each of the six finger joints. Defaults 2000
+    /// (x, y, z: a held 0.1 kg cube sags the hand about 2.5 mm) and 5000 (θ, α: the yaw and
+    /// finger joints see the largest effective inertia). Force-based finger motors were tried
+    /// and left a persistent bend error at dt = 1/60 s.
     pub stiffness: [f32; N_DOF],
-    /// PD damping, 1/s for x, y, z, θ and N·m·s/rad for α. The defaults are close to critical
-    /// damping (c ≈ 2√k) so a step reaches its target in well under a second without overshoot.
+    /// PD damping, 1/s. The defaults are close to critical damping (c ≈ 2√k) so a step
+    /// reaches its target in well under a second without overshoot.
     pub damping: [f32; N_DOF],
     /// Command increment: how far one key press (one control step) moves a DOF's target,
     /// metres or radians. This is the unit of the action Δx.
@@ -113,10 +114,11 @@ impl Default for HandGeometry {
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
 pub struct SimConfig {
-    /// Physics time step, seconds. Default 1/120 s: the largest step at which the grasp tests
-    /// still hold the cube (see README, "Choices").
+    /// Physics time step, seconds. Default 1/60 s: the grasp, push, rest and PD tests pass at
+    /// it, and it is what lets physics + render exceed 6,000 control steps/s on 2 cores
+    /// (1/120 s × 4 substeps gave about 5,000; see README, "Choices").
     pub dt: f32,
-    /// Physics steps per control step. Default 4, so one control step (one recorded image and
+    /// Physics steps per control step. Default 2, so one control step (one recorded image and
     /// one action Δx) is 1/30 s.
     pub substeps: u32,
     /// Gravitational acceleration, m/s², acting along −z.

@@ -8,9 +8,9 @@
 //! on light links lose to the contact impulses); they cost about 2.6× more per step
 //! (`../shared/MEASURED.md`), which the default 4 substeps per control step still afford.
 //!
-//! Every DOF is a position motor (PD). The palm's motors are acceleration-based and the hand is
-//! gravity-compensated (gravity scale 0), so a free hand holds its targets exactly; the finger
-//! motors are force-based so that the squeeze is a real torque, k·(α_target − α).
+//! Every DOF is a position motor (PD), acceleration-based, and the hand is gravity-compensated
+//! (gravity scale 0), so a free hand holds its targets exactly. A closed hand squeezes the cube
+//! because the finger motors keep pushing toward a bend the cube blocks.
 
 use glam::{Quat, Vec3};
 use rapier3d::prelude::*;
@@ -164,7 +164,7 @@ pub fn build_episode_world(cfg: &PhysicsConfig, cube: CubeStart, hand0: [f32; N_
             let joint = RevoluteJointBuilder::new(Vec3::Y)
                 .local_anchor1(anchor1)
                 .local_anchor2(Vec3::new(0.0, 0.0, half_len))
-                .motor_model(MotorModel::ForceBased)
+                .motor_model(MotorModel::AccelerationBased)
                 .motor_position(target, hc.stiffness[4], hc.damping[4])
                 .contacts_enabled(false);
             let jh = w.multibody_joints.insert(parent, body, joint, true).expect("finger joint");
@@ -203,7 +203,7 @@ fn set_initial_bend(ep: &mut EpisodeWorld, alpha: f32) {
         }
     }
     mb.apply_displacements(&disp[..n]);
-    mb.forward_kinematics(&ep.world.bodies, false);
+    mb.forward_kinematics(&ep.world.bodies, true);
     mb.update_rigid_bodies(&mut ep.world.bodies, false);
 }
 
@@ -221,7 +221,7 @@ pub fn set_hand_targets(ep: &mut EpisodeWorld, cfg: &PhysicsConfig, target: &[f3
     for i in 0..6 {
         if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(ep.hand.finger_joints[i]) {
             if let Some(link) = mb.link_mut(link_id) {
-                link.joint.data.set_motor_position(JointAxis::AngY, finger_sign(i) * target[4], hc.stiffness[4], hc.damping[4]);
+                link.joint.data.set_motor_position(JointAxis::AngX, finger_sign(i) * target[4], hc.stiffness[4], hc.damping[4]);
             }
         }
     }
@@ -250,7 +250,7 @@ pub fn read_hand_dofs(ep: &EpisodeWorld) -> [f32; N_DOF] {
     for i in 0..6 {
         if let Some((mb, link_id)) = ep.world.multibody_joints.get(ep.hand.finger_joints[i]) {
             if let Some(link) = mb.link(link_id) {
-                bend += finger_sign(i) * link.joint.coords()[4];
+                bend += finger_sign(i) * link.joint.coords()[3];
             }
         }
     }
