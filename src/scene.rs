@@ -284,7 +284,10 @@ fn line_of(text: &str, offset: usize) -> usize {
 
 /// The table header (`[a.b]`) in force at `offset`, without brackets.
 fn table_at(text: &str, offset: usize) -> Option<String> {
-    let before = &text[..offset.min(text.len())];
+    // Include the line holding `offset`: a span may start at the table's own header.
+    let offset = offset.min(text.len());
+    let end = text[offset..].find('\n').map(|i| offset + i).unwrap_or(text.len());
+    let before = &text[..end];
     before.lines().rev().find_map(|l| {
         let t = l.trim();
         (t.starts_with('[') && t.ends_with(']')).then(|| t.trim_matches(|c| c == '[' || c == ']').trim().to_string())
