@@ -7,8 +7,12 @@
 
 pub mod app;
 pub mod bench;
+pub mod demo;
 pub mod io;
 pub mod scene;
+pub mod teach;
+pub mod text;
+pub mod window;
 
 pub use vt_camera as camera;
 pub use vt_core as core;

@@ -6,12 +6,18 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use viewteach::app::{build_app, frame, init_threads, scene_start};
 use viewteach::bench::{Stage, measure};
+use viewteach::demo::Demo;
 use viewteach::scene::{DEFAULT_SCENE, Scene};
+use viewteach::{teach, window};
 use vt_core::N_DOF;
 use vt_physics::CubeStart;
 
 #[derive(Parser)]
-#[command(name = "viewteach", version, about = "Teach a virtual robot hand by keyboard, then improve it by view-based RL")]
+#[command(
+    name = "viewteach",
+    version,
+    about = "Teach a virtual robot hand by keyboard, then improve it by view-based RL"
+)]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -39,6 +45,50 @@ enum Cmd {
         #[arg(required = true)]
         scenes: Vec<PathBuf>,
     },
+    /// Record a scripted demonstration (no person): key presses in the person's action space.
+    Demo {
+        /// Scene file (default: the bundled pushing scene).
+        scene: Option<PathBuf>,
+        /// Cube start x,y in metres (default: the scene's).
+        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
+        cube: Option<[f32; 2]>,
+        /// Output demo file.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Summarize a demo file; optionally write an animated GIF and a filmstrip PNG.
+    Show {
+        /// Demo file.
+        demo: PathBuf,
+        /// Animated GIF of every record.
+        #[arg(long)]
+        gif: Option<PathBuf>,
+        /// Filmstrip PNG of evenly spaced records.
+        #[arg(long)]
+        strip: Option<PathBuf>,
+        /// Frames in the filmstrip.
+        #[arg(long, default_value_t = 6)]
+        frames: usize,
+    },
+    /// Re-run a demo's actions from its initial state; report whether it reproduces bit for bit.
+    Replay {
+        /// Demo file.
+        demo: PathBuf,
+    },
+    /// Open the teaching window: drive the hand with the keyboard and record a demonstration.
+    Teach {
+        /// Scene file (default: the bundled pushing scene).
+        scene: Option<PathBuf>,
+        /// Cube start x,y in metres (default: the scene's).
+        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
+        cube: Option<[f32; 2]>,
+        /// Output demo file (written when you press Enter).
+        #[arg(long)]
+        out: PathBuf,
+        /// Window scale factor.
+        #[arg(long, default_value_t = 2)]
+        scale: usize,
+    },
     /// Measure control steps per second: physics only, render only, both.
     Bench {
         /// Scene file (default: the bundled pushing scene).
@@ -56,8 +106,12 @@ enum Cmd {
 }
 
 fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
-    let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
-    v.try_into().map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
+    let v: Vec<f32> = s
+        .split(',')
+        .map(|x| x.trim().parse::<f32>().map_err(|e| format!("`{x}`: {e}")))
+        .collect::<Result<_, _>>()?;
+    v.try_into()
+        .map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
 }
 
 fn load(scene: Option<PathBuf>) -> Result<Scene, String> {
@@ -66,25 +120,52 @@ fn load(scene: Option<PathBuf>) -> Result<Scene, String> {
 
 fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
-        Cmd::Render { scene, cube, hand, out } => {
+        Cmd::Render {
+            scene,
+            cube,
+            hand,
+            out,
+        } => {
             let mut scene = load(scene)?;
             if let Some(h) = hand {
                 let hc = &mut scene.physics.hand;
                 for i in 0..N_DOF {
                     if !(hc.lower[i]..=hc.upper[i]).contains(&h[i]) {
-                        return Err(format!("--hand: {} = {} is outside the scene's limits [{}, {}]", vt_core::Dof::ALL[i].name(), h[i], hc.lower[i], hc.upper[i]));
+                        return Err(format!(
+                            "--hand: {} = {} is outside the scene's limits [{}, {}]",
+                            vt_core::Dof::ALL[i].name(),
+                            h[i],
+                            hc.lower[i],
+                            hc.upper[i]
+                        ));
                     }
                 }
                 hc.initial = h;
             }
             let mut start = scene_start(&scene);
             if let Some([x, y]) = cube {
-                start = CubeStart { x, y, yaw: start.yaw };
+                start = CubeStart {
+                    x,
+                    y,
+                    yaw: start.yaw,
+                };
             }
             init_threads(None);
             let app = build_app(&scene, &[start]);
-            viewteach::io::write_gray_png(&out, scene.camera.width, scene.camera.height, frame(&app, 0))?;
-            println!("wrote {} ({}×{}, cube at {:.3},{:.3})", out.display(), scene.camera.width, scene.camera.height, start.x, start.y);
+            viewteach::io::write_gray_png(
+                &out,
+                scene.camera.width,
+                scene.camera.height,
+                frame(&app, 0),
+            )?;
+            println!(
+                "wrote {} ({}×{}, cube at {:.3},{:.3})",
+                out.display(),
+                scene.camera.width,
+                scene.camera.height,
+                start.x,
+                start.y
+            );
             Ok(())
         }
         Cmd::Check { scenes } => {
@@ -98,9 +179,135 @@ fn run(cli: Cli) -> Result<(), String> {
                     }
                 }
             }
-            if bad > 0 { Err(format!("{bad} scene file(s) failed")) } else { Ok(()) }
+            if bad > 0 {
+                Err(format!("{bad} scene file(s) failed"))
+            } else {
+                Ok(())
+            }
         }
-        Cmd::Bench { scene, episodes, threads, seconds } => {
+        Cmd::Demo { scene, cube, out } => {
+            let scene = load(scene)?;
+            let mut start = scene_start(&scene);
+            if let Some([x, y]) = cube {
+                start = CubeStart {
+                    x,
+                    y,
+                    yaw: start.yaw,
+                };
+            }
+            init_threads(None);
+            let t0 = std::time::Instant::now();
+            let demo = teach::scripted_demos(&scene, &[start]).remove(0);
+            let secs = t0.elapsed().as_secs_f64();
+            demo.save(&out).map_err(|e| e.to_string())?;
+            let o = teach::demo_outcome(&scene, &demo);
+            println!(
+                "wrote {}: {} records in {secs:.2} s, final cube-to-goal distance {:.4} m, max lift {:.4} m: {}",
+                out.display(),
+                demo.len(),
+                o.final_distance,
+                o.max_lift,
+                if o.success {
+                    "success"
+                } else {
+                    "FAILED the task's success definition"
+                }
+            );
+            if o.success {
+                Ok(())
+            } else {
+                Err("the scripted demonstration did not succeed from this cube start".into())
+            }
+        }
+        Cmd::Show {
+            demo,
+            gif,
+            strip,
+            frames,
+        } => {
+            let d = Demo::load(&demo).map_err(|e| e.to_string())?;
+            let scene = d.scene(&demo).map_err(|e| e.to_string())?;
+            let o = teach::demo_outcome(&scene, &d);
+            let active: Vec<&str> = d.active.iter().map(|a| a.name()).collect();
+            println!(
+                "{}: scene {}, made by {:?}, {} records ({:.2} s), active DOFs [{}], {}×{} images",
+                demo.display(),
+                d.scene_name,
+                d.maker,
+                d.len(),
+                d.len() as f32 * d.control_dt,
+                active.join(", "),
+                d.width,
+                d.height
+            );
+            println!(
+                "  cube start ({:.3}, {:.3}), final cube-to-goal distance {:.4} m, max lift {:.4} m, success by the task definition: {}",
+                d.cube_start.x, d.cube_start.y, o.final_distance, o.max_lift, o.success
+            );
+            if let Some(g) = gif {
+                let all: Vec<&[u8]> = (0..d.len()).map(|t| d.frame(t)).collect();
+                viewteach::io::write_gray_gif(
+                    &g,
+                    d.width,
+                    d.height,
+                    &all,
+                    (d.control_dt * 1000.0).round() as u32,
+                )?;
+                println!("  wrote {}", g.display());
+            }
+            if let Some(s) = strip {
+                let idx = viewteach::io::even_indices(d.len(), frames);
+                let fr: Vec<&[u8]> = idx.iter().map(|&t| d.frame(t)).collect();
+                viewteach::io::write_filmstrip(&s, d.width, d.height, &fr)?;
+                println!("  wrote {} (records {:?})", s.display(), idx);
+            }
+            Ok(())
+        }
+        Cmd::Replay { demo } => {
+            let d = Demo::load(&demo).map_err(|e| e.to_string())?;
+            let scene = d.scene(&demo).map_err(|e| e.to_string())?;
+            init_threads(None);
+            let r = teach::replay(&scene, &d);
+            if r.identical() {
+                println!(
+                    "{}: all {} records reproduced bit for bit (images, hand DOFs, cube poses)",
+                    demo.display(),
+                    r.records
+                );
+                Ok(())
+            } else {
+                Err(format!(
+                    "{}: replay differs: first image mismatch at record {:?}, first state mismatch at record {:?}",
+                    demo.display(),
+                    r.first_image_mismatch,
+                    r.first_state_mismatch
+                ))
+            }
+        }
+        Cmd::Teach {
+            scene,
+            cube,
+            out,
+            scale,
+        } => {
+            let scene = load(scene)?;
+            let mut start = scene_start(&scene);
+            if let Some([x, y]) = cube {
+                start = CubeStart {
+                    x,
+                    y,
+                    yaw: start.yaw,
+                };
+            }
+            init_threads(None);
+            window::teach(&scene, start, &out, scale)
+        }
+        Cmd::Bench {
+            scene,
+            episodes,
+            threads,
+            seconds,
+        } => {
             let scene = load(scene)?;
             let t = init_threads(threads);
             println!(
@@ -111,12 +318,18 @@ fn run(cli: Cli) -> Result<(), String> {
                 scene.physics.control_dt(),
                 t
             );
-            println!("{:>8} {:>16} {:>16} {:>16}", "batch", "physics", "render", "physics+render");
+            println!(
+                "{:>8} {:>16} {:>16} {:>16}",
+                "batch", "physics", "render", "physics+render"
+            );
             for b in episodes {
                 if b == 0 {
                     return Err("--episodes: batch sizes must be at least 1".into());
                 }
-                let r: Vec<f64> = [Stage::Physics, Stage::Render, Stage::PhysicsRender].iter().map(|s| measure(&scene, b, *s, seconds)).collect();
+                let r: Vec<f64> = [Stage::Physics, Stage::Render, Stage::PhysicsRender]
+                    .iter()
+                    .map(|s| measure(&scene, b, *s, seconds))
+                    .collect();
                 println!("{:>8} {:>16.0} {:>16.0} {:>16.0}", b, r[0], r[1], r[2]);
             }
             println!("(control steps per second = episodes × ticks / wall second)");

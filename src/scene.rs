@@ -14,15 +14,7 @@ use serde::Deserialize;
 use vt_camera::CameraConfig;
 use vt_physics::{CubeConfig, HandConfig, PhysicsConfig, SimConfig, TableConfig};
 
-/// Which task a scene describes.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize)]
-#[serde(rename_all = "snake_case")]
-pub enum Task {
-    /// Pushing the cube along the table (x, y, θ).
-    Push,
-    /// Picking the cube up and placing it (x, z, α).
-    PickPlace,
-}
+pub use vt_core::Task;
 
 /// `[scene]`: name and task.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -53,6 +45,56 @@ pub struct DemoRegion {
     pub x_range: [f32; 2],
     /// Range of the cube's start y, metres.
     pub y_range: [f32; 2],
+    /// Range of the cube's start yaw, radians (optional, default: the cube's yaw). Used as the
+    /// second grid axis of tasks whose hand cannot move in y (pick-and-place).
+    #[serde(default)]
+    pub yaw_range: Option<[f32; 2]>,
+}
+
+/// The second axis a grid over the demonstration region varies.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum SecondAxis {
+    /// The cube's start y.
+    Y,
+    /// The cube's start yaw.
+    Yaw,
+}
+
+impl DemoRegion {
+    /// y when its range is non-degenerate, else yaw.
+    pub fn second_axis(&self) -> SecondAxis {
+        if self.y_range[1] > self.y_range[0] || self.yaw_range.is_none() {
+            SecondAxis::Y
+        } else {
+            SecondAxis::Yaw
+        }
+    }
+
+    /// An `nx × ny` grid of cube starts over the region (row-major, x fastest).
+    pub fn grid(&self, nx: usize, ny: usize, yaw0: f32) -> Vec<vt_physics::CubeStart> {
+        let lerp = |r: [f32; 2], i: usize, n: usize| {
+            if n > 1 {
+                r[0] + (r[1] - r[0]) * i as f32 / (n - 1) as f32
+            } else {
+                0.5 * (r[0] + r[1])
+            }
+        };
+        let mut v = Vec::with_capacity(nx * ny);
+        for j in 0..ny {
+            for i in 0..nx {
+                let x = lerp(self.x_range, i, nx);
+                let (y, yaw) = match self.second_axis() {
+                    SecondAxis::Y => (lerp(self.y_range, j, ny), yaw0),
+                    SecondAxis::Yaw => (
+                        self.y_range[0],
+                        lerp(self.yaw_range.unwrap_or([yaw0, yaw0]), j, ny),
+                    ),
+                };
+                v.push(vt_physics::CubeStart { x, y, yaw });
+            }
+        }
+        v
+    }
 }
 
 /// `[learning]`: every parameter of Table I for the scene's task.
@@ -192,13 +234,23 @@ impl Scene {
                     }
                 }
             }
-            SceneError { file: path.to_path_buf(), line, key, message: msg }
+            SceneError {
+                file: path.to_path_buf(),
+                line,
+                key,
+                message: msg,
+            }
         })?;
         let scene = Scene {
             path: path.to_path_buf(),
             text: text.to_string(),
             meta: f.scene,
-            physics: PhysicsConfig { table: f.table, cube: f.cube, hand: f.hand, sim: f.sim },
+            physics: PhysicsConfig {
+                table: f.table,
+                cube: f.cube,
+                hand: f.hand,
+                sim: f.sim,
+            },
             camera: f.camera,
             goal: f.goal,
             demo: f.demo,
@@ -221,25 +273,41 @@ impl Scene {
             return bad("goal.position", "must be finite".into());
         }
         if !(self.goal.tolerance > 0.0) {
-            return bad("goal.tolerance", format!("must be positive, got {}", self.goal.tolerance));
+            return bad(
+                "goal.tolerance",
+                format!("must be positive, got {}", self.goal.tolerance),
+            );
         }
-        for (k, r) in [("demo.x_range", self.demo.x_range), ("demo.y_range", self.demo.y_range)] {
+        for (k, r) in [
+            ("demo.x_range", self.demo.x_range),
+            ("demo.y_range", self.demo.y_range),
+            ("demo.yaw_range", self.demo.yaw_range.unwrap_or([0.0, 0.0])),
+        ] {
             if !(r[0].is_finite() && r[1].is_finite() && r[0] <= r[1]) {
                 return bad(k, "must be [low, high] with low ≤ high".into());
             }
         }
         let l = &self.learning;
         if l.n_hidden == 0 || l.n_hidden > 100_000 {
-            return bad("learning.n_hidden", format!("must be in 1..=100000, got {}", l.n_hidden));
+            return bad(
+                "learning.n_hidden",
+                format!("must be in 1..=100000, got {}", l.n_hidden),
+            );
         }
         if l.n_pc == 0 || l.n_pc > self.camera.pixels() {
-            return bad("learning.n_pc", format!("must be in 1..=N_pixel, got {}", l.n_pc));
+            return bad(
+                "learning.n_pc",
+                format!("must be in 1..=N_pixel, got {}", l.n_pc),
+            );
         }
         if l.t_max == 0 {
             return bad("learning.t_max", "must be at least 1".into());
         }
         if !(0.0..=1.0).contains(&l.gamma) {
-            return bad("learning.gamma", format!("must be in [0, 1], got {}", l.gamma));
+            return bad(
+                "learning.gamma",
+                format!("must be in [0, 1], got {}", l.gamma),
+            );
         }
         for (k, v) in [
             ("learning.beta", l.beta),
@@ -279,18 +347,26 @@ impl Scene {
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
+    text[..offset.min(text.len())]
+        .bytes()
+        .filter(|b| *b == b'\n')
+        .count()
+        + 1
 }
 
 /// The table header (`[a.b]`) in force at `offset`, without brackets.
 fn table_at(text: &str, offset: usize) -> Option<String> {
     // Include the line holding `offset`: a span may start at the table's own header.
     let offset = offset.min(text.len());
-    let end = text[offset..].find('\n').map(|i| offset + i).unwrap_or(text.len());
+    let end = text[offset..]
+        .find('\n')
+        .map(|i| offset + i)
+        .unwrap_or(text.len());
     let before = &text[..end];
     before.lines().rev().find_map(|l| {
         let t = l.trim();
-        (t.starts_with('[') && t.ends_with(']')).then(|| t.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+        (t.starts_with('[') && t.ends_with(']'))
+            .then(|| t.trim_matches(|c| c == '[' || c == ']').trim().to_string())
     })
 }
 
@@ -344,6 +420,9 @@ mod tests {
         let t = "[a]\nx = 1\n[b]\nx = 2\ny = 3\n";
         assert_eq!(locate_key(t, "b.x"), Some(4));
         assert_eq!(locate_key(t, "b.z"), Some(3));
-        assert_eq!(key_at(t, t.find("y =").unwrap() + 4).as_deref(), Some("b.y"));
+        assert_eq!(
+            key_at(t, t.find("y =").unwrap() + 4).as_deref(),
+            Some("b.y")
+        );
     }
 }

@@ -87,12 +87,16 @@ impl CameraConfig {
         if !finite(&self.eye) {
             return err("eye", "must be finite");
         }
-        if !finite(&self.look_at) || Vec3::from(self.eye).distance(Vec3::from(self.look_at)) < 1e-4 {
+        if !finite(&self.look_at) || Vec3::from(self.eye).distance(Vec3::from(self.look_at)) < 1e-4
+        {
             return err("look_at", "must be finite and differ from eye");
         }
         let fwd = (Vec3::from(self.look_at) - Vec3::from(self.eye)).normalize();
         if !finite(&self.up) || fwd.cross(Vec3::from(self.up)).length() < 1e-4 {
-            return err("up", "must be finite and not parallel to the view direction");
+            return err(
+                "up",
+                "must be finite and not parallel to the view direction",
+            );
         }
         if !(self.fov_y_deg > 1.0 && self.fov_y_deg < 170.0) {
             return err("fov_y_deg", "must be in (1, 170) degrees");
@@ -126,9 +130,18 @@ impl CameraConfig {
     /// The rasterizer's precomputed camera.
     pub fn intrinsics(&self) -> Intrinsics {
         let eye = Vec3::from(self.eye);
-        let view = glam::camera::rh::view::look_at_mat4(eye, Vec3::from(self.look_at), Vec3::from(self.up));
+        let view = glam::camera::rh::view::look_at_mat4(
+            eye,
+            Vec3::from(self.look_at),
+            Vec3::from(self.up),
+        );
         let aspect = self.width as f32 / self.height as f32;
-        let proj = glam::camera::rh::proj::opengl::perspective(self.fov_y_deg.to_radians(), aspect, self.near, self.far);
+        let proj = glam::camera::rh::proj::opengl::perspective(
+            self.fov_y_deg.to_radians(),
+            aspect,
+            self.near,
+            self.far,
+        );
         Intrinsics {
             width: self.width as usize,
             height: self.height as usize,
@@ -196,9 +209,12 @@ impl Plugin for CameraPlugin {
         for k in 0..n {
             app.world_mut().spawn((Camera, Slot(k as u32)));
         }
-        app.insert_resource(CameraModel { config: self.config.clone(), intrinsics })
-            .insert_resource(frames)
-            .add_systems(Update, render_views.in_set(SimSet::Render));
+        app.insert_resource(CameraModel {
+            config: self.config.clone(),
+            intrinsics,
+        })
+        .insert_resource(frames)
+        .add_systems(Update, render_views.in_set(SimSet::Render));
         let world = app.world_mut();
         let _ = world.run_system_cached(render_views);
     }
@@ -210,7 +226,12 @@ thread_local! {
 }
 
 /// Renders one episode's boxes into `image`, using this thread's depth buffer.
-pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Pose], image: &mut [u8]) {
+pub fn render_frame(
+    cam: &Intrinsics,
+    shapes: &SceneShapes,
+    poses: &[vt_core::Pose],
+    image: &mut [u8],
+) {
     DEPTH.with(|d| {
         let mut depth = d.borrow_mut();
         let n = cam.width * cam.height;
@@ -224,10 +245,19 @@ pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Po
 
 /// Rasterizes every episode's view. Reads [`PoseBatch`] and [`SceneShapes`]; writes
 /// [`FrameBatch`]. After the physics stage; in parallel across episodes.
-pub fn render_views(model: Res<CameraModel>, shapes: Res<SceneShapes>, poses: Res<PoseBatch>, mut frames: ResMut<FrameBatch>) {
+pub fn render_views(
+    model: Res<CameraModel>,
+    shapes: Res<SceneShapes>,
+    poses: Res<PoseBatch>,
+    mut frames: ResMut<FrameBatch>,
+) {
     let cam = model.intrinsics;
     let n = frames.frame_len();
-    frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
-        render_frame(&cam, &shapes, poses.row(slot), image);
-    });
+    frames
+        .pixels
+        .par_chunks_mut(n)
+        .enumerate()
+        .for_each(|(slot, image)| {
+            render_frame(&cam, &shapes, poses.row(slot), image);
+        });
 }

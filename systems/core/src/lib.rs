@@ -116,6 +116,26 @@ impl Dof {
     }
 }
 
+/// Which task a scene describes.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Hash, Deserialize, serde::Serialize)]
+#[serde(rename_all = "snake_case")]
+pub enum Task {
+    /// Pushing the cube along the table (x, y, θ; paper §VII-A).
+    Push,
+    /// Picking the cube up and placing it (x, z, α; paper §VII-B).
+    PickPlace,
+}
+
+impl Task {
+    /// Name as written in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            Task::Push => "push",
+            Task::PickPlace => "pick_place",
+        }
+    }
+}
+
 /// A rigid pose: translation (m) and rotation.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Pose {
@@ -133,7 +153,10 @@ impl Default for Pose {
 
 impl Pose {
     /// The identity pose.
-    pub const IDENTITY: Pose = Pose { translation: Vec3::ZERO, rotation: Quat::IDENTITY };
+    pub const IDENTITY: Pose = Pose {
+        translation: Vec3::ZERO,
+        rotation: Quat::IDENTITY,
+    };
 
     /// Maps a point from body to world coordinates.
     pub fn transform_point(&self, p: Vec3) -> Vec3 {
@@ -185,7 +208,10 @@ impl PoseBatch {
 /// the SplitMix64 finaliser, so that nearby ids give unrelated streams. Every random draw in the
 /// engine comes from an RNG seeded through this function.
 pub fn derive_seed(run_seed: u64, stream: u64) -> u64 {
-    let mut z = run_seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x632B_E59B_D9B4_E019);
+    let mut z = run_seed
+        ^ stream
+            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
+            .wrapping_add(0x632B_E59B_D9B4_E019);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)

@@ -19,7 +19,9 @@ use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 use vt_core::{N_DOF, Pose, PoseBatch, SceneShapes, SimSet, Slot};
 
-pub use config::{ConfigError, CubeConfig, HandConfig, HandGeometry, PhysicsConfig, SimConfig, TableConfig};
+pub use config::{
+    ConfigError, CubeConfig, HandConfig, HandGeometry, PhysicsConfig, SimConfig, TableConfig,
+};
 pub use world::{CubeStart, EpisodeWorld, SHAPES_PER_EPISODE};
 
 /// The static physics model shared by every episode (read-only after start-up).
@@ -95,8 +97,15 @@ impl Plugin for PhysicsPlugin {
             .map(|s| world::build_episode_world(&cfg, *s, cfg.hand.initial))
             .collect();
         let shapes = world::scene_shapes(&cfg);
-        let mut poses = PoseBatch { poses: vec![Pose::IDENTITY; worlds.len() * shapes.len()], shapes_per_episode: shapes.len() };
-        poses.poses.par_chunks_mut(SHAPES_PER_EPISODE).zip(worlds.par_iter()).for_each(|(row, ep)| world::write_poses(ep, row));
+        let mut poses = PoseBatch {
+            poses: vec![Pose::IDENTITY; worlds.len() * shapes.len()],
+            shapes_per_episode: shapes.len(),
+        };
+        poses
+            .poses
+            .par_chunks_mut(SHAPES_PER_EPISODE)
+            .zip(worlds.par_iter())
+            .for_each(|(row, ep)| world::write_poses(ep, row));
         let world_mut = app.world_mut();
         for (k, ep) in worlds.iter().enumerate() {
             let slot = Slot(k as u32);
@@ -104,28 +113,48 @@ impl Plugin for PhysicsPlugin {
             world_mut.spawn((
                 Hand,
                 slot,
-                HandState { dof, target: cfg.hand.initial },
+                HandState {
+                    dof,
+                    target: cfg.hand.initial,
+                },
                 HandCommand::default(),
                 PhysicsHealth::default(),
             ));
-            world_mut.spawn((Cube, slot, CubeState { pose: world::cube_pose(ep) }));
+            world_mut.spawn((
+                Cube,
+                slot,
+                CubeState {
+                    pose: world::cube_pose(ep),
+                },
+            ));
         }
-        app.insert_resource(PhysicsModel { config: cfg, active })
-            .insert_resource(PhysicsWorlds(worlds))
-            .insert_resource(SceneShapes { shapes })
-            .insert_resource(poses)
-            .add_systems(
-                Update,
-                (
-                    (apply_hand_commands, write_motor_targets).chain().in_set(SimSet::ApplyActions),
-                    (step_physics_worlds, sync_physics_state).chain().in_set(SimSet::StepPhysics),
-                ),
-            );
+        app.insert_resource(PhysicsModel {
+            config: cfg,
+            active,
+        })
+        .insert_resource(PhysicsWorlds(worlds))
+        .insert_resource(SceneShapes { shapes })
+        .insert_resource(poses)
+        .add_systems(
+            Update,
+            (
+                (apply_hand_commands, write_motor_targets)
+                    .chain()
+                    .in_set(SimSet::ApplyActions),
+                (step_physics_worlds, sync_physics_state)
+                    .chain()
+                    .in_set(SimSet::StepPhysics),
+            ),
+        );
     }
 }
 
 /// Clamps `target + delta` to the limits for active DOFs (inactive DOFs keep their target).
-pub fn next_targets(model: &PhysicsModel, target: &[f32; N_DOF], delta: &[f32; N_DOF]) -> [f32; N_DOF] {
+pub fn next_targets(
+    model: &PhysicsModel,
+    target: &[f32; N_DOF],
+    delta: &[f32; N_DOF],
+) -> [f32; N_DOF] {
     let h = &model.config.hand;
     let mut out = *target;
     for i in 0..N_DOF {
@@ -138,7 +167,10 @@ pub fn next_targets(model: &PhysicsModel, target: &[f32; N_DOF], delta: &[f32; N
 
 /// Reads each hand's [`HandCommand`], writes its new clamped targets into [`HandState`] and
 /// clears the command. Runs first in a tick.
-pub fn apply_hand_commands(model: Res<PhysicsModel>, mut hands: Query<(&mut HandState, &mut HandCommand), With<Hand>>) {
+pub fn apply_hand_commands(
+    model: Res<PhysicsModel>,
+    mut hands: Query<(&mut HandState, &mut HandCommand), With<Hand>>,
+) {
     for (mut state, mut cmd) in &mut hands {
         state.target = next_targets(&model, &state.target, &cmd.delta);
         cmd.delta = [0.0; N_DOF];
@@ -147,7 +179,11 @@ pub fn apply_hand_commands(model: Res<PhysicsModel>, mut hands: Query<(&mut Hand
 
 /// Copies each hand's targets into its rapier motors. Reads [`HandState`]; writes
 /// [`PhysicsWorlds`]. After [`apply_hand_commands`].
-pub fn write_motor_targets(model: Res<PhysicsModel>, mut worlds: ResMut<PhysicsWorlds>, hands: Query<(&HandState, &Slot), With<Hand>>) {
+pub fn write_motor_targets(
+    model: Res<PhysicsModel>,
+    mut worlds: ResMut<PhysicsWorlds>,
+    hands: Query<(&HandState, &Slot), With<Hand>>,
+) {
     for (state, slot) in &hands {
         world::set_hand_targets(&mut worlds.0[slot.index()], &model.config, &state.target);
     }
@@ -183,5 +219,9 @@ pub fn sync_physics_state(
         cube.pose = world::cube_pose(&worlds.0[slot.index()]);
     }
     let n = poses.shapes_per_episode;
-    poses.poses.par_chunks_mut(n).zip(worlds.0.par_iter()).for_each(|(row, ep)| world::write_poses(ep, row));
+    poses
+        .poses
+        .par_chunks_mut(n)
+        .zip(worlds.0.par_iter())
+        .for_each(|(row, ep)| world::write_poses(ep, row));
 }

@@ -1,0 +1,194 @@
+//! Recording and replaying demonstrations: the teaching world (one episode per demonstration,
+//! each with its own teacher), the scripted demo driver, replay, and the success definitions of
+//! scripted demonstrations.
+
+use bevy_app::App;
+use bevy_ecs::prelude::*;
+use glam::Vec2;
+use vt_core::{N_DOF, Slot, Task};
+use vt_physics::{CubeStart, Hand, HandCommand};
+use vt_teaching::{
+    DemoTrack, Script, ScriptSpec, TeachSpec, Teacher, TeachingPlugin, teach_bundle,
+};
+
+use crate::app::{build_app, frame, snapshot};
+use crate::demo::{Demo, Maker};
+use crate::scene::Scene;
+
+/// Records after which a demonstration is cut off.
+pub const MAX_DEMO_STEPS: usize = 400;
+
+/// The static facts a teacher needs, from the scene.
+pub fn teach_spec(scene: &Scene) -> TeachSpec {
+    let h = &scene.physics.hand;
+    let g = &h.geometry;
+    TeachSpec {
+        script: ScriptSpec {
+            task: scene.meta.task,
+            goal: Vec2::from(scene.goal.position),
+            increment: h.increment,
+            lower: h.lower,
+            push_face: g.palm_half_extents[0],
+            finger_half_thickness: g.link_half_thickness,
+            finger_half_width: g.link_half_width,
+            cube_size: scene.physics.cube.size,
+        },
+        control_dt: scene.physics.control_dt(),
+        max_steps: MAX_DEMO_STEPS,
+    }
+}
+
+/// A world in which each start is taught by the given kind of teacher.
+pub fn build_teach_app(scene: &Scene, starts: &[CubeStart], teacher: Teacher) -> App {
+    let mut app = build_app(scene, starts);
+    app.add_plugins(TeachingPlugin {
+        spec: teach_spec(scene),
+    });
+    let world = app.world_mut();
+    let hands: Vec<Entity> = world
+        .query_filtered::<Entity, With<Hand>>()
+        .iter(world)
+        .collect();
+    for e in hands {
+        world.entity_mut(e).insert(teach_bundle(teacher));
+    }
+    app
+}
+
+/// The tracks of every episode, by slot.
+pub fn take_tracks(app: &mut App) -> Vec<DemoTrack> {
+    let world = app.world_mut();
+    let mut q = world.query::<(&Slot, &mut DemoTrack)>();
+    let mut v: Vec<(Slot, DemoTrack)> = q
+        .iter_mut(world)
+        .map(|(s, mut t)| (*s, std::mem::take(&mut *t)))
+        .collect();
+    v.sort_by_key(|(s, _)| *s);
+    v.into_iter().map(|(_, t)| t).collect()
+}
+
+/// Whether every track is finished.
+pub fn all_finished(app: &mut App) -> bool {
+    let world = app.world_mut();
+    world.query::<&DemoTrack>().iter(world).all(|t| t.finished)
+}
+
+/// Runs the scripted demonstrator from every start, in one world; one demo per start.
+pub fn scripted_demos(scene: &Scene, starts: &[CubeStart]) -> Vec<Demo> {
+    let mut app = build_teach_app(scene, starts, Teacher::Script(Script::new(scene.meta.task)));
+    while !all_finished(&mut app) {
+        app.update();
+    }
+    take_tracks(&mut app)
+        .iter()
+        .zip(starts)
+        .map(|(t, s)| Demo::from_track(scene, t, Maker::Script, *s))
+        .collect()
+}
+
+/// How a demonstration ended by the true state (the scripted demonstrator's success criteria).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct DemoOutcome {
+    /// Final cube-to-goal distance in the table plane, m.
+    pub final_distance: f32,
+    /// Highest lift of the cube above its resting height, m.
+    pub max_lift: f32,
+    /// The cube rests on the table at the end (centre within 3 mm of its resting height).
+    pub on_table: bool,
+    /// The hand is open (α < 0.05 rad) and its fingertips clear the cube top at the end.
+    pub released: bool,
+    /// Success by the task's definition.
+    pub success: bool,
+}
+
+/// Evaluates a demonstration against the task's success definition: pushing, the cube ends
+/// within the goal tolerance (1 cm); pick-and-place, it was lifted at least 3 cm, ends within
+/// the tolerance resting on the table, and the hand has opened and backed away.
+pub fn demo_outcome(scene: &Scene, demo: &Demo) -> DemoOutcome {
+    let last = demo.len() - 1;
+    let rest = scene.physics.cube.size / 2.0;
+    let final_distance = demo.goal_distance(scene, last);
+    let max_lift = (0..demo.len())
+        .map(|t| demo.cube_at(t).z - rest)
+        .fold(f32::MIN, f32::max);
+    let on_table = (demo.cube_at(last).z - rest).abs() < 0.003;
+    let d = demo.dof_at(last);
+    let g = &scene.physics.hand.geometry;
+    let fingertips = d[2] - g.palm_half_extents[2] - 3.0 * g.link_length;
+    let released = d[4] < 0.05
+        && fingertips > demo.cube_at(last).z - rest + scene.physics.cube.size * 0.5 - 0.02;
+    let within = final_distance <= scene.goal.tolerance;
+    let success = match scene.meta.task {
+        Task::Push => within,
+        Task::PickPlace => within && max_lift >= 0.03 && on_table && released,
+    };
+    DemoOutcome {
+        final_distance,
+        max_lift,
+        on_table,
+        released,
+        success,
+    }
+}
+
+/// Result of replaying a demonstration.
+#[derive(Debug, Clone, PartialEq)]
+pub struct ReplayReport {
+    /// Records compared.
+    pub records: usize,
+    /// First record whose image differs, if any.
+    pub first_image_mismatch: Option<usize>,
+    /// First record whose hand DOFs or cube pose differ, if any.
+    pub first_state_mismatch: Option<usize>,
+}
+
+impl ReplayReport {
+    /// Every image and pose reproduced bit for bit.
+    pub fn identical(&self) -> bool {
+        self.first_image_mismatch.is_none() && self.first_state_mismatch.is_none()
+    }
+}
+
+/// Re-runs the recorded actions from the recorded initial state and compares every record.
+pub fn replay(scene: &Scene, demo: &Demo) -> ReplayReport {
+    let mut scene = scene.clone();
+    scene.physics.hand.initial = demo.hand_initial;
+    let mut app = build_app(&scene, &[demo.cube_start]);
+    let mut report = ReplayReport {
+        records: demo.len(),
+        first_image_mismatch: None,
+        first_state_mismatch: None,
+    };
+    let mut delta = [0.0f32; N_DOF];
+    for t in 0..demo.len() {
+        {
+            let world = app.world_mut();
+            let mut q = world.query_filtered::<&mut HandCommand, With<Hand>>();
+            for mut c in q.iter_mut(world) {
+                c.delta = delta;
+            }
+        }
+        app.update();
+        if report.first_image_mismatch.is_none() && frame(&app, 0) != demo.frame(t) {
+            report.first_image_mismatch = Some(t);
+        }
+        let s = snapshot(&mut app)[0];
+        let p = s.cube.pose;
+        let cube = [
+            p.translation.x,
+            p.translation.y,
+            p.translation.z,
+            p.rotation.x,
+            p.rotation.y,
+            p.rotation.z,
+            p.rotation.w,
+        ];
+        if report.first_state_mismatch.is_none()
+            && (s.hand.dof != demo.dof_at(t) || cube[..] != demo.cube[t * 7..t * 7 + 7])
+        {
+            report.first_state_mismatch = Some(t);
+        }
+        delta = demo.action_full(t);
+    }
+    report
+}
