@@ -105,6 +105,25 @@ pub fn text_hash(text: &str) -> String {
     format!("{h:016x}")
 }
 
+/// Hash of a scene's text without its `[learning]` table: the part of the scene a
+/// demonstration or a model's images depend on. Learning parameters (Table I, r_goal) can then
+/// be tuned or calibrated without invalidating recorded demonstrations.
+pub fn world_hash(text: &str) -> String {
+    let mut kept = String::new();
+    let mut skip = false;
+    for line in text.lines() {
+        let t = line.trim();
+        if t.starts_with('[') && t.ends_with(']') {
+            skip = t == "[learning]";
+        }
+        if !skip {
+            kept.push_str(line);
+            kept.push('\n');
+        }
+    }
+    text_hash(&kept)
+}
+
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
@@ -429,7 +448,7 @@ impl Demo {
     }
 
     /// Checks that this demo can be used with `scene`: same active DOFs, same image size and
-    /// the same scene text.
+    /// the same scene apart from its `[learning]` table ([`world_hash`]).
     pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), DemoError> {
         let err = |m: String| {
             Err(DemoError {
@@ -457,13 +476,13 @@ impl Demo {
                 scene.camera.height
             ));
         }
-        if text_hash(&self.scene_text) != text_hash(&scene.text) {
+        if world_hash(&self.scene_text) != world_hash(&scene.text) {
             return err(format!(
-                "recorded with scene `{}` (hash {}), not with {} (hash {})",
+                "recorded with scene `{}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning]",
                 self.scene_name,
-                text_hash(&self.scene_text),
+                world_hash(&self.scene_text),
                 scene.path.display(),
-                text_hash(&scene.text)
+                world_hash(&scene.text)
             ));
         }
         Ok(())

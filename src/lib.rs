@@ -7,8 +7,12 @@
 
 pub mod app;
 pub mod bench;
+pub mod commands;
 pub mod demo;
 pub mod io;
+pub mod learn;
+pub mod model;
+pub mod plot;
 pub mod scene;
 pub mod teach;
 pub mod text;

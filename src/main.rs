@@ -8,7 +8,7 @@ use viewteach::app::{build_app, frame, init_threads, scene_start};
 use viewteach::bench::{Stage, measure};
 use viewteach::demo::Demo;
 use viewteach::scene::{DEFAULT_SCENE, Scene};
-use viewteach::{teach, window};
+use viewteach::{commands, teach, window};
 use vt_core::N_DOF;
 use vt_physics::CubeStart;
 
@@ -88,6 +88,62 @@ enum Cmd {
         /// Window scale factor.
         #[arg(long, default_value_t = 2)]
         scale: usize,
+    },
+    /// Supervised learning from demonstrations: PCA, critic targets (eqs. 2–3), BPM training.
+    Train {
+        /// Scene file (default: the bundled pushing scene).
+        scene: Option<PathBuf>,
+        /// Demonstration files.
+        #[arg(long, num_args = 1.., required = true)]
+        demos: Vec<PathBuf>,
+        /// Output model file.
+        #[arg(long)]
+        out: PathBuf,
+        /// Seed of the weight initialisation and shuffles.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+    },
+    /// Print a summary of a model file.
+    Inspect {
+        /// Model file.
+        model: PathBuf,
+    },
+    /// Play a model back without exploration noise and report how the episode ended.
+    Play {
+        /// Model file.
+        model: PathBuf,
+        /// Scene file (default: the one embedded in the model).
+        scene: Option<PathBuf>,
+        /// Cube start x,y in metres (default: the scene's).
+        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
+        cube: Option<[f32; 2]>,
+        /// Animated GIF of the episode.
+        #[arg(long)]
+        gif: Option<PathBuf>,
+        /// Filmstrip PNG of the episode.
+        #[arg(long)]
+        strip: Option<PathBuf>,
+        /// Per-step CSV (default: MODEL with extension .play.csv).
+        #[arg(long)]
+        csv: Option<PathBuf>,
+    },
+    /// Calibrate r_goal for our renderer from demonstrations (optionally write it into the scene).
+    Calibrate {
+        /// Scene file.
+        scene: PathBuf,
+        /// Demonstration files.
+        #[arg(long, num_args = 1.., required = true)]
+        demos: Vec<PathBuf>,
+        /// Fraction by which the threshold is lowered below the demo's reward at success (negative:
+        /// stricter, between that reward and 0).
+        #[arg(long, default_value_t = 0.1, allow_hyphen_values = true)]
+        margin: f32,
+        /// Write the value into the scene file.
+        #[arg(long)]
+        write: bool,
     },
     /// Measure control steps per second: physics only, render only, both.
     Bench {
@@ -302,6 +358,17 @@ fn run(cli: Cli) -> Result<(), String> {
             init_threads(None);
             window::teach(&scene, start, &out, scale)
         }
+        Cmd::Train { scene, demos, out, seed, threads } => {
+            let scene = load(scene)?;
+            init_threads(threads);
+            commands::train(&scene, &demos, &out, seed).map(|_| ())
+        }
+        Cmd::Inspect { model } => commands::inspect(&model),
+        Cmd::Play { model, scene, cube, gif, strip, csv } => {
+            init_threads(None);
+            commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
+        }
+        Cmd::Calibrate { scene, demos, margin, write } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
         Cmd::Bench {
             scene,
             episodes,

@@ -129,6 +129,32 @@ pub struct LearningConfig {
     pub r_fail: f32,
     /// t_max: steps per episode before failure.
     pub t_max: usize,
+    /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
+    #[serde(default = "default_lr")]
+    pub learning_rate: f32,
+    /// BPM momentum μ. Not in Table I; default 0.9.
+    #[serde(default = "default_momentum")]
+    pub momentum: f32,
+    /// Epochs of supervised training on the demonstrations. Default 1500.
+    #[serde(default = "default_sl_epochs")]
+    pub sl_epochs: usize,
+    /// Epochs of the retraining after each RL episode (on its targets plus the
+    /// demonstrations, §VI-A). Default 10.
+    #[serde(default = "default_rl_epochs")]
+    pub rl_epochs: usize,
+}
+
+fn default_lr() -> f32 {
+    0.002
+}
+fn default_momentum() -> f32 {
+    0.9
+}
+fn default_sl_epochs() -> usize {
+    1500
+}
+fn default_rl_epochs() -> usize {
+    10
 }
 
 /// The whole file, as serde reads it.
@@ -321,6 +347,18 @@ impl Scene {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, format!("must be a finite number ≥ 0, got {v}"));
             }
+        }
+        if !(l.learning_rate.is_finite() && l.learning_rate > 0.0 && l.learning_rate < 1.0) {
+            return bad("learning.learning_rate", format!("must be in (0, 1), got {}", l.learning_rate));
+        }
+        if !(0.0..1.0).contains(&l.momentum) {
+            return bad("learning.momentum", format!("must be in [0, 1), got {}", l.momentum));
+        }
+        if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
+            return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
+        }
+        if l.rl_epochs > 100_000 {
+            return bad("learning.rl_epochs", format!("must be at most 100000, got {}", l.rl_epochs));
         }
         if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
             return bad("learning.r_goal", "r_goal and r_fail must be finite".into());

@@ -163,7 +163,7 @@ fn bad_demo_files_give_clear_errors_naming_the_file() {
             .contains("128")
     );
     let mut edited = scene.clone();
-    edited.text.push_str("\n# edited\n");
+    edited.text = edited.text.replace("friction = 0.6", "friction = 0.7");
     assert!(
         d.check_matches(&edited, &p)
             .unwrap_err()

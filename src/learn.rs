@@ -1,0 +1,253 @@
+//! View-based supervised learning (§V) and the agent world shared by playback, evaluation and
+//! reinforcement learning: teaching signals from demonstrations (eqs. 1–3, 12–14), BPM
+//! training, and worlds in which agents drive their hands from camera views alone.
+
+use bevy_app::App;
+use bevy_ecs::prelude::*;
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use vt_core::{N_DOF, Slot, Task, derive_seed};
+use vt_learning::reward::{hand_distance, image_distance, reward};
+use vt_learning::targets::demo_values;
+use vt_learning::{Episode, EpisodeStatus, LastReward, LearningPlugin, RewardModel, StepRow, Trajectory};
+use vt_pca::{PcaModel, PcaPlugin, normalise_pixels};
+use vt_physics::CubeStart;
+use vt_policy::{Agent, Mlp, Policies, Policy, PolicyPlugin, TrainSet, Trainer};
+
+use crate::app::build_app;
+use crate::demo::Demo;
+use crate::model::Model;
+use crate::scene::Scene;
+
+/// Seed stream ids (with [`derive_seed`]) so that no two uses of one run seed collide.
+pub mod streams {
+    /// Weight initialisation of a learner.
+    pub const INIT: u64 = 1;
+    /// Supervised shuffles.
+    pub const SL_SHUFFLE: u64 = 2;
+    /// Base of per-episode exploration streams: `EPISODE + episode`.
+    pub const EPISODE: u64 = 1 << 32;
+}
+
+/// The reward of eq. (14) for every record of a demonstration, with I_G its last image and x_G
+/// the hand's last position. Returns (r_t, D_I, D_H) per record.
+pub fn demo_rewards(scene: &Scene, demo: &Demo) -> Vec<(f32, f32, f32)> {
+    let last = demo.len() - 1;
+    let mut goal = vec![0f32; demo.frame_len()];
+    normalise_pixels(demo.frame(last), &mut goal);
+    let xg = demo.dof_at(last);
+    let l = &scene.learning;
+    (0..demo.len())
+        .map(|t| {
+            let d = demo.dof_at(t);
+            let di = image_distance(demo.frame(t), &goal);
+            let dh = hand_distance([d[0], d[1], d[2]], [xg[0], xg[1], xg[2]]);
+            (reward(l.alpha_i, l.alpha_h, di, dh), di, dh)
+        })
+        .collect()
+}
+
+/// Teaching signals of §V from demonstrations: inputs s_t = [w_t, a_{t−1}], actor targets
+/// a_t (the recorded Δx), critic targets V(s_t) of eqs. (2)–(3).
+pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &[Demo]) -> TrainSet {
+    let k = pca.n_pc;
+    let a = policy.n_act();
+    let mut set = TrainSet::new(k + a, a + 1);
+    let mut px = vec![0f32; pca.n_pixel];
+    let mut w = vec![0f32; k];
+    let mut x = vec![0f32; k + a];
+    let mut tgt = vec![0f32; a + 1];
+    for d in demos {
+        let rewards: Vec<f32> = demo_rewards(scene, d).iter().map(|r| r.0).collect();
+        let mut values = vec![0f32; d.len()];
+        demo_values(&rewards, scene.learning.gamma, &mut values);
+        let mut prev = [0f32; N_DOF];
+        for t in 0..d.len() {
+            normalise_pixels(d.frame(t), &mut px);
+            pca.project(&px, 1, &mut w, false);
+            policy.input(&w, &prev, &mut x);
+            let act = d.action_full(t);
+            policy.to_norm(&act, &mut tgt[..a]);
+            tgt[a] = values[t] / policy.value_scale;
+            set.push(&x, &tgt);
+            prev = act;
+        }
+    }
+    set
+}
+
+/// A supervised model and what happened while fitting it.
+pub struct Trained {
+    /// The model.
+    pub model: Model,
+    /// Set when fewer principal components than N_PC exist.
+    pub pca_warning: Option<String>,
+}
+
+/// Fits PCA on every demonstration image, builds the teaching signals and trains the network
+/// by BPM for `sl_epochs`, calling `progress(epoch, loss)` after each epoch.
+pub fn train_supervised(scene: &Scene, demos: &[(String, Demo, String)], seed: u64, mut progress: impl FnMut(usize, f32)) -> Result<Trained, String> {
+    if demos.is_empty() {
+        return Err("no demonstrations given".into());
+    }
+    let np = scene.camera.pixels();
+    let mut images = Vec::new();
+    for (_, d, _) in demos {
+        images.extend_from_slice(&d.images);
+    }
+    let n = images.len() / np;
+    let fit = vt_pca::fit(&images, n, np, scene.learning.n_pc).map_err(|e| e.to_string())?;
+    let pca = fit.model;
+    let l = &scene.learning;
+    let active = scene.physics.hand.active.clone();
+    let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, streams::INIT));
+    let net = Mlp::new(pca.n_pc + active.len(), l.n_hidden, active.len() + 1, &mut rng);
+    let mut policy = Policy { net, active, increment, score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(), value_scale: l.r_fail.abs().max(1e-3) };
+    let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
+    let set = teaching_signals(scene, &pca, &policy, &plain);
+    let mut trainer = Trainer::new(&policy.net);
+    let mut srng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, streams::SL_SHUFFLE));
+    let mut curve = Vec::with_capacity(l.sl_epochs);
+    for e in 0..l.sl_epochs {
+        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
+        let loss = c.first().copied().unwrap_or(f32::NAN);
+        curve.push(loss);
+        progress(e, loss);
+        if !loss.is_finite() || !policy.net.is_finite() {
+            return Err(format!("training diverged at epoch {e} (loss {loss}); lower learning.learning_rate"));
+        }
+    }
+    let first = &demos[0].1;
+    let last = first.len() - 1;
+    let g = first.dof_at(last);
+    let model = Model {
+        pca,
+        policy,
+        goal_image: first.frame(last).to_vec(),
+        width: first.width,
+        height: first.height,
+        hand_goal: [g[0], g[1], g[2]],
+        scene_text: scene.text.clone(),
+        scene_name: scene.meta.name.clone(),
+        demos: demos.iter().map(|(p, _, h)| (p.clone(), h.clone())).collect(),
+        seed,
+        loss_curve: curve,
+        stage: "supervised".into(),
+    };
+    Ok(Trained { model, pca_warning: fit.warning })
+}
+
+/// The reward model of a trained model in `scene`.
+pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
+    let mut goal = vec![0f32; model.goal_image.len()];
+    normalise_pixels(&model.goal_image, &mut goal);
+    let l = &scene.learning;
+    RewardModel { goal_image: goal, hand_goal: model.hand_goal, alpha_i: l.alpha_i, alpha_h: l.alpha_h, r_goal: l.r_goal, r_fail: l.r_fail, t_max: l.t_max }
+}
+
+/// A world of agents: one episode per start; episode k is driven by policy `nets[k]` of
+/// `policies`. All share one PCA model (the learners start from one SL model).
+pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
+    assert_eq!(starts.len(), nets.len());
+    let mut app = build_app(scene, starts);
+    app.add_plugins(PcaPlugin { model: model.pca.clone() })
+        .add_plugins(PolicyPlugin)
+        .add_plugins(LearningPlugin { reward: reward_model(scene, model) });
+    app.insert_resource(Policies(policies));
+    let world = app.world_mut();
+    let t_max = scene.learning.t_max;
+    for (k, &net) in nets.iter().enumerate() {
+        let pol = world.resource::<Policies>();
+        let agent = Agent::new(pol, net);
+        let (n_in, n_act) = (pol.0[net].net.n_in, pol.0[net].n_act());
+        world.spawn((Slot(k as u32), agent, Episode::default(), LastReward::default(), Trajectory::with_capacity(t_max + 2, n_in, n_act)));
+    }
+    app
+}
+
+/// Whether every agent's episode has ended.
+pub fn all_done(app: &mut App) -> bool {
+    let world = app.world_mut();
+    world.query::<&Episode>().iter(world).all(|e| e.status != EpisodeStatus::Running)
+}
+
+/// How one episode ended, by the view-based condition and by the true state, kept apart.
+#[derive(Debug, Clone, PartialEq)]
+pub struct EpisodeReport {
+    /// View-based end: goal (r ≥ r_goal), time limit, or aborted.
+    pub status: EpisodeStatus,
+    /// Actions taken.
+    pub steps: usize,
+    /// Cumulative reward (with r_fail on failure).
+    pub ret: f32,
+    /// Final planar cube-to-goal distance, m.
+    pub final_distance: f32,
+    /// Success by the true state (see [`true_success`]).
+    pub success: bool,
+    /// Every observed step.
+    pub rows: Vec<StepRow>,
+}
+
+impl EpisodeReport {
+    /// The view-based goal condition was met.
+    pub fn reached_goal(&self) -> bool {
+        self.status == EpisodeStatus::Goal
+    }
+}
+
+/// Success by the true state at the end of an episode: the cube centre within the scene's
+/// tolerance of its goal in the table plane; for pick-and-place also resting on the table
+/// (centre within 3 mm of its resting height) and released (α < 0.1 rad).
+pub fn true_success(scene: &Scene, cube: [f32; 3], dof: [f32; N_DOF]) -> (bool, f32) {
+    let g = scene.goal.position;
+    let dist = ((cube[0] - g[0]).powi(2) + (cube[1] - g[1]).powi(2)).sqrt();
+    let within = dist <= scene.goal.tolerance;
+    let ok = match scene.meta.task {
+        Task::Push => within,
+        Task::PickPlace => within && (cube[2] - scene.physics.cube.size / 2.0).abs() < 0.003 && dof[4] < 0.1,
+    };
+    (ok, dist)
+}
+
+/// Runs every episode of an agent world to its end and reports each, by slot.
+pub fn run_episodes(app: &mut App, scene: &Scene) -> Vec<EpisodeReport> {
+    while !all_done(app) {
+        app.update();
+    }
+    collect_reports(app, scene)
+}
+
+/// Reports of the (ended) episodes of an agent world, by slot.
+pub fn collect_reports(app: &mut App, scene: &Scene) -> Vec<EpisodeReport> {
+    let world = app.world_mut();
+    let mut v: Vec<(Slot, EpisodeReport)> = world
+        .query::<(&Slot, &Episode, &Trajectory)>()
+        .iter(world)
+        .map(|(s, e, t)| {
+            let last = t.rows.last().copied();
+            let (success, dist) = match last {
+                Some(r) => true_success(scene, r.cube, r.dof),
+                None => (false, f32::NAN),
+            };
+            (*s, EpisodeReport { status: e.status, steps: e.actions, ret: e.ret, final_distance: dist, success, rows: t.rows.clone() })
+        })
+        .collect();
+    v.sort_by_key(|(s, _)| *s);
+    v.into_iter().map(|(_, r)| r).collect()
+}
+
+/// Noise-free playback of a model from each start.
+pub fn play(scene: &Scene, model: &Model, starts: &[CubeStart]) -> (Vec<EpisodeReport>, Vec<Vec<u8>>) {
+    let mut app = build_agent_app(scene, model, vec![model.policy.clone()], starts, &vec![0; starts.len()]);
+    let mut frames: Vec<Vec<u8>> = vec![Vec::new(); starts.len()];
+    let n = scene.camera.pixels();
+    while !all_done(&mut app) {
+        app.update();
+        let fb = app.world().resource::<vt_camera::FrameBatch>();
+        if starts.len() == 1 {
+            frames[0].extend_from_slice(&fb.pixels[..n]);
+        }
+    }
+    (collect_reports(&mut app, scene), frames)
+}

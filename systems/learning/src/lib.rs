@@ -1,0 +1,267 @@
+//! Learning plugin: the view-based reward and the episode it drives (§VI-B), and the targets of
+//! view-based actor-critic learning (§VI-A).
+//!
+//! Owns: [`RewardModel`] (goal image I_G, hand goal x_G, Table I weights and thresholds), the
+//! agents' [`Episode`] and [`Trajectory`] components. Reads [`vt_camera::FrameBatch`],
+//! [`vt_physics::HandState`], [`vt_physics::PhysicsHealth`], [`vt_policy::Agent`].
+//!
+//! Timing within a tick: the frame rendered this tick is I_t; [`compute_rewards`] (stage
+//! Reward) scores it as r_t and decides whether the episode ended at s_t; the actor then picks
+//! a_t (stage Act); [`record_steps`] (stage Learn) keeps (s_t, a(s_t), a'(s_t), V(s_t), r_t).
+
+pub mod reward;
+pub mod targets;
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use rayon::prelude::*;
+use vt_camera::FrameBatch;
+use vt_core::{N_DOF, SimSet, Slot};
+use vt_physics::{Hand, HandCommand, HandState, PhysicsHealth};
+use vt_policy::{Agent, Policies};
+
+pub use targets::StepEnd;
+
+/// The reward of eq. (14) and the episode limits of §VI-B, shared by all agents of a world.
+#[derive(Resource, Debug, Clone)]
+pub struct RewardModel {
+    /// I_G: the goal image of the demonstration, [0, 1]-normalised.
+    pub goal_image: Vec<f32>,
+    /// x_G: the hand position at the goal of the demonstration, metres.
+    pub hand_goal: [f32; 3],
+    /// α_I.
+    pub alpha_i: f32,
+    /// α_H.
+    pub alpha_h: f32,
+    /// r_goal: the episode ends at the goal when r_t ≥ r_goal.
+    pub r_goal: f32,
+    /// r_fail: added when t_max is reached.
+    pub r_fail: f32,
+    /// t_max: actions per episode before failure.
+    pub t_max: usize,
+}
+
+/// How an episode stands. Reaching the goal, running out of time and a physics abort are
+/// distinct, and stay distinct in every report.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum EpisodeStatus {
+    /// Still running.
+    #[default]
+    Running,
+    /// r_t ≥ r_goal: the view-based goal condition (a true terminal).
+    Goal,
+    /// t_max actions without reaching the goal (r_fail added).
+    TimeLimit,
+    /// The physics went bad; the reason.
+    Aborted(&'static str),
+}
+
+impl EpisodeStatus {
+    /// Short name for CSV files.
+    pub fn name(self) -> &'static str {
+        match self {
+            EpisodeStatus::Running => "running",
+            EpisodeStatus::Goal => "goal",
+            EpisodeStatus::TimeLimit => "time_limit",
+            EpisodeStatus::Aborted(_) => "aborted",
+        }
+    }
+}
+
+/// One episode's progress, on the agent entity.
+#[derive(Component, Debug, Clone, Default, PartialEq)]
+pub struct Episode {
+    /// Actions taken so far.
+    pub actions: usize,
+    /// How it stands.
+    pub status: EpisodeStatus,
+    /// Σ r_t so far (with r_fail once failed): the cumulative reward of Figs. 10 and 15.
+    pub ret: f32,
+    /// Largest r_t seen (r_max of eqs. 15–16).
+    pub r_max: f32,
+}
+
+/// One observed step of an episode.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct StepRow {
+    /// Actions taken before this observation.
+    pub t: usize,
+    /// r_t (without r_fail).
+    pub reward: f32,
+    /// D_I(I_t, I_G).
+    pub d_image: f32,
+    /// D_H(x_t, x_G).
+    pub d_hand: f32,
+    /// Measured hand DOFs.
+    pub dof: [f32; N_DOF],
+    /// Cube centre, m.
+    pub cube: [f32; 3],
+    /// The Δx applied after this observation (zero at the end).
+    pub delta: [f32; N_DOF],
+    /// V(s_t) as the critic estimated it.
+    pub value: f32,
+}
+
+/// Everything an agent saw and did in its episode; capacity reserved for t_max + 1 steps so
+/// recording does not allocate.
+#[derive(Component, Debug, Clone, Default, PartialEq)]
+pub struct Trajectory {
+    /// Per-step facts.
+    pub rows: Vec<StepRow>,
+    /// Network inputs s_t, `rows × n_in`.
+    pub inputs: Vec<f32>,
+    /// Noise-free actor outputs a(s_t), normalised, `rows × A`.
+    pub mean_actions: Vec<f32>,
+    /// Applied actions a'(s_t), normalised, `rows × A`.
+    pub taken_actions: Vec<f32>,
+}
+
+impl Trajectory {
+    /// An empty trajectory with room for `steps` rows.
+    pub fn with_capacity(steps: usize, n_in: usize, n_act: usize) -> Self {
+        Trajectory {
+            rows: Vec::with_capacity(steps),
+            inputs: Vec::with_capacity(steps * n_in),
+            mean_actions: Vec::with_capacity(steps * n_act),
+            taken_actions: Vec::with_capacity(steps * n_act),
+        }
+    }
+    /// Clears it, keeping capacity.
+    pub fn clear(&mut self) {
+        self.rows.clear();
+        self.inputs.clear();
+        self.mean_actions.clear();
+        self.taken_actions.clear();
+    }
+}
+
+/// Per-slot scratch of image distances (reused every tick).
+#[derive(Resource, Debug, Clone, Default)]
+pub struct ImageDistances(pub Vec<f32>);
+
+/// Adds [`compute_rewards`] in [`SimSet::Reward`] and [`record_steps`] in [`SimSet::Learn`].
+pub struct LearningPlugin {
+    /// The reward.
+    pub reward: RewardModel,
+}
+
+impl Plugin for LearningPlugin {
+    fn build(&self, app: &mut App) {
+        app.insert_resource(self.reward.clone())
+            .init_resource::<ImageDistances>()
+            .add_systems(Update, (compute_rewards.in_set(SimSet::Reward), record_steps.in_set(SimSet::Learn)));
+    }
+}
+
+/// Scores every running episode's new observation with eqs. (12)–(14) and ends episodes:
+/// physics fault → aborted; r_t ≥ r_goal → goal; t_max actions taken → time limit (r_fail
+/// added to the return). Reads [`FrameBatch`], [`HandState`], [`PhysicsHealth`]; writes
+/// [`Episode`], [`Agent::active`]. After [`SimSet::Project`].
+#[allow(clippy::type_complexity)]
+pub fn compute_rewards(
+    model: Res<RewardModel>,
+    frames: Res<FrameBatch>,
+    mut dists: ResMut<ImageDistances>,
+    hands: Query<(&Slot, &HandState, &PhysicsHealth), With<Hand>>,
+    mut hand_by_slot: Local<Vec<([f32; N_DOF], Option<&'static str>)>>,
+    mut agents: Query<(&Slot, &mut Episode, &mut Agent, &mut LastReward)>,
+) {
+    let n = frames.frame_len();
+    let b = frames.pixels.len() / n;
+    dists.0.resize(b, 0.0);
+    let goal = &model.goal_image;
+    dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal));
+    hand_by_slot.clear();
+    hand_by_slot.resize(b, ([0.0; N_DOF], None));
+    for (slot, h, health) in &hands {
+        hand_by_slot[slot.index()] = (h.dof, health.fault);
+    }
+    for (slot, mut ep, mut agent, mut last) in &mut agents {
+        if ep.status != EpisodeStatus::Running {
+            continue;
+        }
+        let (dof, fault) = hand_by_slot[slot.index()];
+        let d_i = dists.0[slot.index()];
+        let d_h = reward::hand_distance([dof[0], dof[1], dof[2]], model.hand_goal);
+        let r = reward::reward(model.alpha_i, model.alpha_h, d_i, d_h);
+        *last = LastReward { reward: r, d_image: d_i, d_hand: d_h, fresh: true };
+        if let Some(why) = fault.or((!r.is_finite()).then_some("non-finite reward")) {
+            ep.status = EpisodeStatus::Aborted(why);
+            agent.active = false;
+            continue;
+        }
+        ep.ret += r;
+        ep.r_max = if ep.actions == 0 { r } else { ep.r_max.max(r) };
+        if r >= model.r_goal {
+            ep.status = EpisodeStatus::Goal;
+        } else if ep.actions >= model.t_max {
+            ep.status = EpisodeStatus::TimeLimit;
+            ep.ret += model.r_fail;
+        }
+        if ep.status != EpisodeStatus::Running {
+            agent.active = false;
+        }
+    }
+}
+
+/// The reward of the agent's latest observation.
+#[derive(Component, Debug, Clone, Copy, Default, PartialEq)]
+pub struct LastReward {
+    /// r_t.
+    pub reward: f32,
+    /// D_I.
+    pub d_image: f32,
+    /// D_H.
+    pub d_hand: f32,
+    /// Set by [`compute_rewards`] when a new observation was scored this tick.
+    pub fresh: bool,
+}
+
+/// Appends this tick's observation to each agent's [`Trajectory`] and counts the action the
+/// agent takes. Reads [`LastReward`], [`Agent`], [`HandCommand`], [`HandState`]; writes
+/// [`Trajectory`], [`Episode::actions`], [`Agent::prev_action`]. After [`SimSet::Act`].
+#[allow(clippy::type_complexity)]
+pub fn record_steps(
+    policies: Res<Policies>,
+    hands: Query<(&Slot, &HandState, &HandCommand), With<Hand>>,
+    cubes: Query<(&Slot, &vt_physics::CubeState)>,
+    mut by_slot: Local<Vec<([f32; N_DOF], [f32; N_DOF], [f32; 3])>>,
+    mut agents: Query<(&Slot, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory)>,
+) {
+    by_slot.clear();
+    for (slot, h, cmd) in &hands {
+        if by_slot.len() <= slot.index() {
+            by_slot.resize(slot.index() + 1, ([0.0; N_DOF], [0.0; N_DOF], [0.0; 3]));
+        }
+        by_slot[slot.index()].0 = h.dof;
+        by_slot[slot.index()].1 = cmd.delta;
+    }
+    for (slot, c) in &cubes {
+        if let Some(e) = by_slot.get_mut(slot.index()) {
+            let p = c.pose.translation;
+            e.2 = [p.x, p.y, p.z];
+        }
+    }
+    for (slot, mut agent, mut ep, mut last, mut traj) in &mut agents {
+        if !last.fresh {
+            continue;
+        }
+        last.fresh = false;
+        let (dof, delta, cube) = by_slot[slot.index()];
+        let acting = agent.active;
+        let p = &policies.0[agent.net];
+        let applied = if acting { delta } else { [0.0; N_DOF] };
+        traj.rows.push(StepRow { t: ep.actions, reward: last.reward, d_image: last.d_image, d_hand: last.d_hand, dof, cube, delta: applied, value: agent.value });
+        traj.inputs.extend_from_slice(&agent.input);
+        traj.mean_actions.extend_from_slice(&agent.action);
+        let a = p.n_act();
+        for j in 0..a {
+            let d = p.active[j].index();
+            traj.taken_actions.push(applied[d] / p.increment[j]);
+        }
+        if acting {
+            agent.prev_action = applied;
+            ep.actions += 1;
+        }
+    }
+}

@@ -1,0 +1,27 @@
+//! The view-based reward of §VI-B: image distance (eq. 12), hand distance (eq. 13) and their
+//! weighted sum (eq. 14). Plain functions.
+
+/// Eq. (12): D_I(I₁, I₂) = Σ_j |I₁j − I₂j| / N_pixel on [0, 1]-normalised pixels. `a` is an
+/// 8-bit image, `goal` the goal image already normalised.
+pub fn image_distance(a: &[u8], goal: &[f32]) -> f32 {
+    assert_eq!(a.len(), goal.len(), "image sizes");
+    // Sum in chunks of f32 (exact for ≤ 2^24 / 255 pixels per chunk) then in f64: the result
+    // does not depend on thread count or batch composition.
+    let mut total = 0f64;
+    for (ca, cg) in a.chunks(4096).zip(goal.chunks(4096)) {
+        let s: f32 = ca.iter().zip(cg).map(|(&p, &g)| (p as f32 * (1.0 / 255.0) - g).abs()).sum();
+        total += s as f64;
+    }
+    (total / a.len() as f64) as f32
+}
+
+/// Eq. (13): D_H(x, x_G) = √((x − x_G)² + (y − y_G)² + (z − z_G)²), metres.
+pub fn hand_distance(hand: [f32; 3], goal: [f32; 3]) -> f32 {
+    let d = [hand[0] - goal[0], hand[1] - goal[1], hand[2] - goal[2]];
+    (d[0] * d[0] + d[1] * d[1] + d[2] * d[2]).sqrt()
+}
+
+/// Eq. (14): r_t = −α_I D_I(I, I_G) − α_H D_H(x, x_G).
+pub fn reward(alpha_i: f32, alpha_h: f32, d_i: f32, d_h: f32) -> f32 {
+    -alpha_i * d_i - alpha_h * d_h
+}

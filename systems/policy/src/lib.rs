@@ -1,0 +1,169 @@
+//! Policy plugin: the actor-critic network of Fig. 4 run for every agent each tick.
+//!
+//! Owns: [`Policy`] (network + input/output scaling), [`Policies`] (the networks of every
+//! learner, indexed by [`Agent::net`]), the agent entities' [`Agent`] component. Reads
+//! [`vt_pca::ScoreBatch`]; writes [`vt_physics::HandCommand`] (the noise-free actor output; the
+//! learning plugin adds exploration after it).
+//!
+//! State s_t = [w_t, a_{t−1}] (§V). Scaling (the paper is silent; chosen here):
+//! - factor scores are divided by √λ₁, the standard deviation of the first score over the
+//!   demonstration images: one common scale keeps the spectrum's shape, so low-variance
+//!   components (mostly noise with one demonstration) stay small inputs instead of being
+//!   whitened up to the size of the first;
+//! - actions are in units of each DOF's key increment (a held key is ±1);
+//! - the value is divided by `value_scale` = |r_fail| so a failed episode is about −1.
+
+pub mod mlp;
+
+use bevy_app::{App, Plugin, Update};
+use bevy_ecs::prelude::*;
+use vt_core::{Dof, N_DOF, SimSet, Slot};
+use vt_pca::ScoreBatch;
+use vt_physics::{Hand, HandCommand};
+
+pub use mlp::{Mlp, Scratch, TrainSet, Trainer};
+
+/// A network with its scaling: everything needed to map factor scores to Δx and V.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Policy {
+    /// The network: inputs N_PC + A, outputs A + 1.
+    pub net: Mlp,
+    /// Active DOFs, in action order.
+    pub active: Vec<Dof>,
+    /// Key increment of each active DOF (m, rad): the action unit.
+    pub increment: Vec<f32>,
+    /// Multiplier applied to factor scores (1/√λ₁).
+    pub score_scale: f32,
+    /// Divisor of state values (|r_fail|).
+    pub value_scale: f32,
+}
+
+impl Policy {
+    /// Number of factor scores the network reads.
+    pub fn n_pc(&self) -> usize {
+        self.net.n_in - self.active.len()
+    }
+
+    /// Number of actions.
+    pub fn n_act(&self) -> usize {
+        self.active.len()
+    }
+
+    /// Writes the network input s_t = [w_t / √λ₁, a_{t−1} / increment] into `x`.
+    pub fn input(&self, scores: &[f32], prev_action: &[f32; N_DOF], x: &mut [f32]) {
+        let k = self.n_pc();
+        for i in 0..k {
+            x[i] = scores[i] * self.score_scale;
+        }
+        for (j, d) in self.active.iter().enumerate() {
+            x[k + j] = prev_action[d.index()] / self.increment[j];
+        }
+    }
+
+    /// Converts a normalised action (units of the increment) to the full 5-DOF Δx, clamping
+    /// each to ±1 increment.
+    pub fn to_delta(&self, norm: &[f32]) -> [f32; N_DOF] {
+        let mut d = [0.0; N_DOF];
+        for (j, dof) in self.active.iter().enumerate() {
+            d[dof.index()] = norm[j].clamp(-1.0, 1.0) * self.increment[j];
+        }
+        d
+    }
+
+    /// The normalised action of a full Δx.
+    pub fn to_norm(&self, delta: &[f32; N_DOF], out: &mut [f32]) {
+        for (j, dof) in self.active.iter().enumerate() {
+            out[j] = delta[dof.index()] / self.increment[j];
+        }
+    }
+}
+
+/// Every learner's policy; agents refer to theirs by index.
+#[derive(Resource, Debug, Clone, Default)]
+pub struct Policies(pub Vec<Policy>);
+
+/// An agent: the actor of one episode. Lives on its own entity with the episode's [`Slot`].
+#[derive(Component, Debug, Clone)]
+pub struct Agent {
+    /// Index into [`Policies`].
+    pub net: usize,
+    /// a_{t−1}, the full Δx applied last (zero at the start of an episode).
+    pub prev_action: [f32; N_DOF],
+    /// The noise-free actor output a(s_t), normalised, this tick.
+    pub action: Vec<f32>,
+    /// V(s_t) this tick (in reward units).
+    pub value: f32,
+    /// The input s_t of this tick (kept for the learner's targets).
+    pub input: Vec<f32>,
+    /// Whether the agent acts this tick (false once its episode has ended).
+    pub active: bool,
+    scratch: Scratch,
+}
+
+impl Agent {
+    /// A fresh agent for policy `net` of `policies`.
+    pub fn new(policies: &Policies, net: usize) -> Self {
+        let p = &policies.0[net];
+        Agent {
+            net,
+            prev_action: [0.0; N_DOF],
+            action: vec![0.0; p.n_act()],
+            value: 0.0,
+            input: vec![0.0; p.net.n_in],
+            active: true,
+            scratch: Scratch::new(&p.net),
+        }
+    }
+
+    /// Back to the start of an episode.
+    pub fn reset(&mut self) {
+        self.prev_action = [0.0; N_DOF];
+        self.action.iter_mut().for_each(|a| *a = 0.0);
+        self.value = 0.0;
+        self.active = true;
+    }
+}
+
+/// Adds [`act_policies`] in [`SimSet::Act`].
+pub struct PolicyPlugin;
+
+impl Plugin for PolicyPlugin {
+    fn build(&self, app: &mut App) {
+        app.init_resource::<Policies>().add_systems(Update, act_policies.in_set(SimSet::Act));
+    }
+}
+
+/// Runs each active agent's network on its episode's factor scores and previous action, and
+/// writes the noise-free Δx into the hand's [`HandCommand`]. Reads [`ScoreBatch`],
+/// [`Policies`]; writes [`Agent`], [`HandCommand`]. After [`SimSet::Reward`].
+pub fn act_policies(
+    policies: Res<Policies>,
+    scores: Res<ScoreBatch>,
+    mut agents: Query<(&Slot, &mut Agent)>,
+    mut hands: Query<(&Slot, &mut HandCommand), With<Hand>>,
+    mut by_slot: Local<Vec<Option<[f32; N_DOF]>>>,
+) {
+    by_slot.clear();
+    for (slot, mut agent) in &mut agents {
+        if by_slot.len() <= slot.index() {
+            by_slot.resize(slot.index() + 1, None);
+        }
+        if !agent.active {
+            by_slot[slot.index()] = Some([0.0; N_DOF]);
+            continue;
+        }
+        let p = &policies.0[agent.net];
+        let agent = &mut *agent;
+        p.input(scores.row(slot.index()), &agent.prev_action, &mut agent.input);
+        p.net.forward(&agent.input, &mut agent.scratch);
+        let a = p.n_act();
+        agent.action.copy_from_slice(&agent.scratch.out[..a]);
+        agent.value = agent.scratch.out[a] * p.value_scale;
+        by_slot[slot.index()] = Some(p.to_delta(&agent.action));
+    }
+    for (slot, mut cmd) in &mut hands {
+        if let Some(Some(d)) = by_slot.get(slot.index()) {
+            cmd.delta = *d;
+        }
+    }
+}

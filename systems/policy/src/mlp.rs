@@ -1,0 +1,237 @@
+//! The three-layer feed-forward network of Fig. 4 and its training by backpropagation with
+//! momentum (BPM, paper §V). Plain functions over caller-owned buffers; no allocation in
+//! `forward`, `backward` or `bpm_step`.
+//!
+//! Layout: input s = [w̃, ã_{t−1}] (scaled factor scores and previous action), hidden layer of
+//! N_hidden tanh units, output [ã_t, Ṽ] all linear. Choices (the paper is silent):
+//! - **tanh hidden units**: zero-centred, bounded; the usual choice for small regressors.
+//! - **linear outputs**: the actor's targets are key presses in units of the increment
+//!   (−1, 0, +1) and its RL targets (eq. 11) move them continuously; a linear output reaches
+//!   ±1 exactly, where a tanh output would need infinite pre-activations. The applied action is
+//!   clamped to ±1 increment (a key cannot be pressed harder). The critic's targets are sums of
+//!   negative rewards, unbounded below, so it is linear too.
+//! - **squared error** on every output, equally weighted.
+
+use rand::{Rng, RngExt};
+
+/// Network weights. `w1` is `[n_hidden × n_in]` row-major, `w2` is `[n_out × n_hidden]`.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Mlp {
+    /// Inputs.
+    pub n_in: usize,
+    /// Hidden units.
+    pub n_hidden: usize,
+    /// Outputs.
+    pub n_out: usize,
+    /// Input → hidden weights.
+    pub w1: Vec<f32>,
+    /// Hidden biases.
+    pub b1: Vec<f32>,
+    /// Hidden → output weights.
+    pub w2: Vec<f32>,
+    /// Output biases.
+    pub b2: Vec<f32>,
+}
+
+/// Gradients (or momentum velocities) with the same shapes as [`Mlp`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Grads {
+    /// d/d w1.
+    pub w1: Vec<f32>,
+    /// d/d b1.
+    pub b1: Vec<f32>,
+    /// d/d w2.
+    pub w2: Vec<f32>,
+    /// d/d b2.
+    pub b2: Vec<f32>,
+}
+
+impl Grads {
+    /// Zeros shaped like `net`.
+    pub fn zeros(net: &Mlp) -> Self {
+        Grads { w1: vec![0.0; net.w1.len()], b1: vec![0.0; net.b1.len()], w2: vec![0.0; net.w2.len()], b2: vec![0.0; net.b2.len()] }
+    }
+}
+
+/// Per-sample scratch: hidden activations, outputs and the hidden error.
+#[derive(Debug, Clone)]
+pub struct Scratch {
+    /// Hidden activations.
+    pub hidden: Vec<f32>,
+    /// Outputs.
+    pub out: Vec<f32>,
+    /// Back-propagated hidden error.
+    pub dhidden: Vec<f32>,
+}
+
+impl Scratch {
+    /// Scratch sized for `net`.
+    pub fn new(net: &Mlp) -> Self {
+        Scratch { hidden: vec![0.0; net.n_hidden], out: vec![0.0; net.n_out], dhidden: vec![0.0; net.n_hidden] }
+    }
+}
+
+impl Mlp {
+    /// Weights drawn uniformly in ±1/√fan_in (LeCun-style), biases zero, from `rng`.
+    pub fn new(n_in: usize, n_hidden: usize, n_out: usize, rng: &mut impl Rng) -> Self {
+        let mut u = |fan_in: usize, n: usize| -> Vec<f32> {
+            let s = 1.0 / (fan_in as f32).sqrt();
+            (0..n).map(|_| (rng.random::<f32>() * 2.0 - 1.0) * s).collect()
+        };
+        let w1 = u(n_in, n_hidden * n_in);
+        let w2 = u(n_hidden, n_out * n_hidden);
+        Mlp { n_in, n_hidden, n_out, w1, b1: vec![0.0; n_hidden], w2, b2: vec![0.0; n_out] }
+    }
+
+    /// Whether every weight is finite.
+    pub fn is_finite(&self) -> bool {
+        [&self.w1, &self.b1, &self.w2, &self.b2].iter().all(|v| v.iter().all(|x| x.is_finite()))
+    }
+
+    /// Forward pass: fills `s.hidden` and `s.out` from input `x`.
+    pub fn forward(&self, x: &[f32], s: &mut Scratch) {
+        assert_eq!(x.len(), self.n_in, "input size");
+        for h in 0..self.n_hidden {
+            let row = &self.w1[h * self.n_in..(h + 1) * self.n_in];
+            let z: f32 = row.iter().zip(x).map(|(w, v)| w * v).sum::<f32>() + self.b1[h];
+            s.hidden[h] = z.tanh();
+        }
+        for o in 0..self.n_out {
+            let row = &self.w2[o * self.n_hidden..(o + 1) * self.n_hidden];
+            s.out[o] = row.iter().zip(&s.hidden).map(|(w, v)| w * v).sum::<f32>() + self.b2[o];
+        }
+    }
+
+    /// Backward pass of the loss ½ Σ_o (out_o − target_o)² after [`Mlp::forward`] on `x`:
+    /// adds the gradient into `g` and returns the loss.
+    pub fn backward(&self, x: &[f32], target: &[f32], s: &mut Scratch, g: &mut Grads) -> f32 {
+        let mut loss = 0.0;
+        s.dhidden.iter_mut().for_each(|d| *d = 0.0);
+        for o in 0..self.n_out {
+            let e = s.out[o] - target[o];
+            loss += 0.5 * e * e;
+            g.b2[o] += e;
+            let row = &self.w2[o * self.n_hidden..(o + 1) * self.n_hidden];
+            let grow = &mut g.w2[o * self.n_hidden..(o + 1) * self.n_hidden];
+            for h in 0..self.n_hidden {
+                grow[h] += e * s.hidden[h];
+                s.dhidden[h] += e * row[h];
+            }
+        }
+        for h in 0..self.n_hidden {
+            let d = s.dhidden[h] * (1.0 - s.hidden[h] * s.hidden[h]);
+            g.b1[h] += d;
+            let grow = &mut g.w1[h * self.n_in..(h + 1) * self.n_in];
+            for (gw, v) in grow.iter_mut().zip(x) {
+                *gw += d * v;
+            }
+        }
+        loss
+    }
+}
+
+/// One BPM update: v ← μ v − η g; θ ← θ + v; then g is cleared.
+pub fn bpm_step(net: &mut Mlp, g: &mut Grads, vel: &mut Grads, lr: f32, momentum: f32) {
+    let upd = |p: &mut [f32], gr: &mut [f32], v: &mut [f32]| {
+        for ((p, gr), v) in p.iter_mut().zip(gr.iter_mut()).zip(v.iter_mut()) {
+            *v = momentum * *v - lr * *gr;
+            *p += *v;
+            *gr = 0.0;
+        }
+    };
+    upd(&mut net.w1, &mut g.w1, &mut vel.w1);
+    upd(&mut net.b1, &mut g.b1, &mut vel.b1);
+    upd(&mut net.w2, &mut g.w2, &mut vel.w2);
+    upd(&mut net.b2, &mut g.b2, &mut vel.b2);
+}
+
+/// A training set: `n` rows of inputs and targets.
+#[derive(Debug, Clone, Default, PartialEq)]
+pub struct TrainSet {
+    /// `n × n_in` inputs.
+    pub inputs: Vec<f32>,
+    /// `n × n_out` targets.
+    pub targets: Vec<f32>,
+    /// Inputs per row.
+    pub n_in: usize,
+    /// Targets per row.
+    pub n_out: usize,
+}
+
+impl TrainSet {
+    /// An empty set.
+    pub fn new(n_in: usize, n_out: usize) -> Self {
+        TrainSet { inputs: Vec::new(), targets: Vec::new(), n_in, n_out }
+    }
+    /// Rows.
+    pub fn len(&self) -> usize {
+        if self.n_in == 0 { 0 } else { self.inputs.len() / self.n_in }
+    }
+    /// Whether there are no rows.
+    pub fn is_empty(&self) -> bool {
+        self.inputs.is_empty()
+    }
+    /// Appends a row.
+    pub fn push(&mut self, x: &[f32], t: &[f32]) {
+        assert_eq!(x.len(), self.n_in);
+        assert_eq!(t.len(), self.n_out);
+        self.inputs.extend_from_slice(x);
+        self.targets.extend_from_slice(t);
+    }
+    /// Appends every row of `other`.
+    pub fn extend(&mut self, other: &TrainSet) {
+        self.inputs.extend_from_slice(&other.inputs);
+        self.targets.extend_from_slice(&other.targets);
+    }
+}
+
+/// Reusable training state: momentum velocities, gradient and per-sample scratch, and the
+/// shuffle order.
+#[derive(Debug, Clone)]
+pub struct Trainer {
+    /// Momentum velocities (kept across calls, as BPM keeps them across epochs).
+    pub vel: Grads,
+    grad: Grads,
+    scratch: Scratch,
+    order: Vec<usize>,
+}
+
+impl Trainer {
+    /// A trainer for `net`.
+    pub fn new(net: &Mlp) -> Self {
+        Trainer { vel: Grads::zeros(net), grad: Grads::zeros(net), scratch: Scratch::new(net), order: Vec::new() }
+    }
+
+    /// `epochs` passes of per-sample BPM over `data` in an order shuffled by `rng` each epoch.
+    /// Returns the mean loss of each epoch. A non-finite loss stops training early and is
+    /// returned as the last entry, so the caller can reject the weights.
+    pub fn train(&mut self, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
+        let n = data.len();
+        let mut curve = Vec::with_capacity(epochs);
+        if n == 0 {
+            return curve;
+        }
+        self.order.clear();
+        self.order.extend(0..n);
+        for _ in 0..epochs {
+            for i in (1..n).rev() {
+                let j = rng.random_range(0..=i);
+                self.order.swap(i, j);
+            }
+            let mut total = 0.0;
+            for &r in &self.order {
+                let x = &data.inputs[r * data.n_in..(r + 1) * data.n_in];
+                let t = &data.targets[r * data.n_out..(r + 1) * data.n_out];
+                net.forward(x, &mut self.scratch);
+                total += net.backward(x, t, &mut self.scratch, &mut self.grad);
+                bpm_step(net, &mut self.grad, &mut self.vel, lr, momentum);
+            }
+            let mean = total / n as f32;
+            curve.push(mean);
+            if !mean.is_finite() {
+                break;
+            }
+        }
+        curve
+    }
+}
