@@ -29,7 +29,12 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
     let demos = load_demos(scene, demos)?;
     let epochs = scene.learning.sl_epochs;
     let bar = ProgressBar::new(epochs as u64);
-    bar.set_style(ProgressStyle::with_template("training {bar:40} {pos}/{len} epochs, loss {msg} ({elapsed})").unwrap());
+    bar.set_style(
+        ProgressStyle::with_template(
+            "training {bar:40} {pos}/{len} epochs, loss {msg} ({elapsed})",
+        )
+        .unwrap(),
+    );
     let t0 = std::time::Instant::now();
     let trained = train_supervised(scene, &demos, seed, |e, loss| {
         if e % 10 == 0 || e + 1 == epochs {
@@ -50,8 +55,26 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
     let loss = PathBuf::from(format!("{}-loss.png", stem.display()));
     write_eigen_grid(&m, &eig)?;
     write_reconstructions(&m, &demos[0].1, &rec)?;
-    let pts: Vec<(f32, f32)> = m.loss_curve.iter().enumerate().map(|(i, l)| (i as f32 + 1.0, *l)).collect();
-    let img = line_plot(&[Series { label: "mean squared error".into(), points: pts, color: [30, 90, 200], width: 2 }], "BPM training loss (supervised)", "epoch", "loss (log)", 720, 420, true);
+    let pts: Vec<(f32, f32)> = m
+        .loss_curve
+        .iter()
+        .enumerate()
+        .map(|(i, l)| (i as f32 + 1.0, *l))
+        .collect();
+    let img = line_plot(
+        &[Series {
+            label: "mean squared error".into(),
+            points: pts,
+            color: [30, 90, 200],
+            width: 2,
+        }],
+        "BPM training loss (supervised)",
+        "epoch",
+        "loss (log)",
+        720,
+        420,
+        true,
+    );
     save_rgb(&loss, &img)?;
     println!(
         "wrote {} ({} demo(s), {} images, N_PC {}, N_hidden {}, {} epochs in {secs:.1} s, final loss {:.5})",
@@ -63,21 +86,43 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
         m.loss_curve.len(),
         m.loss_curve.last().copied().unwrap_or(f32::NAN)
     );
-    println!("wrote {}, {}, {}", eig.display(), rec.display(), loss.display());
+    println!(
+        "wrote {}, {}, {}",
+        eig.display(),
+        rec.display(),
+        loss.display()
+    );
     Ok(m)
 }
 
 /// The first 16 principal components as a grid (eigen-images).
 pub fn write_eigen_grid(m: &Model, path: &Path) -> Result<(), String> {
     let n = m.pca.n_pc.min(16);
-    let mut imgs = vec![m.pca.mean.iter().map(|v| (v * 255.0).round() as u8).collect::<Vec<u8>>()];
+    let mut imgs = vec![
+        m.pca
+            .mean
+            .iter()
+            .map(|v| (v * 255.0).round() as u8)
+            .collect::<Vec<u8>>(),
+    ];
     let mut caps = vec!["mean I_avg".to_string()];
     let total: f32 = m.pca.eigenvalues.iter().sum();
     for i in 0..n {
         imgs.push(m.pca.component_image(i));
-        caps.push(format!("u{} {:.1}%", i + 1, 100.0 * m.pca.eigenvalues[i] / total));
+        caps.push(format!(
+            "u{} {:.1}%",
+            i + 1,
+            100.0 * m.pca.eigenvalues[i] / total
+        ));
     }
-    let img = image_grid(&imgs, m.width, m.height, &caps, 6, "PCA: mean image and first principal components (eq. 1)");
+    let img = image_grid(
+        &imgs,
+        m.width,
+        m.height,
+        &caps,
+        6,
+        "PCA: mean image and first principal components (eq. 1)",
+    );
     save_rgb(path, &img)
 }
 
@@ -92,13 +137,27 @@ pub fn write_reconstructions(m: &Model, d: &Demo, path: &Path) -> Result<(), Str
         vt_pca::normalise_pixels(d.frame(t), &mut px);
         m.pca.project(&px, 1, &mut w, false);
         m.pca.reconstruct(&w, m.pca.n_pc, &mut out);
-        let mae: f32 = d.frame(t).iter().zip(&out).map(|(a, b)| (*a as f32 - *b as f32).abs()).sum::<f32>() / out.len() as f32 / 255.0;
+        let mae: f32 = d
+            .frame(t)
+            .iter()
+            .zip(&out)
+            .map(|(a, b)| (*a as f32 - *b as f32).abs())
+            .sum::<f32>()
+            / out.len() as f32
+            / 255.0;
         imgs.push(d.frame(t).to_vec());
         caps.push(format!("frame {t}"));
         imgs.push(out.clone());
         caps.push(format!("recon. MAE {mae:.4}"));
     }
-    let img = image_grid(&imgs, m.width, m.height, &caps, 4, "original vs reconstruction from N_PC factor scores");
+    let img = image_grid(
+        &imgs,
+        m.width,
+        m.height,
+        &caps,
+        4,
+        "original vs reconstruction from N_PC factor scores",
+    );
     save_rgb(path, &img)
 }
 
@@ -107,11 +166,44 @@ pub fn inspect(path: &Path) -> Result<(), String> {
     let m = Model::load(path).map_err(|e| e.to_string())?;
     let total: f32 = m.pca.eigenvalues.iter().sum();
     let top: f32 = m.pca.eigenvalues.iter().take(10).sum();
-    println!("{}: model of scene `{}` ({}), stage {}", path.display(), m.scene_name, crate::demo::text_hash(&m.scene_text), m.stage);
-    println!("  PCA: {} pixels ({}×{}), N_PC {} (first 10 explain {:.1}% of the variance)", m.pca.n_pixel, m.width, m.height, m.pca.n_pc, 100.0 * top / total);
-    println!("  network: {} inputs → {} tanh → {} linear outputs (actions [{}] + V)", m.policy.net.n_in, m.policy.net.n_hidden, m.policy.net.n_out, m.policy.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(", "));
-    println!("  scaling: scores × {:.4}, actions in units of increments {:?}, values ÷ {}", m.policy.score_scale, m.policy.increment, m.policy.value_scale);
-    println!("  goal: x_G = {:?}; seed {}; {} training epochs, final loss {:.5}", m.hand_goal, m.seed, m.loss_curve.len(), m.loss_curve.last().copied().unwrap_or(f32::NAN));
+    println!(
+        "{}: model of scene `{}` ({}), stage {}",
+        path.display(),
+        m.scene_name,
+        crate::demo::text_hash(&m.scene_text),
+        m.stage
+    );
+    println!(
+        "  PCA: {} pixels ({}×{}), N_PC {} (first 10 explain {:.1}% of the variance)",
+        m.pca.n_pixel,
+        m.width,
+        m.height,
+        m.pca.n_pc,
+        100.0 * top / total
+    );
+    println!(
+        "  network: {} inputs → {} tanh → {} linear outputs (actions [{}] + V)",
+        m.policy.net.n_in,
+        m.policy.net.n_hidden,
+        m.policy.net.n_out,
+        m.policy
+            .active
+            .iter()
+            .map(|d| d.name())
+            .collect::<Vec<_>>()
+            .join(", ")
+    );
+    println!(
+        "  scaling: scores × {:.4}, actions in units of increments {:?}, values ÷ {}",
+        m.policy.score_scale, m.policy.increment, m.policy.value_scale
+    );
+    println!(
+        "  goal: x_G = {:?}; seed {}; {} training epochs, final loss {:.5}",
+        m.hand_goal,
+        m.seed,
+        m.loss_curve.len(),
+        m.loss_curve.last().copied().unwrap_or(f32::NAN)
+    );
     for (p, h) in &m.demos {
         println!("  demo {p} ({h})");
     }
@@ -124,7 +216,11 @@ pub fn report_line(start: CubeStart, r: &EpisodeReport) -> String {
         "cube start ({:+.3}, {:+.3}): view-based goal {} ({}), true success {}, {} steps, cumulative reward {:.3}, final cube-to-goal {:.4} m",
         start.x,
         start.y,
-        if r.reached_goal() { "REACHED" } else { "not reached" },
+        if r.reached_goal() {
+            "REACHED"
+        } else {
+            "not reached"
+        },
         r.status.name(),
         if r.success { "YES" } else { "no" },
         r.steps,
@@ -145,7 +241,25 @@ pub fn write_steps_csv(path: &Path, scene: &Scene, r: &EpisodeReport) -> Result<
         writeln!(
             s,
             "{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{},{}",
-            row.t, d[0], d[1], d[2], d[3], d[4], a[0], a[1], a[2], a[3], a[4], row.reward, row.d_image, row.d_hand, row.value, row.cube[0], row.cube[1], row.cube[2], dist
+            row.t,
+            d[0],
+            d[1],
+            d[2],
+            d[3],
+            d[4],
+            a[0],
+            a[1],
+            a[2],
+            a[3],
+            a[4],
+            row.reward,
+            row.d_image,
+            row.d_hand,
+            row.value,
+            row.cube[0],
+            row.cube[1],
+            row.cube[2],
+            dist
         )
         .unwrap();
     }
@@ -153,7 +267,14 @@ pub fn write_steps_csv(path: &Path, scene: &Scene, r: &EpisodeReport) -> Result<
 }
 
 /// `viewteach play`.
-pub fn play_cmd(model_path: &Path, scene: Option<&Path>, cube: Option<[f32; 2]>, gif: Option<&Path>, strip: Option<&Path>, csv: Option<&Path>) -> Result<bool, String> {
+pub fn play_cmd(
+    model_path: &Path,
+    scene: Option<&Path>,
+    cube: Option<[f32; 2]>,
+    gif: Option<&Path>,
+    strip: Option<&Path>,
+    csv: Option<&Path>,
+) -> Result<bool, String> {
     let m = Model::load(model_path).map_err(|e| e.to_string())?;
     let scene = match scene {
         Some(p) => {
@@ -165,24 +286,41 @@ pub fn play_cmd(model_path: &Path, scene: Option<&Path>, cube: Option<[f32; 2]>,
     };
     let mut start = crate::app::scene_start(&scene);
     if let Some([x, y]) = cube {
-        start = CubeStart { x, y, yaw: start.yaw };
+        start = CubeStart {
+            x,
+            y,
+            yaw: start.yaw,
+        };
     }
     let (reports, frames) = play(&scene, &m, &[start]);
     let r = &reports[0];
     println!("{}", report_line(start, r));
-    let csv_path = csv.map(Path::to_path_buf).unwrap_or_else(|| model_path.with_extension("play.csv"));
+    let csv_path = csv
+        .map(Path::to_path_buf)
+        .unwrap_or_else(|| model_path.with_extension("play.csv"));
     write_steps_csv(&csv_path, &scene, r)?;
     println!("wrote {}", csv_path.display());
     let n = scene.camera.pixels();
     let fr: Vec<&[u8]> = frames[0].chunks(n).collect();
     if let Some(g) = gif {
-        crate::io::write_gray_gif(g, scene.camera.width as usize, scene.camera.height as usize, &fr, (scene.physics.control_dt() * 1000.0).round() as u32)?;
+        crate::io::write_gray_gif(
+            g,
+            scene.camera.width as usize,
+            scene.camera.height as usize,
+            &fr,
+            (scene.physics.control_dt() * 1000.0).round() as u32,
+        )?;
         println!("wrote {}", g.display());
     }
     if let Some(s) = strip {
         let idx = crate::io::even_indices(fr.len(), 6);
         let sel: Vec<&[u8]> = idx.iter().map(|&i| fr[i]).collect();
-        crate::io::write_filmstrip(s, scene.camera.width as usize, scene.camera.height as usize, &sel)?;
+        crate::io::write_filmstrip(
+            s,
+            scene.camera.width as usize,
+            scene.camera.height as usize,
+            &sel,
+        )?;
         println!("wrote {}", s.display());
     }
     Ok(r.success)
@@ -212,12 +350,26 @@ pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
 
 /// `viewteach calibrate`: prints r_goal from the demos and, with `write`, stores it in the
 /// scene file (atomically, editing only the `r_goal` line).
-pub fn calibrate(scene_path: &Path, demos: &[PathBuf], margin: f32, write: bool) -> Result<f32, String> {
+pub fn calibrate(
+    scene_path: &Path,
+    demos: &[PathBuf],
+    margin: f32,
+    write: bool,
+) -> Result<f32, String> {
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
     let demos = load_demos(&scene, demos)?;
-    let vals: Vec<f32> = demos.iter().map(|(_, d, _)| calibrated_r_goal(&scene, d, margin)).collect();
+    let vals: Vec<f32> = demos
+        .iter()
+        .map(|(_, d, _)| calibrated_r_goal(&scene, d, margin))
+        .collect();
     let r = vals.iter().copied().fold(f32::MAX, f32::min);
-    println!("r_goal from {} demo(s): {:?} → {r:.5} (Table I had {}; margin {:.0}%)", demos.len(), vals, scene.learning.r_goal, margin * 100.0);
+    println!(
+        "r_goal from {} demo(s): {:?} → {r:.5} (Table I had {}; margin {:.0}%)",
+        demos.len(),
+        vals,
+        scene.learning.r_goal,
+        margin * 100.0
+    );
     if write {
         let mut out = String::new();
         let mut in_learning = false;
@@ -236,10 +388,14 @@ pub fn calibrate(scene_path: &Path, demos: &[PathBuf], margin: f32, write: bool)
             }
         }
         if !done {
-            return Err(format!("{}: no `r_goal` key in [learning]", scene_path.display()));
+            return Err(format!(
+                "{}: no `r_goal` key in [learning]",
+                scene_path.display()
+            ));
         }
         Scene::parse(scene_path, &out).map_err(|e| e.to_string())?;
-        crate::io::write_atomic(scene_path, out.as_bytes()).map_err(|e| format!("{}: {e}", scene_path.display()))?;
+        crate::io::write_atomic(scene_path, out.as_bytes())
+            .map_err(|e| format!("{}: {e}", scene_path.display()))?;
         println!("wrote r_goal = {r:.5} into {}", scene_path.display());
     }
     Ok(r)

@@ -358,17 +358,43 @@ fn run(cli: Cli) -> Result<(), String> {
             init_threads(None);
             window::teach(&scene, start, &out, scale)
         }
-        Cmd::Train { scene, demos, out, seed, threads } => {
+        Cmd::Train {
+            scene,
+            demos,
+            out,
+            seed,
+            threads,
+        } => {
             let scene = load(scene)?;
             init_threads(threads);
             commands::train(&scene, &demos, &out, seed).map(|_| ())
         }
         Cmd::Inspect { model } => commands::inspect(&model),
-        Cmd::Play { model, scene, cube, gif, strip, csv } => {
+        Cmd::Play {
+            model,
+            scene,
+            cube,
+            gif,
+            strip,
+            csv,
+        } => {
             init_threads(None);
-            commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
+            commands::play_cmd(
+                &model,
+                scene.as_deref(),
+                cube,
+                gif.as_deref(),
+                strip.as_deref(),
+                csv.as_deref(),
+            )
+            .map(|_| ())
         }
-        Cmd::Calibrate { scene, demos, margin, write } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
+        Cmd::Calibrate {
+            scene,
+            demos,
+            margin,
+            write,
+        } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
         Cmd::Bench {
             scene,
             episodes,

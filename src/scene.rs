@@ -349,16 +349,28 @@ impl Scene {
             }
         }
         if !(l.learning_rate.is_finite() && l.learning_rate > 0.0 && l.learning_rate < 1.0) {
-            return bad("learning.learning_rate", format!("must be in (0, 1), got {}", l.learning_rate));
+            return bad(
+                "learning.learning_rate",
+                format!("must be in (0, 1), got {}", l.learning_rate),
+            );
         }
         if !(0.0..1.0).contains(&l.momentum) {
-            return bad("learning.momentum", format!("must be in [0, 1), got {}", l.momentum));
+            return bad(
+                "learning.momentum",
+                format!("must be in [0, 1), got {}", l.momentum),
+            );
         }
         if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
-            return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
+            return bad(
+                "learning.sl_epochs",
+                format!("must be in 1..=1000000, got {}", l.sl_epochs),
+            );
         }
         if l.rl_epochs > 100_000 {
-            return bad("learning.rl_epochs", format!("must be at most 100000, got {}", l.rl_epochs));
+            return bad(
+                "learning.rl_epochs",
+                format!("must be at most 100000, got {}", l.rl_epochs),
+            );
         }
         if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
             return bad("learning.r_goal", "r_goal and r_fail must be finite".into());

@@ -149,7 +149,13 @@ impl Plugin for LearningPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(self.reward.clone())
             .init_resource::<ImageDistances>()
-            .add_systems(Update, (compute_rewards.in_set(SimSet::Reward), record_steps.in_set(SimSet::Learn)));
+            .add_systems(
+                Update,
+                (
+                    compute_rewards.in_set(SimSet::Reward),
+                    record_steps.in_set(SimSet::Learn),
+                ),
+            );
     }
 }
 
@@ -170,7 +176,11 @@ pub fn compute_rewards(
     let b = frames.pixels.len() / n;
     dists.0.resize(b, 0.0);
     let goal = &model.goal_image;
-    dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal));
+    dists
+        .0
+        .par_iter_mut()
+        .zip(frames.pixels.par_chunks(n))
+        .for_each(|(d, img)| *d = reward::image_distance(img, goal));
     hand_by_slot.clear();
     hand_by_slot.resize(b, ([0.0; N_DOF], None));
     for (slot, h, health) in &hands {
@@ -184,7 +194,12 @@ pub fn compute_rewards(
         let d_i = dists.0[slot.index()];
         let d_h = reward::hand_distance([dof[0], dof[1], dof[2]], model.hand_goal);
         let r = reward::reward(model.alpha_i, model.alpha_h, d_i, d_h);
-        *last = LastReward { reward: r, d_image: d_i, d_hand: d_h, fresh: true };
+        *last = LastReward {
+            reward: r,
+            d_image: d_i,
+            d_hand: d_h,
+            fresh: true,
+        };
         if let Some(why) = fault.or((!r.is_finite()).then_some("non-finite reward")) {
             ep.status = EpisodeStatus::Aborted(why);
             agent.active = false;
@@ -226,7 +241,13 @@ pub fn record_steps(
     hands: Query<(&Slot, &HandState, &HandCommand), With<Hand>>,
     cubes: Query<(&Slot, &vt_physics::CubeState)>,
     mut by_slot: Local<Vec<([f32; N_DOF], [f32; N_DOF], [f32; 3])>>,
-    mut agents: Query<(&Slot, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory)>,
+    mut agents: Query<(
+        &Slot,
+        &mut Agent,
+        &mut Episode,
+        &mut LastReward,
+        &mut Trajectory,
+    )>,
 ) {
     by_slot.clear();
     for (slot, h, cmd) in &hands {
@@ -251,7 +272,16 @@ pub fn record_steps(
         let acting = agent.active;
         let p = &policies.0[agent.net];
         let applied = if acting { delta } else { [0.0; N_DOF] };
-        traj.rows.push(StepRow { t: ep.actions, reward: last.reward, d_image: last.d_image, d_hand: last.d_hand, dof, cube, delta: applied, value: agent.value });
+        traj.rows.push(StepRow {
+            t: ep.actions,
+            reward: last.reward,
+            d_image: last.d_image,
+            d_hand: last.d_hand,
+            dof,
+            cube,
+            delta: applied,
+            value: agent.value,
+        });
         traj.inputs.extend_from_slice(&agent.input);
         traj.mean_actions.extend_from_slice(&agent.action);
         let a = p.n_act();

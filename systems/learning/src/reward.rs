@@ -9,7 +9,11 @@ pub fn image_distance(a: &[u8], goal: &[f32]) -> f32 {
     // does not depend on thread count or batch composition.
     let mut total = 0f64;
     for (ca, cg) in a.chunks(4096).zip(goal.chunks(4096)) {
-        let s: f32 = ca.iter().zip(cg).map(|(&p, &g)| (p as f32 * (1.0 / 255.0) - g).abs()).sum();
+        let s: f32 = ca
+            .iter()
+            .zip(cg)
+            .map(|(&p, &g)| (p as f32 * (1.0 / 255.0) - g).abs())
+            .sum();
         total += s as f64;
     }
     (total / a.len() as f64) as f32
@@ -24,4 +28,18 @@ pub fn hand_distance(hand: [f32; 3], goal: [f32; 3]) -> f32 {
 /// Eq. (14): r_t = −α_I D_I(I, I_G) − α_H D_H(x, x_G).
 pub fn reward(alpha_i: f32, alpha_h: f32, d_i: f32, d_h: f32) -> f32 {
     -alpha_i * d_i - alpha_h * d_h
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn distances_and_reward_by_hand() {
+        // Two pixels: |255/255 − 0.5| + |0 − 0.5| = 1 → D_I = 0.5.
+        assert!((image_distance(&[255, 0], &[0.5, 0.5]) - 0.5).abs() < 1e-6);
+        assert!((hand_distance([1.0, 2.0, 2.0], [0.0, 0.0, 0.0]) - 3.0).abs() < 1e-6);
+        // Eq. 14: −1.0·0.5 − 0.1·3 = −0.8.
+        assert!((reward(1.0, 0.1, 0.5, 3.0) - -0.8).abs() < 1e-6);
+    }
 }

@@ -51,3 +51,33 @@ pub fn actor_target(a: &[f32], a_taken: &[f32], rho: f32, td: f32, out: &mut [f3
         *o = m + rho * td * (t - m);
     }
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn demo_values_match_a_hand_worked_three_step_case() {
+        // Records 0, 1, 2 (goal at T = 2), γ = 0.5, rewards r_0 = −9 (unused), r_1 = −2, r_2 = −1.
+        // Eq. 2: V(s_2) = 0. Eq. 3: V(s_1) = γ·V(s_2) + r_2 = −1; V(s_0) = γ·V(s_1) + r_1 = −0.5 − 2 = −2.5.
+        let mut v = [9.0; 3];
+        demo_values(&[-9.0, -2.0, -1.0], 0.5, &mut v);
+        assert_eq!(v, [-2.5, -1.0, 0.0]);
+    }
+
+    #[test]
+    fn td_error_and_targets_match_hand_worked_numbers() {
+        // r = −0.2, γ = 0.9, V(s') = −1, V(s) = −1.5: TD = −0.2 − 0.9 + 1.5 = 0.4.
+        let td = td_error(-0.2, 0.9, -1.0, -1.5, StepEnd::Continue);
+        assert!((td - 0.4).abs() < 1e-6);
+        // Terminal: no bootstrap. TD = −0.2 + 1.5 = 1.3 for a goal and for the time limit.
+        assert!((td_error(-0.2, 0.9, -1.0, -1.5, StepEnd::Goal) - 1.3).abs() < 1e-6);
+        assert!((td_error(-0.2, 0.9, -1.0, -1.5, StepEnd::TimeLimit) - 1.3).abs() < 1e-6);
+        // Eq. 5 with β = 0.1: T_c = −1.5 + 0.04 = −1.46.
+        assert!((critic_target(-1.5, 0.1, td) - -1.46).abs() < 1e-6);
+        // Eq. 11 with ρ = 0.5: a = [0.2, −0.4], a' = [0.7, −0.4] → T_a = [0.2 + 0.5·0.4·0.5, −0.4] = [0.3, −0.4].
+        let mut out = [0.0; 2];
+        actor_target(&[0.2, -0.4], &[0.7, -0.4], 0.5, td, &mut out);
+        assert!((out[0] - 0.3).abs() < 1e-6 && (out[1] - -0.4).abs() < 1e-6);
+    }
+}

@@ -6,9 +6,9 @@
 //! as one batched matrix product.
 //!
 //! Layout: the basis is stored **[N_pixel × N_PC] row-major** (each pixel's N_PC weights
-//! contiguous): on this machine that was 1.7–7× faster than the usual [N_PC × N_pixel] at
-//! batch ≤ 64, and two sequential faer products on half batches inside `rayon::join` beat
-//! faer's own `Par::rayon(2)` by 1.3–1.8× (`../shared/MEASURED.md`).
+//! contiguous, `../shared/MEASURED.md`), and the projection is our own fixed-order kernel so
+//! that every episode's scores are independent of the batch it runs in (see
+//! [`PcaModel::project`]); faer is used for the fit.
 //!
 //! Fitting uses the eigen-decomposition of the small Gram matrix X Xᵀ (n × n for n images)
 //! rather than an SVD of the n × 65,536 data matrix: n ≪ N_pixel, so the Gram route costs one
@@ -21,6 +21,9 @@ use faer::{Accum, MatMut, MatRef, Par, Side};
 use rayon::prelude::*;
 use vt_camera::FrameBatch;
 use vt_core::{BatchSize, SimSet};
+
+/// Rows projected together (each group of four basis rows is reused across them from L1).
+pub const ROW_BLOCK: usize = 8;
 
 /// A fitted PCA model: eq. (1), I ≈ I_avg + Σ_{i ≤ N_PC} w_i u_i, on [0, 1]-normalised pixels.
 #[derive(Resource, Debug, Clone, PartialEq)]
@@ -98,16 +101,27 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     }
     mean.iter_mut().for_each(|m| *m /= n as f64);
     let mut x = vec![0f64; n * n_pixel];
-    x.par_chunks_mut(n_pixel).zip(images.par_chunks_exact(n_pixel)).for_each(|(row, img)| {
-        for ((d, &p), m) in row.iter_mut().zip(img).zip(&mean) {
-            *d = p as f64 / 255.0 - m;
-        }
-    });
+    x.par_chunks_mut(n_pixel)
+        .zip(images.par_chunks_exact(n_pixel))
+        .for_each(|(row, img)| {
+            for ((d, &p), m) in row.iter_mut().zip(img).zip(&mean) {
+                *d = p as f64 / 255.0 - m;
+            }
+        });
     let xm = MatRef::from_row_major_slice(&x, n, n_pixel);
     // Gram matrix G = X Xᵀ (n × n).
     let mut g = faer::Mat::<f64>::zeros(n, n);
-    matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::rayon(0));
-    let evd = g.self_adjoint_eigen(Side::Lower).map_err(|e| PcaError::Eigen(format!("{e:?}")))?;
+    matmul(
+        g.as_mut(),
+        Accum::Replace,
+        xm,
+        xm.transpose(),
+        1.0,
+        Par::rayon(0),
+    );
+    let evd = g
+        .self_adjoint_eigen(Side::Lower)
+        .map_err(|e| PcaError::Eigen(format!("{e:?}")))?;
     let s = evd.S().column_vector();
     let u = evd.U();
     let lam_max = (0..n).map(|i| s[i]).fold(0.0f64, f64::max);
@@ -130,7 +144,14 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
         }
     }
     let mut basis64 = vec![0f64; n_pixel * k];
-    matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::rayon(0));
+    matmul(
+        MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k),
+        Accum::Replace,
+        xm.transpose(),
+        v.as_ref(),
+        1.0,
+        Par::rayon(0),
+    );
     // Fix each component's sign deterministically (largest-magnitude pixel positive).
     for c in 0..k {
         let (mut best, mut arg) = (0.0f64, 0);
@@ -148,9 +169,20 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
         }
     }
     let basis: Vec<f32> = basis64.iter().map(|&b| b as f32).collect();
-    let eigenvalues: Vec<f32> = order.iter().take(k).map(|&i| (s[i] / (n - 1) as f64) as f32).collect();
+    let eigenvalues: Vec<f32> = order
+        .iter()
+        .take(k)
+        .map(|&i| (s[i] / (n - 1) as f64) as f32)
+        .collect();
     let mean32: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
-    let mut model = PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k] };
+    let mut model = PcaModel {
+        n_pixel,
+        n_pc: k,
+        mean: mean32,
+        basis,
+        eigenvalues,
+        offset: vec![0.0; k],
+    };
     model.offset = model.compute_offset();
     Ok(Fit { model, warning })
 }
@@ -174,32 +206,71 @@ impl PcaModel {
     }
 
     /// Factor scores of `b` images (`pixels` is `b × n_pixel`, normalised) into `scores`
-    /// (`b × n_pc`): w = Uᵀ(I − I_avg), computed as I·U − I_avg·U. With `split` the batch is
-    /// halved across two threads (`rayon::join`), each half one sequential faer product.
+    /// (`b × n_pc`): w = Uᵀ(I − I_avg), computed as I·U − I_avg·U. With `split` the rows are
+    /// spread over the rayon pool in blocks of [`ROW_BLOCK`].
+    ///
+    /// Each row's scores are summed in a fixed order over the pixels (four at a time), whatever
+    /// the batch size, the row's position in it, or the thread count: an episode's factor scores
+    /// are bit-identical whether it runs alone or in a batch of 4,096. faer's GEMM, used for the
+    /// fit, picks its blocking from the matrix shape, so its row results depend on the batch size
+    /// — measured: a 4-episode batch drifted from the same episodes run alone.
     pub fn project(&self, pixels: &[f32], b: usize, scores: &mut [f32], split: bool) {
         let (p, k) = (self.n_pixel, self.n_pc);
         assert_eq!(pixels.len(), b * p, "pixels buffer");
         assert_eq!(scores.len(), b * k, "scores buffer");
-        let basis = MatRef::from_row_major_slice(&self.basis, p, k);
-        let run = |px: &[f32], out: &mut [f32], rows: usize| {
-            if rows == 0 {
-                return;
+        if split && b > ROW_BLOCK {
+            scores
+                .par_chunks_mut(ROW_BLOCK * k)
+                .zip(pixels.par_chunks(ROW_BLOCK * p))
+                .for_each(|(out, px)| self.project_block(px, out));
+        } else {
+            for (out, px) in scores
+                .chunks_mut(ROW_BLOCK * k)
+                .zip(pixels.chunks(ROW_BLOCK * p))
+            {
+                self.project_block(px, out);
             }
-            let lhs = MatRef::from_row_major_slice(px, rows, p);
-            matmul(MatMut::from_row_major_slice_mut(out, rows, k), Accum::Replace, lhs, basis, 1.0f32, Par::Seq);
-            for row in out.chunks_exact_mut(k) {
-                for (w, o) in row.iter_mut().zip(&self.offset) {
-                    *w -= o;
+        }
+    }
+
+    /// Projects up to [`ROW_BLOCK`] rows, reusing each group of four basis rows across them.
+    fn project_block(&self, px: &[f32], out: &mut [f32]) {
+        let (p, k) = (self.n_pixel, self.n_pc);
+        let rows = out.len() / k;
+        out.fill(0.0);
+        let basis = &self.basis;
+        let mut q = 0;
+        while q + 4 <= p {
+            let (b0, rest) = basis[q * k..(q + 4) * k].split_at(k);
+            let (b1, rest) = rest.split_at(k);
+            let (b2, b3) = rest.split_at(k);
+            for r in 0..rows {
+                let x = &px[r * p + q..r * p + q + 4];
+                if x[0] == 0.0 && x[1] == 0.0 && x[2] == 0.0 && x[3] == 0.0 {
+                    continue; // exact: black pixels add nothing
+                }
+                let acc = &mut out[r * k..(r + 1) * k];
+                for i in 0..k {
+                    acc[i] += x[0] * b0[i] + x[1] * b1[i] + x[2] * b2[i] + x[3] * b3[i];
                 }
             }
-        };
-        if split && b >= 2 {
-            let h = b / 2;
-            let (pa, pb) = pixels.split_at(h * p);
-            let (sa, sb) = scores.split_at_mut(h * k);
-            rayon::join(|| run(pa, sa, h), || run(pb, sb, b - h));
-        } else {
-            run(pixels, scores, b);
+            q += 4;
+        }
+        while q < p {
+            let bq = &basis[q * k..(q + 1) * k];
+            for r in 0..rows {
+                let x = px[r * p + q];
+                let acc = &mut out[r * k..(r + 1) * k];
+                for i in 0..k {
+                    acc[i] += x * bq[i];
+                }
+            }
+            q += 1;
+        }
+        for row in out.chunks_exact_mut(k) {
+            for (w, o) in row.iter_mut().zip(&self.offset) {
+                *w -= o;
+            }
         }
     }
 
@@ -235,7 +306,9 @@ impl PcaModel {
         let k = self.n_pc;
         let col: Vec<f32> = (0..self.n_pixel).map(|p| self.basis[p * k + i]).collect();
         let m = col.iter().fold(0f32, |a, v| a.max(v.abs())).max(1e-12);
-        col.iter().map(|v| (127.5 + 127.5 * v / m).round().clamp(0.0, 255.0) as u8).collect()
+        col.iter()
+            .map(|v| (127.5 + 127.5 * v / m).round().clamp(0.0, 255.0) as u8)
+            .collect()
     }
 }
 
@@ -267,18 +340,135 @@ impl Plugin for PcaPlugin {
     fn build(&self, app: &mut App) {
         let n = app.world().resource::<BatchSize>().0;
         let m = self.model.clone();
-        app.insert_resource(ScoreBatch { n_pc: m.n_pc, scores: vec![0.0; n * m.n_pc], pixels: vec![0.0; n * m.n_pixel] })
-            .insert_resource(m)
-            .add_systems(Update, project_frames.in_set(SimSet::Project));
+        app.insert_resource(ScoreBatch {
+            n_pc: m.n_pc,
+            scores: vec![0.0; n * m.n_pc],
+            pixels: vec![0.0; n * m.n_pixel],
+        })
+        .insert_resource(m)
+        .add_systems(Update, project_frames.in_set(SimSet::Project));
         let _ = app.world_mut().run_system_cached(project_frames);
     }
 }
 
 /// Projects every episode's frame onto the basis (eq. 1) in one batched product. Reads
 /// [`FrameBatch`], [`PcaModel`]; writes [`ScoreBatch`]. After [`SimSet::Render`].
-pub fn project_frames(model: Res<PcaModel>, frames: Res<FrameBatch>, mut batch: ResMut<ScoreBatch>) {
+pub fn project_frames(
+    model: Res<PcaModel>,
+    frames: Res<FrameBatch>,
+    mut batch: ResMut<ScoreBatch>,
+) {
     let b = frames.pixels.len() / model.n_pixel;
     let batch = &mut *batch;
-    batch.pixels.par_chunks_mut(model.n_pixel).zip(frames.pixels.par_chunks(model.n_pixel)).for_each(|(d, s)| normalise_pixels(s, d));
-    model.project(&batch.pixels, b, &mut batch.scores, rayon::current_num_threads() >= 2);
+    batch
+        .pixels
+        .par_chunks_mut(model.n_pixel)
+        .zip(frames.pixels.par_chunks(model.n_pixel))
+        .for_each(|(d, s)| normalise_pixels(s, d));
+    model.project(
+        &batch.pixels,
+        b,
+        &mut batch.scores,
+        rayon::current_num_threads() >= 2,
+    );
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    /// Synthetic images: moving bright squares on a gray background.
+    fn images(n: usize, side: usize) -> Vec<u8> {
+        let mut v = vec![100u8; n * side * side];
+        for k in 0..n {
+            let (x0, y0) = (2 + (k * 3) % (side - 10), 3 + (k * 7) % (side - 10));
+            for y in y0..y0 + 6 {
+                for x in x0..x0 + 6 {
+                    v[k * side * side + y * side + x] = 240;
+                }
+            }
+        }
+        v
+    }
+
+    #[test]
+    fn basis_is_orthonormal_and_reconstructs_the_training_images() {
+        let (n, side) = (24, 32);
+        let imgs = images(n, side);
+        let fit = fit(&imgs, n, side * side, 100).unwrap();
+        let m = &fit.model;
+        assert!(
+            fit.warning.is_some(),
+            "24 images cannot give 100 components"
+        );
+        assert!(m.n_pc <= n - 1);
+        for i in 0..m.n_pc {
+            for j in 0..m.n_pc {
+                let dot: f64 = (0..m.n_pixel)
+                    .map(|p| m.basis[p * m.n_pc + i] as f64 * m.basis[p * m.n_pc + j] as f64)
+                    .sum();
+                let want = if i == j { 1.0 } else { 0.0 };
+                assert!((dot - want).abs() < 1e-4, "u{i}·u{j} = {dot}");
+            }
+        }
+        assert!(
+            m.eigenvalues.windows(2).all(|w| w[0] >= w[1]),
+            "eigenvalues sorted"
+        );
+        // With all components the training images come back (mean absolute error < 1 gray level).
+        let mut px = vec![0f32; m.n_pixel];
+        let mut w = vec![0f32; m.n_pc];
+        let mut out = vec![0u8; m.n_pixel];
+        let mut worst = 0f32;
+        for k in 0..n {
+            let img = &imgs[k * m.n_pixel..(k + 1) * m.n_pixel];
+            normalise_pixels(img, &mut px);
+            m.project(&px, 1, &mut w, false);
+            m.reconstruct(&w, m.n_pc, &mut out);
+            let mae = img
+                .iter()
+                .zip(&out)
+                .map(|(a, b)| (*a as f32 - *b as f32).abs())
+                .sum::<f32>()
+                / m.n_pixel as f32;
+            worst = worst.max(mae);
+        }
+        assert!(
+            worst < 1.0,
+            "mean absolute reconstruction error {worst} gray levels"
+        );
+    }
+
+    #[test]
+    fn batched_projection_equals_the_per_image_reference() {
+        let (n, side) = (20, 32);
+        let imgs = images(n, side);
+        let m = fit(&imgs, n, side * side, 8).unwrap().model;
+        let mut px = vec![0f32; n * m.n_pixel];
+        normalise_pixels(&imgs, &mut px);
+        for split in [false, true] {
+            let mut scores = vec![0f32; n * m.n_pc];
+            m.project(&px, n, &mut scores, split);
+            for k in 0..n {
+                let r = m.project_reference(&imgs[k * m.n_pixel..(k + 1) * m.n_pixel]);
+                for i in 0..m.n_pc {
+                    assert!(
+                        (scores[k * m.n_pc + i] - r[i]).abs() < 1e-3,
+                        "image {k} score {i}: {} vs {}",
+                        scores[k * m.n_pc + i],
+                        r[i]
+                    );
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn too_few_or_identical_images_are_errors() {
+        assert_eq!(
+            fit(&[1, 2, 3, 4], 1, 4, 2).unwrap_err(),
+            PcaError::TooFewImages(1)
+        );
+        assert_eq!(fit(&[7; 12], 3, 4, 2).unwrap_err(), PcaError::NoVariance);
+    }
 }

@@ -49,7 +49,12 @@ pub struct Grads {
 impl Grads {
     /// Zeros shaped like `net`.
     pub fn zeros(net: &Mlp) -> Self {
-        Grads { w1: vec![0.0; net.w1.len()], b1: vec![0.0; net.b1.len()], w2: vec![0.0; net.w2.len()], b2: vec![0.0; net.b2.len()] }
+        Grads {
+            w1: vec![0.0; net.w1.len()],
+            b1: vec![0.0; net.b1.len()],
+            w2: vec![0.0; net.w2.len()],
+            b2: vec![0.0; net.b2.len()],
+        }
     }
 }
 
@@ -67,7 +72,11 @@ pub struct Scratch {
 impl Scratch {
     /// Scratch sized for `net`.
     pub fn new(net: &Mlp) -> Self {
-        Scratch { hidden: vec![0.0; net.n_hidden], out: vec![0.0; net.n_out], dhidden: vec![0.0; net.n_hidden] }
+        Scratch {
+            hidden: vec![0.0; net.n_hidden],
+            out: vec![0.0; net.n_out],
+            dhidden: vec![0.0; net.n_hidden],
+        }
     }
 }
 
@@ -76,16 +85,28 @@ impl Mlp {
     pub fn new(n_in: usize, n_hidden: usize, n_out: usize, rng: &mut impl Rng) -> Self {
         let mut u = |fan_in: usize, n: usize| -> Vec<f32> {
             let s = 1.0 / (fan_in as f32).sqrt();
-            (0..n).map(|_| (rng.random::<f32>() * 2.0 - 1.0) * s).collect()
+            (0..n)
+                .map(|_| (rng.random::<f32>() * 2.0 - 1.0) * s)
+                .collect()
         };
         let w1 = u(n_in, n_hidden * n_in);
         let w2 = u(n_hidden, n_out * n_hidden);
-        Mlp { n_in, n_hidden, n_out, w1, b1: vec![0.0; n_hidden], w2, b2: vec![0.0; n_out] }
+        Mlp {
+            n_in,
+            n_hidden,
+            n_out,
+            w1,
+            b1: vec![0.0; n_hidden],
+            w2,
+            b2: vec![0.0; n_out],
+        }
     }
 
     /// Whether every weight is finite.
     pub fn is_finite(&self) -> bool {
-        [&self.w1, &self.b1, &self.w2, &self.b2].iter().all(|v| v.iter().all(|x| x.is_finite()))
+        [&self.w1, &self.b1, &self.w2, &self.b2]
+            .iter()
+            .all(|v| v.iter().all(|x| x.is_finite()))
     }
 
     /// Forward pass: fills `s.hidden` and `s.out` from input `x`.
@@ -161,11 +182,20 @@ pub struct TrainSet {
 impl TrainSet {
     /// An empty set.
     pub fn new(n_in: usize, n_out: usize) -> Self {
-        TrainSet { inputs: Vec::new(), targets: Vec::new(), n_in, n_out }
+        TrainSet {
+            inputs: Vec::new(),
+            targets: Vec::new(),
+            n_in,
+            n_out,
+        }
     }
     /// Rows.
     pub fn len(&self) -> usize {
-        if self.n_in == 0 { 0 } else { self.inputs.len() / self.n_in }
+        if self.n_in == 0 {
+            0
+        } else {
+            self.inputs.len() / self.n_in
+        }
     }
     /// Whether there are no rows.
     pub fn is_empty(&self) -> bool {
@@ -199,13 +229,26 @@ pub struct Trainer {
 impl Trainer {
     /// A trainer for `net`.
     pub fn new(net: &Mlp) -> Self {
-        Trainer { vel: Grads::zeros(net), grad: Grads::zeros(net), scratch: Scratch::new(net), order: Vec::new() }
+        Trainer {
+            vel: Grads::zeros(net),
+            grad: Grads::zeros(net),
+            scratch: Scratch::new(net),
+            order: Vec::new(),
+        }
     }
 
     /// `epochs` passes of per-sample BPM over `data` in an order shuffled by `rng` each epoch.
     /// Returns the mean loss of each epoch. A non-finite loss stops training early and is
     /// returned as the last entry, so the caller can reject the weights.
-    pub fn train(&mut self, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
+    pub fn train(
+        &mut self,
+        net: &mut Mlp,
+        data: &TrainSet,
+        epochs: usize,
+        lr: f32,
+        momentum: f32,
+        rng: &mut impl Rng,
+    ) -> Vec<f32> {
         let n = data.len();
         let mut curve = Vec::with_capacity(epochs);
         if n == 0 {
@@ -233,5 +276,71 @@ impl Trainer {
             }
         }
         curve
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+    use rand::rngs::Xoshiro256PlusPlus;
+
+    #[test]
+    fn gradients_match_finite_differences() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(3);
+        let net = Mlp::new(5, 7, 3, &mut rng);
+        let x = [0.3, -0.2, 0.9, 0.1, -0.7];
+        let t = [0.5, -1.0, 0.2];
+        let mut s = Scratch::new(&net);
+        let mut g = Grads::zeros(&net);
+        net.forward(&x, &mut s);
+        net.backward(&x, &t, &mut s, &mut g);
+        let loss = |n: &Mlp| {
+            let mut s = Scratch::new(n);
+            n.forward(&x, &mut s);
+            s.out
+                .iter()
+                .zip(&t)
+                .map(|(o, t)| 0.5 * (o - t) * (o - t))
+                .sum::<f32>() as f64
+        };
+        let eps = 1e-3f32;
+        let check = |name: &str, get: &dyn Fn(&mut Mlp) -> &mut Vec<f32>, grad: &[f32]| {
+            for i in 0..grad.len() {
+                let mut a = net.clone();
+                get(&mut a)[i] += eps;
+                let mut b = net.clone();
+                get(&mut b)[i] -= eps;
+                let fd = (loss(&a) - loss(&b)) / (2.0 * eps as f64);
+                assert!(
+                    (fd - grad[i] as f64).abs() < 2e-3,
+                    "{name}[{i}]: analytic {} vs numeric {fd}",
+                    grad[i]
+                );
+            }
+        };
+        check("w1", &|n| &mut n.w1, &g.w1);
+        check("b1", &|n| &mut n.b1, &g.b1);
+        check("w2", &|n| &mut n.w2, &g.w2);
+        check("b2", &|n| &mut n.b2, &g.b2);
+    }
+
+    #[test]
+    fn bpm_fits_a_small_known_function() {
+        // y = sin(2x₀) + 0.5 x₁ and y₂ = x₀ x₁ on [-1, 1]².
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+        let mut data = TrainSet::new(2, 2);
+        for i in 0..15 {
+            for j in 0..15 {
+                let (a, b) = (i as f32 / 7.0 - 1.0, j as f32 / 7.0 - 1.0);
+                data.push(&[a, b], &[(2.0 * a).sin() + 0.5 * b, a * b]);
+            }
+        }
+        let mut net = Mlp::new(2, 20, 2, &mut rng);
+        let mut tr = Trainer::new(&net);
+        let curve = tr.train(&mut net, &data, 400, 0.01, 0.9, &mut rng);
+        let (first, last) = (curve[0], *curve.last().unwrap());
+        assert!(last < 0.002, "final loss {last}");
+        assert!(last < first / 20.0, "loss fell from {first} to {last}");
     }
 }

@@ -1,0 +1,120 @@
+//! View-based supervised learning end to end: one scripted demonstration per task → PCA + BPM
+//! → noise-free playback from the demonstration's own start succeeds by both notions. Plus
+//! model files and their errors.
+
+use std::path::PathBuf;
+
+use viewteach::app::scene_start;
+use viewteach::bench::spread_starts;
+use viewteach::demo::Demo;
+use viewteach::learn::{play, train_supervised};
+use viewteach::model::{Model, bytes_hash};
+use viewteach::scene::Scene;
+use viewteach::teach::scripted_demos;
+
+fn trained(name: &str) -> (Scene, Demo, Model) {
+    let scene = Scene::load(format!("scenes/{name}.toml")).unwrap();
+    let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+    let bytes = demo.to_bytes().unwrap();
+    let t = train_supervised(
+        &scene,
+        &[(format!("{name}.demo"), demo.clone(), bytes_hash(&bytes))],
+        1,
+        |_, _| {},
+    )
+    .unwrap();
+    (scene, demo, t.model)
+}
+
+#[test]
+fn one_demonstration_per_task_plays_back_successfully_by_both_notions() {
+    for name in ["push", "pick_place"] {
+        let (scene, demo, model) = trained(name);
+        assert!(
+            (50..=120).contains(&demo.len()),
+            "{name}: one ~100-step demo, got {}",
+            demo.len()
+        );
+        let (reports, _) = play(&scene, &model, &[scene_start(&scene)]);
+        let r = &reports[0];
+        println!(
+            "{name}: {:?} after {} steps, return {:.3}, final distance {:.4}",
+            r.status, r.steps, r.ret, r.final_distance
+        );
+        assert!(
+            r.reached_goal(),
+            "{name}: view-based goal not reached: {:?}",
+            r.status
+        );
+        assert!(
+            r.success,
+            "{name}: true-state success failed, final distance {}",
+            r.final_distance
+        );
+    }
+}
+
+#[test]
+fn playback_is_deterministic_and_a_batch_matches_single_runs() {
+    let (scene, _, model) = trained("push");
+    let starts = spread_starts(&scene, 4);
+    let (batch, _) = play(&scene, &model, &starts);
+    for (k, s) in starts.iter().enumerate() {
+        let (alone, _) = play(&scene, &model, &[*s]);
+        assert_eq!(batch[k], alone[0], "episode {k}");
+    }
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vt-model-{}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d.join(name)
+}
+
+#[test]
+fn model_files_round_trip_and_bad_ones_give_clear_errors() {
+    let (scene, _, model) = trained("push");
+    let p = tmp("push.model");
+    model.save(&p).unwrap();
+    let back = Model::load(&p).unwrap();
+    assert_eq!(back, model);
+    back.check_matches(&scene, &p).unwrap();
+
+    let good = model.to_bytes().unwrap();
+    let bad = |name: &str, bytes: &[u8], needle: &str| {
+        let q = tmp(name);
+        std::fs::write(&q, bytes).unwrap();
+        let e = Model::load(&q).expect_err(name).to_string();
+        assert!(
+            e.starts_with(&q.display().to_string()) && e.contains(needle),
+            "{name}: {e}"
+        );
+    };
+    bad(
+        "trunc.model",
+        &good[..good.len() - 100],
+        "truncated or corrupt",
+    );
+    bad("empty.model", &[], "truncated or corrupt");
+    let demo_bytes = scripted_demos(&scene, &[scene_start(&scene)])
+        .remove(0)
+        .to_bytes()
+        .unwrap();
+    bad("demo-as-model.model", &demo_bytes, "viewteach-demo");
+    let mut nan = model.clone();
+    nan.policy.net.w2[3] = f32::NAN;
+    bad("nan.model", &nan.to_bytes().unwrap(), "non-finite");
+    let mut shape = model.clone();
+    shape.policy.active.pop();
+    shape.policy.increment.pop();
+    bad(
+        "dofs.model",
+        &shape.to_bytes().unwrap(),
+        "tensor `w1` has shape",
+    );
+
+    // A model does not run in another task's scene.
+    let pick = Scene::load("scenes/pick_place.toml").unwrap();
+    let e = model.check_matches(&pick, &p).unwrap_err().to_string();
+    assert!(e.contains("active DOFs"), "{e}");
+}
