@@ -44,11 +44,10 @@ fn scripted_demos_succeed_from_every_start_of_a_5x5_grid_for_both_tasks() {
             }
         }
         println!("{name}: records per demo {:?}", lens);
-        let mean = lens.iter().sum::<usize>() as f32 / lens.len() as f32;
-        assert!(
-            (50.0..=130.0).contains(&mean),
-            "{name}: about 100 steps per demo, got mean {mean}"
-        );
+        assert!(lens.iter().all(|&l| l < viewteach::teach::MAX_DEMO_STEPS), "{name}: no demo was cut off");
+        // The demonstration from the scene's own start is about 100 steps, as in the paper.
+        let own = scripted_demos(&scene, &[viewteach::app::scene_start(&scene)]).remove(0);
+        assert!((60..=120).contains(&own.len()), "{name}: {} steps from the scene's start", own.len());
     }
 }
 
