@@ -17,10 +17,7 @@ fn step_throughput(c: &mut Criterion) {
     {
         let threads = rayon::current_num_threads();
         let mut group = c.benchmark_group(format!("step/{threads}t"));
-        group
-            .sample_size(10)
-            .warm_up_time(Duration::from_millis(500))
-            .measurement_time(Duration::from_secs(2));
+        group.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
         for batch in [1usize, 64, 256] {
             group.throughput(Throughput::Elements(batch as u64));
             for stage in [Stage::Physics, Stage::Render, Stage::PhysicsRender] {

@@ -13,11 +13,7 @@ use crate::scene::Scene;
 /// The cube start of the scene file itself.
 pub fn scene_start(scene: &Scene) -> CubeStart {
     let c = &scene.physics.cube;
-    CubeStart {
-        x: c.position[0],
-        y: c.position[1],
-        yaw: c.yaw,
-    }
+    CubeStart { x: c.position[0], y: c.position[1], yaw: c.yaw }
 }
 
 /// Builds a world with one episode per cube start. The bevy executor is single-threaded; all
@@ -26,13 +22,8 @@ pub fn build_app(scene: &Scene, starts: &[CubeStart]) -> App {
     let mut app = App::new();
     app.insert_resource(BatchSize(starts.len()))
         .add_plugins(CorePlugin)
-        .add_plugins(PhysicsPlugin {
-            config: scene.physics.clone(),
-            starts: starts.to_vec(),
-        })
-        .add_plugins(CameraPlugin {
-            config: scene.camera.clone(),
-        });
+        .add_plugins(PhysicsPlugin { config: scene.physics.clone(), starts: starts.to_vec() })
+        .add_plugins(CameraPlugin { config: scene.camera.clone() });
     app
 }
 
@@ -49,9 +40,7 @@ pub fn init_threads(threads: Option<usize>) -> usize {
 
 /// Sets the next action Δx of every episode's hand (`deltas[slot]`).
 pub fn set_commands(app: &mut App, deltas: &[[f32; N_DOF]]) {
-    let mut q = app
-        .world_mut()
-        .query_filtered::<(&Slot, &mut HandCommand), With<Hand>>();
+    let mut q = app.world_mut().query_filtered::<(&Slot, &mut HandCommand), With<Hand>>();
     for (slot, mut cmd) in q.iter_mut(app.world_mut()) {
         cmd.delta = deltas[slot.index()];
     }
@@ -82,10 +71,7 @@ pub fn snapshot(app: &mut App) -> Vec<EpisodeSnapshot> {
         cubes[s.index()] = Some(*c);
     }
     for k in 0..n {
-        out.push(EpisodeSnapshot {
-            hand: hands[k].expect("hand per slot"),
-            cube: cubes[k].expect("cube per slot"),
-        });
+        out.push(EpisodeSnapshot { hand: hands[k].expect("hand per slot"), cube: cubes[k].expect("cube per slot") });
     }
     out
 }

@@ -19,16 +19,8 @@ pub fn spread_starts(scene: &Scene, n: usize) -> Vec<CubeStart> {
     (0..n)
         .map(|k| {
             let (i, j) = (k % side, k / side);
-            let fx = if side > 1 {
-                i as f32 / (side - 1) as f32
-            } else {
-                0.5
-            };
-            let fy = if side > 1 {
-                j as f32 / (side - 1) as f32
-            } else {
-                0.5
-            };
+            let fx = if side > 1 { i as f32 / (side - 1) as f32 } else { 0.5 };
+            let fy = if side > 1 { j as f32 / (side - 1) as f32 } else { 0.5 };
             CubeStart {
                 x: d.x_range[0] + fx * (d.x_range[1] - d.x_range[0]),
                 y: d.y_range[0] + fy * (d.y_range[1] - d.y_range[0]),
@@ -77,13 +69,11 @@ pub fn run_stage(app: &mut App, scene: &Scene, stage: Stage, step: usize) {
         Stage::Physics => {
             let a = sweep_action(scene, step);
             let world = app.world_mut();
-            let _ = world.run_system_once(
-                move |mut q: bevy_ecs::prelude::Query<&mut vt_physics::HandCommand>| {
-                    for mut c in &mut q {
-                        c.delta = a;
-                    }
-                },
-            );
+            let _ = world.run_system_once(move |mut q: bevy_ecs::prelude::Query<&mut vt_physics::HandCommand>| {
+                for mut c in &mut q {
+                    c.delta = a;
+                }
+            });
             let _ = world.run_system_once(vt_physics::apply_hand_commands);
             let _ = world.run_system_once(vt_physics::write_motor_targets);
             let _ = world.run_system_once(vt_physics::step_physics_worlds);

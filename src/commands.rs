@@ -29,12 +29,7 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
     let demos = load_demos(scene, demos)?;
     let epochs = scene.learning.sl_epochs;
     let bar = ProgressBar::new(epochs as u64);
-    bar.set_style(
-        ProgressStyle::with_template(
-            "training {bar:40} {pos}/{len} epochs, loss {msg} ({elapsed})",
-        )
-        .unwrap(),
-    );
+    bar.set_style(ProgressStyle::with_template("training {bar:40} {pos}/{len} epochs, loss {msg} ({elapsed})").unwrap());
     let t0 = std::time::Instant::now();
     let trained = train_supervised(scene, &demos, seed, |e, loss| {
         if e % 10 == 0 || e + 1 == epochs {
@@ -55,19 +50,9 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
     let loss = PathBuf::from(format!("{}-loss.png", stem.display()));
     write_eigen_grid(&m, &eig)?;
     write_reconstructions(&m, &demos[0].1, &rec)?;
-    let pts: Vec<(f32, f32)> = m
-        .loss_curve
-        .iter()
-        .enumerate()
-        .map(|(i, l)| (i as f32 + 1.0, *l))
-        .collect();
+    let pts: Vec<(f32, f32)> = m.loss_curve.iter().enumerate().map(|(i, l)| (i as f32 + 1.0, *l)).collect();
     let img = line_plot(
-        &[Series {
-            label: "mean squared error".into(),
-            points: pts,
-            color: [30, 90, 200],
-            width: 2,
-        }],
+        &[Series { label: "mean squared error".into(), points: pts, color: [30, 90, 200], width: 2 }],
         "BPM training loss (supervised)",
         "epoch",
         "loss (log)",
@@ -86,43 +71,21 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
         m.loss_curve.len(),
         m.loss_curve.last().copied().unwrap_or(f32::NAN)
     );
-    println!(
-        "wrote {}, {}, {}",
-        eig.display(),
-        rec.display(),
-        loss.display()
-    );
+    println!("wrote {}, {}, {}", eig.display(), rec.display(), loss.display());
     Ok(m)
 }
 
 /// The first 16 principal components as a grid (eigen-images).
 pub fn write_eigen_grid(m: &Model, path: &Path) -> Result<(), String> {
     let n = m.pca.n_pc.min(16);
-    let mut imgs = vec![
-        m.pca
-            .mean
-            .iter()
-            .map(|v| (v * 255.0).round() as u8)
-            .collect::<Vec<u8>>(),
-    ];
+    let mut imgs = vec![m.pca.mean.iter().map(|v| (v * 255.0).round() as u8).collect::<Vec<u8>>()];
     let mut caps = vec!["mean I_avg".to_string()];
     let total: f32 = m.pca.eigenvalues.iter().sum();
     for i in 0..n {
         imgs.push(m.pca.component_image(i));
-        caps.push(format!(
-            "u{} {:.1}%",
-            i + 1,
-            100.0 * m.pca.eigenvalues[i] / total
-        ));
+        caps.push(format!("u{} {:.1}%", i + 1, 100.0 * m.pca.eigenvalues[i] / total));
     }
-    let img = image_grid(
-        &imgs,
-        m.width,
-        m.height,
-        &caps,
-        6,
-        "PCA: mean image and first principal components (eq. 1)",
-    );
+    let img = image_grid(&imgs, m.width, m.height, &caps, 6, "PCA: mean image and first principal components (eq. 1)");
     save_rgb(path, &img)
 }
 
@@ -137,27 +100,13 @@ pub fn write_reconstructions(m: &Model, d: &Demo, path: &Path) -> Result<(), Str
         vt_pca::normalise_pixels(d.frame(t), &mut px);
         m.pca.project(&px, 1, &mut w, false);
         m.pca.reconstruct(&w, m.pca.n_pc, &mut out);
-        let mae: f32 = d
-            .frame(t)
-            .iter()
-            .zip(&out)
-            .map(|(a, b)| (*a as f32 - *b as f32).abs())
-            .sum::<f32>()
-            / out.len() as f32
-            / 255.0;
+        let mae: f32 = d.frame(t).iter().zip(&out).map(|(a, b)| (*a as f32 - *b as f32).abs()).sum::<f32>() / out.len() as f32 / 255.0;
         imgs.push(d.frame(t).to_vec());
         caps.push(format!("frame {t}"));
         imgs.push(out.clone());
         caps.push(format!("recon. MAE {mae:.4}"));
     }
-    let img = image_grid(
-        &imgs,
-        m.width,
-        m.height,
-        &caps,
-        4,
-        "original vs reconstruction from N_PC factor scores",
-    );
+    let img = image_grid(&imgs, m.width, m.height, &caps, 4, "original vs reconstruction from N_PC factor scores");
     save_rgb(path, &img)
 }
 
@@ -166,13 +115,7 @@ pub fn inspect(path: &Path) -> Result<(), String> {
     let m = Model::load(path).map_err(|e| e.to_string())?;
     let total: f32 = m.pca.eigenvalues.iter().sum();
     let top: f32 = m.pca.eigenvalues.iter().take(10).sum();
-    println!(
-        "{}: model of scene `{}` ({}), stage {}",
-        path.display(),
-        m.scene_name,
-        crate::demo::text_hash(&m.scene_text),
-        m.stage
-    );
+    println!("{}: model of scene `{}` ({}), stage {}", path.display(), m.scene_name, crate::demo::text_hash(&m.scene_text), m.stage);
     println!(
         "  PCA: {} pixels ({}×{}), N_PC {} (first 10 explain {:.1}% of the variance)",
         m.pca.n_pixel,
@@ -186,12 +129,7 @@ pub fn inspect(path: &Path) -> Result<(), String> {
         m.policy.net.n_in,
         m.policy.net.n_hidden,
         m.policy.net.n_out,
-        m.policy
-            .active
-            .iter()
-            .map(|d| d.name())
-            .collect::<Vec<_>>()
-            .join(", ")
+        m.policy.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(", ")
     );
     println!(
         "  scaling: scores × {:.4}, actions in units of increments {:?}, values ÷ {}",
@@ -216,11 +154,7 @@ pub fn report_line(start: CubeStart, r: &EpisodeReport) -> String {
         "cube start ({:+.3}, {:+.3}): view-based goal {} ({}), true success {}, {} steps, cumulative reward {:.3}, final cube-to-goal {:.4} m",
         start.x,
         start.y,
-        if r.reached_goal() {
-            "REACHED"
-        } else {
-            "not reached"
-        },
+        if r.reached_goal() { "REACHED" } else { "not reached" },
         r.status.name(),
         if r.success { "YES" } else { "no" },
         r.steps,
@@ -286,18 +220,12 @@ pub fn play_cmd(
     };
     let mut start = crate::app::scene_start(&scene);
     if let Some([x, y]) = cube {
-        start = CubeStart {
-            x,
-            y,
-            yaw: start.yaw,
-        };
+        start = CubeStart { x, y, yaw: start.yaw };
     }
     let (reports, frames) = play(&scene, &m, &[start]);
     let r = &reports[0];
     println!("{}", report_line(start, r));
-    let csv_path = csv
-        .map(Path::to_path_buf)
-        .unwrap_or_else(|| model_path.with_extension("play.csv"));
+    let csv_path = csv.map(Path::to_path_buf).unwrap_or_else(|| model_path.with_extension("play.csv"));
     write_steps_csv(&csv_path, &scene, r)?;
     println!("wrote {}", csv_path.display());
     let n = scene.camera.pixels();
@@ -315,12 +243,7 @@ pub fn play_cmd(
     if let Some(s) = strip {
         let idx = crate::io::even_indices(fr.len(), 6);
         let sel: Vec<&[u8]> = idx.iter().map(|&i| fr[i]).collect();
-        crate::io::write_filmstrip(
-            s,
-            scene.camera.width as usize,
-            scene.camera.height as usize,
-            &sel,
-        )?;
+        crate::io::write_filmstrip(s, scene.camera.width as usize, scene.camera.height as usize, &sel)?;
         println!("wrote {}", s.display());
     }
     Ok(r.success)
@@ -350,18 +273,10 @@ pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
 
 /// `viewteach calibrate`: prints r_goal from the demos and, with `write`, stores it in the
 /// scene file (atomically, editing only the `r_goal` line).
-pub fn calibrate(
-    scene_path: &Path,
-    demos: &[PathBuf],
-    margin: f32,
-    write: bool,
-) -> Result<f32, String> {
+pub fn calibrate(scene_path: &Path, demos: &[PathBuf], margin: f32, write: bool) -> Result<f32, String> {
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
     let demos = load_demos(&scene, demos)?;
-    let vals: Vec<f32> = demos
-        .iter()
-        .map(|(_, d, _)| calibrated_r_goal(&scene, d, margin))
-        .collect();
+    let vals: Vec<f32> = demos.iter().map(|(_, d, _)| calibrated_r_goal(&scene, d, margin)).collect();
     let r = vals.iter().copied().fold(f32::MAX, f32::min);
     println!(
         "r_goal from {} demo(s): {:?} → {r:.5} (Table I had {}; margin {:.0}%)",
@@ -380,7 +295,9 @@ pub fn calibrate(
                 in_learning = t == "[learning]";
             }
             if in_learning && !done && t.split('=').next().map(str::trim) == Some("r_goal") {
-                out.push_str(&format!("r_goal = {r:.5}   # calibrated by `viewteach calibrate` from the demonstration(s) (Table I: see README)\n"));
+                out.push_str(&format!(
+                    "r_goal = {r:.5}   # calibrated by `viewteach calibrate` from the demonstration(s) (Table I: see README)\n"
+                ));
                 done = true;
             } else {
                 out.push_str(line);
@@ -388,15 +305,208 @@ pub fn calibrate(
             }
         }
         if !done {
-            return Err(format!(
-                "{}: no `r_goal` key in [learning]",
-                scene_path.display()
-            ));
+            return Err(format!("{}: no `r_goal` key in [learning]", scene_path.display()));
         }
         Scene::parse(scene_path, &out).map_err(|e| e.to_string())?;
-        crate::io::write_atomic(scene_path, out.as_bytes())
-            .map_err(|e| format!("{}: {e}", scene_path.display()))?;
+        crate::io::write_atomic(scene_path, out.as_bytes()).map_err(|e| format!("{}: {e}", scene_path.display()))?;
         println!("wrote r_goal = {r:.5} into {}", scene_path.display());
     }
     Ok(r)
+}
+
+/// Options of `viewteach rl`.
+pub struct RlArgs {
+    /// The SL model.
+    pub model: PathBuf,
+    /// Scene (default: the model's).
+    pub scene: Option<PathBuf>,
+    /// RL start.
+    pub start: Option<[f32; 2]>,
+    /// N_max override.
+    pub episodes: Option<usize>,
+    /// K.
+    pub learners: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// Eq. 16 reading.
+    pub schedule: vt_learning::explore::EpisodeNoiseSchedule,
+    /// Stop at the first learner whose run succeeds (checked at every checkpoint).
+    pub until_success: bool,
+    /// Continue this run folder.
+    pub resume: bool,
+    /// Output folder.
+    pub out: PathBuf,
+    /// Demos (default: those recorded in the model).
+    pub demos: Vec<PathBuf>,
+    /// Checkpoint interval.
+    pub checkpoint_every: usize,
+}
+
+/// A summary of a finished run.
+#[derive(Debug, Clone)]
+pub struct RlSummary {
+    /// Per learner: (success from the RL start, success from the demo start, stopped reason).
+    pub learners: Vec<(bool, bool, Option<String>)>,
+    /// Run success rate p.
+    pub p: f64,
+    /// Mean wall time per learner run T, seconds (the world's wall time; the K runs share it).
+    pub t_run: f64,
+    /// Whole-run wall time.
+    pub wall: f64,
+    /// Stage times per run.
+    pub timing: crate::rl::Timing,
+}
+
+/// `viewteach rl`.
+pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSummary, String> {
+    use crate::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_rl, run_success};
+    let m = Model::load(&a.model).map_err(|e| e.to_string())?;
+    let scene = match &a.scene {
+        Some(p) => {
+            let s = Scene::load(p).map_err(|e| e.to_string())?;
+            m.check_matches(&s, &a.model).map_err(|e| e.to_string())?;
+            s
+        }
+        None => m.scene(&a.model).map_err(|e| e.to_string())?,
+    };
+    let demo_paths: Vec<PathBuf> = if a.demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { a.demos.clone() };
+    let demos: Vec<Demo> = load_demos(&scene, &demo_paths)
+        .map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?
+        .into_iter()
+        .map(|d| d.1)
+        .collect();
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let mut run = if a.resume {
+        load_checkpoint(&m, &a.out)?
+    } else {
+        let base = crate::app::scene_start(&scene);
+        let start = a.start.map(|[x, y]| CubeStart { x, y, yaw: base.yaw }).unwrap_or(base);
+        let cfg = RlConfig {
+            episodes: a.episodes.unwrap_or(scene.learning.n_max),
+            learners: a.learners.max(1),
+            seed: a.seed,
+            start,
+            schedule: a.schedule,
+            checkpoint_every: a.checkpoint_every,
+        };
+        Run::new(&m, cfg)
+    };
+    let n_max = run.config.episodes;
+    let bar = ProgressBar::new(n_max as u64);
+    bar.set_style(ProgressStyle::with_template("RL {bar:40} {pos}/{len} episodes × {msg} ({elapsed}, eta {eta})").unwrap());
+    bar.set_position(run.done as u64);
+    let k = run.learners.len();
+    let t0 = std::time::Instant::now();
+    let end = if a.until_success {
+        // Run in chunks; after each, look for a successful learner.
+        let chunk = run.config.checkpoint_every.max(1);
+        let mut end;
+        let target = n_max;
+        loop {
+            run.config.episodes = (run.done + chunk).min(target);
+            end = run_rl(&scene, &m, &demos, &mut run, &a.out, stop, |d, _, r| {
+                bar.set_position(d as u64);
+                bar.set_message(format!("{k} learners, mean return {r:.2}"));
+            })?;
+            run.config.episodes = target;
+            if end == RunEnd::Interrupted || run.done >= target {
+                break;
+            }
+            if run.learners.iter().any(|l| l.stopped.is_none() && run_success(&scene, &m, &l.policy, run.config.start) == (true, true)) {
+                break;
+            }
+        }
+        crate::rl::save_checkpoint(&run, &a.out)?;
+        end
+    } else {
+        run_rl(&scene, &m, &demos, &mut run, &a.out, stop, |d, _, r| {
+            bar.set_position(d as u64);
+            bar.set_message(format!("{k} learners, mean return {r:.2}"));
+        })?
+    };
+    bar.finish();
+    let wall = t0.elapsed().as_secs_f64();
+    if end == RunEnd::Interrupted {
+        println!("interrupted after {} episodes; checkpoint in {}; continue with --resume", run.done, a.out.display());
+        return Err("interrupted".into());
+    }
+    // Outputs.
+    let mut learners = Vec::new();
+    for (i, l) in run.learners.iter().enumerate() {
+        let (rl_ok, demo_ok) = if l.stopped.is_none() { run_success(&scene, &m, &l.policy, run.config.start) } else { (false, false) };
+        learners.push((rl_ok, demo_ok, l.stopped.clone()));
+        let mut lm = m.clone();
+        lm.policy = l.policy.clone();
+        lm.stage = format!("rl learner {i} after {} episodes (seed {})", run.done, run.config.seed + i as u64);
+        lm.save(&a.out.join(format!("learner-{i}.model"))).map_err(|e| e.to_string())?;
+        let mut csv = String::from("episode,return,steps,end,r_max,sigma,sigma_e,wall_s\n");
+        for e in &l.log {
+            let end = ["goal", "time_limit", "aborted"][e.end.min(2) as usize];
+            csv.push_str(&format!("{},{},{},{},{},{},{},{}\n", e.episode, e.ret, e.steps, end, e.r_max, e.sigma, e.sigma_e, e.wall));
+        }
+        crate::io::write_atomic(&a.out.join(format!("learner-{i}.csv")), csv.as_bytes()).map_err(|e| e.to_string())?;
+    }
+    let ok: Vec<bool> = learners.iter().map(|l| l.0 && l.1).collect();
+    let p = ok.iter().filter(|o| **o).count() as f64 / ok.len().max(1) as f64;
+    // Each learner's run took the whole world's wall time (they run in lock step).
+    let t_run = run.timing.total;
+    // Learning curve: average cumulative reward per episode over successful learners (Figs. 10, 15).
+    let mut series = Vec::new();
+    for (i, l) in run.learners.iter().enumerate() {
+        if !ok[i] {
+            series.push(Series { label: String::new(), points: l.log.iter().map(|e| (e.episode as f32 + 1.0, e.ret)).collect(), color: [200, 200, 210], width: 1 });
+        }
+    }
+    let succ: Vec<&crate::rl::Learner> = run.learners.iter().zip(&ok).filter(|(_, o)| **o).map(|(l, _)| l).collect();
+    if !succ.is_empty() {
+        let n = succ.iter().map(|l| l.log.len()).min().unwrap_or(0);
+        let pts: Vec<(f32, f32)> = (0..n).map(|e| (e as f32 + 1.0, succ.iter().map(|l| l.log[e].ret).sum::<f32>() / succ.len() as f32)).collect();
+        series.push(Series { label: format!("mean of {} successful learner(s)", succ.len()), points: pts, color: [200, 40, 40], width: 2 });
+    }
+    series.push(Series { label: "unsuccessful learners".into(), points: vec![], color: [200, 200, 210], width: 1 });
+    let img = line_plot(&series, &format!("Average cumulative reward ({})", scene.meta.name), "episode", "cumulative reward", 820, 460, false);
+    save_rgb(&a.out.join("learning-curve.png"), &img)?;
+    let t = run.timing;
+    let tbl = format!(
+        "| stage | seconds per run |\n|---|---:|\n| PCA projection | {:.1} |\n| BPM | {:.1} |\n| dynamics simulation, rendering and the rest | {:.1} |\n| total | {:.1} |\n",
+        t.pca, t.bpm, t.sim_and_rest, t.total
+    );
+    crate::io::write_atomic(&a.out.join("timing.md"), tbl.as_bytes()).map_err(|e| e.to_string())?;
+    let expected = if p > 0.0 { t_run / p } else { f64::INFINITY };
+    let mut md = format!(
+        "# RL run: {}\n\n{} learners × {} episodes from cube start ({:.3}, {:.3}), seeds {}..{}, eq. 16 {:?}.\n\n",
+        scene.meta.name,
+        k,
+        run.done,
+        run.config.start.x,
+        run.config.start.y,
+        run.config.seed,
+        run.config.seed + k as u64 - 1,
+        run.config.schedule
+    );
+    md.push_str(&format!(
+        "A run succeeds when, after its episodes, the noise-free actor reaches the goal by the true state from the RL start **and** from the demonstration's start.\n\n| learner | from RL start | from demo start | run success | stopped |\n|---|---|---|---|---|\n"
+    ));
+    for (i, l) in learners.iter().enumerate() {
+        md.push_str(&format!("| {i} | {} | {} | {} | {} |\n", l.0, l.1, l.0 && l.1, l.2.clone().unwrap_or_default()));
+    }
+    md.push_str(&format!(
+        "\n- success rate p = {p:.3}\n- wall time per run T = {t_run:.1} s (the {k} runs share one world and one wall clock: {wall:.1} s for all of them)\n- expected time to success, eq. (17): T / p = {expected:.1} s (paper: 28,000 s)\n\n{tbl}"
+    ));
+    crate::io::write_atomic(&a.out.join("summary.md"), md.as_bytes()).map_err(|e| e.to_string())?;
+    let json = format!(
+        "{{\"scene\":\"{}\",\"learners\":{k},\"episodes\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{wall},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}]}}\n",
+        scene.meta.name,
+        run.done,
+        run.config.seed,
+        if expected.is_finite() { format!("{expected}") } else { "null".into() },
+        t.pca,
+        t.bpm,
+        t.sim_and_rest,
+        t.total,
+        ok.iter().map(|o| o.to_string()).collect::<Vec<_>>().join(",")
+    );
+    crate::io::write_atomic(&a.out.join("summary.json"), json.as_bytes()).map_err(|e| e.to_string())?;
+    println!("{}", md);
+    Ok(RlSummary { learners, p, t_run, wall, timing: t })
 }

@@ -176,12 +176,7 @@ impl Demo {
     }
 
     /// Builds a demo from a finished track of `scene`.
-    pub fn from_track(
-        scene: &Scene,
-        track: &DemoTrack,
-        maker: Maker,
-        cube_start: CubeStart,
-    ) -> Demo {
+    pub fn from_track(scene: &Scene, track: &DemoTrack, maker: Maker, cube_start: CubeStart) -> Demo {
         let active = scene.physics.hand.active.clone();
         let mut actions = Vec::with_capacity(track.len() * active.len());
         for a in &track.actions {
@@ -217,27 +212,11 @@ impl Demo {
         let time = f32_bytes(&self.time);
         let e = |e: safetensors::SafeTensorError| e.to_string();
         let tensors = vec![
-            (
-                "images",
-                TensorView::new(Dtype::U8, vec![t, self.height, self.width], &self.images)
-                    .map_err(e)?,
-            ),
-            (
-                "actions",
-                TensorView::new(Dtype::F32, vec![t, a], &actions).map_err(e)?,
-            ),
-            (
-                "dof",
-                TensorView::new(Dtype::F32, vec![t, N_DOF], &dof).map_err(e)?,
-            ),
-            (
-                "cube",
-                TensorView::new(Dtype::F32, vec![t, 7], &cube).map_err(e)?,
-            ),
-            (
-                "time",
-                TensorView::new(Dtype::F32, vec![t], &time).map_err(e)?,
-            ),
+            ("images", TensorView::new(Dtype::U8, vec![t, self.height, self.width], &self.images).map_err(e)?),
+            ("actions", TensorView::new(Dtype::F32, vec![t, a], &actions).map_err(e)?),
+            ("dof", TensorView::new(Dtype::F32, vec![t, N_DOF], &dof).map_err(e)?),
+            ("cube", TensorView::new(Dtype::F32, vec![t, 7], &cube).map_err(e)?),
+            ("time", TensorView::new(Dtype::F32, vec![t], &time).map_err(e)?),
         ];
         let mut meta = HashMap::new();
         meta.insert("format".to_string(), FORMAT.to_string());
@@ -245,156 +224,81 @@ impl Demo {
         meta.insert("scene_name".to_string(), self.scene_name.clone());
         meta.insert("scene_text".to_string(), self.scene_text.clone());
         meta.insert("scene_hash".to_string(), text_hash(&self.scene_text));
-        meta.insert(
-            "active".to_string(),
-            self.active
-                .iter()
-                .map(|d| d.name())
-                .collect::<Vec<_>>()
-                .join(","),
-        );
+        meta.insert("active".to_string(), self.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(","));
         meta.insert("control_dt".to_string(), format!("{}", self.control_dt));
         meta.insert("made_by".to_string(), self.maker.name().to_string());
         let cs = self.cube_start;
-        meta.insert(
-            "cube_start".to_string(),
-            format!("{},{},{}", cs.x, cs.y, cs.yaw),
-        );
-        meta.insert(
-            "hand_initial".to_string(),
-            self.hand_initial
-                .iter()
-                .map(|v| v.to_string())
-                .collect::<Vec<_>>()
-                .join(","),
-        );
+        meta.insert("cube_start".to_string(), format!("{},{},{}", cs.x, cs.y, cs.yaw));
+        meta.insert("hand_initial".to_string(), self.hand_initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","));
         safetensors::serialize(tensors, Some(meta)).map_err(e)
     }
 
     /// Writes the file atomically.
     pub fn save(&self, path: &Path) -> Result<(), DemoError> {
-        let err = |m: String| DemoError {
-            file: path.to_path_buf(),
-            message: m,
-        };
+        let err = |m: String| DemoError { file: path.to_path_buf(), message: m };
         let bytes = self.to_bytes().map_err(err)?;
         crate::io::write_atomic(path, &bytes).map_err(|e| err(format!("cannot write: {e}")))
     }
 
     /// Reads and checks a demo file.
     pub fn load(path: &Path) -> Result<Demo, DemoError> {
-        let bytes = std::fs::read(path).map_err(|e| DemoError {
-            file: path.to_path_buf(),
-            message: format!("cannot read: {e}"),
-        })?;
-        Demo::from_bytes(&bytes).map_err(|m| DemoError {
-            file: path.to_path_buf(),
-            message: m,
-        })
+        let bytes = std::fs::read(path).map_err(|e| DemoError { file: path.to_path_buf(), message: format!("cannot read: {e}") })?;
+        Demo::from_bytes(&bytes).map_err(|m| DemoError { file: path.to_path_buf(), message: m })
     }
 
     /// Parses and checks demo bytes; the error says what is wrong (without the file name).
     pub fn from_bytes(bytes: &[u8]) -> Result<Demo, String> {
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
-        let (_, header) =
-            SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
-        let meta = header
-            .metadata()
-            .clone()
-            .ok_or("no metadata header: not a viewteach demo")?;
-        let get = |k: &str| {
-            meta.get(k)
-                .cloned()
-                .ok_or_else(|| format!("metadata field `{k}` is missing"))
-        };
+        let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
+        let meta = header.metadata().clone().ok_or("no metadata header: not a viewteach demo")?;
+        let get = |k: &str| meta.get(k).cloned().ok_or_else(|| format!("metadata field `{k}` is missing"));
         if get("format")? != FORMAT {
-            return Err(format!(
-                "metadata `format` is `{}`, expected `{FORMAT}` (a model or other file?)",
-                get("format")?
-            ));
+            return Err(format!("metadata `format` is `{}`, expected `{FORMAT}` (a model or other file?)", get("format")?));
         }
-        let version: u32 = get("format_version")?
-            .parse()
-            .map_err(|_| "metadata `format_version` is not a number".to_string())?;
+        let version: u32 = get("format_version")?.parse().map_err(|_| "metadata `format_version` is not a number".to_string())?;
         if version != FORMAT_VERSION {
-            return Err(format!(
-                "format_version {version} is not supported (this build reads {FORMAT_VERSION})"
-            ));
+            return Err(format!("format_version {version} is not supported (this build reads {FORMAT_VERSION})"));
         }
         let scene_text = get("scene_text")?;
         if text_hash(&scene_text) != get("scene_hash")? {
-            return Err(
-                "metadata `scene_hash` does not match `scene_text`: the header was altered".into(),
-            );
+            return Err("metadata `scene_hash` does not match `scene_text`: the header was altered".into());
         }
         let active: Vec<Dof> = get("active")?
             .split(',')
-            .map(|n| {
-                Dof::ALL
-                    .iter()
-                    .copied()
-                    .find(|d| d.name() == n.trim())
-                    .ok_or_else(|| format!("metadata `active`: unknown DOF `{n}`"))
-            })
+            .map(|n| Dof::ALL.iter().copied().find(|d| d.name() == n.trim()).ok_or_else(|| format!("metadata `active`: unknown DOF `{n}`")))
             .collect::<Result<_, _>>()?;
         if active.is_empty() || active.len() > N_DOF {
             return Err(format!("metadata `active` lists {} DOFs", active.len()));
         }
-        let control_dt: f32 = get("control_dt")?
-            .parse()
-            .map_err(|_| "metadata `control_dt` is not a number".to_string())?;
+        let control_dt: f32 = get("control_dt")?.parse().map_err(|_| "metadata `control_dt` is not a number".to_string())?;
         let maker = match get("made_by")?.as_str() {
             "person" => Maker::Person,
             "script" => Maker::Script,
             other => {
-                return Err(format!(
-                    "metadata `made_by` is `{other}`, expected person or script"
-                ));
+                return Err(format!("metadata `made_by` is `{other}`, expected person or script"));
             }
         };
-        let cs = parse_list(&get("cube_start")?)
-            .filter(|v| v.len() == 3)
-            .ok_or("metadata `cube_start` is not x,y,yaw")?;
-        let hi = parse_list(&get("hand_initial")?)
-            .filter(|v| v.len() == N_DOF)
-            .ok_or("metadata `hand_initial` is not 5 numbers")?;
+        let cs = parse_list(&get("cube_start")?).filter(|v| v.len() == 3).ok_or("metadata `cube_start` is not x,y,yaw")?;
+        let hi = parse_list(&get("hand_initial")?).filter(|v| v.len() == N_DOF).ok_or("metadata `hand_initial` is not 5 numbers")?;
 
         let tensor = |name: &str, dtype: Dtype| -> Result<(Vec<usize>, Vec<u8>), String> {
-            let t = st
-                .tensor(name)
-                .map_err(|_| format!("tensor `{name}` is missing"))?;
+            let t = st.tensor(name).map_err(|_| format!("tensor `{name}` is missing"))?;
             if t.dtype() != dtype {
-                return Err(format!(
-                    "tensor `{name}` has dtype {:?}, expected {dtype:?}",
-                    t.dtype()
-                ));
+                return Err(format!("tensor `{name}` has dtype {:?}, expected {dtype:?}", t.dtype()));
             }
             Ok((t.shape().to_vec(), t.data().to_vec()))
         };
-        let floats = |b: Vec<u8>| -> Vec<f32> {
-            b.chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect()
-        };
+        let floats = |b: Vec<u8>| -> Vec<f32> { b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect() };
         let (ishape, images) = tensor("images", Dtype::U8)?;
         if ishape.len() != 3 {
-            return Err(format!(
-                "tensor `images` has shape {ishape:?}, expected [T, H, W]"
-            ));
+            return Err(format!("tensor `images` has shape {ishape:?}, expected [T, H, W]"));
         }
         let (t, height, width) = (ishape[0], ishape[1], ishape[2]);
         if t == 0 {
             return Err("the demonstration has no records".into());
         }
         let want = |name: &str, shape: &[usize], expect: &[usize]| {
-            if shape == expect {
-                Ok(())
-            } else {
-                Err(format!(
-                    "tensor `{name}` has shape {shape:?}, expected {expect:?}"
-                ))
-            }
+            if shape == expect { Ok(()) } else { Err(format!("tensor `{name}` has shape {shape:?}, expected {expect:?}")) }
         };
         let (ash, actions) = tensor("actions", Dtype::F32)?;
         want("actions", &ash, &[t, active.len()])?;
@@ -405,16 +309,9 @@ impl Demo {
         let (tsh, time) = tensor("time", Dtype::F32)?;
         want("time", &tsh, &[t])?;
         let (actions, dof, cube, time) = (floats(actions), floats(dof), floats(cube), floats(time));
-        for (name, v) in [
-            ("actions", &actions),
-            ("dof", &dof),
-            ("cube", &cube),
-            ("time", &time),
-        ] {
+        for (name, v) in [("actions", &actions), ("dof", &dof), ("cube", &cube), ("time", &time)] {
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(format!(
-                    "tensor `{name}` holds a non-finite value at flat index {i}"
-                ));
+                return Err(format!("tensor `{name}` holds a non-finite value at flat index {i}"));
             }
         }
         Ok(Demo {
@@ -425,11 +322,7 @@ impl Demo {
             width,
             height,
             maker,
-            cube_start: CubeStart {
-                x: cs[0],
-                y: cs[1],
-                yaw: cs[2],
-            },
+            cube_start: CubeStart { x: cs[0], y: cs[1], yaw: cs[2] },
             hand_initial: [hi[0], hi[1], hi[2], hi[3], hi[4]],
             images,
             actions,
@@ -441,21 +334,14 @@ impl Demo {
 
     /// The scene embedded in the file.
     pub fn scene(&self, file: &Path) -> Result<Scene, DemoError> {
-        Scene::parse(file, &self.scene_text).map_err(|e| DemoError {
-            file: file.to_path_buf(),
-            message: format!("embedded scene is invalid: {e}"),
-        })
+        Scene::parse(file, &self.scene_text)
+            .map_err(|e| DemoError { file: file.to_path_buf(), message: format!("embedded scene is invalid: {e}") })
     }
 
     /// Checks that this demo can be used with `scene`: same active DOFs, same image size and
     /// the same scene apart from its `[learning]` table ([`world_hash`]).
     pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), DemoError> {
-        let err = |m: String| {
-            Err(DemoError {
-                file: file.to_path_buf(),
-                message: m,
-            })
-        };
+        let err = |m: String| Err(DemoError { file: file.to_path_buf(), message: m });
         if self.active != scene.physics.hand.active {
             let names = |v: &[Dof]| v.iter().map(|d| d.name()).collect::<Vec<_>>().join(",");
             return err(format!(
@@ -465,8 +351,7 @@ impl Demo {
                 names(&scene.physics.hand.active)
             ));
         }
-        if (self.width, self.height) != (scene.camera.width as usize, scene.camera.height as usize)
-        {
+        if (self.width, self.height) != (scene.camera.width as usize, scene.camera.height as usize) {
             return err(format!(
                 "images are {}×{}, scene {} renders {}×{}",
                 self.width,

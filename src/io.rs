@@ -10,10 +10,7 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
     if let Some(dir) = path.parent().filter(|d| !d.as_os_str().is_empty()) {
         std::fs::create_dir_all(dir)?;
     }
-    let name = path
-        .file_name()
-        .map(|n| n.to_string_lossy().into_owned())
-        .unwrap_or_default();
+    let name = path.file_name().map(|n| n.to_string_lossy().into_owned()).unwrap_or_default();
     let tmp = path.with_file_name(format!(".{name}.tmp{}", std::process::id()));
     {
         let mut f = std::fs::File::create(&tmp)?;
@@ -25,52 +22,32 @@ pub fn write_atomic(path: &Path, bytes: &[u8]) -> std::io::Result<()> {
 
 /// Encodes an 8-bit gray image as PNG and writes it atomically.
 pub fn write_gray_png(path: &Path, width: u32, height: u32, pixels: &[u8]) -> Result<(), String> {
-    let img = image::GrayImage::from_raw(width, height, pixels.to_vec()).ok_or_else(|| {
-        format!(
-            "{}: image buffer does not match {width}×{height}",
-            path.display()
-        )
-    })?;
+    let img = image::GrayImage::from_raw(width, height, pixels.to_vec())
+        .ok_or_else(|| format!("{}: image buffer does not match {width}×{height}", path.display()))?;
     let mut buf = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut buf, image::ImageFormat::Png)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    img.write_to(&mut buf, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", path.display()))?;
     write_atomic(path, buf.get_ref()).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Writes an animated GIF of gray frames (`frames` is `n × width × height`), `delay_ms` per frame.
-pub fn write_gray_gif(
-    path: &Path,
-    width: usize,
-    height: usize,
-    frames: &[&[u8]],
-    delay_ms: u32,
-) -> Result<(), String> {
+pub fn write_gray_gif(path: &Path, width: usize, height: usize, frames: &[&[u8]], delay_ms: u32) -> Result<(), String> {
     use image::codecs::gif::{GifEncoder, Repeat};
     let mut buf = Vec::new();
     {
         let mut enc = GifEncoder::new_with_speed(&mut buf, 10);
-        enc.set_repeat(Repeat::Infinite)
-            .map_err(|e| format!("{}: {e}", path.display()))?;
+        enc.set_repeat(Repeat::Infinite).map_err(|e| format!("{}: {e}", path.display()))?;
         for f in frames {
             let rgba: Vec<u8> = f.iter().flat_map(|&g| [g, g, g, 255]).collect();
-            let img = image::RgbaImage::from_raw(width as u32, height as u32, rgba)
-                .ok_or("frame size")?;
-            let frame =
-                image::Frame::from_parts(img, 0, 0, image::Delay::from_numer_denom_ms(delay_ms, 1));
-            enc.encode_frame(frame)
-                .map_err(|e| format!("{}: {e}", path.display()))?;
+            let img = image::RgbaImage::from_raw(width as u32, height as u32, rgba).ok_or("frame size")?;
+            let frame = image::Frame::from_parts(img, 0, 0, image::Delay::from_numer_denom_ms(delay_ms, 1));
+            enc.encode_frame(frame).map_err(|e| format!("{}: {e}", path.display()))?;
         }
     }
     write_atomic(path, &buf).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Writes a filmstrip PNG: `frames` side by side with a 4-pixel white gap.
-pub fn write_filmstrip(
-    path: &Path,
-    width: usize,
-    height: usize,
-    frames: &[&[u8]],
-) -> Result<(), String> {
+pub fn write_filmstrip(path: &Path, width: usize, height: usize, frames: &[&[u8]]) -> Result<(), String> {
     let gap = 4;
     let w = frames.len() * width + (frames.len().saturating_sub(1)) * gap;
     let mut out = vec![255u8; w * height];

@@ -9,9 +9,7 @@ use rand::rngs::Xoshiro256PlusPlus;
 use vt_core::{N_DOF, Slot, Task, derive_seed};
 use vt_learning::reward::{hand_distance, image_distance, reward};
 use vt_learning::targets::demo_values;
-use vt_learning::{
-    Episode, EpisodeStatus, LastReward, LearningPlugin, RewardModel, StepRow, Trajectory,
-};
+use vt_learning::{Episode, EpisodeStatus, LastReward, LearningPlugin, RewardModel, StepRow, Trajectory};
 use vt_pca::{PcaModel, PcaPlugin, normalise_pixels};
 use vt_physics::CubeStart;
 use vt_policy::{Agent, Mlp, Policies, Policy, PolicyPlugin, TrainSet, Trainer};
@@ -51,12 +49,7 @@ pub fn demo_rewards(scene: &Scene, demo: &Demo) -> Vec<(f32, f32, f32)> {
 
 /// Teaching signals of §V from demonstrations: inputs s_t = [w_t, a_{t−1}], actor targets
 /// a_t (the recorded Δx), critic targets V(s_t) of eqs. (2)–(3).
-pub fn teaching_signals(
-    scene: &Scene,
-    pca: &PcaModel,
-    policy: &Policy,
-    demos: &[Demo],
-) -> TrainSet {
+pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &[Demo]) -> TrainSet {
     let k = pca.n_pc;
     let a = policy.n_act();
     let mut set = TrainSet::new(k + a, a + 1);
@@ -112,45 +105,23 @@ pub fn train_supervised(
     let pca = fit.model;
     let l = &scene.learning;
     let active = scene.physics.hand.active.clone();
-    let increment: Vec<f32> = active
-        .iter()
-        .map(|d| scene.physics.hand.increment[d.index()])
-        .collect();
+    let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, streams::INIT));
-    let net = Mlp::new(
-        pca.n_pc + active.len(),
-        l.n_hidden,
-        active.len() + 1,
-        &mut rng,
-    );
-    let mut policy = Policy {
-        net,
-        active,
-        increment,
-        score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(),
-        value_scale: l.r_fail.abs().max(1e-3),
-    };
+    let net = Mlp::new(pca.n_pc + active.len(), l.n_hidden, active.len() + 1, &mut rng);
+    let mut policy =
+        Policy { net, active, increment, score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(), value_scale: l.r_fail.abs().max(1e-3) };
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
     let set = teaching_signals(scene, &pca, &policy, &plain);
     let mut trainer = Trainer::new(&policy.net);
     let mut srng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, streams::SL_SHUFFLE));
     let mut curve = Vec::with_capacity(l.sl_epochs);
     for e in 0..l.sl_epochs {
-        let c = trainer.train(
-            &mut policy.net,
-            &set,
-            1,
-            l.learning_rate,
-            l.momentum,
-            &mut srng,
-        );
+        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
         let loss = c.first().copied().unwrap_or(f32::NAN);
         curve.push(loss);
         progress(e, loss);
         if !loss.is_finite() || !policy.net.is_finite() {
-            return Err(format!(
-                "training diverged at epoch {e} (loss {loss}); lower learning.learning_rate"
-            ));
+            return Err(format!("training diverged at epoch {e} (loss {loss}); lower learning.learning_rate"));
         }
     }
     let first = &demos[0].1;
@@ -165,18 +136,12 @@ pub fn train_supervised(
         hand_goal: [g[0], g[1], g[2]],
         scene_text: scene.text.clone(),
         scene_name: scene.meta.name.clone(),
-        demos: demos
-            .iter()
-            .map(|(p, _, h)| (p.clone(), h.clone()))
-            .collect(),
+        demos: demos.iter().map(|(p, _, h)| (p.clone(), h.clone())).collect(),
         seed,
         loss_curve: curve,
         stage: "supervised".into(),
     };
-    Ok(Trained {
-        model,
-        pca_warning: fit.warning,
-    })
+    Ok(Trained { model, pca_warning: fit.warning })
 }
 
 /// The reward model of a trained model in `scene`.
@@ -197,22 +162,12 @@ pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
 
 /// A world of agents: one episode per start; episode k is driven by policy `nets[k]` of
 /// `policies`. All share one PCA model (the learners start from one SL model).
-pub fn build_agent_app(
-    scene: &Scene,
-    model: &Model,
-    policies: Vec<Policy>,
-    starts: &[CubeStart],
-    nets: &[usize],
-) -> App {
+pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
     assert_eq!(starts.len(), nets.len());
     let mut app = build_app(scene, starts);
-    app.add_plugins(PcaPlugin {
-        model: model.pca.clone(),
-    })
-    .add_plugins(PolicyPlugin)
-    .add_plugins(LearningPlugin {
-        reward: reward_model(scene, model),
-    });
+    app.add_plugins(PcaPlugin { model: model.pca.clone() })
+        .add_plugins(PolicyPlugin)
+        .add_plugins(LearningPlugin { reward: reward_model(scene, model) });
     app.insert_resource(Policies(policies));
     let world = app.world_mut();
     let t_max = scene.learning.t_max;
@@ -220,13 +175,7 @@ pub fn build_agent_app(
         let pol = world.resource::<Policies>();
         let agent = Agent::new(pol, net);
         let (n_in, n_act) = (pol.0[net].net.n_in, pol.0[net].n_act());
-        world.spawn((
-            Slot(k as u32),
-            agent,
-            Episode::default(),
-            LastReward::default(),
-            Trajectory::with_capacity(t_max + 2, n_in, n_act),
-        ));
+        world.spawn((Slot(k as u32), agent, Episode::default(), LastReward::default(), Trajectory::with_capacity(t_max + 2, n_in, n_act)));
     }
     app
 }
@@ -234,10 +183,7 @@ pub fn build_agent_app(
 /// Whether every agent's episode has ended.
 pub fn all_done(app: &mut App) -> bool {
     let world = app.world_mut();
-    world
-        .query::<&Episode>()
-        .iter(world)
-        .all(|e| e.status != EpisodeStatus::Running)
+    world.query::<&Episode>().iter(world).all(|e| e.status != EpisodeStatus::Running)
 }
 
 /// How one episode ended, by the view-based condition and by the true state, kept apart.
@@ -273,9 +219,7 @@ pub fn true_success(scene: &Scene, cube: [f32; 3], dof: [f32; N_DOF]) -> (bool, 
     let within = dist <= scene.goal.tolerance;
     let ok = match scene.meta.task {
         Task::Push => within,
-        Task::PickPlace => {
-            within && (cube[2] - scene.physics.cube.size / 2.0).abs() < 0.003 && dof[4] < 0.1
-        }
+        Task::PickPlace => within && (cube[2] - scene.physics.cube.size / 2.0).abs() < 0.003 && dof[4] < 0.1,
     };
     (ok, dist)
 }
@@ -300,17 +244,7 @@ pub fn collect_reports(app: &mut App, scene: &Scene) -> Vec<EpisodeReport> {
                 Some(r) => true_success(scene, r.cube, r.dof),
                 None => (false, f32::NAN),
             };
-            (
-                *s,
-                EpisodeReport {
-                    status: e.status,
-                    steps: e.actions,
-                    ret: e.ret,
-                    final_distance: dist,
-                    success,
-                    rows: t.rows.clone(),
-                },
-            )
+            (*s, EpisodeReport { status: e.status, steps: e.actions, ret: e.ret, final_distance: dist, success, rows: t.rows.clone() })
         })
         .collect();
     v.sort_by_key(|(s, _)| *s);
@@ -318,18 +252,8 @@ pub fn collect_reports(app: &mut App, scene: &Scene) -> Vec<EpisodeReport> {
 }
 
 /// Noise-free playback of a model from each start.
-pub fn play(
-    scene: &Scene,
-    model: &Model,
-    starts: &[CubeStart],
-) -> (Vec<EpisodeReport>, Vec<Vec<u8>>) {
-    let mut app = build_agent_app(
-        scene,
-        model,
-        vec![model.policy.clone()],
-        starts,
-        &vec![0; starts.len()],
-    );
+pub fn play(scene: &Scene, model: &Model, starts: &[CubeStart]) -> (Vec<EpisodeReport>, Vec<Vec<u8>>) {
+    let mut app = build_agent_app(scene, model, vec![model.policy.clone()], starts, &vec![0; starts.len()]);
     let mut frames: Vec<Vec<u8>> = vec![Vec::new(); starts.len()];
     let n = scene.camera.pixels();
     while !all_done(&mut app) {

@@ -13,6 +13,7 @@ pub mod io;
 pub mod learn;
 pub mod model;
 pub mod plot;
+pub mod rl;
 pub mod scene;
 pub mod teach;
 pub mod text;

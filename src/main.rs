@@ -13,11 +13,7 @@ use vt_core::N_DOF;
 use vt_physics::CubeStart;
 
 #[derive(Parser)]
-#[command(
-    name = "viewteach",
-    version,
-    about = "Teach a virtual robot hand by keyboard, then improve it by view-based RL"
-)]
+#[command(name = "viewteach", version, about = "Teach a virtual robot hand by keyboard, then improve it by view-based RL")]
 struct Cli {
     #[command(subcommand)]
     cmd: Cmd,
@@ -145,6 +141,46 @@ enum Cmd {
         #[arg(long)]
         write: bool,
     },
+    /// View-based actor-critic RL (eqs. 4–16) with K independent learners in one world.
+    Rl {
+        /// The supervised model to start from.
+        model: PathBuf,
+        /// Scene file (default: the one embedded in the model).
+        scene: Option<PathBuf>,
+        /// Cube start x,y of every RL episode, in metres (default: the scene's).
+        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
+        start: Option<[f32; 2]>,
+        /// Episodes per learner (default: the scene's n_max).
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// Independent learners K.
+        #[arg(long, default_value_t = 16)]
+        learners: usize,
+        /// Run seed: learner k uses seed + k.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Reading of eq. 16: `normalised` (σ_e = C (N_max − N) / N_max) or `printed`.
+        #[arg(long, default_value = "normalised")]
+        schedule: String,
+        /// Stop at the first learner whose run succeeds (checked at every checkpoint).
+        #[arg(long)]
+        until_success: bool,
+        /// Continue the run in --out from its checkpoint.
+        #[arg(long)]
+        resume: bool,
+        /// Demonstrations for the retraining (default: those the model was trained on).
+        #[arg(long, num_args = 1..)]
+        demos: Vec<PathBuf>,
+        /// Checkpoint every this many episodes.
+        #[arg(long, default_value_t = 50)]
+        checkpoint_every: usize,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Run folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
     /// Measure control steps per second: physics only, render only, both.
     Bench {
         /// Scene file (default: the bundled pushing scene).
@@ -162,12 +198,8 @@ enum Cmd {
 }
 
 fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
-    let v: Vec<f32> = s
-        .split(',')
-        .map(|x| x.trim().parse::<f32>().map_err(|e| format!("`{x}`: {e}")))
-        .collect::<Result<_, _>>()?;
-    v.try_into()
-        .map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
+    let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
+    v.try_into().map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
 }
 
 fn load(scene: Option<PathBuf>) -> Result<Scene, String> {
@@ -176,12 +208,7 @@ fn load(scene: Option<PathBuf>) -> Result<Scene, String> {
 
 fn run(cli: Cli) -> Result<(), String> {
     match cli.cmd {
-        Cmd::Render {
-            scene,
-            cube,
-            hand,
-            out,
-        } => {
+        Cmd::Render { scene, cube, hand, out } => {
             let mut scene = load(scene)?;
             if let Some(h) = hand {
                 let hc = &mut scene.physics.hand;
@@ -200,28 +227,12 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             let mut start = scene_start(&scene);
             if let Some([x, y]) = cube {
-                start = CubeStart {
-                    x,
-                    y,
-                    yaw: start.yaw,
-                };
+                start = CubeStart { x, y, yaw: start.yaw };
             }
             init_threads(None);
             let app = build_app(&scene, &[start]);
-            viewteach::io::write_gray_png(
-                &out,
-                scene.camera.width,
-                scene.camera.height,
-                frame(&app, 0),
-            )?;
-            println!(
-                "wrote {} ({}×{}, cube at {:.3},{:.3})",
-                out.display(),
-                scene.camera.width,
-                scene.camera.height,
-                start.x,
-                start.y
-            );
+            viewteach::io::write_gray_png(&out, scene.camera.width, scene.camera.height, frame(&app, 0))?;
+            println!("wrote {} ({}×{}, cube at {:.3},{:.3})", out.display(), scene.camera.width, scene.camera.height, start.x, start.y);
             Ok(())
         }
         Cmd::Check { scenes } => {
@@ -235,21 +246,13 @@ fn run(cli: Cli) -> Result<(), String> {
                     }
                 }
             }
-            if bad > 0 {
-                Err(format!("{bad} scene file(s) failed"))
-            } else {
-                Ok(())
-            }
+            if bad > 0 { Err(format!("{bad} scene file(s) failed")) } else { Ok(()) }
         }
         Cmd::Demo { scene, cube, out } => {
             let scene = load(scene)?;
             let mut start = scene_start(&scene);
             if let Some([x, y]) = cube {
-                start = CubeStart {
-                    x,
-                    y,
-                    yaw: start.yaw,
-                };
+                start = CubeStart { x, y, yaw: start.yaw };
             }
             init_threads(None);
             let t0 = std::time::Instant::now();
@@ -263,24 +266,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 demo.len(),
                 o.final_distance,
                 o.max_lift,
-                if o.success {
-                    "success"
-                } else {
-                    "FAILED the task's success definition"
-                }
+                if o.success { "success" } else { "FAILED the task's success definition" }
             );
-            if o.success {
-                Ok(())
-            } else {
-                Err("the scripted demonstration did not succeed from this cube start".into())
-            }
+            if o.success { Ok(()) } else { Err("the scripted demonstration did not succeed from this cube start".into()) }
         }
-        Cmd::Show {
-            demo,
-            gif,
-            strip,
-            frames,
-        } => {
+        Cmd::Show { demo, gif, strip, frames } => {
             let d = Demo::load(&demo).map_err(|e| e.to_string())?;
             let scene = d.scene(&demo).map_err(|e| e.to_string())?;
             let o = teach::demo_outcome(&scene, &d);
@@ -302,13 +292,7 @@ fn run(cli: Cli) -> Result<(), String> {
             );
             if let Some(g) = gif {
                 let all: Vec<&[u8]> = (0..d.len()).map(|t| d.frame(t)).collect();
-                viewteach::io::write_gray_gif(
-                    &g,
-                    d.width,
-                    d.height,
-                    &all,
-                    (d.control_dt * 1000.0).round() as u32,
-                )?;
+                viewteach::io::write_gray_gif(&g, d.width, d.height, &all, (d.control_dt * 1000.0).round() as u32)?;
                 println!("  wrote {}", g.display());
             }
             if let Some(s) = strip {
@@ -325,11 +309,7 @@ fn run(cli: Cli) -> Result<(), String> {
             init_threads(None);
             let r = teach::replay(&scene, &d);
             if r.identical() {
-                println!(
-                    "{}: all {} records reproduced bit for bit (images, hand DOFs, cube poses)",
-                    demo.display(),
-                    r.records
-                );
+                println!("{}: all {} records reproduced bit for bit (images, hand DOFs, cube poses)", demo.display(), r.records);
                 Ok(())
             } else {
                 Err(format!(
@@ -340,67 +320,37 @@ fn run(cli: Cli) -> Result<(), String> {
                 ))
             }
         }
-        Cmd::Teach {
-            scene,
-            cube,
-            out,
-            scale,
-        } => {
+        Cmd::Teach { scene, cube, out, scale } => {
             let scene = load(scene)?;
             let mut start = scene_start(&scene);
             if let Some([x, y]) = cube {
-                start = CubeStart {
-                    x,
-                    y,
-                    yaw: start.yaw,
-                };
+                start = CubeStart { x, y, yaw: start.yaw };
             }
             init_threads(None);
             window::teach(&scene, start, &out, scale)
         }
-        Cmd::Train {
-            scene,
-            demos,
-            out,
-            seed,
-            threads,
-        } => {
+        Cmd::Train { scene, demos, out, seed, threads } => {
             let scene = load(scene)?;
             init_threads(threads);
             commands::train(&scene, &demos, &out, seed).map(|_| ())
         }
         Cmd::Inspect { model } => commands::inspect(&model),
-        Cmd::Play {
-            model,
-            scene,
-            cube,
-            gif,
-            strip,
-            csv,
-        } => {
+        Cmd::Play { model, scene, cube, gif, strip, csv } => {
             init_threads(None);
-            commands::play_cmd(
-                &model,
-                scene.as_deref(),
-                cube,
-                gif.as_deref(),
-                strip.as_deref(),
-                csv.as_deref(),
-            )
-            .map(|_| ())
+            commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
-        Cmd::Calibrate {
-            scene,
-            demos,
-            margin,
-            write,
-        } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
-        Cmd::Bench {
-            scene,
-            episodes,
-            threads,
-            seconds,
-        } => {
+        Cmd::Calibrate { scene, demos, margin, write } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
+        Cmd::Rl { model, scene, start, episodes, learners, seed, schedule, until_success, resume, demos, checkpoint_every, threads, out } => {
+            init_threads(threads);
+            let schedule = match schedule.as_str() {
+                "normalised" | "normalized" => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
+                "printed" => vt_learning::explore::EpisodeNoiseSchedule::Printed,
+                o => return Err(format!("--schedule: `{o}` is not `normalised` or `printed`")),
+            };
+            let args = commands::RlArgs { model, scene, start, episodes, learners, seed, schedule, until_success, resume, out, demos, checkpoint_every };
+            commands::rl_cmd(&args, &STOP).map(|_| ())
+        }
+        Cmd::Bench { scene, episodes, threads, seconds } => {
             let scene = load(scene)?;
             let t = init_threads(threads);
             println!(
@@ -411,18 +361,13 @@ fn run(cli: Cli) -> Result<(), String> {
                 scene.physics.control_dt(),
                 t
             );
-            println!(
-                "{:>8} {:>16} {:>16} {:>16}",
-                "batch", "physics", "render", "physics+render"
-            );
+            println!("{:>8} {:>16} {:>16} {:>16}", "batch", "physics", "render", "physics+render");
             for b in episodes {
                 if b == 0 {
                     return Err("--episodes: batch sizes must be at least 1".into());
                 }
-                let r: Vec<f64> = [Stage::Physics, Stage::Render, Stage::PhysicsRender]
-                    .iter()
-                    .map(|s| measure(&scene, b, *s, seconds))
-                    .collect();
+                let r: Vec<f64> =
+                    [Stage::Physics, Stage::Render, Stage::PhysicsRender].iter().map(|s| measure(&scene, b, *s, seconds)).collect();
                 println!("{:>8} {:>16.0} {:>16.0} {:>16.0}", b, r[0], r[1], r[2]);
             }
             println!("(control steps per second = episodes × ticks / wall second)");
@@ -431,7 +376,11 @@ fn run(cli: Cli) -> Result<(), String> {
     }
 }
 
+static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 fn main() -> ExitCode {
+    // Ctrl-C / SIGTERM: long commands finish their current unit of work, save, and stop.
+    let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
     match run(Cli::parse()) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {

@@ -93,52 +93,23 @@ impl Model {
     /// Serializes to safetensors bytes.
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let p = &self.policy;
-        let (np, k, h, i, o) = (
-            self.pca.n_pixel,
-            self.pca.n_pc,
-            p.net.n_hidden,
-            p.net.n_in,
-            p.net.n_out,
-        );
+        let (np, k, h, i, o) = (self.pca.n_pixel, self.pca.n_pc, p.net.n_hidden, p.net.n_in, p.net.n_out);
         let bufs: Vec<(&str, Dtype, Vec<usize>, Vec<u8>)> = vec![
             ("pca_mean", Dtype::F32, vec![np], fb(&self.pca.mean)),
             ("pca_basis", Dtype::F32, vec![np, k], fb(&self.pca.basis)),
-            (
-                "pca_eigenvalues",
-                Dtype::F32,
-                vec![k],
-                fb(&self.pca.eigenvalues),
-            ),
+            ("pca_eigenvalues", Dtype::F32, vec![k], fb(&self.pca.eigenvalues)),
             ("w1", Dtype::F32, vec![h, i], fb(&p.net.w1)),
             ("b1", Dtype::F32, vec![h], fb(&p.net.b1)),
             ("w2", Dtype::F32, vec![o, h], fb(&p.net.w2)),
             ("b2", Dtype::F32, vec![o], fb(&p.net.b2)),
-            (
-                "goal_image",
-                Dtype::U8,
-                vec![self.height, self.width],
-                self.goal_image.clone(),
-            ),
+            ("goal_image", Dtype::U8, vec![self.height, self.width], self.goal_image.clone()),
             ("hand_goal", Dtype::F32, vec![3], fb(&self.hand_goal)),
-            (
-                "increment",
-                Dtype::F32,
-                vec![p.increment.len()],
-                fb(&p.increment),
-            ),
-            (
-                "loss_curve",
-                Dtype::F32,
-                vec![self.loss_curve.len()],
-                fb(&self.loss_curve),
-            ),
+            ("increment", Dtype::F32, vec![p.increment.len()], fb(&p.increment)),
+            ("loss_curve", Dtype::F32, vec![self.loss_curve.len()], fb(&self.loss_curve)),
         ];
         let mut views = Vec::new();
         for (n, d, s, b) in &bufs {
-            views.push((
-                *n,
-                TensorView::new(*d, s.clone(), b).map_err(|e| e.to_string())?,
-            ));
+            views.push((*n, TensorView::new(*d, s.clone(), b).map_err(|e| e.to_string())?));
         }
         let mut m = HashMap::new();
         m.insert("format".into(), FORMAT.into());
@@ -146,22 +117,8 @@ impl Model {
         m.insert("scene_name".into(), self.scene_name.clone());
         m.insert("scene_text".into(), self.scene_text.clone());
         m.insert("scene_hash".into(), text_hash(&self.scene_text));
-        m.insert(
-            "demos".into(),
-            self.demos
-                .iter()
-                .map(|(p, h)| format!("{p}={h}"))
-                .collect::<Vec<_>>()
-                .join(";"),
-        );
-        m.insert(
-            "active".into(),
-            p.active
-                .iter()
-                .map(|d| d.name())
-                .collect::<Vec<_>>()
-                .join(","),
-        );
+        m.insert("demos".into(), self.demos.iter().map(|(p, h)| format!("{p}={h}")).collect::<Vec<_>>().join(";"));
+        m.insert("active".into(), p.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(","));
         m.insert("score_scale".into(), p.score_scale.to_string());
         m.insert("value_scale".into(), p.value_scale.to_string());
         m.insert("seed".into(), self.seed.to_string());
@@ -171,121 +128,64 @@ impl Model {
 
     /// Writes the file atomically.
     pub fn save(&self, path: &Path) -> Result<(), ModelError> {
-        let err = |m: String| ModelError {
-            file: path.to_path_buf(),
-            message: m,
-        };
+        let err = |m: String| ModelError { file: path.to_path_buf(), message: m };
         let b = self.to_bytes().map_err(err)?;
         crate::io::write_atomic(path, &b).map_err(|e| err(format!("cannot write: {e}")))
     }
 
     /// Reads and checks a model file.
     pub fn load(path: &Path) -> Result<Model, ModelError> {
-        let b = std::fs::read(path).map_err(|e| ModelError {
-            file: path.to_path_buf(),
-            message: format!("cannot read: {e}"),
-        })?;
-        Model::from_bytes(&b).map_err(|m| ModelError {
-            file: path.to_path_buf(),
-            message: m,
-        })
+        let b = std::fs::read(path).map_err(|e| ModelError { file: path.to_path_buf(), message: format!("cannot read: {e}") })?;
+        Model::from_bytes(&b).map_err(|m| ModelError { file: path.to_path_buf(), message: m })
     }
 
     /// Parses and checks model bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Model, String> {
-        let st = SafeTensors::deserialize(bytes)
-            .map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
-        let (_, header) =
-            SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
-        let meta = header
-            .metadata()
-            .clone()
-            .ok_or("no metadata header: not a viewteach model")?;
-        let get = |k: &str| {
-            meta.get(k)
-                .cloned()
-                .ok_or_else(|| format!("metadata field `{k}` is missing"))
-        };
-        let num = |k: &str| -> Result<f32, String> {
-            get(k)?
-                .parse::<f32>()
-                .map_err(|_| format!("metadata `{k}` is not a number"))
-        };
+        let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
+        let meta = header.metadata().clone().ok_or("no metadata header: not a viewteach model")?;
+        let get = |k: &str| meta.get(k).cloned().ok_or_else(|| format!("metadata field `{k}` is missing"));
+        let num = |k: &str| -> Result<f32, String> { get(k)?.parse::<f32>().map_err(|_| format!("metadata `{k}` is not a number")) };
         if get("format")? != FORMAT {
-            return Err(format!(
-                "metadata `format` is `{}`, expected `{FORMAT}` (a demo or other file?)",
-                get("format")?
-            ));
+            return Err(format!("metadata `format` is `{}`, expected `{FORMAT}` (a demo or other file?)", get("format")?));
         }
-        let version: u32 = get("format_version")?
-            .parse()
-            .map_err(|_| "metadata `format_version` is not a number".to_string())?;
+        let version: u32 = get("format_version")?.parse().map_err(|_| "metadata `format_version` is not a number".to_string())?;
         if version != FORMAT_VERSION {
-            return Err(format!(
-                "format_version {version} is not supported (this build reads {FORMAT_VERSION})"
-            ));
+            return Err(format!("format_version {version} is not supported (this build reads {FORMAT_VERSION})"));
         }
         let scene_text = get("scene_text")?;
         if text_hash(&scene_text) != get("scene_hash")? {
-            return Err(
-                "metadata `scene_hash` does not match `scene_text`: the header was altered".into(),
-            );
+            return Err("metadata `scene_hash` does not match `scene_text`: the header was altered".into());
         }
         let active: Vec<Dof> = get("active")?
             .split(',')
-            .map(|n| {
-                Dof::ALL
-                    .iter()
-                    .copied()
-                    .find(|d| d.name() == n.trim())
-                    .ok_or_else(|| format!("metadata `active`: unknown DOF `{n}`"))
-            })
+            .map(|n| Dof::ALL.iter().copied().find(|d| d.name() == n.trim()).ok_or_else(|| format!("metadata `active`: unknown DOF `{n}`")))
             .collect::<Result<_, _>>()?;
         let t = |name: &str, dtype: Dtype| -> Result<(Vec<usize>, &[u8]), String> {
-            let v = st
-                .tensor(name)
-                .map_err(|_| format!("tensor `{name}` is missing"))?;
+            let v = st.tensor(name).map_err(|_| format!("tensor `{name}` is missing"))?;
             if v.dtype() != dtype {
-                return Err(format!(
-                    "tensor `{name}` has dtype {:?}, expected {dtype:?}",
-                    v.dtype()
-                ));
+                return Err(format!("tensor `{name}` has dtype {:?}, expected {dtype:?}", v.dtype()));
             }
             Ok((v.shape().to_vec(), v.data()))
         };
         let floats = |name: &str, shape: &[usize], b: &[u8]| -> Result<Vec<f32>, String> {
-            let v: Vec<f32> = b
-                .chunks_exact(4)
-                .map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]]))
-                .collect();
+            let v: Vec<f32> = b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
             if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(format!(
-                    "tensor `{name}` {shape:?} holds a non-finite value at flat index {i}"
-                ));
+                return Err(format!("tensor `{name}` {shape:?} holds a non-finite value at flat index {i}"));
             }
             Ok(v)
         };
         let want = |name: &str, got: &[usize], exp: &[usize]| {
-            if got == exp {
-                Ok(())
-            } else {
-                Err(format!(
-                    "tensor `{name}` has shape {got:?}, expected {exp:?}"
-                ))
-            }
+            if got == exp { Ok(()) } else { Err(format!("tensor `{name}` has shape {got:?}, expected {exp:?}")) }
         };
         let (ms, mb) = t("pca_mean", Dtype::F32)?;
         if ms.len() != 1 || ms[0] == 0 {
-            return Err(format!(
-                "tensor `pca_mean` has shape {ms:?}, expected [N_pixel]"
-            ));
+            return Err(format!("tensor `pca_mean` has shape {ms:?}, expected [N_pixel]"));
         }
         let np = ms[0];
         let (bs, bb) = t("pca_basis", Dtype::F32)?;
         if bs.len() != 2 || bs[0] != np || bs[1] == 0 {
-            return Err(format!(
-                "tensor `pca_basis` has shape {bs:?}, expected [{np}, N_PC]"
-            ));
+            return Err(format!("tensor `pca_basis` has shape {bs:?}, expected [{np}, N_PC]"));
         }
         let k = bs[1];
         let (es, eb) = t("pca_eigenvalues", Dtype::F32)?;
@@ -293,10 +193,7 @@ impl Model {
         let a = active.len();
         let (w1s, w1b) = t("w1", Dtype::F32)?;
         if w1s.len() != 2 || w1s[1] != k + a || w1s[0] == 0 {
-            return Err(format!(
-                "tensor `w1` has shape {w1s:?}, expected [N_hidden, {}] (N_PC {k} + {a} active DOFs)",
-                k + a
-            ));
+            return Err(format!("tensor `w1` has shape {w1s:?}, expected [N_hidden, {}] (N_PC {k} + {a} active DOFs)", k + a));
         }
         let h = w1s[0];
         let (b1s, b1b) = t("b1", Dtype::F32)?;
@@ -307,9 +204,7 @@ impl Model {
         want("b2", &b2s, &[a + 1])?;
         let (gs, gb) = t("goal_image", Dtype::U8)?;
         if gs.len() != 2 || gs[0] * gs[1] != np {
-            return Err(format!(
-                "tensor `goal_image` has shape {gs:?}, expected [H, W] with H·W = {np}"
-            ));
+            return Err(format!("tensor `goal_image` has shape {gs:?}, expected [H, W] with H·W = {np}"));
         }
         let (hs, hb) = t("hand_goal", Dtype::F32)?;
         want("hand_goal", &hs, &[3])?;
@@ -341,11 +236,7 @@ impl Model {
         };
         let score_scale = num("score_scale")?;
         let value_scale = num("value_scale")?;
-        if !(score_scale.is_finite()
-            && score_scale > 0.0
-            && value_scale.is_finite()
-            && value_scale > 0.0)
-        {
+        if !(score_scale.is_finite() && score_scale > 0.0 && value_scale.is_finite() && value_scale > 0.0) {
             return Err("metadata `score_scale` and `value_scale` must be positive".into());
         }
         let demos = get("demos")?
@@ -358,13 +249,7 @@ impl Model {
             .collect();
         Ok(Model {
             pca,
-            policy: Policy {
-                net,
-                active,
-                increment,
-                score_scale,
-                value_scale,
-            },
+            policy: Policy { net, active, increment, score_scale, value_scale },
             goal_image: gb.to_vec(),
             width: gs[1],
             height: gs[0],
@@ -372,9 +257,7 @@ impl Model {
             scene_name: get("scene_name")?,
             scene_text,
             demos,
-            seed: get("seed")?
-                .parse()
-                .map_err(|_| "metadata `seed` is not an integer".to_string())?,
+            seed: get("seed")?.parse().map_err(|_| "metadata `seed` is not an integer".to_string())?,
             loss_curve: floats("loss_curve", &ls, lb)?,
             stage: get("stage").unwrap_or_default(),
         })
@@ -382,22 +265,15 @@ impl Model {
 
     /// The scene embedded in the file.
     pub fn scene(&self, file: &Path) -> Result<Scene, ModelError> {
-        Scene::parse(file, &self.scene_text).map_err(|e| ModelError {
-            file: file.to_path_buf(),
-            message: format!("embedded scene is invalid: {e}"),
-        })
+        Scene::parse(file, &self.scene_text)
+            .map_err(|e| ModelError { file: file.to_path_buf(), message: format!("embedded scene is invalid: {e}") })
     }
 
     /// Checks that the model can run in `scene`: same active DOFs, image size, and the same
     /// scene apart from `[learning]` (whose values — r_goal, Table I — the run then takes from
     /// `scene`).
     pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), ModelError> {
-        let err = |m: String| {
-            Err(ModelError {
-                file: file.to_path_buf(),
-                message: m,
-            })
-        };
+        let err = |m: String| Err(ModelError { file: file.to_path_buf(), message: m });
         if self.policy.active != scene.physics.hand.active {
             let names = |v: &[Dof]| v.iter().map(|d| d.name()).collect::<Vec<_>>().join(",");
             return err(format!(
@@ -407,8 +283,7 @@ impl Model {
                 names(&scene.physics.hand.active)
             ));
         }
-        if (self.width, self.height) != (scene.camera.width as usize, scene.camera.height as usize)
-        {
+        if (self.width, self.height) != (scene.camera.width as usize, scene.camera.height as usize) {
             return err(format!(
                 "trained on {}×{} images, scene {} renders {}×{}",
                 self.width,

@@ -21,11 +21,7 @@ fn nice_ticks(lo: f32, hi: f32, n: usize) -> Vec<f32> {
     let span = (hi - lo).max(1e-12);
     let raw = span / n as f32;
     let mag = 10f32.powf(raw.log10().floor());
-    let step = [1.0, 2.0, 5.0, 10.0]
-        .iter()
-        .map(|m| m * mag)
-        .find(|s| *s >= raw)
-        .unwrap_or(mag * 10.0);
+    let step = [1.0, 2.0, 5.0, 10.0].iter().map(|m| m * mag).find(|s| *s >= raw).unwrap_or(mag * 10.0);
     let mut t = (lo / step).ceil() * step;
     let mut v = Vec::new();
     while t <= hi + step * 1e-3 {
@@ -65,23 +61,12 @@ fn line(img: &mut RgbImage, (x0, y0): (f32, f32), (x1, y1): (f32, f32), c: [u8; 
 }
 
 /// A line plot, `w × h` pixels, with title, axis labels and a legend. `log_y` plots log10(y).
-pub fn line_plot(
-    series: &[Series],
-    title: &str,
-    xlabel: &str,
-    ylabel: &str,
-    w: u32,
-    h: u32,
-    log_y: bool,
-) -> RgbImage {
+pub fn line_plot(series: &[Series], title: &str, xlabel: &str, ylabel: &str, w: u32, h: u32, log_y: bool) -> RgbImage {
     let mut img = RgbImage::from_pixel(w, h, Rgb([255, 255, 255]));
     let (l, r, t, b) = (78.0, 20.0, 40.0, 56.0);
     let (pw, ph) = (w as f32 - l - r, h as f32 - t - b);
     let tr = |y: f32| if log_y { y.max(1e-12).log10() } else { y };
-    let pts = series
-        .iter()
-        .flat_map(|s| s.points.iter())
-        .filter(|p| p.0.is_finite() && p.1.is_finite());
+    let pts = series.iter().flat_map(|s| s.points.iter()).filter(|p| p.0.is_finite() && p.1.is_finite());
     let (mut x0, mut x1, mut y0, mut y1) = (f32::MAX, f32::MIN, f32::MAX, f32::MIN);
     for &(x, y) in pts {
         x0 = x0.min(x);
@@ -109,30 +94,12 @@ pub fn line_plot(
     for tx in nice_ticks(x0, x1, 6) {
         line(&mut img, (sx(tx), t), (sx(tx), t + ph), grid, 1);
         let s = fmt_tick(tx);
-        draw_text_rgb(
-            &mut img,
-            sx(tx) - text_width(12.0, &s) / 2.0,
-            t + ph + 6.0,
-            12.0,
-            &s,
-            axis,
-        );
+        draw_text_rgb(&mut img, sx(tx) - text_width(12.0, &s) / 2.0, t + ph + 6.0, 12.0, &s, axis);
     }
     for ty in nice_ticks(y0, y1, 5) {
         line(&mut img, (l, sy_raw(ty)), (l + pw, sy_raw(ty)), grid, 1);
-        let s = if log_y {
-            format!("1e{}", fmt_tick(ty))
-        } else {
-            fmt_tick(ty)
-        };
-        draw_text_rgb(
-            &mut img,
-            l - 6.0 - text_width(12.0, &s),
-            sy_raw(ty) - 7.0,
-            12.0,
-            &s,
-            axis,
-        );
+        let s = if log_y { format!("1e{}", fmt_tick(ty)) } else { fmt_tick(ty) };
+        draw_text_rgb(&mut img, l - 6.0 - text_width(12.0, &s), sy_raw(ty) - 7.0, 12.0, &s, axis);
     }
     line(&mut img, (l, t + ph), (l + pw, t + ph), axis, 1);
     line(&mut img, (l, t), (l, t + ph), axis, 1);
@@ -153,14 +120,7 @@ pub fn line_plot(
         }
     }
     draw_text_rgb(&mut img, l, 10.0, 16.0, title, [0, 0, 0]);
-    draw_text_rgb(
-        &mut img,
-        l + pw / 2.0 - text_width(13.0, xlabel) / 2.0,
-        h as f32 - 24.0,
-        13.0,
-        xlabel,
-        axis,
-    );
+    draw_text_rgb(&mut img, l + pw / 2.0 - text_width(13.0, xlabel) / 2.0, h as f32 - 24.0, 13.0, xlabel, axis);
     draw_text_rgb(&mut img, 4.0, t - 18.0, 12.0, ylabel, axis);
     let mut ly = t + 6.0;
     for s in series.iter().filter(|s| !s.label.is_empty()).take(8) {
@@ -173,14 +133,7 @@ pub fn line_plot(
 }
 
 /// A grid of gray images with captions: `cols` per row.
-pub fn image_grid(
-    images: &[Vec<u8>],
-    w: usize,
-    h: usize,
-    captions: &[String],
-    cols: usize,
-    title: &str,
-) -> RgbImage {
+pub fn image_grid(images: &[Vec<u8>], w: usize, h: usize, captions: &[String], cols: usize, title: &str) -> RgbImage {
     let cols = cols.max(1);
     let rows = images.len().div_ceil(cols);
     let (gap, cap, top) = (6u32, 18u32, 30u32);
@@ -208,7 +161,6 @@ pub fn image_grid(
 /// Encodes an RGB image as PNG and writes it atomically.
 pub fn save_rgb(path: &std::path::Path, img: &RgbImage) -> Result<(), String> {
     let mut buf = std::io::Cursor::new(Vec::new());
-    img.write_to(&mut buf, image::ImageFormat::Png)
-        .map_err(|e| format!("{}: {e}", path.display()))?;
+    img.write_to(&mut buf, image::ImageFormat::Png).map_err(|e| format!("{}: {e}", path.display()))?;
     crate::io::write_atomic(path, buf.get_ref()).map_err(|e| format!("{}: {e}", path.display()))
 }

@@ -63,21 +63,13 @@ pub enum SecondAxis {
 impl DemoRegion {
     /// y when its range is non-degenerate, else yaw.
     pub fn second_axis(&self) -> SecondAxis {
-        if self.y_range[1] > self.y_range[0] || self.yaw_range.is_none() {
-            SecondAxis::Y
-        } else {
-            SecondAxis::Yaw
-        }
+        if self.y_range[1] > self.y_range[0] || self.yaw_range.is_none() { SecondAxis::Y } else { SecondAxis::Yaw }
     }
 
     /// An `nx × ny` grid of cube starts over the region (row-major, x fastest).
     pub fn grid(&self, nx: usize, ny: usize, yaw0: f32) -> Vec<vt_physics::CubeStart> {
         let lerp = |r: [f32; 2], i: usize, n: usize| {
-            if n > 1 {
-                r[0] + (r[1] - r[0]) * i as f32 / (n - 1) as f32
-            } else {
-                0.5 * (r[0] + r[1])
-            }
+            if n > 1 { r[0] + (r[1] - r[0]) * i as f32 / (n - 1) as f32 } else { 0.5 * (r[0] + r[1]) }
         };
         let mut v = Vec::with_capacity(nx * ny);
         for j in 0..ny {
@@ -85,10 +77,7 @@ impl DemoRegion {
                 let x = lerp(self.x_range, i, nx);
                 let (y, yaw) = match self.second_axis() {
                     SecondAxis::Y => (lerp(self.y_range, j, ny), yaw0),
-                    SecondAxis::Yaw => (
-                        self.y_range[0],
-                        lerp(self.yaw_range.unwrap_or([yaw0, yaw0]), j, ny),
-                    ),
+                    SecondAxis::Yaw => (self.y_range[0], lerp(self.yaw_range.unwrap_or([yaw0, yaw0]), j, ny)),
                 };
                 v.push(vt_physics::CubeStart { x, y, yaw });
             }
@@ -260,23 +249,13 @@ impl Scene {
                     }
                 }
             }
-            SceneError {
-                file: path.to_path_buf(),
-                line,
-                key,
-                message: msg,
-            }
+            SceneError { file: path.to_path_buf(), line, key, message: msg }
         })?;
         let scene = Scene {
             path: path.to_path_buf(),
             text: text.to_string(),
             meta: f.scene,
-            physics: PhysicsConfig {
-                table: f.table,
-                cube: f.cube,
-                hand: f.hand,
-                sim: f.sim,
-            },
+            physics: PhysicsConfig { table: f.table, cube: f.cube, hand: f.hand, sim: f.sim },
             camera: f.camera,
             goal: f.goal,
             demo: f.demo,
@@ -299,10 +278,7 @@ impl Scene {
             return bad("goal.position", "must be finite".into());
         }
         if !(self.goal.tolerance > 0.0) {
-            return bad(
-                "goal.tolerance",
-                format!("must be positive, got {}", self.goal.tolerance),
-            );
+            return bad("goal.tolerance", format!("must be positive, got {}", self.goal.tolerance));
         }
         for (k, r) in [
             ("demo.x_range", self.demo.x_range),
@@ -315,25 +291,16 @@ impl Scene {
         }
         let l = &self.learning;
         if l.n_hidden == 0 || l.n_hidden > 100_000 {
-            return bad(
-                "learning.n_hidden",
-                format!("must be in 1..=100000, got {}", l.n_hidden),
-            );
+            return bad("learning.n_hidden", format!("must be in 1..=100000, got {}", l.n_hidden));
         }
         if l.n_pc == 0 || l.n_pc > self.camera.pixels() {
-            return bad(
-                "learning.n_pc",
-                format!("must be in 1..=N_pixel, got {}", l.n_pc),
-            );
+            return bad("learning.n_pc", format!("must be in 1..=N_pixel, got {}", l.n_pc));
         }
         if l.t_max == 0 {
             return bad("learning.t_max", "must be at least 1".into());
         }
         if !(0.0..=1.0).contains(&l.gamma) {
-            return bad(
-                "learning.gamma",
-                format!("must be in [0, 1], got {}", l.gamma),
-            );
+            return bad("learning.gamma", format!("must be in [0, 1], got {}", l.gamma));
         }
         for (k, v) in [
             ("learning.beta", l.beta),
@@ -349,28 +316,16 @@ impl Scene {
             }
         }
         if !(l.learning_rate.is_finite() && l.learning_rate > 0.0 && l.learning_rate < 1.0) {
-            return bad(
-                "learning.learning_rate",
-                format!("must be in (0, 1), got {}", l.learning_rate),
-            );
+            return bad("learning.learning_rate", format!("must be in (0, 1), got {}", l.learning_rate));
         }
         if !(0.0..1.0).contains(&l.momentum) {
-            return bad(
-                "learning.momentum",
-                format!("must be in [0, 1), got {}", l.momentum),
-            );
+            return bad("learning.momentum", format!("must be in [0, 1), got {}", l.momentum));
         }
         if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
-            return bad(
-                "learning.sl_epochs",
-                format!("must be in 1..=1000000, got {}", l.sl_epochs),
-            );
+            return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
         }
         if l.rl_epochs > 100_000 {
-            return bad(
-                "learning.rl_epochs",
-                format!("must be at most 100000, got {}", l.rl_epochs),
-            );
+            return bad("learning.rl_epochs", format!("must be at most 100000, got {}", l.rl_epochs));
         }
         if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
             return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
@@ -397,26 +352,18 @@ impl Scene {
 }
 
 fn line_of(text: &str, offset: usize) -> usize {
-    text[..offset.min(text.len())]
-        .bytes()
-        .filter(|b| *b == b'\n')
-        .count()
-        + 1
+    text[..offset.min(text.len())].bytes().filter(|b| *b == b'\n').count() + 1
 }
 
 /// The table header (`[a.b]`) in force at `offset`, without brackets.
 fn table_at(text: &str, offset: usize) -> Option<String> {
     // Include the line holding `offset`: a span may start at the table's own header.
     let offset = offset.min(text.len());
-    let end = text[offset..]
-        .find('\n')
-        .map(|i| offset + i)
-        .unwrap_or(text.len());
+    let end = text[offset..].find('\n').map(|i| offset + i).unwrap_or(text.len());
     let before = &text[..end];
     before.lines().rev().find_map(|l| {
         let t = l.trim();
-        (t.starts_with('[') && t.ends_with(']'))
-            .then(|| t.trim_matches(|c| c == '[' || c == ']').trim().to_string())
+        (t.starts_with('[') && t.ends_with(']')).then(|| t.trim_matches(|c| c == '[' || c == ']').trim().to_string())
     })
 }
 
@@ -470,9 +417,6 @@ mod tests {
         let t = "[a]\nx = 1\n[b]\nx = 2\ny = 3\n";
         assert_eq!(locate_key(t, "b.x"), Some(4));
         assert_eq!(locate_key(t, "b.z"), Some(3));
-        assert_eq!(
-            key_at(t, t.find("y =").unwrap() + 4).as_deref(),
-            Some("b.y")
-        );
+        assert_eq!(key_at(t, t.find("y =").unwrap() + 4).as_deref(), Some("b.y"));
     }
 }

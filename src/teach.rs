@@ -7,9 +7,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec2;
 use vt_core::{N_DOF, Slot, Task};
 use vt_physics::{CubeStart, Hand, HandCommand};
-use vt_teaching::{
-    DemoTrack, Script, ScriptSpec, TeachSpec, Teacher, TeachingPlugin, teach_bundle,
-};
+use vt_teaching::{DemoTrack, Script, ScriptSpec, TeachSpec, Teacher, TeachingPlugin, teach_bundle};
 
 use crate::app::{build_app, frame, snapshot};
 use crate::demo::{Demo, Maker};
@@ -41,14 +39,9 @@ pub fn teach_spec(scene: &Scene) -> TeachSpec {
 /// A world in which each start is taught by the given kind of teacher.
 pub fn build_teach_app(scene: &Scene, starts: &[CubeStart], teacher: Teacher) -> App {
     let mut app = build_app(scene, starts);
-    app.add_plugins(TeachingPlugin {
-        spec: teach_spec(scene),
-    });
+    app.add_plugins(TeachingPlugin { spec: teach_spec(scene) });
     let world = app.world_mut();
-    let hands: Vec<Entity> = world
-        .query_filtered::<Entity, With<Hand>>()
-        .iter(world)
-        .collect();
+    let hands: Vec<Entity> = world.query_filtered::<Entity, With<Hand>>().iter(world).collect();
     for e in hands {
         world.entity_mut(e).insert(teach_bundle(teacher));
     }
@@ -59,10 +52,7 @@ pub fn build_teach_app(scene: &Scene, starts: &[CubeStart], teacher: Teacher) ->
 pub fn take_tracks(app: &mut App) -> Vec<DemoTrack> {
     let world = app.world_mut();
     let mut q = world.query::<(&Slot, &mut DemoTrack)>();
-    let mut v: Vec<(Slot, DemoTrack)> = q
-        .iter_mut(world)
-        .map(|(s, mut t)| (*s, std::mem::take(&mut *t)))
-        .collect();
+    let mut v: Vec<(Slot, DemoTrack)> = q.iter_mut(world).map(|(s, mut t)| (*s, std::mem::take(&mut *t))).collect();
     v.sort_by_key(|(s, _)| *s);
     v.into_iter().map(|(_, t)| t).collect()
 }
@@ -79,11 +69,7 @@ pub fn scripted_demos(scene: &Scene, starts: &[CubeStart]) -> Vec<Demo> {
     while !all_finished(&mut app) {
         app.update();
     }
-    take_tracks(&mut app)
-        .iter()
-        .zip(starts)
-        .map(|(t, s)| Demo::from_track(scene, t, Maker::Script, *s))
-        .collect()
+    take_tracks(&mut app).iter().zip(starts).map(|(t, s)| Demo::from_track(scene, t, Maker::Script, *s)).collect()
 }
 
 /// How a demonstration ended by the true state (the scripted demonstrator's success criteria).
@@ -108,27 +94,18 @@ pub fn demo_outcome(scene: &Scene, demo: &Demo) -> DemoOutcome {
     let last = demo.len() - 1;
     let rest = scene.physics.cube.size / 2.0;
     let final_distance = demo.goal_distance(scene, last);
-    let max_lift = (0..demo.len())
-        .map(|t| demo.cube_at(t).z - rest)
-        .fold(f32::MIN, f32::max);
+    let max_lift = (0..demo.len()).map(|t| demo.cube_at(t).z - rest).fold(f32::MIN, f32::max);
     let on_table = (demo.cube_at(last).z - rest).abs() < 0.003;
     let d = demo.dof_at(last);
     let g = &scene.physics.hand.geometry;
     let fingertips = d[2] - g.palm_half_extents[2] - 3.0 * g.link_length;
-    let released = d[4] < 0.05
-        && fingertips > demo.cube_at(last).z - rest + scene.physics.cube.size * 0.5 - 0.02;
+    let released = d[4] < 0.05 && fingertips > demo.cube_at(last).z - rest + scene.physics.cube.size * 0.5 - 0.02;
     let within = final_distance <= scene.goal.tolerance;
     let success = match scene.meta.task {
         Task::Push => within,
         Task::PickPlace => within && max_lift >= 0.03 && on_table && released,
     };
-    DemoOutcome {
-        final_distance,
-        max_lift,
-        on_table,
-        released,
-        success,
-    }
+    DemoOutcome { final_distance, max_lift, on_table, released, success }
 }
 
 /// Result of replaying a demonstration.
@@ -154,11 +131,7 @@ pub fn replay(scene: &Scene, demo: &Demo) -> ReplayReport {
     let mut scene = scene.clone();
     scene.physics.hand.initial = demo.hand_initial;
     let mut app = build_app(&scene, &[demo.cube_start]);
-    let mut report = ReplayReport {
-        records: demo.len(),
-        first_image_mismatch: None,
-        first_state_mismatch: None,
-    };
+    let mut report = ReplayReport { records: demo.len(), first_image_mismatch: None, first_state_mismatch: None };
     let mut delta = [0.0f32; N_DOF];
     for t in 0..demo.len() {
         {
@@ -174,18 +147,8 @@ pub fn replay(scene: &Scene, demo: &Demo) -> ReplayReport {
         }
         let s = snapshot(&mut app)[0];
         let p = s.cube.pose;
-        let cube = [
-            p.translation.x,
-            p.translation.y,
-            p.translation.z,
-            p.rotation.x,
-            p.rotation.y,
-            p.rotation.z,
-            p.rotation.w,
-        ];
-        if report.first_state_mismatch.is_none()
-            && (s.hand.dof != demo.dof_at(t) || cube[..] != demo.cube[t * 7..t * 7 + 7])
-        {
+        let cube = [p.translation.x, p.translation.y, p.translation.z, p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w];
+        if report.first_state_mismatch.is_none() && (s.hand.dof != demo.dof_at(t) || cube[..] != demo.cube[t * 7..t * 7 + 7]) {
             report.first_state_mismatch = Some(t);
         }
         delta = demo.action_full(t);

@@ -12,16 +12,7 @@ pub fn font() -> FontRef<'static> {
 
 /// Draws `text` with its top-left corner at (x, y), `size` pixels high, blending `rgb` into a
 /// 0RGB `u32` buffer of `width × height`.
-pub fn draw_text_u32(
-    buf: &mut [u32],
-    width: usize,
-    height: usize,
-    x: f32,
-    y: f32,
-    size: f32,
-    text: &str,
-    rgb: [u8; 3],
-) {
+pub fn draw_text_u32(buf: &mut [u32], width: usize, height: usize, x: f32, y: f32, size: f32, text: &str, rgb: [u8; 3]) {
     draw_text_with(width, height, x, y, size, text, |px, py, cov| {
         let i = py * width + px;
         let old = buf[i];
@@ -34,14 +25,7 @@ pub fn draw_text_u32(
 }
 
 /// Draws `text` into an RGB image (for figures).
-pub fn draw_text_rgb(
-    img: &mut image::RgbImage,
-    x: f32,
-    y: f32,
-    size: f32,
-    text: &str,
-    rgb: [u8; 3],
-) {
+pub fn draw_text_rgb(img: &mut image::RgbImage, x: f32, y: f32, size: f32, text: &str, rgb: [u8; 3]) {
     let (w, h) = (img.width() as usize, img.height() as usize);
     draw_text_with(w, h, x, y, size, text, |px, py, cov| {
         let p = img.get_pixel_mut(px as u32, py as u32);
@@ -58,15 +42,7 @@ pub fn text_width(size: f32, text: &str) -> f32 {
     text.chars().map(|c| sf.h_advance(f.glyph_id(c))).sum()
 }
 
-fn draw_text_with(
-    width: usize,
-    height: usize,
-    x: f32,
-    y: f32,
-    size: f32,
-    text: &str,
-    mut put: impl FnMut(usize, usize, f32),
-) {
+fn draw_text_with(width: usize, height: usize, x: f32, y: f32, size: f32, text: &str, mut put: impl FnMut(usize, usize, f32)) {
     let f = font();
     let scale = PxScale::from(size);
     let sf = f.as_scaled(scale);
@@ -81,12 +57,7 @@ fn draw_text_with(
             og.draw(|gx, gy, cov| {
                 let px = b.min.x as i64 + gx as i64;
                 let py = b.min.y as i64 + gy as i64;
-                if px >= 0
-                    && py >= 0
-                    && (px as usize) < width
-                    && (py as usize) < height
-                    && cov > 0.0
-                {
+                if px >= 0 && py >= 0 && (px as usize) < width && (py as usize) < height && cov > 0.0 {
                     put(px as usize, py as usize, cov.min(1.0));
                 }
             });

@@ -43,10 +43,8 @@ pub fn teach(scene: &Scene, start: CubeStart, out: &Path, scale: usize) -> Resul
     let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
     let scale = scale.clamp(1, 4);
     let (ww, wh) = (w * scale, h * scale + STATUS_H);
-    let mut window =
-        Window::new("viewteach — teach", ww, wh, WindowOptions::default()).map_err(|e| {
-            format!("cannot open the teaching window ({e}); is a display (X server) available?")
-        })?;
+    let mut window = Window::new("viewteach — teach", ww, wh, WindowOptions::default())
+        .map_err(|e| format!("cannot open the teaching window ({e}); is a display (X server) available?"))?;
     window.set_target_fps((1.0 / scene.physics.control_dt()).round() as usize);
     let mut buf = vec![0u32; ww * wh];
     let mut app = build_teach_app(scene, &[start], Teacher::Keyboard);
@@ -67,8 +65,7 @@ pub fn teach(scene: &Scene, start: CubeStart, out: &Path, scale: usize) -> Resul
                 keys.held[i] = window.is_key_down(*plus) as i8 - window.is_key_down(*minus) as i8;
             }
         }
-        keys.finish = window.is_key_pressed(Key::Enter, KeyRepeat::No)
-            || window.is_key_pressed(Key::NumPadEnter, KeyRepeat::No);
+        keys.finish = window.is_key_pressed(Key::Enter, KeyRepeat::No) || window.is_key_pressed(Key::NumPadEnter, KeyRepeat::No);
         app.world_mut().insert_resource(keys);
         app.update();
         steps += 1;
@@ -81,12 +78,7 @@ pub fn teach(scene: &Scene, start: CubeStart, out: &Path, scale: usize) -> Resul
         }
         let dof = {
             let world = app.world_mut();
-            world
-                .query_filtered::<&HandState, bevy_ecs::query::With<Hand>>()
-                .iter(world)
-                .next()
-                .map(|s| s.dof)
-                .unwrap_or([0.0; N_DOF])
+            world.query_filtered::<&HandState, bevy_ecs::query::With<Hand>>().iter(world).next().map(|s| s.dof).unwrap_or([0.0; N_DOF])
         };
         draw(&mut buf, ww, wh, frame(&app, 0), w, h, scale);
         let mut line1 = format!("step {steps:4} ");
@@ -94,39 +86,15 @@ pub fn teach(scene: &Scene, start: CubeStart, out: &Path, scale: usize) -> Resul
         for d in Dof::ALL {
             if active[d.index()] {
                 let v = dof[d.index()];
-                line1.push_str(&if d.is_angle() {
-                    format!(" {}={:+.2}rad", d.name(), v)
-                } else {
-                    format!(" {}={:+.3}m", d.name(), v)
-                });
+                line1.push_str(&if d.is_angle() { format!(" {}={:+.2}rad", d.name(), v) } else { format!(" {}={:+.3}m", d.name(), v) });
                 line2.push_str(&format!("{} {}  ", d.name(), BINDINGS[d.index()].2));
             }
         }
         line2.push_str("Enter save  Bksp restart  Esc quit");
         let y0 = (h * scale) as f32;
-        crate::text::draw_text_u32(
-            &mut buf,
-            ww,
-            wh,
-            6.0,
-            y0 + 6.0,
-            17.0,
-            &line1,
-            [255, 255, 255],
-        );
-        crate::text::draw_text_u32(
-            &mut buf,
-            ww,
-            wh,
-            6.0,
-            y0 + 31.0,
-            15.0,
-            &line2,
-            [170, 210, 255],
-        );
-        window
-            .update_with_buffer(&buf, ww, wh)
-            .map_err(|e| format!("window update failed: {e}"))?;
+        crate::text::draw_text_u32(&mut buf, ww, wh, 6.0, y0 + 6.0, 17.0, &line1, [255, 255, 255]);
+        crate::text::draw_text_u32(&mut buf, ww, wh, 6.0, y0 + 31.0, 15.0, &line2, [170, 210, 255]);
+        window.update_with_buffer(&buf, ww, wh).map_err(|e| format!("window update failed: {e}"))?;
     }
     println!("window closed without saving");
     Ok(())

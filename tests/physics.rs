@@ -3,9 +3,7 @@
 
 use viewteach::scene::Scene;
 use vt_core::{Dof, N_DOF};
-use vt_physics::world::{
-    build_episode_world, cube_pose, read_hand_dofs, set_hand_targets, step_episode,
-};
+use vt_physics::world::{build_episode_world, cube_pose, read_hand_dofs, set_hand_targets, step_episode};
 use vt_physics::{CubeStart, EpisodeWorld, PhysicsConfig};
 
 fn scene(name: &str) -> Scene {
@@ -13,11 +11,7 @@ fn scene(name: &str) -> Scene {
 }
 
 fn start(cfg: &PhysicsConfig) -> CubeStart {
-    CubeStart {
-        x: cfg.cube.position[0],
-        y: cfg.cube.position[1],
-        yaw: cfg.cube.yaw,
-    }
+    CubeStart { x: cfg.cube.position[0], y: cfg.cube.position[1], yaw: cfg.cube.yaw }
 }
 
 /// Runs control steps with the targets produced by `plan(step)`, calling `each` after each.
@@ -49,15 +43,7 @@ fn pd_reaches_each_dof_target_within_tolerance_and_without_overshoot() {
     let step_sizes = [0.05, 0.05, 0.05, 0.5, 0.3];
     for d in Dof::ALL {
         let i = d.index();
-        let mut ep = build_episode_world(
-            cfg,
-            CubeStart {
-                x: 0.3,
-                y: 0.3,
-                yaw: 0.0,
-            },
-            cfg.hand.initial,
-        );
+        let mut ep = build_episode_world(cfg, CubeStart { x: 0.3, y: 0.3, yaw: 0.0 }, cfg.hand.initial);
         let mut target = cfg.hand.initial;
         target[i] += step_sizes[i];
         let t0 = cfg.hand.initial;
@@ -81,45 +67,16 @@ fn pd_reaches_each_dof_target_within_tolerance_and_without_overshoot() {
                 last = q;
             },
         );
-        let tol = if d.is_angle() {
-            1f32.to_radians()
-        } else {
-            0.002
-        };
+        let tol = if d.is_angle() { 1f32.to_radians() } else { 0.002 };
         let err = (last[i] - target[i]).abs();
         let overshoot = (peak - step_sizes[i]) / step_sizes[i];
-        println!(
-            "{:>5}: error after 1 s {:.5}, overshoot {:.1}%, drift {:?}",
-            d.name(),
-            err,
-            overshoot * 100.0,
-            drift
-        );
-        assert!(
-            err <= tol,
-            "{}: error {err} after 1 s exceeds {tol}",
-            d.name()
-        );
-        assert!(
-            overshoot < 0.2,
-            "{}: overshoot {:.1}%",
-            d.name(),
-            overshoot * 100.0
-        );
+        println!("{:>5}: error after 1 s {:.5}, overshoot {:.1}%, drift {:?}", d.name(), err, overshoot * 100.0, drift);
+        assert!(err <= tol, "{}: error {err} after 1 s exceeds {tol}", d.name());
+        assert!(overshoot < 0.2, "{}: overshoot {:.1}%", d.name(), overshoot * 100.0);
         for j in 0..N_DOF {
             if j != i {
-                let lim = if Dof::ALL[j].is_angle() {
-                    0.5f32.to_radians()
-                } else {
-                    0.001
-                };
-                assert!(
-                    drift[j] < lim,
-                    "{} moved while {} was commanded: {}",
-                    Dof::ALL[j].name(),
-                    d.name(),
-                    drift[j]
-                );
+                let lim = if Dof::ALL[j].is_angle() { 0.5f32.to_radians() } else { 0.001 };
+                assert!(drift[j] < lim, "{} moved while {} was commanded: {}", Dof::ALL[j].name(), d.name(), drift[j]);
             }
         }
     }
@@ -169,10 +126,7 @@ fn sweeping_the_hand_in_x_pushes_the_cube() {
     );
     drive(&mut ep, cfg, 30, |_| t, |_, _| {});
     let p = cube_pose(&ep).translation;
-    println!(
-        "cube pushed from x {x0:.4} to {:.4} (y {:.4}, z {:.4})",
-        p.x, p.y, p.z
-    );
+    println!("cube pushed from x {x0:.4} to {:.4} (y {:.4}, z {:.4})", p.x, p.y, p.z);
     assert!(p.x - x0 >= 0.05, "cube moved only {} m", p.x - x0);
     assert!(p.z > 0.0 && p.z < 0.05, "cube left the table: z = {}", p.z);
 }
@@ -252,8 +206,5 @@ fn closing_the_fingers_and_raising_lifts_holds_and_releases_the_cube() {
     );
     let z_end = cube_pose(&ep).translation.z;
     println!("released: cube z {z_end:.4} (rest {z_rest:.4})");
-    assert!(
-        (z_end - z_rest).abs() < 0.003,
-        "cube did not come back to the table: z = {z_end}"
-    );
+    assert!((z_end - z_rest).abs() < 0.003, "cube did not come back to the table: z = {z_end}");
 }

@@ -40,51 +40,27 @@ fn golden(name: &str, image: &[u8], w: u32, h: u32) {
         viewteach::io::write_gray_png(&path, w, h, image).unwrap();
         return;
     }
-    let want = image::open(&path)
-        .unwrap_or_else(|e| panic!("{}: {e} (bless with VIEWTEACH_BLESS=1)", path.display()))
-        .to_luma8();
+    let want = image::open(&path).unwrap_or_else(|e| panic!("{}: {e} (bless with VIEWTEACH_BLESS=1)", path.display())).to_luma8();
     assert_eq!((want.width(), want.height()), (w, h), "{name}: golden size");
-    let differing = want
-        .as_raw()
-        .iter()
-        .zip(image)
-        .filter(|(a, b)| a != b)
-        .count();
+    let differing = want.as_raw().iter().zip(image).filter(|(a, b)| a != b).count();
     if differing > 0 {
         let dir = PathBuf::from("target/golden-diff");
         std::fs::create_dir_all(&dir).unwrap();
         let mut diff = image::RgbImage::new(w, h);
         for (i, (a, b)) in want.as_raw().iter().zip(image).enumerate() {
-            let px = if a != b {
-                [255, 0, 0]
-            } else {
-                [*b / 2, *b / 2, *b / 2]
-            };
+            let px = if a != b { [255, 0, 0] } else { [*b / 2, *b / 2, *b / 2] };
             diff.put_pixel(i as u32 % w, i as u32 / w, image::Rgb(px));
         }
         diff.save(dir.join(format!("{name}.png"))).unwrap();
-        viewteach::io::write_gray_png(&dir.join(format!("{name}.actual.png")), w, h, image)
-            .unwrap();
-        panic!(
-            "{name}: {differing} pixels differ from {}; diff in target/golden-diff/",
-            path.display()
-        );
+        viewteach::io::write_gray_png(&dir.join(format!("{name}.actual.png")), w, h, image).unwrap();
+        panic!("{name}: {differing} pixels differ from {}; diff in target/golden-diff/", path.display());
     }
 }
 
 #[test]
 fn golden_cube_alone() {
     let s = push();
-    let img = render(
-        &s,
-        CubeStart {
-            x: 0.02,
-            y: 0.01,
-            yaw: 0.3,
-        },
-        s.physics.hand.initial,
-        &[1],
-    );
+    let img = render(&s, CubeStart { x: 0.02, y: 0.01, yaw: 0.3 }, s.physics.hand.initial, &[1]);
     assert!(img.iter().any(|&p| p > 200), "cube is drawn bright");
     golden("cube_alone", &img, s.camera.width, s.camera.height);
 }
@@ -93,16 +69,7 @@ fn golden_cube_alone() {
 fn golden_hand_alone() {
     let s = push();
     let hand = [0.0, 0.02, 0.08, 0.4, 0.25];
-    let img = render(
-        &s,
-        CubeStart {
-            x: 0.0,
-            y: 0.0,
-            yaw: 0.0,
-        },
-        hand,
-        &[2, 3, 4, 5, 6, 7, 8],
-    );
+    let img = render(&s, CubeStart { x: 0.0, y: 0.0, yaw: 0.0 }, hand, &[2, 3, 4, 5, 6, 7, 8]);
     golden("hand_alone", &img, s.camera.width, s.camera.height);
 }
 
@@ -112,33 +79,11 @@ fn golden_occlusion_hand_in_front_of_cube() {
     // The hand is between the camera (at −y) and the cube.
     let hand = [0.03, -0.06, 0.1, 0.0, 0.0];
     let all: Vec<usize> = (0..SHAPES_PER_EPISODE).collect();
-    let img = render(
-        &s,
-        CubeStart {
-            x: 0.03,
-            y: 0.03,
-            yaw: 0.0,
-        },
-        hand,
-        &all,
-    );
+    let img = render(&s, CubeStart { x: 0.03, y: 0.03, yaw: 0.0 }, hand, &all);
     golden("occlusion", &img, s.camera.width, s.camera.height);
     // Occlusion is real: the hand hides part of the cube that is visible without it.
-    let cube_only = render(
-        &s,
-        CubeStart {
-            x: 0.03,
-            y: 0.03,
-            yaw: 0.0,
-        },
-        hand,
-        &[0, 1],
-    );
-    let hidden = img
-        .iter()
-        .zip(&cube_only)
-        .filter(|(a, b)| **b > 200 && **a < 100)
-        .count();
+    let cube_only = render(&s, CubeStart { x: 0.03, y: 0.03, yaw: 0.0 }, hand, &[0, 1]);
+    let hidden = img.iter().zip(&cube_only).filter(|(a, b)| **b > 200 && **a < 100).count();
     assert!(hidden > 20, "hand hides {hidden} cube pixels");
 }
 
@@ -176,11 +121,7 @@ fn shared_edges_leave_no_gap_and_draw_no_pixel_twice() {
             let b = v[j * (n + 1) + i + 1];
             let c = v[(j + 1) * (n + 1) + i];
             let d = v[(j + 1) * (n + 1) + i + 1];
-            let tris = if (i + j) % 2 == 0 {
-                [[a, b, d], [a, d, c]]
-            } else {
-                [[a, b, c], [b, d, c]]
-            };
+            let tris = if (i + j) % 2 == 0 { [[a, b, d], [a, d, c]] } else { [[a, b, c], [b, d, c]] };
             for t in tris {
                 fill_triangle(t, w, h, |row, xa, xb, _, _| {
                     for x in xa..xb {
@@ -194,12 +135,7 @@ fn shared_edges_leave_no_gap_and_draw_no_pixel_twice() {
         for x in 0..w {
             let (cx, cy) = (x as f32 + 0.5, y as f32 + 0.5);
             let inside = cx >= x0 && cx < x1 && cy >= y0 && cy < y1;
-            assert_eq!(
-                count[y * w + x],
-                inside as u8,
-                "pixel ({x}, {y}) covered {} times",
-                count[y * w + x]
-            );
+            assert_eq!(count[y * w + x], inside as u8, "pixel ({x}, {y}) covered {} times", count[y * w + x]);
         }
     }
 }
@@ -208,42 +144,10 @@ fn shared_edges_leave_no_gap_and_draw_no_pixel_twice() {
 fn moving_the_cube_one_centimetre_changes_the_image_and_rendering_repeats_exactly() {
     let s = push();
     let all: Vec<usize> = (0..SHAPES_PER_EPISODE).collect();
-    let a = render(
-        &s,
-        CubeStart {
-            x: 0.0,
-            y: 0.0,
-            yaw: 0.0,
-        },
-        s.physics.hand.initial,
-        &all,
-    );
-    let b = render(
-        &s,
-        CubeStart {
-            x: 0.01,
-            y: 0.0,
-            yaw: 0.0,
-        },
-        s.physics.hand.initial,
-        &all,
-    );
-    let again = render(
-        &s,
-        CubeStart {
-            x: 0.0,
-            y: 0.0,
-            yaw: 0.0,
-        },
-        s.physics.hand.initial,
-        &all,
-    );
-    let mad: f64 = a
-        .iter()
-        .zip(&b)
-        .map(|(p, q)| (*p as f64 - *q as f64).abs())
-        .sum::<f64>()
-        / a.len() as f64;
+    let a = render(&s, CubeStart { x: 0.0, y: 0.0, yaw: 0.0 }, s.physics.hand.initial, &all);
+    let b = render(&s, CubeStart { x: 0.01, y: 0.0, yaw: 0.0 }, s.physics.hand.initial, &all);
+    let again = render(&s, CubeStart { x: 0.0, y: 0.0, yaw: 0.0 }, s.physics.hand.initial, &all);
+    let mad: f64 = a.iter().zip(&b).map(|(p, q)| (*p as f64 - *q as f64).abs()).sum::<f64>() / a.len() as f64;
     println!("mean absolute pixel difference for 1 cm: {mad:.4}");
     assert!(mad > 0.0);
     assert_eq!(a, again, "the same state renders the same bytes");

@@ -16,13 +16,7 @@ fn trained(name: &str) -> (Scene, Demo, Model) {
     let scene = Scene::load(format!("scenes/{name}.toml")).unwrap();
     let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
     let bytes = demo.to_bytes().unwrap();
-    let t = train_supervised(
-        &scene,
-        &[(format!("{name}.demo"), demo.clone(), bytes_hash(&bytes))],
-        1,
-        |_, _| {},
-    )
-    .unwrap();
+    let t = train_supervised(&scene, &[(format!("{name}.demo"), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap();
     (scene, demo, t.model)
 }
 
@@ -30,27 +24,12 @@ fn trained(name: &str) -> (Scene, Demo, Model) {
 fn one_demonstration_per_task_plays_back_successfully_by_both_notions() {
     for name in ["push", "pick_place"] {
         let (scene, demo, model) = trained(name);
-        assert!(
-            (50..=120).contains(&demo.len()),
-            "{name}: one ~100-step demo, got {}",
-            demo.len()
-        );
+        assert!((50..=120).contains(&demo.len()), "{name}: one ~100-step demo, got {}", demo.len());
         let (reports, _) = play(&scene, &model, &[scene_start(&scene)]);
         let r = &reports[0];
-        println!(
-            "{name}: {:?} after {} steps, return {:.3}, final distance {:.4}",
-            r.status, r.steps, r.ret, r.final_distance
-        );
-        assert!(
-            r.reached_goal(),
-            "{name}: view-based goal not reached: {:?}",
-            r.status
-        );
-        assert!(
-            r.success,
-            "{name}: true-state success failed, final distance {}",
-            r.final_distance
-        );
+        println!("{name}: {:?} after {} steps, return {:.3}, final distance {:.4}", r.status, r.steps, r.ret, r.final_distance);
+        assert!(r.reached_goal(), "{name}: view-based goal not reached: {:?}", r.status);
+        assert!(r.success, "{name}: true-state success failed, final distance {}", r.final_distance);
     }
 }
 
@@ -85,21 +64,11 @@ fn model_files_round_trip_and_bad_ones_give_clear_errors() {
         let q = tmp(name);
         std::fs::write(&q, bytes).unwrap();
         let e = Model::load(&q).expect_err(name).to_string();
-        assert!(
-            e.starts_with(&q.display().to_string()) && e.contains(needle),
-            "{name}: {e}"
-        );
+        assert!(e.starts_with(&q.display().to_string()) && e.contains(needle), "{name}: {e}");
     };
-    bad(
-        "trunc.model",
-        &good[..good.len() - 100],
-        "truncated or corrupt",
-    );
+    bad("trunc.model", &good[..good.len() - 100], "truncated or corrupt");
     bad("empty.model", &[], "truncated or corrupt");
-    let demo_bytes = scripted_demos(&scene, &[scene_start(&scene)])
-        .remove(0)
-        .to_bytes()
-        .unwrap();
+    let demo_bytes = scripted_demos(&scene, &[scene_start(&scene)]).remove(0).to_bytes().unwrap();
     bad("demo-as-model.model", &demo_bytes, "viewteach-demo");
     let mut nan = model.clone();
     nan.policy.net.w2[3] = f32::NAN;
@@ -107,11 +76,7 @@ fn model_files_round_trip_and_bad_ones_give_clear_errors() {
     let mut shape = model.clone();
     shape.policy.active.pop();
     shape.policy.increment.pop();
-    bad(
-        "dofs.model",
-        &shape.to_bytes().unwrap(),
-        "tensor `w1` has shape",
-    );
+    bad("dofs.model", &shape.to_bytes().unwrap(), "tensor `w1` has shape");
 
     // A model does not run in another task's scene.
     let pick = Scene::load("scenes/pick_place.toml").unwrap();

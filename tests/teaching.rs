@@ -22,14 +22,7 @@ fn scripted_demos_succeed_from_every_start_of_a_5x5_grid_for_both_tasks() {
         let mut lens = Vec::new();
         for (d, s) in demos.iter().zip(&starts) {
             let o = demo_outcome(&scene, d);
-            assert!(
-                o.success,
-                "{name} from ({:.3}, {:.3}, yaw {:.2}): {o:?} after {} records",
-                s.x,
-                s.y,
-                s.yaw,
-                d.len()
-            );
+            assert!(o.success, "{name} from ({:.3}, {:.3}, yaw {:.2}): {o:?} after {} records", s.x, s.y, s.yaw, d.len());
             lens.push(d.len());
             // Non-zero actions only on active DOFs, and the last record is the goal with Δx = 0.
             let last = d.len() - 1;
@@ -65,10 +58,7 @@ fn scripted_demos_are_deterministic_and_replay_bit_for_bit() {
         let mut c = a.clone();
         let k = c.actions.iter().position(|v| *v != 0.0).unwrap();
         c.actions[k] = -c.actions[k];
-        assert!(
-            !replay(&scene, &c).identical(),
-            "{name}: altered actions must not replay identically"
-        );
+        assert!(!replay(&scene, &c).identical(), "{name}: altered actions must not replay identically");
     }
 }
 
@@ -80,11 +70,7 @@ fn tmp(name: &str) -> std::path::PathBuf {
 
 fn push_demo() -> (Scene, Demo) {
     let scene = Scene::load("scenes/push.toml").unwrap();
-    let start = CubeStart {
-        x: 0.0,
-        y: 0.0,
-        yaw: 0.0,
-    };
+    let start = CubeStart { x: 0.0, y: 0.0, yaw: 0.0 };
     let d = scripted_demos(&scene, &[start]).remove(0);
     (scene, d)
 }
@@ -110,41 +96,22 @@ fn bad_demo_files_give_clear_errors_naming_the_file() {
         let e = Demo::load(&p).expect_err(name);
         let s = e.to_string();
         assert!(s.starts_with(&p.display().to_string()), "{s}");
-        assert!(
-            s.contains(needle),
-            "{name}: `{s}` should mention `{needle}`"
-        );
+        assert!(s.contains(needle), "{name}: `{s}` should mention `{needle}`");
     };
-    check(
-        "truncated.demo",
-        &good[..good.len() / 3],
-        "truncated or corrupt",
-    );
+    check("truncated.demo", &good[..good.len() / 3], "truncated or corrupt");
     check("empty.demo", &[], "truncated or corrupt");
-    check(
-        "garbage.demo",
-        b"this is not a demo file at all, just text",
-        "truncated or corrupt",
-    );
+    check("garbage.demo", b"this is not a demo file at all, just text", "truncated or corrupt");
 
     // Wrong shapes: `actions` claims [A, T] instead of [T, A] (same byte count).
     let t = d.len();
-    let shape = replace_once(
-        &good,
-        format!("[{t},3]").as_bytes(),
-        format!("[3,{t}]").as_bytes(),
-    );
+    let shape = replace_once(&good, format!("[{t},3]").as_bytes(), format!("[3,{t}]").as_bytes());
     check("shape.demo", &shape, "tensor `actions` has shape");
 
     let mut nan = d.clone();
     nan.dof[7] = f32::NAN;
     check("nan.demo", &nan.to_bytes().unwrap(), "non-finite");
 
-    let v2 = replace_once(
-        &good,
-        b"\"format_version\":\"1\"",
-        b"\"format_version\":\"9\"",
-    );
+    let v2 = replace_once(&good, b"\"format_version\":\"1\"", b"\"format_version\":\"9\"");
     check("version.demo", &v2, "format_version 9");
 
     // Another scene / other DOFs / other image size.
@@ -155,30 +122,17 @@ fn bad_demo_files_give_clear_errors_naming_the_file() {
     assert!(e.contains("active DOFs"), "{e}");
     let mut small = scene.clone();
     small.camera.width = 128;
-    assert!(
-        d.check_matches(&small, &p)
-            .unwrap_err()
-            .to_string()
-            .contains("128")
-    );
+    assert!(d.check_matches(&small, &p).unwrap_err().to_string().contains("128"));
     let mut edited = scene.clone();
     edited.text = edited.text.replace("friction = 0.6", "friction = 0.7");
-    assert!(
-        d.check_matches(&edited, &p)
-            .unwrap_err()
-            .to_string()
-            .contains("hash")
-    );
+    assert!(d.check_matches(&edited, &p).unwrap_err().to_string().contains("hash"));
     let _ = Path::new("");
 }
 
 /// Replaces the first occurrence of `from` by `to` (same length) in `bytes`.
 fn replace_once(bytes: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
     assert_eq!(from.len(), to.len());
-    let i = bytes
-        .windows(from.len())
-        .position(|w| w == from)
-        .expect("pattern in header");
+    let i = bytes.windows(from.len()).position(|w| w == from).expect("pattern in header");
     let mut v = bytes.to_vec();
     v[i..i + to.len()].copy_from_slice(to);
     v

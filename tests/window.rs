@@ -8,13 +8,7 @@ use std::time::{Duration, Instant};
 use viewteach::demo::Demo;
 
 fn have(tool: &str) -> bool {
-    Command::new("sh")
-        .arg("-c")
-        .arg(format!("command -v {tool}"))
-        .stdout(Stdio::null())
-        .status()
-        .map(|s| s.success())
-        .unwrap_or(false)
+    Command::new("sh").arg("-c").arg(format!("command -v {tool}")).stdout(Stdio::null()).status().map(|s| s.success()).unwrap_or(false)
 }
 
 struct Kill(std::process::Child);
@@ -26,11 +20,7 @@ impl Drop for Kill {
 }
 
 fn xdotool(display: &str, args: &[&str]) -> String {
-    let out = Command::new("xdotool")
-        .args(args)
-        .env("DISPLAY", display)
-        .output()
-        .expect("xdotool runs");
+    let out = Command::new("xdotool").args(args).env("DISPLAY", display).output().expect("xdotool runs");
     String::from_utf8_lossy(&out.stdout).into_owned()
 }
 
@@ -47,14 +37,7 @@ fn teaching_window_records_a_demo_from_key_presses() {
     let display = format!(":{}", 50 + std::process::id() % 400);
     let _x = Kill(
         Command::new("Xvfb")
-            .args([
-                display.as_str(),
-                "-screen",
-                "0",
-                "800x700x24",
-                "-nolisten",
-                "tcp",
-            ])
+            .args([display.as_str(), "-screen", "0", "800x700x24", "-nolisten", "tcp"])
             .stdout(Stdio::null())
             .stderr(Stdio::null())
             .spawn()
@@ -85,10 +68,7 @@ fn teaching_window_records_a_demo_from_key_presses() {
         if let Some(id) = w.lines().next() {
             break id.trim().to_string();
         }
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "the teaching window did not appear"
-        );
+        assert!(t0.elapsed() < Duration::from_secs(20), "the teaching window did not appear");
         std::thread::sleep(Duration::from_millis(100));
     };
     xdotool(&display, &["windowfocus", &wid]);
@@ -108,10 +88,7 @@ fn teaching_window_records_a_demo_from_key_presses() {
         if let Some(s) = teach.0.try_wait().unwrap() {
             break s;
         }
-        assert!(
-            t0.elapsed() < Duration::from_secs(20),
-            "viewteach teach did not exit after Enter"
-        );
+        assert!(t0.elapsed() < Duration::from_secs(20), "viewteach teach did not exit after Enter");
         std::thread::sleep(Duration::from_millis(100));
     };
     assert!(status.success(), "teach exited with {status}");
@@ -122,19 +99,12 @@ fn teaching_window_records_a_demo_from_key_presses() {
     // Actions are the active DOFs' (x, y, theta) only; x, y and theta were all pressed.
     assert_eq!(d.active.len(), 3);
     let col_nonzero = |j: usize| (0..d.len()).any(|t| d.actions[t * 3 + j] != 0.0);
-    assert!(
-        col_nonzero(0) && col_nonzero(1) && col_nonzero(2),
-        "x, y and theta presses were recorded"
-    );
+    assert!(col_nonzero(0) && col_nonzero(1) && col_nonzero(2), "x, y and theta presses were recorded");
     for t in 0..d.len() {
         let a = d.action_full(t);
         assert_eq!(a[2], 0.0, "z is inactive");
         assert_eq!(a[4], 0.0, "alpha is inactive");
     }
-    assert_ne!(
-        d.frame(0),
-        d.frame(d.len() - 1),
-        "the images change as the hand moves"
-    );
+    assert_ne!(d.frame(0), d.frame(d.len() - 1), "the images change as the hand moves");
     let _ = std::fs::remove_file(&out);
 }

@@ -8,24 +8,15 @@ use viewteach::bench::{spread_starts, sweep_action};
 use viewteach::scene::Scene;
 
 fn bundled_scenes() -> Vec<Scene> {
-    let mut v: Vec<_> = std::fs::read_dir("scenes")
-        .unwrap()
-        .map(|e| e.unwrap().path())
-        .filter(|p| p.extension().is_some_and(|x| x == "toml"))
-        .collect();
+    let mut v: Vec<_> =
+        std::fs::read_dir("scenes").unwrap().map(|e| e.unwrap().path()).filter(|p| p.extension().is_some_and(|x| x == "toml")).collect();
     v.sort();
     assert!(v.len() >= 2, "bundled scenes exist");
-    v.iter()
-        .map(|p| Scene::load(p).unwrap_or_else(|e| panic!("{e}")))
-        .collect()
+    v.iter().map(|p| Scene::load(p).unwrap_or_else(|e| panic!("{e}"))).collect()
 }
 
 /// Runs `ticks` control steps of the sweep action; returns every frame and snapshot at the end.
-fn run(
-    scene: &Scene,
-    starts: &[vt_physics::CubeStart],
-    ticks: usize,
-) -> (Vec<Vec<u8>>, Vec<viewteach::app::EpisodeSnapshot>) {
+fn run(scene: &Scene, starts: &[vt_physics::CubeStart], ticks: usize) -> (Vec<Vec<u8>>, Vec<viewteach::app::EpisodeSnapshot>) {
     let mut app = build_app(scene, starts);
     for t in 0..ticks {
         let a = sweep_action(scene, t);
@@ -47,22 +38,11 @@ fn every_bundled_scene_loads_spawns_steps_and_renders_without_nan() {
             app.update();
         }
         for (k, s) in snapshot(&mut app).iter().enumerate() {
-            assert!(
-                s.hand.dof.iter().all(|v| v.is_finite()),
-                "{}: NaN hand",
-                scene.meta.name
-            );
+            assert!(s.hand.dof.iter().all(|v| v.is_finite()), "{}: NaN hand", scene.meta.name);
             assert!(s.cube.pose.is_finite(), "{}: NaN cube", scene.meta.name);
             let img = frame(&app, k);
-            assert_eq!(
-                img.len(),
-                (scene.camera.width * scene.camera.height) as usize
-            );
-            assert!(
-                img.iter().any(|&p| p != img[0]),
-                "{}: blank image",
-                scene.meta.name
-            );
+            assert_eq!(img.len(), (scene.camera.width * scene.camera.height) as usize);
+            assert!(img.iter().any(|&p| p != img[0]), "{}: blank image", scene.meta.name);
         }
     }
 }
@@ -102,8 +82,7 @@ fn push_text() -> String {
 #[test]
 fn malformed_scene_files_name_file_line_and_key() {
     let good = push_text();
-    let line_of =
-        |needle: &str, text: &str| text.lines().position(|l| l.starts_with(needle)).unwrap() + 1;
+    let line_of = |needle: &str, text: &str| text.lines().position(|l| l.starts_with(needle)).unwrap() + 1;
 
     // Unknown key.
     let t = good.replace("mass = 0.1", "mass = 0.1\nmas = 0.2");
@@ -129,16 +108,10 @@ fn malformed_scene_files_name_file_line_and_key() {
     assert_eq!(e.key.as_deref(), Some("cube.mass"), "{e}");
     assert_eq!(e.line, Some(line_of("mass =", &t)), "{e}");
     let shown = e.to_string();
-    assert!(
-        shown.starts_with("bad.toml:") && shown.contains("cube.mass"),
-        "{shown}"
-    );
+    assert!(shown.starts_with("bad.toml:") && shown.contains("cube.mass"), "{shown}");
 
     // An unknown DOF name and a truncated file are errors too, not panics.
-    let e = parse_err(&good.replace(
-        "active = [\"x\", \"y\", \"theta\"]",
-        "active = [\"x\", \"w\"]",
-    ));
+    let e = parse_err(&good.replace("active = [\"x\", \"y\", \"theta\"]", "active = [\"x\", \"w\"]"));
     assert_eq!(e.key.as_deref(), Some("hand.active"), "{e}");
     parse_err(&good[..good.len() / 2]);
     parse_err("");
@@ -150,18 +123,11 @@ fn check_command_reports_bad_files_and_exits_non_zero() {
     std::fs::create_dir_all(&dir).unwrap();
     let bad = dir.join("neg.toml");
     std::fs::write(&bad, push_text().replace("mass = 0.1", "mass = -1.0")).unwrap();
-    let out = std::process::Command::new(env!("CARGO_BIN_EXE_viewteach"))
-        .args(["check", "scenes/push.toml"])
-        .arg(&bad)
-        .output()
-        .unwrap();
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_viewteach")).args(["check", "scenes/push.toml"]).arg(&bad).output().unwrap();
     let stdout = String::from_utf8_lossy(&out.stdout);
     assert!(!out.status.success());
     assert!(stdout.contains("ok   scenes/push.toml"), "{stdout}");
-    assert!(
-        stdout.contains("neg.toml:") && stdout.contains("cube.mass"),
-        "{stdout}"
-    );
+    assert!(stdout.contains("neg.toml:") && stdout.contains("cube.mass"), "{stdout}");
 }
 
 #[test]

@@ -87,16 +87,12 @@ impl CameraConfig {
         if !finite(&self.eye) {
             return err("eye", "must be finite");
         }
-        if !finite(&self.look_at) || Vec3::from(self.eye).distance(Vec3::from(self.look_at)) < 1e-4
-        {
+        if !finite(&self.look_at) || Vec3::from(self.eye).distance(Vec3::from(self.look_at)) < 1e-4 {
             return err("look_at", "must be finite and differ from eye");
         }
         let fwd = (Vec3::from(self.look_at) - Vec3::from(self.eye)).normalize();
         if !finite(&self.up) || fwd.cross(Vec3::from(self.up)).length() < 1e-4 {
-            return err(
-                "up",
-                "must be finite and not parallel to the view direction",
-            );
+            return err("up", "must be finite and not parallel to the view direction");
         }
         if !(self.fov_y_deg > 1.0 && self.fov_y_deg < 170.0) {
             return err("fov_y_deg", "must be in (1, 170) degrees");
@@ -130,18 +126,9 @@ impl CameraConfig {
     /// The rasterizer's precomputed camera.
     pub fn intrinsics(&self) -> Intrinsics {
         let eye = Vec3::from(self.eye);
-        let view = glam::camera::rh::view::look_at_mat4(
-            eye,
-            Vec3::from(self.look_at),
-            Vec3::from(self.up),
-        );
+        let view = glam::camera::rh::view::look_at_mat4(eye, Vec3::from(self.look_at), Vec3::from(self.up));
         let aspect = self.width as f32 / self.height as f32;
-        let proj = glam::camera::rh::proj::opengl::perspective(
-            self.fov_y_deg.to_radians(),
-            aspect,
-            self.near,
-            self.far,
-        );
+        let proj = glam::camera::rh::proj::opengl::perspective(self.fov_y_deg.to_radians(), aspect, self.near, self.far);
         Intrinsics {
             width: self.width as usize,
             height: self.height as usize,
@@ -201,20 +188,14 @@ impl Plugin for CameraPlugin {
     fn build(&self, app: &mut App) {
         let n = app.world().resource::<BatchSize>().0;
         let intrinsics = self.config.intrinsics();
-        let frames = FrameBatch {
-            width: intrinsics.width,
-            height: intrinsics.height,
-            pixels: vec![0; n * intrinsics.width * intrinsics.height],
-        };
+        let frames =
+            FrameBatch { width: intrinsics.width, height: intrinsics.height, pixels: vec![0; n * intrinsics.width * intrinsics.height] };
         for k in 0..n {
             app.world_mut().spawn((Camera, Slot(k as u32)));
         }
-        app.insert_resource(CameraModel {
-            config: self.config.clone(),
-            intrinsics,
-        })
-        .insert_resource(frames)
-        .add_systems(Update, render_views.in_set(SimSet::Render));
+        app.insert_resource(CameraModel { config: self.config.clone(), intrinsics })
+            .insert_resource(frames)
+            .add_systems(Update, render_views.in_set(SimSet::Render));
         let world = app.world_mut();
         let _ = world.run_system_cached(render_views);
     }
@@ -226,12 +207,7 @@ thread_local! {
 }
 
 /// Renders one episode's boxes into `image`, using this thread's depth buffer.
-pub fn render_frame(
-    cam: &Intrinsics,
-    shapes: &SceneShapes,
-    poses: &[vt_core::Pose],
-    image: &mut [u8],
-) {
+pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Pose], image: &mut [u8]) {
     DEPTH.with(|d| {
         let mut depth = d.borrow_mut();
         let n = cam.width * cam.height;
@@ -250,14 +226,15 @@ pub fn render_views(
     shapes: Res<SceneShapes>,
     poses: Res<PoseBatch>,
     mut frames: ResMut<FrameBatch>,
+    clock: Option<ResMut<vt_core::StageClock>>,
 ) {
+    let t0 = std::time::Instant::now();
     let cam = model.intrinsics;
     let n = frames.frame_len();
-    frames
-        .pixels
-        .par_chunks_mut(n)
-        .enumerate()
-        .for_each(|(slot, image)| {
-            render_frame(&cam, &shapes, poses.row(slot), image);
-        });
+    frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
+        render_frame(&cam, &shapes, poses.row(slot), image);
+    });
+    if let Some(mut c) = clock {
+        c.render += t0.elapsed().as_secs_f64();
+    }
 }

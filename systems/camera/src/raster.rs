@@ -63,13 +63,7 @@ pub fn clear(cam: &Intrinsics, image: &mut [u8], depth: &mut [f32]) {
 
 /// Draws the boxes `shapes[i]` at `poses[i]` into `image` (8-bit gray, row-major, top row
 /// first) with z-buffer `depth`. Both buffers are `width × height` and owned by the caller.
-pub fn draw_boxes(
-    cam: &Intrinsics,
-    shapes: &[BoxShape],
-    poses: &[Pose],
-    image: &mut [u8],
-    depth: &mut [f32],
-) {
+pub fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) {
     assert_eq!(shapes.len(), poses.len(), "one pose per shape");
     assert_eq!(image.len(), cam.width * cam.height, "image size");
     assert_eq!(depth.len(), cam.width * cam.height, "depth size");
@@ -102,21 +96,11 @@ pub fn draw_boxes(
 const W_NEAR: f32 = 1e-3;
 
 /// Clips a clip-space triangle against w ≥ near (z ≥ −w in GL terms) and fills the result.
-fn draw_clip_triangle(
-    cam: &Intrinsics,
-    v: [Vec4; 3],
-    gray: u8,
-    image: &mut [u8],
-    depth: &mut [f32],
-) {
+fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8], depth: &mut [f32]) {
     let inside = |p: Vec4| p.z >= -p.w && p.w > W_NEAR;
     let n_in = v.iter().filter(|p| inside(**p)).count();
     if n_in == 3 {
-        let s = [
-            to_screen(cam, v[0]),
-            to_screen(cam, v[1]),
-            to_screen(cam, v[2]),
-        ];
+        let s = [to_screen(cam, v[0]), to_screen(cam, v[1]), to_screen(cam, v[2])];
         fill_triangle(s, cam.width, cam.height, |row, x0, x1, z0, dzdx| {
             shade_span(
                 &mut image[row * cam.width..(row + 1) * cam.width],
@@ -153,11 +137,7 @@ fn draw_clip_triangle(
     for k in 1..n.saturating_sub(1) {
         let tri = [poly[0], poly[k], poly[k + 1]];
         if tri.iter().all(|p| p.w > W_NEAR) {
-            let s = [
-                to_screen(cam, tri[0]),
-                to_screen(cam, tri[1]),
-                to_screen(cam, tri[2]),
-            ];
+            let s = [to_screen(cam, tri[0]), to_screen(cam, tri[1]), to_screen(cam, tri[2])];
             fill_triangle(s, cam.width, cam.height, |row, x0, x1, z0, dzdx| {
                 shade_span(
                     &mut image[row * cam.width..(row + 1) * cam.width],
@@ -176,25 +156,13 @@ fn draw_clip_triangle(
 /// Clip space → screen space: x right and y down in pixels, z = z_ndc.
 fn to_screen(cam: &Intrinsics, p: Vec4) -> Vec3 {
     let inv_w = 1.0 / p.w;
-    Vec3::new(
-        (p.x * inv_w * 0.5 + 0.5) * cam.width as f32,
-        (0.5 - p.y * inv_w * 0.5) * cam.height as f32,
-        p.z * inv_w,
-    )
+    Vec3::new((p.x * inv_w * 0.5 + 0.5) * cam.width as f32, (0.5 - p.y * inv_w * 0.5) * cam.height as f32, p.z * inv_w)
 }
 
 /// Depth-tested fill of pixels `x0..x1` of one row with gray level `gray`; `z0` is the depth
 /// at the centre of pixel `x0` and `dzdx` its step per pixel.
 #[inline]
-fn shade_span(
-    image_row: &mut [u8],
-    depth_row: &mut [f32],
-    x0: usize,
-    x1: usize,
-    z0: f32,
-    dzdx: f32,
-    gray: u8,
-) {
+fn shade_span(image_row: &mut [u8], depth_row: &mut [f32], x0: usize, x1: usize, z0: f32, dzdx: f32, gray: u8) {
     let d = &mut depth_row[x0..x1];
     let c = &mut image_row[x0..x1];
     for (i, (dp, cp)) in d.iter_mut().zip(c.iter_mut()).enumerate() {
@@ -209,23 +177,14 @@ fn shade_span(
 /// canonical order so that every triangle sharing the edge gets the same bits.
 #[inline]
 fn edge_x(a: Vec3, b: Vec3, yc: f32) -> f32 {
-    let (a, b) = if (a.y, a.x) <= (b.y, b.x) {
-        (a, b)
-    } else {
-        (b, a)
-    };
+    let (a, b) = if (a.y, a.x) <= (b.y, b.x) { (a, b) } else { (b, a) };
     a.x + (yc - a.y) * ((b.x - a.x) / (b.y - a.y))
 }
 
 /// Scan-converts a screen-space triangle (x, y in pixels, z depth) and calls
 /// `span(row, x0, x1, z_at_x0, dz_dx)` for every non-empty row span, clipped to the image.
 /// Exposed so coverage can be tested without shading (see the shared-edge test).
-pub fn fill_triangle(
-    v: [Vec3; 3],
-    width: usize,
-    height: usize,
-    mut span: impl FnMut(usize, usize, usize, f32, f32),
-) {
+pub fn fill_triangle(v: [Vec3; 3], width: usize, height: usize, mut span: impl FnMut(usize, usize, usize, f32, f32)) {
     let mut s = v;
     s.sort_by(|a, b| a.y.total_cmp(&b.y));
     let [v0, v1, v2] = s;
@@ -244,11 +203,7 @@ pub fn fill_triangle(
     for row in y_start..y_end {
         let yc = row as f32 + 0.5;
         let xa = edge_x(v0, v2, yc);
-        let xb = if yc < v1.y {
-            edge_x(v0, v1, yc)
-        } else {
-            edge_x(v1, v2, yc)
-        };
+        let xb = if yc < v1.y { edge_x(v0, v1, yc) } else { edge_x(v1, v2, yc) };
         let (xl, xr) = if xa <= xb { (xa, xb) } else { (xb, xa) };
         let x0 = (xl - 0.5).ceil().clamp(0.0, width as f32) as usize;
         let x1 = (xr - 0.5).ceil().clamp(0.0, width as f32) as usize;

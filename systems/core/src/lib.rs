@@ -38,15 +38,7 @@ impl Plugin for CorePlugin {
     fn build(&self, app: &mut App) {
         app.configure_sets(
             Update,
-            (
-                SimSet::ApplyActions,
-                SimSet::StepPhysics,
-                SimSet::Render,
-                SimSet::Project,
-                SimSet::Reward,
-                SimSet::Act,
-                SimSet::Learn,
-            )
+            (SimSet::ApplyActions, SimSet::StepPhysics, SimSet::Render, SimSet::Project, SimSet::Reward, SimSet::Act, SimSet::Learn)
                 .chain(),
         );
     }
@@ -153,10 +145,7 @@ impl Default for Pose {
 
 impl Pose {
     /// The identity pose.
-    pub const IDENTITY: Pose = Pose {
-        translation: Vec3::ZERO,
-        rotation: Quat::IDENTITY,
-    };
+    pub const IDENTITY: Pose = Pose { translation: Vec3::ZERO, rotation: Quat::IDENTITY };
 
     /// Maps a point from body to world coordinates.
     pub fn transform_point(&self, p: Vec3) -> Vec3 {
@@ -208,10 +197,7 @@ impl PoseBatch {
 /// the SplitMix64 finaliser, so that nearby ids give unrelated streams. Every random draw in the
 /// engine comes from an RNG seeded through this function.
 pub fn derive_seed(run_seed: u64, stream: u64) -> u64 {
-    let mut z = run_seed
-        ^ stream
-            .wrapping_mul(0x9E37_79B9_7F4A_7C15)
-            .wrapping_add(0x632B_E59B_D9B4_E019);
+    let mut z = run_seed ^ stream.wrapping_mul(0x9E37_79B9_7F4A_7C15).wrapping_add(0x632B_E59B_D9B4_E019);
     z = (z ^ (z >> 30)).wrapping_mul(0xBF58_476D_1CE4_E5B9);
     z = (z ^ (z >> 27)).wrapping_mul(0x94D0_49BB_1331_11EB);
     z ^ (z >> 31)
@@ -234,4 +220,16 @@ mod tests {
             assert_eq!(d.index(), i);
         }
     }
+}
+
+/// Wall time spent in each stage, accumulated by the stage systems while the resource exists
+/// (for the paper's Tables II and III). Seconds.
+#[derive(Resource, Debug, Clone, Copy, Default, PartialEq)]
+pub struct StageClock {
+    /// Physics substeps.
+    pub physics: f64,
+    /// Rasterizing.
+    pub render: f64,
+    /// PCA projection.
+    pub project: f64,
 }

@@ -9,6 +9,7 @@
 //! Reward) scores it as r_t and decides whether the episode ended at s_t; the actor then picks
 //! a_t (stage Act); [`record_steps`] (stage Learn) keeps (s_t, a(s_t), a'(s_t), V(s_t), r_t).
 
+pub mod explore;
 pub mod reward;
 pub mod targets;
 
@@ -139,7 +140,9 @@ impl Trajectory {
 #[derive(Resource, Debug, Clone, Default)]
 pub struct ImageDistances(pub Vec<f32>);
 
-/// Adds [`compute_rewards`] in [`SimSet::Reward`] and [`record_steps`] in [`SimSet::Learn`].
+/// Adds [`compute_rewards`] in [`SimSet::Reward`], [`explore::explore_actions`] in
+/// [`SimSet::Act`] (after the actor; a no-op for agents without an
+/// [`explore::Exploration`]) and [`record_steps`] in [`SimSet::Learn`].
 pub struct LearningPlugin {
     /// The reward.
     pub reward: RewardModel,
@@ -149,13 +152,7 @@ impl Plugin for LearningPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(self.reward.clone())
             .init_resource::<ImageDistances>()
-            .add_systems(
-                Update,
-                (
-                    compute_rewards.in_set(SimSet::Reward),
-                    record_steps.in_set(SimSet::Learn),
-                ),
-            );
+            .add_systems(Update, (compute_rewards.in_set(SimSet::Reward), record_steps.in_set(SimSet::Learn)));
     }
 }
 
@@ -176,11 +173,7 @@ pub fn compute_rewards(
     let b = frames.pixels.len() / n;
     dists.0.resize(b, 0.0);
     let goal = &model.goal_image;
-    dists
-        .0
-        .par_iter_mut()
-        .zip(frames.pixels.par_chunks(n))
-        .for_each(|(d, img)| *d = reward::image_distance(img, goal));
+    dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal));
     hand_by_slot.clear();
     hand_by_slot.resize(b, ([0.0; N_DOF], None));
     for (slot, h, health) in &hands {
@@ -194,12 +187,7 @@ pub fn compute_rewards(
         let d_i = dists.0[slot.index()];
         let d_h = reward::hand_distance([dof[0], dof[1], dof[2]], model.hand_goal);
         let r = reward::reward(model.alpha_i, model.alpha_h, d_i, d_h);
-        *last = LastReward {
-            reward: r,
-            d_image: d_i,
-            d_hand: d_h,
-            fresh: true,
-        };
+        *last = LastReward { reward: r, d_image: d_i, d_hand: d_h, fresh: true };
         if let Some(why) = fault.or((!r.is_finite()).then_some("non-finite reward")) {
             ep.status = EpisodeStatus::Aborted(why);
             agent.active = false;
@@ -241,13 +229,7 @@ pub fn record_steps(
     hands: Query<(&Slot, &HandState, &HandCommand), With<Hand>>,
     cubes: Query<(&Slot, &vt_physics::CubeState)>,
     mut by_slot: Local<Vec<([f32; N_DOF], [f32; N_DOF], [f32; 3])>>,
-    mut agents: Query<(
-        &Slot,
-        &mut Agent,
-        &mut Episode,
-        &mut LastReward,
-        &mut Trajectory,
-    )>,
+    mut agents: Query<(&Slot, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory)>,
 ) {
     by_slot.clear();
     for (slot, h, cmd) in &hands {
@@ -294,4 +276,54 @@ pub fn record_steps(
             ep.actions += 1;
         }
     }
+}
+
+/// Parameters of the RL targets (Table I).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetParams {
+    /// γ.
+    pub gamma: f32,
+    /// β of eq. (5).
+    pub beta: f32,
+    /// ρ of eq. (11).
+    pub rho: f32,
+    /// r_fail, added to the reward of the step that reaches t_max.
+    pub r_fail: f32,
+    /// Divisor of values in the network's output.
+    pub value_scale: f32,
+}
+
+/// The desired outputs of one finished episode (§VI-A): for every transition s_t → s_{t+1},
+/// TD_error (eq. 4), T_c (eq. 5) and T_a (eq. 11), appended to `out` as (s_t, [T_a, T_c]).
+/// The last transition ends at the goal or at t_max (terminal: no bootstrap, r_fail added at
+/// t_max); an aborted episode contributes nothing. Returns the number of rows added.
+pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParams, out: &mut vt_policy::TrainSet) -> usize {
+    let n = traj.rows.len();
+    if n < 2 || matches!(status, EpisodeStatus::Aborted(_) | EpisodeStatus::Running) {
+        return 0;
+    }
+    let (n_in, a) = (out.n_in, out.n_out - 1);
+    let mut tgt = vec![0f32; a + 1];
+    for t in 0..n - 1 {
+        let last = t + 1 == n - 1;
+        let end = if !last {
+            StepEnd::Continue
+        } else if status == EpisodeStatus::Goal {
+            StepEnd::Goal
+        } else {
+            StepEnd::TimeLimit
+        };
+        let mut r_next = traj.rows[t + 1].reward;
+        if end == StepEnd::TimeLimit {
+            r_next += p.r_fail;
+        }
+        let td = targets::td_error(r_next, p.gamma, traj.rows[t + 1].value, traj.rows[t].value, end);
+        let mean = &traj.mean_actions[t * a..(t + 1) * a];
+        let taken = &traj.taken_actions[t * a..(t + 1) * a];
+        // T_a in the network's normalised action units; the TD error is in reward units.
+        targets::actor_target(mean, taken, p.rho, td, &mut tgt[..a]);
+        tgt[a] = targets::critic_target(traj.rows[t].value, p.beta, td) / p.value_scale;
+        out.push(&traj.inputs[t * n_in..(t + 1) * n_in], &tgt);
+    }
+    n - 1
 }

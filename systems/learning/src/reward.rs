@@ -9,11 +9,7 @@ pub fn image_distance(a: &[u8], goal: &[f32]) -> f32 {
     // does not depend on thread count or batch composition.
     let mut total = 0f64;
     for (ca, cg) in a.chunks(4096).zip(goal.chunks(4096)) {
-        let s: f32 = ca
-            .iter()
-            .zip(cg)
-            .map(|(&p, &g)| (p as f32 * (1.0 / 255.0) - g).abs())
-            .sum();
+        let s: f32 = ca.iter().zip(cg).map(|(&p, &g)| (p as f32 * (1.0 / 255.0) - g).abs()).sum();
         total += s as f64;
     }
     (total / a.len() as f64) as f32

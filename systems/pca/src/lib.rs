@@ -101,27 +101,16 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     }
     mean.iter_mut().for_each(|m| *m /= n as f64);
     let mut x = vec![0f64; n * n_pixel];
-    x.par_chunks_mut(n_pixel)
-        .zip(images.par_chunks_exact(n_pixel))
-        .for_each(|(row, img)| {
-            for ((d, &p), m) in row.iter_mut().zip(img).zip(&mean) {
-                *d = p as f64 / 255.0 - m;
-            }
-        });
+    x.par_chunks_mut(n_pixel).zip(images.par_chunks_exact(n_pixel)).for_each(|(row, img)| {
+        for ((d, &p), m) in row.iter_mut().zip(img).zip(&mean) {
+            *d = p as f64 / 255.0 - m;
+        }
+    });
     let xm = MatRef::from_row_major_slice(&x, n, n_pixel);
     // Gram matrix G = X Xᵀ (n × n).
     let mut g = faer::Mat::<f64>::zeros(n, n);
-    matmul(
-        g.as_mut(),
-        Accum::Replace,
-        xm,
-        xm.transpose(),
-        1.0,
-        Par::rayon(0),
-    );
-    let evd = g
-        .self_adjoint_eigen(Side::Lower)
-        .map_err(|e| PcaError::Eigen(format!("{e:?}")))?;
+    matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::rayon(0));
+    let evd = g.self_adjoint_eigen(Side::Lower).map_err(|e| PcaError::Eigen(format!("{e:?}")))?;
     let s = evd.S().column_vector();
     let u = evd.U();
     let lam_max = (0..n).map(|i| s[i]).fold(0.0f64, f64::max);
@@ -132,9 +121,8 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     let order: Vec<usize> = (0..n).rev().filter(|&i| s[i] > lam_max * 1e-9).collect();
     let rank = order.len().min(n - 1);
     let k = n_pc.min(rank);
-    let warning = (k < n_pc).then(|| {
-        format!("N_PC = {n_pc} requested, but {n} centred images have rank {rank}: using {k} principal components")
-    });
+    let warning =
+        (k < n_pc).then(|| format!("N_PC = {n_pc} requested, but {n} centred images have rank {rank}: using {k} principal components"));
     // u_i = Xᵀ v_i / sqrt(λ_i), laid out [P × k] row-major.
     let mut v = faer::Mat::<f64>::zeros(n, k);
     for (c, &i) in order.iter().take(k).enumerate() {
@@ -144,14 +132,7 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
         }
     }
     let mut basis64 = vec![0f64; n_pixel * k];
-    matmul(
-        MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k),
-        Accum::Replace,
-        xm.transpose(),
-        v.as_ref(),
-        1.0,
-        Par::rayon(0),
-    );
+    matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::rayon(0));
     // Fix each component's sign deterministically (largest-magnitude pixel positive).
     for c in 0..k {
         let (mut best, mut arg) = (0.0f64, 0);
@@ -169,20 +150,9 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
         }
     }
     let basis: Vec<f32> = basis64.iter().map(|&b| b as f32).collect();
-    let eigenvalues: Vec<f32> = order
-        .iter()
-        .take(k)
-        .map(|&i| (s[i] / (n - 1) as f64) as f32)
-        .collect();
+    let eigenvalues: Vec<f32> = order.iter().take(k).map(|&i| (s[i] / (n - 1) as f64) as f32).collect();
     let mean32: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
-    let mut model = PcaModel {
-        n_pixel,
-        n_pc: k,
-        mean: mean32,
-        basis,
-        eigenvalues,
-        offset: vec![0.0; k],
-    };
+    let mut model = PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k] };
     model.offset = model.compute_offset();
     Ok(Fit { model, warning })
 }
@@ -219,15 +189,9 @@ impl PcaModel {
         assert_eq!(pixels.len(), b * p, "pixels buffer");
         assert_eq!(scores.len(), b * k, "scores buffer");
         if split && b > ROW_BLOCK {
-            scores
-                .par_chunks_mut(ROW_BLOCK * k)
-                .zip(pixels.par_chunks(ROW_BLOCK * p))
-                .for_each(|(out, px)| self.project_block(px, out));
+            scores.par_chunks_mut(ROW_BLOCK * k).zip(pixels.par_chunks(ROW_BLOCK * p)).for_each(|(out, px)| self.project_block(px, out));
         } else {
-            for (out, px) in scores
-                .chunks_mut(ROW_BLOCK * k)
-                .zip(pixels.chunks(ROW_BLOCK * p))
-            {
+            for (out, px) in scores.chunks_mut(ROW_BLOCK * k).zip(pixels.chunks(ROW_BLOCK * p)) {
                 self.project_block(px, out);
             }
         }
@@ -306,9 +270,7 @@ impl PcaModel {
         let k = self.n_pc;
         let col: Vec<f32> = (0..self.n_pixel).map(|p| self.basis[p * k + i]).collect();
         let m = col.iter().fold(0f32, |a, v| a.max(v.abs())).max(1e-12);
-        col.iter()
-            .map(|v| (127.5 + 127.5 * v / m).round().clamp(0.0, 255.0) as u8)
-            .collect()
+        col.iter().map(|v| (127.5 + 127.5 * v / m).round().clamp(0.0, 255.0) as u8).collect()
     }
 }
 
@@ -340,13 +302,9 @@ impl Plugin for PcaPlugin {
     fn build(&self, app: &mut App) {
         let n = app.world().resource::<BatchSize>().0;
         let m = self.model.clone();
-        app.insert_resource(ScoreBatch {
-            n_pc: m.n_pc,
-            scores: vec![0.0; n * m.n_pc],
-            pixels: vec![0.0; n * m.n_pixel],
-        })
-        .insert_resource(m)
-        .add_systems(Update, project_frames.in_set(SimSet::Project));
+        app.insert_resource(ScoreBatch { n_pc: m.n_pc, scores: vec![0.0; n * m.n_pc], pixels: vec![0.0; n * m.n_pixel] })
+            .insert_resource(m)
+            .add_systems(Update, project_frames.in_set(SimSet::Project));
         let _ = app.world_mut().run_system_cached(project_frames);
     }
 }
@@ -357,20 +315,16 @@ pub fn project_frames(
     model: Res<PcaModel>,
     frames: Res<FrameBatch>,
     mut batch: ResMut<ScoreBatch>,
+    clock: Option<ResMut<vt_core::StageClock>>,
 ) {
+    let t0 = std::time::Instant::now();
     let b = frames.pixels.len() / model.n_pixel;
     let batch = &mut *batch;
-    batch
-        .pixels
-        .par_chunks_mut(model.n_pixel)
-        .zip(frames.pixels.par_chunks(model.n_pixel))
-        .for_each(|(d, s)| normalise_pixels(s, d));
-    model.project(
-        &batch.pixels,
-        b,
-        &mut batch.scores,
-        rayon::current_num_threads() >= 2,
-    );
+    batch.pixels.par_chunks_mut(model.n_pixel).zip(frames.pixels.par_chunks(model.n_pixel)).for_each(|(d, s)| normalise_pixels(s, d));
+    model.project(&batch.pixels, b, &mut batch.scores, rayon::current_num_threads() >= 2);
+    if let Some(mut c) = clock {
+        c.project += t0.elapsed().as_secs_f64();
+    }
 }
 
 #[cfg(test)]
@@ -397,24 +351,16 @@ mod tests {
         let imgs = images(n, side);
         let fit = fit(&imgs, n, side * side, 100).unwrap();
         let m = &fit.model;
-        assert!(
-            fit.warning.is_some(),
-            "24 images cannot give 100 components"
-        );
+        assert!(fit.warning.is_some(), "24 images cannot give 100 components");
         assert!(m.n_pc <= n - 1);
         for i in 0..m.n_pc {
             for j in 0..m.n_pc {
-                let dot: f64 = (0..m.n_pixel)
-                    .map(|p| m.basis[p * m.n_pc + i] as f64 * m.basis[p * m.n_pc + j] as f64)
-                    .sum();
+                let dot: f64 = (0..m.n_pixel).map(|p| m.basis[p * m.n_pc + i] as f64 * m.basis[p * m.n_pc + j] as f64).sum();
                 let want = if i == j { 1.0 } else { 0.0 };
                 assert!((dot - want).abs() < 1e-4, "u{i}·u{j} = {dot}");
             }
         }
-        assert!(
-            m.eigenvalues.windows(2).all(|w| w[0] >= w[1]),
-            "eigenvalues sorted"
-        );
+        assert!(m.eigenvalues.windows(2).all(|w| w[0] >= w[1]), "eigenvalues sorted");
         // With all components the training images come back (mean absolute error < 1 gray level).
         let mut px = vec![0f32; m.n_pixel];
         let mut w = vec![0f32; m.n_pc];
@@ -425,18 +371,10 @@ mod tests {
             normalise_pixels(img, &mut px);
             m.project(&px, 1, &mut w, false);
             m.reconstruct(&w, m.n_pc, &mut out);
-            let mae = img
-                .iter()
-                .zip(&out)
-                .map(|(a, b)| (*a as f32 - *b as f32).abs())
-                .sum::<f32>()
-                / m.n_pixel as f32;
+            let mae = img.iter().zip(&out).map(|(a, b)| (*a as f32 - *b as f32).abs()).sum::<f32>() / m.n_pixel as f32;
             worst = worst.max(mae);
         }
-        assert!(
-            worst < 1.0,
-            "mean absolute reconstruction error {worst} gray levels"
-        );
+        assert!(worst < 1.0, "mean absolute reconstruction error {worst} gray levels");
     }
 
     #[test]
@@ -452,12 +390,7 @@ mod tests {
             for k in 0..n {
                 let r = m.project_reference(&imgs[k * m.n_pixel..(k + 1) * m.n_pixel]);
                 for i in 0..m.n_pc {
-                    assert!(
-                        (scores[k * m.n_pc + i] - r[i]).abs() < 1e-3,
-                        "image {k} score {i}: {} vs {}",
-                        scores[k * m.n_pc + i],
-                        r[i]
-                    );
+                    assert!((scores[k * m.n_pc + i] - r[i]).abs() < 1e-3, "image {k} score {i}: {} vs {}", scores[k * m.n_pc + i], r[i]);
                 }
             }
         }
@@ -465,10 +398,7 @@ mod tests {
 
     #[test]
     fn too_few_or_identical_images_are_errors() {
-        assert_eq!(
-            fit(&[1, 2, 3, 4], 1, 4, 2).unwrap_err(),
-            PcaError::TooFewImages(1)
-        );
+        assert_eq!(fit(&[1, 2, 3, 4], 1, 4, 2).unwrap_err(), PcaError::TooFewImages(1));
         assert_eq!(fit(&[7; 12], 3, 4, 2).unwrap_err(), PcaError::NoVariance);
     }
 }

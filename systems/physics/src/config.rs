@@ -150,30 +150,15 @@ pub struct ConfigError {
 }
 
 fn check(ok: bool, key: &str, message: impl Into<String>) -> Result<(), ConfigError> {
-    if ok {
-        Ok(())
-    } else {
-        Err(ConfigError {
-            key: key.to_string(),
-            message: message.into(),
-        })
-    }
+    if ok { Ok(()) } else { Err(ConfigError { key: key.to_string(), message: message.into() }) }
 }
 
 fn positive(v: f32, key: &str) -> Result<(), ConfigError> {
-    check(
-        v.is_finite() && v > 0.0,
-        key,
-        format!("must be a positive number, got {v}"),
-    )
+    check(v.is_finite() && v > 0.0, key, format!("must be a positive number, got {v}"))
 }
 
 fn unit(v: f32, key: &str) -> Result<(), ConfigError> {
-    check(
-        v.is_finite() && (0.0..=1.0).contains(&v),
-        key,
-        format!("must be in [0, 1], got {v}"),
-    )
+    check(v.is_finite() && (0.0..=1.0).contains(&v), key, format!("must be in [0, 1], got {v}"))
 }
 
 impl PhysicsConfig {
@@ -183,40 +168,20 @@ impl PhysicsConfig {
         positive(t.size[0], "table.size")?;
         positive(t.size[1], "table.size")?;
         positive(t.thickness, "table.thickness")?;
-        check(
-            t.friction >= 0.0 && t.friction.is_finite(),
-            "table.friction",
-            "must be ≥ 0",
-        )?;
+        check(t.friction >= 0.0 && t.friction.is_finite(), "table.friction", "must be ≥ 0")?;
         unit(t.albedo, "table.albedo")?;
         let c = &self.cube;
         positive(c.size, "cube.size")?;
         positive(c.mass, "cube.mass")?;
-        check(
-            c.friction >= 0.0 && c.friction.is_finite(),
-            "cube.friction",
-            "must be ≥ 0",
-        )?;
-        check(
-            c.position.iter().all(|v| v.is_finite()),
-            "cube.position",
-            "must be finite",
-        )?;
-        check(
-            c.position[0].abs() < t.size[0] / 2.0 && c.position[1].abs() < t.size[1] / 2.0,
-            "cube.position",
-            "must lie on the table",
-        )?;
+        check(c.friction >= 0.0 && c.friction.is_finite(), "cube.friction", "must be ≥ 0")?;
+        check(c.position.iter().all(|v| v.is_finite()), "cube.position", "must be finite")?;
+        check(c.position[0].abs() < t.size[0] / 2.0 && c.position[1].abs() < t.size[1] / 2.0, "cube.position", "must lie on the table")?;
         check(c.yaw.is_finite(), "cube.yaw", "must be finite")?;
         unit(c.albedo, "cube.albedo")?;
         let h = &self.hand;
         for i in 0..N_DOF {
             let name = Dof::ALL[i].name();
-            check(
-                h.initial[i].is_finite(),
-                "hand.initial",
-                format!("{name} must be finite"),
-            )?;
+            check(h.initial[i].is_finite(), "hand.initial", format!("{name} must be finite"))?;
             check(
                 h.lower[i].is_finite() && h.upper[i].is_finite() && h.lower[i] <= h.upper[i],
                 "hand.lower",
@@ -225,34 +190,15 @@ impl PhysicsConfig {
             check(
                 (h.lower[i]..=h.upper[i]).contains(&h.initial[i]),
                 "hand.initial",
-                format!(
-                    "{name} = {} is outside [{}, {}]",
-                    h.initial[i], h.lower[i], h.upper[i]
-                ),
+                format!("{name} = {} is outside [{}, {}]", h.initial[i], h.lower[i], h.upper[i]),
             )?;
             positive(h.stiffness[i], "hand.stiffness")?;
-            check(
-                h.damping[i].is_finite() && h.damping[i] >= 0.0,
-                "hand.damping",
-                "must be ≥ 0",
-            )?;
-            check(
-                h.increment[i].is_finite() && h.increment[i] >= 0.0,
-                "hand.increment",
-                "must be ≥ 0",
-            )?;
+            check(h.damping[i].is_finite() && h.damping[i] >= 0.0, "hand.damping", "must be ≥ 0")?;
+            check(h.increment[i].is_finite() && h.increment[i] >= 0.0, "hand.increment", "must be ≥ 0")?;
         }
-        check(
-            !h.active.is_empty(),
-            "hand.active",
-            "at least one DOF must be active",
-        )?;
+        check(!h.active.is_empty(), "hand.active", "at least one DOF must be active")?;
         for (i, d) in h.active.iter().enumerate() {
-            check(
-                !h.active[..i].contains(d),
-                "hand.active",
-                format!("{} is listed twice", d.name()),
-            )?;
+            check(!h.active[..i].contains(d), "hand.active", format!("{} is listed twice", d.name()))?;
         }
         let g = &h.geometry;
         for v in g.palm_half_extents {
@@ -266,21 +212,9 @@ impl PhysicsConfig {
         let s = &self.sim;
         positive(s.dt, "sim.dt")?;
         check(s.dt <= 0.05, "sim.dt", "must be at most 0.05 s")?;
-        check(
-            (1..=64).contains(&s.substeps),
-            "sim.substeps",
-            "must be in 1..=64",
-        )?;
-        check(
-            s.gravity.is_finite() && s.gravity >= 0.0,
-            "sim.gravity",
-            "must be ≥ 0",
-        )?;
-        check(
-            (1..=64).contains(&s.solver_iterations),
-            "sim.solver_iterations",
-            "must be in 1..=64",
-        )?;
+        check((1..=64).contains(&s.substeps), "sim.substeps", "must be in 1..=64")?;
+        check(s.gravity.is_finite() && s.gravity >= 0.0, "sim.gravity", "must be ≥ 0")?;
+        check((1..=64).contains(&s.solver_iterations), "sim.solver_iterations", "must be in 1..=64")?;
         Ok(())
     }
 

@@ -19,9 +19,7 @@ use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 use vt_core::{N_DOF, Pose, PoseBatch, SceneShapes, SimSet, Slot};
 
-pub use config::{
-    ConfigError, CubeConfig, HandConfig, HandGeometry, PhysicsConfig, SimConfig, TableConfig,
-};
+pub use config::{ConfigError, CubeConfig, HandConfig, HandGeometry, PhysicsConfig, SimConfig, TableConfig};
 pub use world::{CubeStart, EpisodeWorld, SHAPES_PER_EPISODE};
 
 /// The static physics model shared by every episode (read-only after start-up).
@@ -91,70 +89,33 @@ impl Plugin for PhysicsPlugin {
     fn build(&self, app: &mut App) {
         let cfg = self.config.clone();
         let active = cfg.active_mask();
-        let worlds: Vec<EpisodeWorld> = self
-            .starts
-            .par_iter()
-            .map(|s| world::build_episode_world(&cfg, *s, cfg.hand.initial))
-            .collect();
+        let worlds: Vec<EpisodeWorld> = self.starts.par_iter().map(|s| world::build_episode_world(&cfg, *s, cfg.hand.initial)).collect();
         let shapes = world::scene_shapes(&cfg);
-        let mut poses = PoseBatch {
-            poses: vec![Pose::IDENTITY; worlds.len() * shapes.len()],
-            shapes_per_episode: shapes.len(),
-        };
-        poses
-            .poses
-            .par_chunks_mut(SHAPES_PER_EPISODE)
-            .zip(worlds.par_iter())
-            .for_each(|(row, ep)| world::write_poses(ep, row));
+        let mut poses = PoseBatch { poses: vec![Pose::IDENTITY; worlds.len() * shapes.len()], shapes_per_episode: shapes.len() };
+        poses.poses.par_chunks_mut(SHAPES_PER_EPISODE).zip(worlds.par_iter()).for_each(|(row, ep)| world::write_poses(ep, row));
         let world_mut = app.world_mut();
         for (k, ep) in worlds.iter().enumerate() {
             let slot = Slot(k as u32);
             let dof = world::read_hand_dofs(ep);
-            world_mut.spawn((
-                Hand,
-                slot,
-                HandState {
-                    dof,
-                    target: cfg.hand.initial,
-                },
-                HandCommand::default(),
-                PhysicsHealth::default(),
-            ));
-            world_mut.spawn((
-                Cube,
-                slot,
-                CubeState {
-                    pose: world::cube_pose(ep),
-                },
-            ));
+            world_mut.spawn((Hand, slot, HandState { dof, target: cfg.hand.initial }, HandCommand::default(), PhysicsHealth::default()));
+            world_mut.spawn((Cube, slot, CubeState { pose: world::cube_pose(ep) }));
         }
-        app.insert_resource(PhysicsModel {
-            config: cfg,
-            active,
-        })
-        .insert_resource(PhysicsWorlds(worlds))
-        .insert_resource(SceneShapes { shapes })
-        .insert_resource(poses)
-        .add_systems(
-            Update,
-            (
-                (apply_hand_commands, write_motor_targets)
-                    .chain()
-                    .in_set(SimSet::ApplyActions),
-                (step_physics_worlds, sync_physics_state)
-                    .chain()
-                    .in_set(SimSet::StepPhysics),
-            ),
-        );
+        app.insert_resource(PhysicsModel { config: cfg, active })
+            .insert_resource(PhysicsWorlds(worlds))
+            .insert_resource(SceneShapes { shapes })
+            .insert_resource(poses)
+            .add_systems(
+                Update,
+                (
+                    (apply_hand_commands, write_motor_targets).chain().in_set(SimSet::ApplyActions),
+                    (step_physics_worlds, sync_physics_state).chain().in_set(SimSet::StepPhysics),
+                ),
+            );
     }
 }
 
 /// Clamps `target + delta` to the limits for active DOFs (inactive DOFs keep their target).
-pub fn next_targets(
-    model: &PhysicsModel,
-    target: &[f32; N_DOF],
-    delta: &[f32; N_DOF],
-) -> [f32; N_DOF] {
+pub fn next_targets(model: &PhysicsModel, target: &[f32; N_DOF], delta: &[f32; N_DOF]) -> [f32; N_DOF] {
     let h = &model.config.hand;
     let mut out = *target;
     for i in 0..N_DOF {
@@ -167,10 +128,7 @@ pub fn next_targets(
 
 /// Reads each hand's [`HandCommand`], writes its new clamped targets into [`HandState`] and
 /// clears the command. Runs first in a tick.
-pub fn apply_hand_commands(
-    model: Res<PhysicsModel>,
-    mut hands: Query<(&mut HandState, &mut HandCommand), With<Hand>>,
-) {
+pub fn apply_hand_commands(model: Res<PhysicsModel>, mut hands: Query<(&mut HandState, &mut HandCommand), With<Hand>>) {
     for (mut state, mut cmd) in &mut hands {
         state.target = next_targets(&model, &state.target, &cmd.delta);
         cmd.delta = [0.0; N_DOF];
@@ -179,11 +137,7 @@ pub fn apply_hand_commands(
 
 /// Copies each hand's targets into its rapier motors. Reads [`HandState`]; writes
 /// [`PhysicsWorlds`]. After [`apply_hand_commands`].
-pub fn write_motor_targets(
-    model: Res<PhysicsModel>,
-    mut worlds: ResMut<PhysicsWorlds>,
-    hands: Query<(&HandState, &Slot), With<Hand>>,
-) {
+pub fn write_motor_targets(model: Res<PhysicsModel>, mut worlds: ResMut<PhysicsWorlds>, hands: Query<(&HandState, &Slot), With<Hand>>) {
     for (state, slot) in &hands {
         world::set_hand_targets(&mut worlds.0[slot.index()], &model.config, &state.target);
     }
@@ -191,13 +145,17 @@ pub fn write_motor_targets(
 
 /// Steps every sound episode's world by the scene's substeps, in parallel across episodes.
 /// Writes [`PhysicsWorlds`]. Faulted episodes are frozen.
-pub fn step_physics_worlds(model: Res<PhysicsModel>, mut worlds: ResMut<PhysicsWorlds>) {
+pub fn step_physics_worlds(model: Res<PhysicsModel>, mut worlds: ResMut<PhysicsWorlds>, clock: Option<ResMut<vt_core::StageClock>>) {
+    let t0 = std::time::Instant::now();
     let substeps = model.config.sim.substeps;
     worlds.0.par_iter_mut().for_each(|ep| {
         if world::physics_fault(ep).is_none() {
             world::step_episode(ep, substeps);
         }
     });
+    if let Some(mut c) = clock {
+        c.physics += t0.elapsed().as_secs_f64();
+    }
 }
 
 /// Mirrors the worlds into the ECS: hand DOFs, cube pose, health, and the [`PoseBatch`] rows
@@ -219,9 +177,38 @@ pub fn sync_physics_state(
         cube.pose = world::cube_pose(&worlds.0[slot.index()]);
     }
     let n = poses.shapes_per_episode;
-    poses
-        .poses
-        .par_chunks_mut(n)
-        .zip(worlds.0.par_iter())
-        .for_each(|(row, ep)| world::write_poses(ep, row));
+    poses.poses.par_chunks_mut(n).zip(worlds.0.par_iter()).for_each(|(row, ep)| world::write_poses(ep, row));
+}
+
+/// Puts episode `slot` back at its start: a fresh rapier world with the cube at `start` and the
+/// hand at its initial DOFs, and the slot's pose row rewritten. The hand and cube components
+/// are reset by [`reset_episode_components`].
+pub fn reset_world(worlds: &mut PhysicsWorlds, poses: &mut PoseBatch, cfg: &PhysicsConfig, slot: usize, start: CubeStart) {
+    worlds.0[slot] = world::build_episode_world(cfg, start, cfg.hand.initial);
+    let n = poses.shapes_per_episode;
+    world::write_poses(&worlds.0[slot], &mut poses.poses[slot * n..(slot + 1) * n]);
+}
+
+/// Resets the hand and cube components of every slot whose world was rebuilt (`slots[i]`
+/// true), from the worlds.
+#[allow(clippy::type_complexity)]
+pub fn reset_episode_components(
+    worlds: &PhysicsWorlds,
+    cfg: &PhysicsConfig,
+    slots: &[bool],
+    hands: &mut Query<(&Slot, &mut HandState, &mut HandCommand, &mut PhysicsHealth), With<Hand>>,
+    cubes: &mut Query<(&Slot, &mut CubeState), With<Cube>>,
+) {
+    for (slot, mut h, mut c, mut health) in hands.iter_mut() {
+        if slots[slot.index()] {
+            *h = HandState { dof: world::read_hand_dofs(&worlds.0[slot.index()]), target: cfg.hand.initial };
+            *c = HandCommand::default();
+            *health = PhysicsHealth::default();
+        }
+    }
+    for (slot, mut cube) in cubes.iter_mut() {
+        if slots[slot.index()] {
+            cube.pose = world::cube_pose(&worlds.0[slot.index()]);
+        }
+    }
 }

@@ -71,42 +71,21 @@ fn finger_sign(i: usize) -> f32 {
 /// The render boxes of a scene, in pose-row order (table, cube, palm, thumb ×3, index ×3).
 pub fn scene_shapes(cfg: &PhysicsConfig) -> Vec<BoxShape> {
     let g = &cfg.hand.geometry;
-    let link = BoxShape {
-        half_extents: Vec3::new(
-            g.link_half_thickness,
-            g.link_half_width,
-            g.link_length / 2.0,
-        ),
-        albedo: g.albedo,
-    };
+    let link = BoxShape { half_extents: Vec3::new(g.link_half_thickness, g.link_half_width, g.link_length / 2.0), albedo: g.albedo };
     let mut v = vec![
         BoxShape {
-            half_extents: Vec3::new(
-                cfg.table.size[0] / 2.0,
-                cfg.table.size[1] / 2.0,
-                cfg.table.thickness / 2.0,
-            ),
+            half_extents: Vec3::new(cfg.table.size[0] / 2.0, cfg.table.size[1] / 2.0, cfg.table.thickness / 2.0),
             albedo: cfg.table.albedo,
         },
-        BoxShape {
-            half_extents: Vec3::splat(cfg.cube.size / 2.0),
-            albedo: cfg.cube.albedo,
-        },
-        BoxShape {
-            half_extents: Vec3::from(g.palm_half_extents),
-            albedo: g.albedo,
-        },
+        BoxShape { half_extents: Vec3::splat(cfg.cube.size / 2.0), albedo: cfg.cube.albedo },
+        BoxShape { half_extents: Vec3::from(g.palm_half_extents), albedo: g.albedo },
     ];
     v.extend(std::iter::repeat_n(link, 6));
     v
 }
 
 /// Builds one episode's world with the cube at `cube` and the hand at `hand0` (DOF order).
-pub fn build_episode_world(
-    cfg: &PhysicsConfig,
-    cube: CubeStart,
-    hand0: [f32; N_DOF],
-) -> EpisodeWorld {
+pub fn build_episode_world(cfg: &PhysicsConfig, cube: CubeStart, hand0: [f32; N_DOF]) -> EpisodeWorld {
     let mut w = PhysicsWorld::default();
     w.gravity = Vec3::new(0.0, 0.0, -cfg.sim.gravity);
     w.integration_parameters.dt = cfg.sim.dt;
@@ -117,64 +96,38 @@ pub fn build_episode_world(
 
     // Table: a fixed box whose top face is z = 0.
     let t = &cfg.table;
-    let table = w
-        .bodies
-        .insert(RigidBodyBuilder::fixed().translation(Vec3::new(0.0, 0.0, -t.thickness / 2.0)));
-    let table_col = ColliderBuilder::cuboid(t.size[0] / 2.0, t.size[1] / 2.0, t.thickness / 2.0)
-        .friction(t.friction);
-    w.colliders
-        .insert_with_parent(table_col, table, &mut w.bodies);
+    let table = w.bodies.insert(RigidBodyBuilder::fixed().translation(Vec3::new(0.0, 0.0, -t.thickness / 2.0)));
+    let table_col = ColliderBuilder::cuboid(t.size[0] / 2.0, t.size[1] / 2.0, t.thickness / 2.0).friction(t.friction);
+    w.colliders.insert_with_parent(table_col, table, &mut w.bodies);
 
     // Cube, resting on the table.
     let c = &cfg.cube;
     let h = c.size / 2.0;
-    let cube_body = RigidBodyBuilder::dynamic()
-        .translation(Vec3::new(cube.x, cube.y, h))
-        .rotation(Vec3::new(0.0, 0.0, cube.yaw));
+    let cube_body = RigidBodyBuilder::dynamic().translation(Vec3::new(cube.x, cube.y, h)).rotation(Vec3::new(0.0, 0.0, cube.yaw));
     let cube_h = w.bodies.insert(cube_body);
-    let cube_col = ColliderBuilder::cuboid(h, h, h)
-        .mass(c.mass)
-        .friction(c.friction);
-    w.colliders
-        .insert_with_parent(cube_col, cube_h, &mut w.bodies);
+    let cube_col = ColliderBuilder::cuboid(h, h, h).mass(c.mass).friction(c.friction);
+    w.colliders.insert_with_parent(cube_col, cube_h, &mut w.bodies);
 
     // Hand: fixed mount at the initial palm position (identity rotation).
     let hc = &cfg.hand;
     let g = &hc.geometry;
     let p0 = Vec3::new(hand0[0], hand0[1], hand0[2]);
     let mount = w.bodies.insert(RigidBodyBuilder::fixed().translation(p0));
-    let palm_rb = RigidBodyBuilder::dynamic()
-        .translation(p0)
-        .rotation(Vec3::new(0.0, 0.0, hand0[3]))
-        .gravity_scale(0.0)
-        .can_sleep(false);
+    let palm_rb = RigidBodyBuilder::dynamic().translation(p0).rotation(Vec3::new(0.0, 0.0, hand0[3])).gravity_scale(0.0).can_sleep(false);
     let palm = w.bodies.insert(palm_rb);
     let [px, py, pz] = g.palm_half_extents;
-    let palm_col = ColliderBuilder::cuboid(px, py, pz)
-        .density(g.density)
-        .friction(g.friction);
-    w.colliders
-        .insert_with_parent(palm_col, palm, &mut w.bodies);
+    let palm_col = ColliderBuilder::cuboid(px, py, pz).density(g.density).friction(g.friction);
+    w.colliders.insert_with_parent(palm_col, palm, &mut w.bodies);
 
     let mut palm_joint = GenericJointBuilder::new(JointAxesMask::ANG_X | JointAxesMask::ANG_Y)
         // Child frame rotated by −θ0 so that the palm's yaw is θ0 + q_θ.
-        .local_frame2(rapier3d::glamx::Pose3::from_rotation(
-            Quat::from_rotation_z(-hand0[3]),
-        ))
+        .local_frame2(rapier3d::glamx::Pose3::from_rotation(Quat::from_rotation_z(-hand0[3])))
         .build();
-    for (axis, d) in [
-        (JointAxis::LinX, 0),
-        (JointAxis::LinY, 1),
-        (JointAxis::LinZ, 2),
-        (JointAxis::AngZ, 3),
-    ] {
+    for (axis, d) in [(JointAxis::LinX, 0), (JointAxis::LinY, 1), (JointAxis::LinZ, 2), (JointAxis::AngZ, 3)] {
         palm_joint.set_motor_model(axis, MotorModel::AccelerationBased);
         palm_joint.set_motor_position(axis, 0.0, hc.stiffness[d], hc.damping[d]);
     }
-    let palm_joint = w
-        .multibody_joints
-        .insert(mount, palm, palm_joint, true)
-        .expect("palm joint");
+    let palm_joint = w.multibody_joints.insert(mount, palm, palm_joint, true).expect("palm joint");
 
     // Fingers: thumb at −x, index at +x, hanging down from the palm's bottom face.
     let half_len = g.link_length / 2.0;
@@ -187,20 +140,14 @@ pub fn build_episode_world(
         let mut anchor1 = Vec3::new(side * (px - g.link_half_thickness), 0.0, -pz);
         for j in 0..3 {
             let i = finger * 3 + j;
-            let local = Vec3::new(
-                side * (px - g.link_half_thickness),
-                0.0,
-                -pz - half_len - j as f32 * g.link_length,
-            );
+            let local = Vec3::new(side * (px - g.link_half_thickness), 0.0, -pz - half_len - j as f32 * g.link_length);
             let rb = RigidBodyBuilder::dynamic()
                 .translation(p0 + rot0 * local)
                 .rotation(Vec3::new(0.0, 0.0, hand0[3]))
                 .gravity_scale(0.0)
                 .can_sleep(false);
             let body = w.bodies.insert(rb);
-            let col = ColliderBuilder::cuboid(g.link_half_thickness, g.link_half_width, half_len)
-                .density(g.density)
-                .friction(g.friction);
+            let col = ColliderBuilder::cuboid(g.link_half_thickness, g.link_half_width, half_len).density(g.density).friction(g.friction);
             w.colliders.insert_with_parent(col, body, &mut w.bodies);
             let target = finger_sign(i) * hand0[4];
             let joint = RevoluteJointBuilder::new(Vec3::Y)
@@ -209,28 +156,14 @@ pub fn build_episode_world(
                 .motor_model(MotorModel::AccelerationBased)
                 .motor_position(target, hc.stiffness[4], hc.damping[4])
                 .contacts_enabled(false);
-            let jh = w
-                .multibody_joints
-                .insert(parent, body, joint, true)
-                .expect("finger joint");
+            let jh = w.multibody_joints.insert(parent, body, joint, true).expect("finger joint");
             links[i] = body;
             finger_joints[i] = jh;
             parent = body;
             anchor1 = Vec3::new(0.0, 0.0, -half_len);
         }
     }
-    let mut ep = EpisodeWorld {
-        world: w,
-        hand: HandHandles {
-            palm,
-            palm_joint,
-            links,
-            finger_joints,
-        },
-        cube: cube_h,
-        table,
-        dof0: hand0,
-    };
+    let mut ep = EpisodeWorld { world: w, hand: HandHandles { palm, palm_joint, links, finger_joints }, cube: cube_h, table, dof0: hand0 };
     // Start with the fingers already at their initial bend.
     set_initial_bend(&mut ep, hand0[4]);
     ep
@@ -248,12 +181,7 @@ fn set_initial_bend(ep: &mut EpisodeWorld, alpha: f32) {
     let n = mb.ndofs().min(disp.len());
     for l in 0..mb.num_links() {
         let Some(link) = mb.link(l) else { continue };
-        if let Some(i) = ep
-            .hand
-            .links
-            .iter()
-            .position(|h| *h == link.rigid_body_handle())
-        {
+        if let Some(i) = ep.hand.links.iter().position(|h| *h == link.rigid_body_handle()) {
             if link.assembly_id() < n {
                 disp[link.assembly_id()] = finger_sign(i) * alpha;
             }
@@ -270,12 +198,7 @@ pub fn set_hand_targets(ep: &mut EpisodeWorld, cfg: &PhysicsConfig, target: &[f3
     if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(ep.hand.palm_joint) {
         if let Some(link) = mb.link_mut(link_id) {
             let d = &mut link.joint.data;
-            for (axis, i) in [
-                (JointAxis::LinX, 0),
-                (JointAxis::LinY, 1),
-                (JointAxis::LinZ, 2),
-                (JointAxis::AngZ, 3),
-            ] {
+            for (axis, i) in [(JointAxis::LinX, 0), (JointAxis::LinY, 1), (JointAxis::LinZ, 2), (JointAxis::AngZ, 3)] {
                 d.set_motor_position(axis, target[i] - ep.dof0[i], hc.stiffness[i], hc.damping[i]);
             }
         }
@@ -283,12 +206,7 @@ pub fn set_hand_targets(ep: &mut EpisodeWorld, cfg: &PhysicsConfig, target: &[f3
     for i in 0..6 {
         if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(ep.hand.finger_joints[i]) {
             if let Some(link) = mb.link_mut(link_id) {
-                link.joint.data.set_motor_position(
-                    JointAxis::AngX,
-                    finger_sign(i) * target[4],
-                    hc.stiffness[4],
-                    hc.damping[4],
-                );
+                link.joint.data.set_motor_position(JointAxis::AngX, finger_sign(i) * target[4], hc.stiffness[4], hc.damping[4]);
             }
         }
     }
@@ -327,10 +245,7 @@ pub fn read_hand_dofs(ep: &EpisodeWorld) -> [f32; N_DOF] {
 
 fn pose_of(ep: &EpisodeWorld, h: RigidBodyHandle) -> Pose {
     let p = ep.world.bodies[h].position();
-    Pose {
-        translation: p.translation,
-        rotation: p.rotation,
-    }
+    Pose { translation: p.translation, rotation: p.rotation }
 }
 
 /// The cube's pose.

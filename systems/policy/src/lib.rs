@@ -129,8 +129,7 @@ pub struct PolicyPlugin;
 
 impl Plugin for PolicyPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<Policies>()
-            .add_systems(Update, act_policies.in_set(SimSet::Act));
+        app.init_resource::<Policies>().add_systems(Update, act_policies.in_set(SimSet::Act));
     }
 }
 
@@ -155,11 +154,7 @@ pub fn act_policies(
         }
         let p = &policies.0[agent.net];
         let agent = &mut *agent;
-        p.input(
-            scores.row(slot.index()),
-            &agent.prev_action,
-            &mut agent.input,
-        );
+        p.input(scores.row(slot.index()), &agent.prev_action, &mut agent.input);
         p.net.forward(&agent.input, &mut agent.scratch);
         let a = p.n_act();
         agent.action.copy_from_slice(&agent.scratch.out[..a]);

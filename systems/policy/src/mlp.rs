@@ -49,12 +49,7 @@ pub struct Grads {
 impl Grads {
     /// Zeros shaped like `net`.
     pub fn zeros(net: &Mlp) -> Self {
-        Grads {
-            w1: vec![0.0; net.w1.len()],
-            b1: vec![0.0; net.b1.len()],
-            w2: vec![0.0; net.w2.len()],
-            b2: vec![0.0; net.b2.len()],
-        }
+        Grads { w1: vec![0.0; net.w1.len()], b1: vec![0.0; net.b1.len()], w2: vec![0.0; net.w2.len()], b2: vec![0.0; net.b2.len()] }
     }
 }
 
@@ -72,11 +67,7 @@ pub struct Scratch {
 impl Scratch {
     /// Scratch sized for `net`.
     pub fn new(net: &Mlp) -> Self {
-        Scratch {
-            hidden: vec![0.0; net.n_hidden],
-            out: vec![0.0; net.n_out],
-            dhidden: vec![0.0; net.n_hidden],
-        }
+        Scratch { hidden: vec![0.0; net.n_hidden], out: vec![0.0; net.n_out], dhidden: vec![0.0; net.n_hidden] }
     }
 }
 
@@ -85,28 +76,16 @@ impl Mlp {
     pub fn new(n_in: usize, n_hidden: usize, n_out: usize, rng: &mut impl Rng) -> Self {
         let mut u = |fan_in: usize, n: usize| -> Vec<f32> {
             let s = 1.0 / (fan_in as f32).sqrt();
-            (0..n)
-                .map(|_| (rng.random::<f32>() * 2.0 - 1.0) * s)
-                .collect()
+            (0..n).map(|_| (rng.random::<f32>() * 2.0 - 1.0) * s).collect()
         };
         let w1 = u(n_in, n_hidden * n_in);
         let w2 = u(n_hidden, n_out * n_hidden);
-        Mlp {
-            n_in,
-            n_hidden,
-            n_out,
-            w1,
-            b1: vec![0.0; n_hidden],
-            w2,
-            b2: vec![0.0; n_out],
-        }
+        Mlp { n_in, n_hidden, n_out, w1, b1: vec![0.0; n_hidden], w2, b2: vec![0.0; n_out] }
     }
 
     /// Whether every weight is finite.
     pub fn is_finite(&self) -> bool {
-        [&self.w1, &self.b1, &self.w2, &self.b2]
-            .iter()
-            .all(|v| v.iter().all(|x| x.is_finite()))
+        [&self.w1, &self.b1, &self.w2, &self.b2].iter().all(|v| v.iter().all(|x| x.is_finite()))
     }
 
     /// Forward pass: fills `s.hidden` and `s.out` from input `x`.
@@ -182,20 +161,11 @@ pub struct TrainSet {
 impl TrainSet {
     /// An empty set.
     pub fn new(n_in: usize, n_out: usize) -> Self {
-        TrainSet {
-            inputs: Vec::new(),
-            targets: Vec::new(),
-            n_in,
-            n_out,
-        }
+        TrainSet { inputs: Vec::new(), targets: Vec::new(), n_in, n_out }
     }
     /// Rows.
     pub fn len(&self) -> usize {
-        if self.n_in == 0 {
-            0
-        } else {
-            self.inputs.len() / self.n_in
-        }
+        if self.n_in == 0 { 0 } else { self.inputs.len() / self.n_in }
     }
     /// Whether there are no rows.
     pub fn is_empty(&self) -> bool {
@@ -229,26 +199,13 @@ pub struct Trainer {
 impl Trainer {
     /// A trainer for `net`.
     pub fn new(net: &Mlp) -> Self {
-        Trainer {
-            vel: Grads::zeros(net),
-            grad: Grads::zeros(net),
-            scratch: Scratch::new(net),
-            order: Vec::new(),
-        }
+        Trainer { vel: Grads::zeros(net), grad: Grads::zeros(net), scratch: Scratch::new(net), order: Vec::new() }
     }
 
     /// `epochs` passes of per-sample BPM over `data` in an order shuffled by `rng` each epoch.
     /// Returns the mean loss of each epoch. A non-finite loss stops training early and is
     /// returned as the last entry, so the caller can reject the weights.
-    pub fn train(
-        &mut self,
-        net: &mut Mlp,
-        data: &TrainSet,
-        epochs: usize,
-        lr: f32,
-        momentum: f32,
-        rng: &mut impl Rng,
-    ) -> Vec<f32> {
+    pub fn train(&mut self, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
         let n = data.len();
         let mut curve = Vec::with_capacity(epochs);
         if n == 0 {
@@ -298,11 +255,7 @@ mod tests {
         let loss = |n: &Mlp| {
             let mut s = Scratch::new(n);
             n.forward(&x, &mut s);
-            s.out
-                .iter()
-                .zip(&t)
-                .map(|(o, t)| 0.5 * (o - t) * (o - t))
-                .sum::<f32>() as f64
+            s.out.iter().zip(&t).map(|(o, t)| 0.5 * (o - t) * (o - t)).sum::<f32>() as f64
         };
         let eps = 1e-3f32;
         let check = |name: &str, get: &dyn Fn(&mut Mlp) -> &mut Vec<f32>, grad: &[f32]| {
@@ -312,11 +265,7 @@ mod tests {
                 let mut b = net.clone();
                 get(&mut b)[i] -= eps;
                 let fd = (loss(&a) - loss(&b)) / (2.0 * eps as f64);
-                assert!(
-                    (fd - grad[i] as f64).abs() < 2e-3,
-                    "{name}[{i}]: analytic {} vs numeric {fd}",
-                    grad[i]
-                );
+                assert!((fd - grad[i] as f64).abs() < 2e-3, "{name}[{i}]: analytic {} vs numeric {fd}", grad[i]);
             }
         };
         check("w1", &|n| &mut n.w1, &g.w1);

@@ -95,13 +95,7 @@ impl Plugin for TeachingPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(self.spec)
             .init_resource::<KeyboardKeys>()
-            .add_systems(
-                Update,
-                (
-                    drive_teachers.in_set(SimSet::Act),
-                    record_demo_steps.in_set(SimSet::Learn),
-                ),
-            );
+            .add_systems(Update, (drive_teachers.in_set(SimSet::Act), record_demo_steps.in_set(SimSet::Learn)));
     }
 }
 
@@ -118,17 +112,7 @@ pub fn drive_teachers(
     model: Res<PhysicsModel>,
     cubes: Query<(&Slot, &CubeState)>,
     mut cube_by_slot: Local<Vec<glam::Vec3>>,
-    mut hands: Query<
-        (
-            &Slot,
-            &HandState,
-            &mut HandCommand,
-            &mut Teacher,
-            &mut TeacherDone,
-            &DemoTrack,
-        ),
-        With<Hand>,
-    >,
+    mut hands: Query<(&Slot, &HandState, &mut HandCommand, &mut Teacher, &mut TeacherDone, &DemoTrack), With<Hand>>,
 ) {
     cube_by_slot.clear();
     for (slot, c) in &cubes {
@@ -151,11 +135,7 @@ pub fn drive_teachers(
                 keys.held
             }
             Teacher::Script(s) => {
-                let view = ScriptView {
-                    dof: hand.dof,
-                    target: hand.target,
-                    cube: cube_by_slot[slot.index()],
-                };
+                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_by_slot[slot.index()] };
                 let k = s.keys(&spec.script, &view);
                 if s.phase == Phase::Done {
                     done.0 = true;
@@ -164,11 +144,7 @@ pub fn drive_teachers(
             }
         };
         for i in 0..N_DOF {
-            cmd.delta[i] = if done.0 || !model.active[i] {
-                0.0
-            } else {
-                pressed[i] as f32 * spec.script.increment[i]
-            };
+            cmd.delta[i] = if done.0 || !model.active[i] { 0.0 } else { pressed[i] as f32 * spec.script.increment[i] };
         }
     }
 }
@@ -181,16 +157,7 @@ pub fn record_demo_steps(
     model: Res<PhysicsModel>,
     frames: Res<FrameBatch>,
     cubes: Query<(&Slot, &CubeState)>,
-    mut hands: Query<
-        (
-            &Slot,
-            &HandState,
-            &HandCommand,
-            &TeacherDone,
-            &mut DemoTrack,
-        ),
-        With<Hand>,
-    >,
+    mut hands: Query<(&Slot, &HandState, &HandCommand, &TeacherDone, &mut DemoTrack), With<Hand>>,
 ) {
     for (slot, hand, cmd, done, mut track) in &mut hands {
         if track.finished {
@@ -211,15 +178,7 @@ pub fn record_demo_steps(
         track.images.extend_from_slice(frames.frame(slot.index()));
         track.actions.push(action);
         track.dof.push(hand.dof);
-        track.cube.push([
-            p.translation.x,
-            p.translation.y,
-            p.translation.z,
-            p.rotation.x,
-            p.rotation.y,
-            p.rotation.z,
-            p.rotation.w,
-        ]);
+        track.cube.push([p.translation.x, p.translation.y, p.translation.z, p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w]);
         track.time.push(t);
         if done.0 {
             track.finished = true;

@@ -109,11 +109,7 @@ impl Script {
             Task::Push => Phase::Approach,
             Task::PickPlace => Phase::AlignX,
         };
-        Script {
-            phase,
-            in_phase: 0,
-            side: 1.0,
-        }
+        Script { phase, in_phase: 0, side: 1.0 }
     }
 
     fn go(&mut self, p: Phase) {
@@ -143,11 +139,8 @@ impl Script {
         let hand = Vec2::new(v.dof[0], v.dof[1]);
         // The index finger's centre is `finger_x` ahead of the palm centre; its half width in y
         // and half thickness in x.
-        let (finger_x, finger_hw, finger_ht) = (
-            spec.push_face - spec.finger_half_thickness,
-            spec.finger_half_width,
-            spec.finger_half_thickness,
-        );
+        let (finger_x, finger_hw, finger_ht) =
+            (spec.push_face - spec.finger_half_thickness, spec.finger_half_width, spec.finger_half_thickness);
         let dy = spec.goal.y - cube.y;
         if self.phase == Phase::Approach {
             self.side = if dy >= 0.0 { 1.0 } else { -1.0 };
@@ -157,11 +150,7 @@ impl Script {
         // Next point on a path to `p` that makes lateral moves only behind the cube.
         let via_behind = |p: Vec2| -> Vec2 {
             if (hand.y - p.y).abs() > 0.004 {
-                if hand.x > behind_x + 0.004 {
-                    Vec2::new(behind_x, t.y)
-                } else {
-                    Vec2::new(behind_x, p.y)
-                }
+                if hand.x > behind_x + 0.004 { Vec2::new(behind_x, t.y) } else { Vec2::new(behind_x, p.y) }
             } else {
                 p
             }
@@ -171,10 +160,7 @@ impl Script {
             Phase::Approach => {
                 // Choose the stage: sideways while the cube is off the goal's y, else forward.
                 if dy.abs() > 0.004 {
-                    let p = Vec2::new(
-                        cube.x - finger_x,
-                        cube.y - side * (half + finger_hw + 0.012),
-                    );
+                    let p = Vec2::new(cube.x - finger_x, cube.y - side * (half + finger_hw + 0.012));
                     goal_point = Some(via_behind(p));
                     if hand.distance(p) < 0.004 && t.distance(p) < inc[0] {
                         self.go(Phase::PushSide);
@@ -192,10 +178,7 @@ impl Script {
                 if side * dy < 0.003 || side * (hand.y - cube.y) > 0.0 {
                     self.go(Phase::BackOff);
                 } else {
-                    goal_point = Some(Vec2::new(
-                        cube.x - finger_x,
-                        cube.y - side * (half + finger_hw - 0.008),
-                    ));
+                    goal_point = Some(Vec2::new(cube.x - finger_x, cube.y - side * (half + finger_hw - 0.008)));
                 }
             }
             Phase::BackOff => {
@@ -219,11 +202,7 @@ impl Script {
             Phase::Settle => {
                 if self.in_phase >= SETTLE_STEPS {
                     let dist = spec.goal.distance(cube);
-                    self.go(if dist < 0.006 {
-                        Phase::Done
-                    } else {
-                        Phase::Approach
-                    });
+                    self.go(if dist < 0.006 { Phase::Done } else { Phase::Approach });
                 }
             }
             _ => self.go(Phase::Done),

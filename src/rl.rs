@@ -1,0 +1,410 @@
+//! View-based actor-critic reinforcement learning (§VI-A): K independent learners from one SL
+//! model, each an agent entity with its own network, exploration RNG and episode, run in lock
+//! step in one world: all learners' images go through one batched PCA projection per tick, the
+//! TD targets of every finished episode are computed in one pass ([`vt_learning::episode_targets`]),
+//! and the K BPM retrainings run in parallel (rayon). Checkpoints at episode boundaries make a
+//! run resumable bit for bit.
+
+use std::collections::HashMap;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use bevy_app::App;
+use bevy_ecs::prelude::*;
+use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
+use rayon::prelude::*;
+use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use vt_core::{PoseBatch, Slot, StageClock, derive_seed};
+use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, step_sigma};
+use vt_learning::{Episode, EpisodeStatus, LastReward, TargetParams, Trajectory, episode_targets};
+use vt_physics::{Cube, CubeStart, CubeState, Hand, HandCommand, HandState, PhysicsHealth, PhysicsModel, PhysicsWorlds};
+use vt_policy::{Agent, Policies, Policy, TrainSet, Trainer};
+
+use crate::learn::{build_agent_app, play, teaching_signals};
+use crate::model::Model;
+use crate::scene::Scene;
+
+/// Seed stream of a learner's per-episode exploration RNG (with the episode added).
+const EXPLORE: u64 = 1 << 40;
+/// Seed stream of a learner's per-episode retraining shuffle (with the episode added).
+const RETRAIN: u64 = 2 << 40;
+
+/// How a run is set up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct RlConfig {
+    /// N_max: episodes per learner.
+    pub episodes: usize,
+    /// K: independent learners.
+    pub learners: usize,
+    /// Run seed; learner k uses seed + k.
+    pub seed: u64,
+    /// The cube start of every RL episode.
+    pub start: CubeStart,
+    /// How eq. (16) is read.
+    pub schedule: EpisodeNoiseSchedule,
+    /// Checkpoint every this many episodes (0: only at the end and on interruption).
+    pub checkpoint_every: usize,
+}
+
+/// One learner's line of the per-episode log.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeLog {
+    /// Episode index (0-based).
+    pub episode: usize,
+    /// Cumulative reward (with r_fail on failure).
+    pub ret: f32,
+    /// Actions taken.
+    pub steps: usize,
+    /// 0 goal, 1 time limit, 2 aborted.
+    pub end: u8,
+    /// r_max of the episode.
+    pub r_max: f32,
+    /// σ (eq. 15) used.
+    pub sigma: f32,
+    /// σ_e (eq. 16) used.
+    pub sigma_e: f32,
+    /// Wall time of the whole round, seconds.
+    pub wall: f32,
+}
+
+/// A learner's state between episodes.
+#[derive(Debug, Clone)]
+pub struct Learner {
+    /// Its network.
+    pub policy: Policy,
+    /// Its BPM momentum.
+    pub trainer: Trainer,
+    /// r_max of its previous episode (−∞ before the first).
+    pub r_max_prev: f32,
+    /// Per-episode log.
+    pub log: Vec<EpisodeLog>,
+    /// Why it was stopped (non-finite weights, targets or rewards), if it was.
+    pub stopped: Option<String>,
+}
+
+/// Seconds spent per stage over the run (Tables II and III).
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Timing {
+    /// PCA projection.
+    pub pca: f64,
+    /// BPM retraining.
+    pub bpm: f64,
+    /// Dynamics simulation, rendering and everything else.
+    pub sim_and_rest: f64,
+    /// Total wall time.
+    pub total: f64,
+}
+
+/// A run in progress or finished.
+pub struct Run {
+    /// Set-up.
+    pub config: RlConfig,
+    /// Learners.
+    pub learners: Vec<Learner>,
+    /// Episodes completed by every learner.
+    pub done: usize,
+    /// Time spent so far.
+    pub timing: Timing,
+}
+
+fn learner_seed(cfg: &RlConfig, k: usize) -> u64 {
+    cfg.seed.wrapping_add(k as u64)
+}
+
+impl Run {
+    /// A fresh run: every learner starts from the SL model.
+    pub fn new(model: &Model, config: RlConfig) -> Run {
+        let learners = (0..config.learners)
+            .map(|_| Learner {
+                policy: model.policy.clone(),
+                trainer: Trainer::new(&model.policy.net),
+                r_max_prev: f32::NEG_INFINITY,
+                log: Vec::new(),
+                stopped: None,
+            })
+            .collect();
+        Run { config, learners, done: 0, timing: Timing::default() }
+    }
+}
+
+/// Puts every learner's episode back at the RL start with fresh exploration for episode `n`.
+fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
+    let l = &scene.learning;
+    let k = run.learners.len();
+    let world = app.world_mut();
+    {
+        let cfg = world.resource::<PhysicsModel>().config.clone();
+        world.resource_scope(|world, mut worlds: Mut<PhysicsWorlds>| {
+            let mut poses = world.resource_mut::<PoseBatch>();
+            for s in 0..k {
+                vt_physics::reset_world(&mut worlds, &mut poses, &cfg, s, run.config.start);
+            }
+        });
+        let worlds = world.resource::<PhysicsWorlds>();
+        let mut hands = Vec::new();
+        for s in 0..k {
+            hands.push((vt_physics::world::read_hand_dofs(&worlds.0[s]), vt_physics::world::cube_pose(&worlds.0[s])));
+        }
+        let mut q = world.query_filtered::<(&Slot, &mut HandState, &mut HandCommand, &mut PhysicsHealth), With<Hand>>();
+        for (slot, mut h, mut c, mut health) in q.iter_mut(world) {
+            *h = HandState { dof: hands[slot.index()].0, target: cfg.hand.initial };
+            *c = HandCommand::default();
+            *health = PhysicsHealth::default();
+        }
+        let mut q = world.query_filtered::<(&Slot, &mut CubeState), With<Cube>>();
+        for (slot, mut c) in q.iter_mut(world) {
+            c.pose = hands[slot.index()].1;
+        }
+    }
+    let mut q = world.query::<(&Slot, &mut Agent, &mut Episode, &mut Trajectory, &mut LastReward, &mut Exploration)>();
+    for (slot, mut agent, mut ep, mut traj, mut last, mut ex) in q.iter_mut(world) {
+        let s = slot.index();
+        let lr = &run.learners[s];
+        agent.reset();
+        if lr.stopped.is_some() {
+            agent.active = false;
+            ep.status = EpisodeStatus::Aborted("learner stopped");
+        } else {
+            *ep = Episode::default();
+        }
+        traj.clear();
+        *last = LastReward::default();
+        let sigma = step_sigma(lr.r_max_prev, l.r_goal, l.sigma_normal, l.sigma_goal);
+        let sigma_e = episode_sigma(lr.r_max_prev, l.r_goal, l.c, n, run.config.episodes, run.config.schedule);
+        let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed(&run.config, s), EXPLORE + n as u64));
+        *ex = Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng);
+    }
+    let _ = world.run_system_cached(vt_camera::render_views);
+    let _ = world.run_system_cached(vt_pca::project_frames);
+}
+
+/// What stopped [`run_rl`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum RunEnd {
+    /// All N_max episodes done.
+    Finished,
+    /// Interrupted (Ctrl-C); a checkpoint was written.
+    Interrupted,
+}
+
+/// Runs (or continues) `run` until N_max episodes or `stop` is set; checkpoints into `dir`.
+/// `progress(done, n_max, mean return of the last round)` is called after every round.
+pub fn run_rl(
+    scene: &Scene,
+    model: &Model,
+    demos: &[crate::demo::Demo],
+    run: &mut Run,
+    dir: &Path,
+    stop: &AtomicBool,
+    mut progress: impl FnMut(usize, usize, f32),
+) -> Result<RunEnd, String> {
+    let k = run.learners.len();
+    let starts = vec![run.config.start; k];
+    let nets: Vec<usize> = (0..k).collect();
+    let mut app = build_agent_app(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &starts, &nets);
+    app.insert_resource(StageClock::default());
+    {
+        let world = app.world_mut();
+        let agents: Vec<Entity> = world.query_filtered::<Entity, With<Agent>>().iter(world).collect();
+        for e in agents {
+            world.entity_mut(e).insert(Exploration::start(0.0, 0.0, 0, Xoshiro256PlusPlus::seed_from_u64(0)));
+        }
+    }
+    let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
+    let l = scene.learning.clone();
+    let params = TargetParams { gamma: l.gamma, beta: l.beta, rho: l.rho, r_fail: l.r_fail, value_scale: model.policy.value_scale };
+    while run.done < run.config.episodes {
+        if stop.load(Ordering::SeqCst) {
+            save_checkpoint(run, dir)?;
+            return Ok(RunEnd::Interrupted);
+        }
+        let n = run.done;
+        let t_round = Instant::now();
+        app.world_mut().insert_resource(Policies(run.learners.iter().map(|l| l.policy.clone()).collect()));
+        reset_round(&mut app, scene, run, n);
+        let clock0 = *app.world().resource::<StageClock>();
+        let t_sim = Instant::now();
+        while !crate::learn::all_done(&mut app) {
+            app.update();
+        }
+        let sim = t_sim.elapsed().as_secs_f64();
+        let clock = *app.world().resource::<StageClock>();
+        let pca = clock.project - clock0.project;
+        // Collect every learner's finished episode.
+        let world = app.world_mut();
+        let mut eps: Vec<(usize, Episode, Trajectory, f32, f32)> = world
+            .query::<(&Slot, &Episode, &Trajectory, &Exploration)>()
+            .iter(world)
+            .map(|(s, e, t, x)| (s.index(), e.clone(), t.clone(), x.sigma, x.sigma_e))
+            .collect();
+        eps.sort_by_key(|e| e.0);
+        // One pass over every finished episode: TD targets (eqs. 4, 5, 11), then the K
+        // retrainings in parallel.
+        let t_bpm = Instant::now();
+        let rl_epochs = l.rl_epochs;
+        let (lr_, mom) = (l.learning_rate, l.momentum);
+        let seed_cfg = run.config.clone();
+        run.learners.par_iter_mut().zip(eps.par_iter()).enumerate().for_each(|(s, (learner, (_, ep, traj, sigma, sigma_e)))| {
+            if learner.stopped.is_some() {
+                return;
+            }
+            let mut set = TrainSet::new(demo_set.n_in, demo_set.n_out);
+            episode_targets(traj, ep.status, &params, &mut set);
+            if set.targets.iter().any(|v| !v.is_finite()) {
+                learner.stopped = Some(format!("non-finite TD targets in episode {n}"));
+                return;
+            }
+            set.extend(&demo_set);
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed(&seed_cfg, s), RETRAIN + n as u64));
+            let curve = learner.trainer.train(&mut learner.policy.net, &set, rl_epochs, lr_, mom, &mut rng);
+            if !learner.policy.net.is_finite() || curve.last().is_some_and(|c| !c.is_finite()) {
+                learner.stopped = Some(format!("non-finite weights or loss after episode {n}"));
+            }
+            let end = match ep.status {
+                EpisodeStatus::Goal => 0,
+                EpisodeStatus::TimeLimit => 1,
+                _ => 2,
+            };
+            learner.r_max_prev = ep.r_max;
+            learner.log.push(EpisodeLog { episode: n, ret: ep.ret, steps: ep.actions, end, r_max: ep.r_max, sigma: *sigma, sigma_e: *sigma_e, wall: 0.0 });
+        });
+        let bpm = t_bpm.elapsed().as_secs_f64();
+        let wall = t_round.elapsed().as_secs_f64();
+        for learner in &mut run.learners {
+            if let Some(last) = learner.log.last_mut().filter(|e| e.episode == n) {
+                last.wall = wall as f32;
+            }
+        }
+        run.timing.pca += pca;
+        run.timing.bpm += bpm;
+        run.timing.sim_and_rest += wall - pca - bpm;
+        run.timing.total += wall;
+        let _ = sim;
+        run.done += 1;
+        let live: Vec<f32> = run.learners.iter().filter_map(|l| l.log.last().filter(|e| e.episode == n).map(|e| e.ret)).collect();
+        progress(run.done, run.config.episodes, live.iter().sum::<f32>() / live.len().max(1) as f32);
+        if run.config.checkpoint_every > 0 && run.done % run.config.checkpoint_every == 0 {
+            save_checkpoint(run, dir)?;
+        }
+    }
+    save_checkpoint(run, dir)?;
+    Ok(RunEnd::Finished)
+}
+
+/// Whether a learner's final policy succeeds by the true state from the RL start and from the
+/// demonstration's own start (the run-success definition of the README).
+pub fn run_success(scene: &Scene, model: &Model, policy: &Policy, rl_start: CubeStart) -> (bool, bool) {
+    let mut m = model.clone();
+    m.policy = policy.clone();
+    let (r, _) = play(scene, &m, &[rl_start, crate::app::scene_start(scene)]);
+    (r[0].success, r[1].success)
+}
+
+fn fb(v: &[f32]) -> Vec<u8> {
+    v.iter().flat_map(|x| x.to_le_bytes()).collect()
+}
+
+/// Checkpoint file of a run folder.
+pub fn checkpoint_path(dir: &Path) -> PathBuf {
+    dir.join("checkpoint.safetensors")
+}
+
+/// Writes every learner's weights, momentum, r_max and log, and the run's progress, atomically.
+pub fn save_checkpoint(run: &Run, dir: &Path) -> Result<(), String> {
+    let mut bufs: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    for (k, l) in run.learners.iter().enumerate() {
+        let n = &l.policy.net;
+        let v = &l.trainer.vel;
+        for (name, data) in [("w1", &n.w1), ("b1", &n.b1), ("w2", &n.w2), ("b2", &n.b2), ("v_w1", &v.w1), ("v_b1", &v.b1), ("v_w2", &v.w2), ("v_b2", &v.b2)] {
+            bufs.push((format!("{k}/{name}"), vec![data.len()], fb(data)));
+        }
+        let log: Vec<f32> =
+            l.log.iter().flat_map(|e| [e.episode as f32, e.ret, e.steps as f32, e.end as f32, e.r_max, e.sigma, e.sigma_e, e.wall]).collect();
+        bufs.push((format!("{k}/log"), vec![l.log.len(), 8], fb(&log)));
+        bufs.push((format!("{k}/r_max_prev"), vec![1], fb(&[l.r_max_prev])));
+    }
+    let t = run.timing;
+    bufs.push(("timing".into(), vec![4], fb(&[t.pca as f32, t.bpm as f32, t.sim_and_rest as f32, t.total as f32])));
+    let views: Vec<(String, TensorView)> =
+        bufs.iter().map(|(n, s, b)| (n.clone(), TensorView::new(Dtype::F32, s.clone(), b).expect("shape matches data"))).collect();
+    let mut meta = HashMap::new();
+    let c = &run.config;
+    meta.insert("format".to_string(), "viewteach-rl-checkpoint".to_string());
+    meta.insert("done".to_string(), run.done.to_string());
+    meta.insert("episodes".to_string(), c.episodes.to_string());
+    meta.insert("learners".to_string(), c.learners.to_string());
+    meta.insert("seed".to_string(), c.seed.to_string());
+    meta.insert("start".to_string(), format!("{},{},{}", c.start.x, c.start.y, c.start.yaw));
+    meta.insert("schedule".to_string(), format!("{:?}", c.schedule));
+    meta.insert("checkpoint_every".to_string(), c.checkpoint_every.to_string());
+    for (k, l) in run.learners.iter().enumerate() {
+        if let Some(s) = &l.stopped {
+            meta.insert(format!("{k}/stopped"), s.clone());
+        }
+    }
+    let bytes = safetensors::serialize(views, Some(meta)).map_err(|e| e.to_string())?;
+    crate::io::write_atomic(&checkpoint_path(dir), &bytes).map_err(|e| format!("{}: {e}", checkpoint_path(dir).display()))
+}
+
+/// Reads a checkpoint back into a run started from `model`.
+pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
+    let p = checkpoint_path(dir);
+    let err = |m: String| format!("{}: {m}", p.display());
+    let bytes = std::fs::read(&p).map_err(|e| err(format!("cannot read: {e}")))?;
+    let st = SafeTensors::deserialize(&bytes).map_err(|e| err(format!("not a readable checkpoint ({e})")))?;
+    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| err(e.to_string()))?;
+    let meta = header.metadata().clone().ok_or_else(|| err("no metadata".into()))?;
+    let get = |k: &str| meta.get(k).cloned().ok_or_else(|| err(format!("metadata `{k}` is missing")));
+    let num = |k: &str| get(k)?.parse::<u64>().map_err(|_| err(format!("metadata `{k}` is not a number")));
+    let s: Vec<f32> = get("start")?.split(',').filter_map(|v| v.parse().ok()).collect();
+    if s.len() != 3 {
+        return Err(err("metadata `start` is not x,y,yaw".into()));
+    }
+    let schedule = match get("schedule")?.as_str() {
+        "Normalised" => EpisodeNoiseSchedule::Normalised,
+        "Printed" => EpisodeNoiseSchedule::Printed,
+        o => return Err(err(format!("metadata `schedule` is `{o}`"))),
+    };
+    let config = RlConfig {
+        episodes: num("episodes")? as usize,
+        learners: num("learners")? as usize,
+        seed: num("seed")?,
+        start: CubeStart { x: s[0], y: s[1], yaw: s[2] },
+        schedule,
+        checkpoint_every: num("checkpoint_every")? as usize,
+    };
+    let mut run = Run::new(model, config);
+    run.done = num("done")? as usize;
+    let floats = |name: &str, len: usize| -> Result<Vec<f32>, String> {
+        let t = st.tensor(name).map_err(|_| err(format!("tensor `{name}` is missing")))?;
+        let v: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        if len != usize::MAX && v.len() != len {
+            return Err(err(format!("tensor `{name}` has {} values, expected {len} (checkpoint of another model?)", v.len())));
+        }
+        Ok(v)
+    };
+    for (k, l) in run.learners.iter_mut().enumerate() {
+        let n = &mut l.policy.net;
+        n.w1 = floats(&format!("{k}/w1"), n.w1.len())?;
+        n.b1 = floats(&format!("{k}/b1"), n.b1.len())?;
+        n.w2 = floats(&format!("{k}/w2"), n.w2.len())?;
+        n.b2 = floats(&format!("{k}/b2"), n.b2.len())?;
+        let v = &mut l.trainer.vel;
+        v.w1 = floats(&format!("{k}/v_w1"), v.w1.len())?;
+        v.b1 = floats(&format!("{k}/v_b1"), v.b1.len())?;
+        v.w2 = floats(&format!("{k}/v_w2"), v.w2.len())?;
+        v.b2 = floats(&format!("{k}/v_b2"), v.b2.len())?;
+        l.r_max_prev = floats(&format!("{k}/r_max_prev"), 1)?[0];
+        let log = floats(&format!("{k}/log"), usize::MAX)?;
+        l.log = log
+            .chunks_exact(8)
+            .map(|c| EpisodeLog { episode: c[0] as usize, ret: c[1], steps: c[2] as usize, end: c[3] as u8, r_max: c[4], sigma: c[5], sigma_e: c[6], wall: c[7] })
+            .collect();
+        l.stopped = meta.get(&format!("{k}/stopped")).cloned();
+    }
+    let t = floats("timing", 4)?;
+    run.timing = Timing { pca: t[0] as f64, bpm: t[1] as f64, sim_and_rest: t[2] as f64, total: t[3] as f64 };
+    Ok(run)
+}

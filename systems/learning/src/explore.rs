@@ -1,0 +1,160 @@
+//! Exploration (eqs. 6–10) and its schedule (eqs. 15–16). Plain functions plus the
+//! per-learner [`Exploration`] component and the [`explore_actions`] system.
+
+use bevy_ecs::prelude::*;
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{Rng, RngExt};
+use vt_core::{N_DOF, Slot};
+use vt_physics::{Hand, HandCommand};
+use vt_policy::{Agent, Policies};
+
+/// A zero-mean Gaussian draw with standard deviation σ, by the Box–Muller transform that eqs.
+/// (8) and (10) print: R = √(−2σ² log u₁) · sin(2π u₂), u₁ ∈ (0, 1], u₂ ∈ [0, 1). (As printed,
+/// the sine sits inside the square root; that is a typesetting slip — the transform needs it
+/// outside.)
+pub fn gaussian(rng: &mut impl Rng, sigma: f32) -> f32 {
+    let u1 = 1.0 - rng.random::<f64>();
+    let u2 = rng.random::<f64>();
+    ((-2.0 * (sigma as f64).powi(2) * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).sin()) as f32
+}
+
+/// How eq. (16) is read.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EpisodeNoiseSchedule {
+    /// σ_e = C (N_max − N) / N_max: the printed form divided by N_max, so σ_e starts at C and
+    /// decays linearly to 0 (the default: with Table I's C = 0.05 this is 5 % of a key press).
+    Normalised,
+    /// σ_e = C (N_max − N) exactly as printed: 50 key presses at the first episode with
+    /// Table I's C = 0.05 and N_max = 1000, i.e. every action saturates.
+    Printed,
+}
+
+/// Eq. (15): σ_i = σ_normal while the previous episode's r_max < r_goal, else σ_goal.
+pub fn step_sigma(r_max_prev: f32, r_goal: f32, sigma_normal: f32, sigma_goal: f32) -> f32 {
+    if r_max_prev >= r_goal { sigma_goal } else { sigma_normal }
+}
+
+/// Eq. (16): σ_e,i for episode `n` (0-based) of `n_max`; 0 once the previous episode reached
+/// the goal.
+pub fn episode_sigma(r_max_prev: f32, r_goal: f32, c: f32, n: usize, n_max: usize, schedule: EpisodeNoiseSchedule) -> f32 {
+    if r_max_prev >= r_goal {
+        return 0.0;
+    }
+    let left = n_max.saturating_sub(n) as f32;
+    match schedule {
+        EpisodeNoiseSchedule::Normalised => c * left / n_max.max(1) as f32,
+        EpisodeNoiseSchedule::Printed => c * left,
+    }
+}
+
+/// One learner's exploration for the current episode: σ (eq. 15), σ_e and R_e (eqs. 9–10,
+/// drawn once per episode), and the RNG that draws R_t every step (eqs. 7–8). All in units of
+/// the key increment.
+#[derive(Component, Debug, Clone)]
+pub struct Exploration {
+    /// σ_i of this episode.
+    pub sigma: f32,
+    /// σ_e,i of this episode.
+    pub sigma_e: f32,
+    /// R_e, constant within the episode.
+    pub r_e: [f32; N_DOF],
+    /// The episode's RNG, seeded from (run seed, learner, episode).
+    pub rng: Xoshiro256PlusPlus,
+}
+
+impl Exploration {
+    /// Starts an episode: draws R_e with `sigma_e` from `rng`, which then draws every R_t.
+    pub fn start(sigma: f32, sigma_e: f32, n_act: usize, mut rng: Xoshiro256PlusPlus) -> Self {
+        let mut r_e = [0.0; N_DOF];
+        for r in r_e.iter_mut().take(n_act) {
+            *r = gaussian(&mut rng, sigma_e);
+        }
+        Exploration { sigma, sigma_e, r_e, rng }
+    }
+
+    /// Eq. (6): a' = a + R_t + R_e for the first `a.len()` actions, drawing R_t now.
+    pub fn perturb(&mut self, a: &[f32], out: &mut [f32]) {
+        for j in 0..a.len() {
+            let r_t = gaussian(&mut self.rng, self.sigma);
+            out[j] = a[j] + r_t + self.r_e[j];
+        }
+    }
+}
+
+/// Adds exploration to each acting agent that has an [`Exploration`]: a' = a + R_t + R_e
+/// (eq. 6), written into the hand's [`HandCommand`] (clamped to ±1 increment). Reads
+/// [`Agent`]; writes [`Exploration`] (its RNG) and [`HandCommand`]. After
+/// [`vt_policy::act_policies`].
+pub fn explore_actions(
+    policies: Res<Policies>,
+    mut agents: Query<(&Slot, &Agent, &mut Exploration)>,
+    mut hands: Query<(&Slot, &mut HandCommand), With<Hand>>,
+    mut by_slot: Local<Vec<Option<[f32; N_DOF]>>>,
+) {
+    by_slot.clear();
+    let mut buf = [0f32; N_DOF];
+    for (slot, agent, mut ex) in &mut agents {
+        if by_slot.len() <= slot.index() {
+            by_slot.resize(slot.index() + 1, None);
+        }
+        if !agent.active {
+            continue;
+        }
+        let p = &policies.0[agent.net];
+        let a = p.n_act();
+        ex.perturb(&agent.action, &mut buf[..a]);
+        by_slot[slot.index()] = Some(p.to_delta(&buf[..a]));
+    }
+    for (slot, mut cmd) in &mut hands {
+        if let Some(Some(d)) = by_slot.get(slot.index()) {
+            cmd.delta = *d;
+        }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+    use rand::SeedableRng;
+
+    #[test]
+    fn gaussian_draws_have_the_stated_mean_and_deviation() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let n = 100_000;
+        let v: Vec<f64> = (0..n).map(|_| gaussian(&mut rng, 0.1) as f64).collect();
+        let mean = v.iter().sum::<f64>() / n as f64;
+        let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
+        assert!(mean.abs() < 0.002, "mean {mean}");
+        assert!((sd - 0.1).abs() < 0.002, "sd {sd}");
+    }
+
+    #[test]
+    fn episode_noise_is_constant_within_an_episode_and_redrawn_between() {
+        let mk = |ep: u64| Exploration::start(0.1, 0.05, 3, Xoshiro256PlusPlus::seed_from_u64(ep));
+        let mut e = mk(1);
+        let r_e = e.r_e;
+        let mut out = [0.0; 3];
+        let mut firsts = Vec::new();
+        for _ in 0..50 {
+            e.perturb(&[0.0; 3], &mut out);
+            firsts.push(out[0]);
+            assert_eq!(e.r_e, r_e, "R_e is constant within the episode");
+        }
+        assert!(firsts.windows(2).any(|w| w[0] != w[1]), "R_t is redrawn each step");
+        assert_ne!(mk(2).r_e, r_e, "R_e is redrawn for the next episode");
+        assert!(r_e[..3].iter().all(|v| *v != 0.0) && r_e[3] == 0.0);
+    }
+
+    #[test]
+    fn sigma_switch_and_schedule() {
+        // Eq. 15.
+        assert_eq!(step_sigma(-0.02, -0.01, 0.1, 0.01), 0.1);
+        assert_eq!(step_sigma(-0.005, -0.01, 0.1, 0.01), 0.01);
+        // Eq. 16, normalised: C at N = 0, C/2 half way, 0 at the end; 0 after a goal.
+        let s = |r, n| episode_sigma(r, -0.01, 0.05, n, 1000, EpisodeNoiseSchedule::Normalised);
+        assert!((s(-0.02, 0) - 0.05).abs() < 1e-7 && (s(-0.02, 500) - 0.025).abs() < 1e-7 && s(-0.02, 1000) == 0.0);
+        assert_eq!(s(-0.001, 0), 0.0);
+        // Printed: C (N_max − N) = 50 at the first episode.
+        assert!((episode_sigma(-0.02, -0.01, 0.05, 0, 1000, EpisodeNoiseSchedule::Printed) - 50.0).abs() < 1e-4);
+    }
+}
