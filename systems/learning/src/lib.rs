@@ -327,3 +327,38 @@ pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParam
     }
     n - 1
 }
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    fn traj() -> Trajectory {
+        let row = |reward: f32, value: f32| StepRow { t: 0, reward, d_image: 0.0, d_hand: 0.0, dof: [0.0; N_DOF], cube: [0.0; 3], delta: [0.0; N_DOF], value };
+        Trajectory {
+            rows: vec![row(-0.5, -2.0), row(-0.2, -1.0), row(-0.1, -0.5)],
+            inputs: vec![1.0, 2.0, 3.0],
+            mean_actions: vec![0.1, 0.2, 0.0],
+            taken_actions: vec![0.3, 0.2, 0.0],
+        }
+    }
+
+    #[test]
+    fn terminal_and_truncated_episodes_get_their_own_targets() {
+        let p = TargetParams { gamma: 0.5, beta: 1.0, rho: 1.0, r_fail: -10.0, value_scale: 1.0 };
+        // Transition 0 → 1 bootstraps: TD = −0.2 + 0.5·(−1) + 2 = 1.3 in both cases.
+        // Transition 1 → 2 ends the episode. Goal: TD = −0.1 + 0 + 1 = 0.9.
+        // Time limit: r_fail is added: TD = −10.1 + 1 = −9.1.
+        for (status, td_last) in [(EpisodeStatus::Goal, 0.9f32), (EpisodeStatus::TimeLimit, -9.1)] {
+            let mut set = vt_policy::TrainSet::new(1, 2);
+            assert_eq!(episode_targets(&traj(), status, &p, &mut set), 2);
+            // Row 0: T_a = 0.1 + 1·1.3·(0.3 − 0.1) = 0.36; T_c = −2 + 1.3 = −0.7.
+            assert!((set.targets[0] - 0.36).abs() < 1e-5 && (set.targets[1] - -0.7).abs() < 1e-5, "{:?}", set.targets);
+            // Row 1: a' = a, so T_a = a = 0.2; T_c = −1 + td_last.
+            assert!((set.targets[2] - 0.2).abs() < 1e-6 && (set.targets[3] - (-1.0 + td_last)).abs() < 1e-5, "{status:?}: {:?}", set.targets);
+        }
+        // An aborted episode teaches nothing.
+        let mut set = vt_policy::TrainSet::new(1, 2);
+        assert_eq!(episode_targets(&traj(), EpisodeStatus::Aborted("test"), &p, &mut set), 0);
+        assert!(set.is_empty());
+    }
+}

@@ -1,0 +1,75 @@
+//! Reinforcement learning: a short run with several learners in one world, and resume after
+//! an interruption ending bit-identical to the uninterrupted run.
+
+use std::sync::atomic::{AtomicBool, Ordering};
+
+use viewteach::app::scene_start;
+use viewteach::learn::train_supervised;
+use viewteach::model::{Model, bytes_hash};
+use viewteach::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_rl};
+use viewteach::scene::Scene;
+use viewteach::teach::scripted_demos;
+use vt_learning::explore::EpisodeNoiseSchedule;
+use vt_physics::CubeStart;
+
+fn setup() -> (Scene, Model, Vec<viewteach::demo::Demo>) {
+    let mut scene = Scene::load("scenes/push.toml").unwrap();
+    scene.learning.sl_epochs = 300;
+    scene.learning.rl_epochs = 3;
+    scene.learning.t_max = 90;
+    let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+    let b = demo.to_bytes().unwrap();
+    let m = train_supervised(&scene, &[("push.demo".into(), demo.clone(), bytes_hash(&b))], 1, |_, _| {}).unwrap().model;
+    (scene, m, vec![demo])
+}
+
+fn config(episodes: usize) -> RlConfig {
+    RlConfig { episodes, learners: 3, seed: 7, start: CubeStart { x: 0.0, y: 0.02, yaw: 0.0 }, schedule: EpisodeNoiseSchedule::Normalised, checkpoint_every: 0 }
+}
+
+fn tmp(name: &str) -> std::path::PathBuf {
+    let d = std::env::temp_dir().join(format!("vt-rl-{}-{name}", std::process::id()));
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+#[test]
+fn learners_explore_differently_and_resume_is_bit_identical() {
+    let (scene, model, demos) = setup();
+    let never = AtomicBool::new(false);
+    let mut full = Run::new(&model, config(6));
+    let end = run_rl(&scene, &model, &demos, &mut full, &tmp("full"), &never, |_, _, _| {}).unwrap();
+    assert_eq!(end, RunEnd::Finished);
+    assert_eq!(full.done, 6);
+    for l in &full.learners {
+        assert_eq!(l.log.len(), 6);
+        assert!(l.stopped.is_none());
+        assert!(l.policy.net != model.policy.net, "retraining changed the weights");
+    }
+    assert_ne!(full.learners[0].policy.net, full.learners[1].policy.net, "learners have their own seeds");
+    // Episode noise (eq. 16) starts at C and decays; eq. 15 switches σ once the goal is reached.
+    assert!(full.learners.iter().all(|l| (l.log[0].sigma_e - scene.learning.c).abs() < 1e-6 || l.log[0].sigma_e == 0.0));
+
+    // Interrupt after 2 episodes, then resume from the checkpoint.
+    let dir = tmp("resumed");
+    let stop = AtomicBool::new(false);
+    let mut part = Run::new(&model, config(6));
+    let end = run_rl(&scene, &model, &demos, &mut part, &dir, &stop, |done, _, _| {
+        if done == 2 {
+            stop.store(true, Ordering::SeqCst);
+        }
+    })
+    .unwrap();
+    assert_eq!(end, RunEnd::Interrupted);
+    assert_eq!(part.done, 2);
+    let mut resumed = load_checkpoint(&model, &dir).unwrap();
+    assert_eq!(resumed.done, 2);
+    let end = run_rl(&scene, &model, &demos, &mut resumed, &dir, &never, |_, _, _| {}).unwrap();
+    assert_eq!(end, RunEnd::Finished);
+    for (a, b) in full.learners.iter().zip(&resumed.learners) {
+        assert_eq!(a.policy.net, b.policy.net, "weights after resume");
+        assert_eq!(a.trainer.vel, b.trainer.vel, "momentum after resume");
+        let strip = |l: &viewteach::rl::Learner| l.log.iter().map(|e| (e.episode, e.ret, e.steps, e.end, e.r_max, e.sigma, e.sigma_e)).collect::<Vec<_>>();
+        assert_eq!(strip(a), strip(b), "episode logs after resume");
+    }
+}
