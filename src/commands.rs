@@ -510,3 +510,58 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     println!("{}", md);
     Ok(RlSummary { learners, p, t_run, wall, timing: t })
 }
+
+/// Loads a model and the scene it runs in (the given one, checked, or its own).
+pub fn model_and_scene(model: &Path, scene: Option<&Path>) -> Result<(Model, Scene), String> {
+    let m = Model::load(model).map_err(|e| e.to_string())?;
+    let s = match scene {
+        Some(p) => {
+            let s = Scene::load(p).map_err(|e| e.to_string())?;
+            m.check_matches(&s, model).map_err(|e| e.to_string())?;
+            s
+        }
+        None => m.scene(model).map_err(|e| e.to_string())?,
+    };
+    Ok((m, s))
+}
+
+/// `viewteach eval`: returns the success counts of the model (and of the compared one).
+pub fn eval_cmd(model: &Path, scene: Option<&Path>, grid: Option<&str>, compare: Option<&Path>, rl_start: Option<[f32; 2]>, out: &Path) -> Result<Vec<usize>, String> {
+    use crate::eval::{Grid, evaluate, success_map, write_csv};
+    let (m, scene) = model_and_scene(model, scene)?;
+    let g = match grid {
+        Some(s) => Grid::parse(s, scene.demo.second_axis())?,
+        None => Grid::default_for(&scene),
+    };
+    let starts = g.starts(&scene);
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let t0 = std::time::Instant::now();
+    let a = evaluate(&scene, &m, &starts, "model");
+    let mut poses = starts.len();
+    write_csv(&out.join("eval.csv"), &starts, &a)?;
+    let mut panels: Vec<(String, Vec<crate::learn::EpisodeReport>)> = vec![(if compare.is_some() { "before RL".into() } else { m.stage.clone() }, a)];
+    if let Some(c) = compare {
+        let (m2, _) = model_and_scene(c, Some(&scene.path)).or_else(|_| model_and_scene(c, None))?;
+        let b = evaluate(&scene, &m2, &starts, "compare");
+        write_csv(&out.join("eval-compare.csv"), &starts, &b)?;
+        poses += starts.len();
+        panels.push(("after RL".into(), b));
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let base = crate::app::scene_start(&scene);
+    let second = |s: CubeStart| if g.axis == crate::scene::SecondAxis::Y { s.y } else { s.yaw };
+    let mut marks = vec![(base.x, second(base), "demonstration start", [30u8, 60, 220])];
+    if let Some([x, y]) = rl_start {
+        let s = CubeStart { x, y, yaw: base.yaw };
+        marks.push((s.x, second(s), "RL start", [150, 40, 170]));
+    }
+    let note = format!("goal: cube centre at ({:.1}, {:.1}) cm, tolerance {:.1} cm", scene.goal.position[0] * 100.0, scene.goal.position[1] * 100.0, scene.goal.tolerance * 100.0);
+    let refs: Vec<(&str, &[crate::learn::EpisodeReport])> = panels.iter().map(|(t, r)| (t.as_str(), r.as_slice())).collect();
+    let counts = success_map(&out.join("success-map.png"), &g, &refs, &marks, &note)?;
+    for ((t, r), c) in panels.iter().zip(&counts) {
+        let goal = r.iter().filter(|e| e.reached_goal()).count();
+        println!("{t}: {c}/{} poses succeed by the true state, {goal} reach the view-based goal", r.len());
+    }
+    println!("{poses} poses in {secs:.1} s ({:.1} poses/s, {} thread(s)); wrote {}", poses as f64 / secs, rayon::current_num_threads(), out.join("success-map.png").display());
+    Ok(counts)
+}

@@ -9,6 +9,7 @@ pub mod app;
 pub mod bench;
 pub mod commands;
 pub mod demo;
+pub mod eval;
 pub mod io;
 pub mod learn;
 pub mod model;

@@ -181,6 +181,36 @@ enum Cmd {
         #[arg(long)]
         out: PathBuf,
     },
+    /// Evaluate a model from every cube start of a grid, all in parallel; CSV and success map.
+    Eval {
+        /// Model file.
+        model: PathBuf,
+        /// Scene file (default: the model's).
+        scene: Option<PathBuf>,
+        /// X0:X1:NX,S0:S1:NS in metres (S: y, or yaw in rad for scenes whose hand cannot move in y).
+        #[arg(long, allow_hyphen_values = true)]
+        grid: Option<String>,
+        /// A second model to show beside the first (before RL / after RL).
+        #[arg(long)]
+        compare: Option<PathBuf>,
+        /// Mark this RL start x,y on the map.
+        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
+        rl_start: Option<[f32; 2]>,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Fig. 5: image distance against true cube-to-goal distance, with the CSV beside it.
+    DistancePlot {
+        /// Scene file (default: the bundled pushing scene).
+        scene: Option<PathBuf>,
+        /// Output PNG.
+        #[arg(long, default_value = "fig5.png")]
+        out: PathBuf,
+    },
     /// Measure control steps per second: physics only, render only, both.
     Bench {
         /// Scene file (default: the bundled pushing scene).
@@ -349,6 +379,15 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             let args = commands::RlArgs { model, scene, start, episodes, learners, seed, schedule, until_success, resume, out, demos, checkpoint_every };
             commands::rl_cmd(&args, &STOP).map(|_| ())
+        }
+        Cmd::Eval { model, scene, grid, compare, rl_start, threads, out } => {
+            init_threads(threads);
+            commands::eval_cmd(&model, scene.as_deref(), grid.as_deref(), compare.as_deref(), rl_start, &out).map(|_| ())
+        }
+        Cmd::DistancePlot { scene, out } => {
+            let scene = load(scene)?;
+            init_threads(None);
+            viewteach::eval::distance_plot(&scene, &out)
         }
         Cmd::Bench { scene, episodes, threads, seconds } => {
             let scene = load(scene)?;

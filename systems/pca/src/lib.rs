@@ -213,9 +213,10 @@ impl PcaModel {
                 if x[0] == 0.0 && x[1] == 0.0 && x[2] == 0.0 && x[3] == 0.0 {
                     continue; // exact: black pixels add nothing
                 }
+                let (x0, x1, x2, x3) = (x[0], x[1], x[2], x[3]);
                 let acc = &mut out[r * k..(r + 1) * k];
-                for i in 0..k {
-                    acc[i] += x[0] * b0[i] + x[1] * b1[i] + x[2] * b2[i] + x[3] * b3[i];
+                for ((((a, &w0), &w1), &w2), &w3) in acc.iter_mut().zip(b0).zip(b1).zip(b2).zip(b3) {
+                    *a += x0 * w0 + x1 * w1 + x2 * w2 + x3 * w3;
                 }
             }
             q += 4;
