@@ -105,16 +105,16 @@ pub fn text_hash(text: &str) -> String {
     format!("{h:016x}")
 }
 
-/// Hash of a scene's text without its `[learning]` table: the part of the scene a
-/// demonstration or a model's images depend on. Learning parameters (Table I, r_goal) can then
-/// be tuned or calibrated without invalidating recorded demonstrations.
+/// Hash of a scene's text without its `[learning]` and `[demo]` tables: the part of the scene a
+/// demonstration or a model's images depend on. Learning parameters (Table I, r_goal) and the
+/// evaluation region can then be tuned or calibrated without invalidating recorded files.
 pub fn world_hash(text: &str) -> String {
     let mut kept = String::new();
     let mut skip = false;
     for line in text.lines() {
         let t = line.trim();
         if t.starts_with('[') && t.ends_with(']') {
-            skip = t == "[learning]";
+            skip = t == "[learning]" || t == "[demo]";
         }
         if !skip {
             kept.push_str(line);
@@ -363,7 +363,7 @@ impl Demo {
         }
         if world_hash(&self.scene_text) != world_hash(&scene.text) {
             return err(format!(
-                "recorded with scene `{}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning]",
+                "recorded with scene `{}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning] and [demo]",
                 self.scene_name,
                 world_hash(&self.scene_text),
                 scene.path.display(),

@@ -14,6 +14,7 @@ pub mod io;
 pub mod learn;
 pub mod model;
 pub mod plot;
+pub mod reproduce;
 pub mod rl;
 pub mod scene;
 pub mod teach;

@@ -211,6 +211,30 @@ enum Cmd {
         #[arg(long, default_value = "fig5.png")]
         out: PathBuf,
     },
+    /// Run the paper end to end on the bundled scenes and write report/README.md.
+    Reproduce {
+        /// push, pick-place or all.
+        #[arg(long, default_value = "all")]
+        task: String,
+        /// Fewer learners and episodes and a coarser grid (minutes instead of an hour).
+        #[arg(long)]
+        quick: bool,
+        /// Learners (default: 16, quick: 4).
+        #[arg(long)]
+        learners: Option<usize>,
+        /// Episodes per learner (default: Table I's N_max, quick: 60).
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// Run seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Worker threads (default: all cores).
+        #[arg(long)]
+        threads: Option<usize>,
+        /// Report folder.
+        #[arg(long, default_value = "report")]
+        out: PathBuf,
+    },
     /// Measure control steps per second: physics only, render only, both.
     Bench {
         /// Scene file (default: the bundled pushing scene).
@@ -388,6 +412,21 @@ fn run(cli: Cli) -> Result<(), String> {
             let scene = load(scene)?;
             init_threads(None);
             viewteach::eval::distance_plot(&scene, &out)
+        }
+        Cmd::Reproduce { task, quick, learners, episodes, seed, threads, out } => {
+            init_threads(threads);
+            let which = match task.as_str() {
+                "push" => viewteach::reproduce::Which::Push,
+                "pick-place" | "pick_place" => viewteach::reproduce::Which::PickPlace,
+                "all" => viewteach::reproduce::Which::All,
+                o => return Err(format!("--task: `{o}` is not push, pick-place or all")),
+            };
+            let size = if quick {
+                viewteach::reproduce::Size { learners: learners.unwrap_or(4), episodes: Some(episodes.unwrap_or(60)), grid: Some(5) }
+            } else {
+                viewteach::reproduce::Size { learners: learners.unwrap_or(16), episodes, grid: None }
+            };
+            viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
         }
         Cmd::Bench { scene, episodes, threads, seconds } => {
             let scene = load(scene)?;

@@ -295,7 +295,7 @@ impl Model {
         }
         if world_hash(&self.scene_text) != world_hash(&scene.text) {
             return err(format!(
-                "trained with scene `{}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning]",
+                "trained with scene `{}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning] and [demo]",
                 self.scene_name,
                 world_hash(&self.scene_text),
                 scene.path.display(),

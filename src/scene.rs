@@ -49,6 +49,11 @@ pub struct DemoRegion {
     /// second grid axis of tasks whose hand cannot move in y (pick-and-place).
     #[serde(default)]
     pub yaw_range: Option<[f32; 2]>,
+    /// Cube start `[x, y]` used by `reproduce` for reinforcement learning: a start from which
+    /// the supervised policy fails by the view-based criterion (found with `viewteach play`).
+    /// Optional; default: 3 cm from the demonstration start in x.
+    #[serde(default)]
+    pub rl_start: Option<[f32; 2]>,
 }
 
 /// The second axis a grid over the demonstration region varies.

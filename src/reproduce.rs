@@ -1,0 +1,184 @@
+//! `viewteach reproduce`: the paper end to end on the bundled scenes, and a report with every
+//! figure and table regenerated from this run beside the paper's own numbers.
+
+use std::fmt::Write as _;
+use std::path::{Path, PathBuf};
+use std::sync::atomic::AtomicBool;
+
+use vt_physics::CubeStart;
+
+use crate::commands::{self, RlArgs};
+use crate::scene::Scene;
+
+/// Which tasks to run.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Which {
+    /// Pushing only.
+    Push,
+    /// Pick-and-place only.
+    PickPlace,
+    /// Both.
+    All,
+}
+
+/// Sizes of a reproduction.
+#[derive(Debug, Clone, Copy)]
+pub struct Size {
+    /// Learners K.
+    pub learners: usize,
+    /// Episodes per learner (None: Table I's N_max).
+    pub episodes: Option<usize>,
+    /// Grid points per axis (None: the scene's default grid).
+    pub grid: Option<usize>,
+}
+
+fn run_cmd(args: &[&str]) -> String {
+    std::process::Command::new(args[0])
+        .args(&args[1..])
+        .output()
+        .ok()
+        .map(|o| String::from_utf8_lossy(&o.stdout).trim().to_string())
+        .unwrap_or_default()
+}
+
+fn strip(d: &crate::demo::Demo, path: &Path) -> Result<(), String> {
+    let idx = crate::io::even_indices(d.len(), 6);
+    let fr: Vec<&[u8]> = idx.iter().map(|&t| d.frame(t)).collect();
+    crate::io::write_filmstrip(path, d.width, d.height, &fr)
+}
+
+/// Runs one task into `out/<task>/` and returns its report section.
+fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool) -> Result<String, String> {
+    let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
+    let name = scene.meta.name.clone();
+    let dir = out.join(&name);
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let mut md = String::new();
+    let (fig_demo, fig_before, fig_after, fig_map, fig_curve, table) = if name == "push" { (6, 7, 8, 9, 10, "II") } else { (11, 12, 13, 14, 15, "III") };
+    // 1. Demonstration.
+    let start = crate::app::scene_start(&scene);
+    let demo = crate::teach::scripted_demos(&scene, &[start]).remove(0);
+    let demo_path = dir.join("demo.demo");
+    demo.save(&demo_path).map_err(|e| e.to_string())?;
+    strip(&demo, &dir.join("demo-strip.png"))?;
+    // 2. Supervised learning.
+    let sl = dir.join("sl.model");
+    let t0 = std::time::Instant::now();
+    let m = commands::train(&scene, &[demo_path.clone()], &sl, seed)?;
+    let sl_secs = t0.elapsed().as_secs_f64();
+    // 3. Fig. 5.
+    crate::eval::distance_plot(&scene, &dir.join("fig5.png"))?;
+    // 4. RL start and SL playback from it.
+    let rl = scene.demo.rl_start.unwrap_or([start.x + 0.03, start.y]);
+    let rl_start = CubeStart { x: rl[0], y: rl[1], yaw: start.yaw };
+    let (sl_rl, sl_frames) = crate::learn::play(&scene, &m, &[rl_start]);
+    let n = scene.camera.pixels();
+    let fr: Vec<&[u8]> = sl_frames[0].chunks(n).collect();
+    let idx = crate::io::even_indices(fr.len(), 6);
+    crate::io::write_filmstrip(&dir.join("sl-from-rl-start.png"), scene.camera.width as usize, scene.camera.height as usize, &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>())?;
+    // 5. RL.
+    let run_dir = dir.join("rl");
+    let args = RlArgs {
+        model: sl.clone(),
+        scene: Some(scene_path.to_path_buf()),
+        start: Some(rl),
+        episodes: size.episodes,
+        learners: size.learners,
+        seed,
+        schedule: vt_learning::explore::EpisodeNoiseSchedule::Normalised,
+        until_success: false,
+        resume: crate::rl::checkpoint_path(&run_dir).exists(),
+        out: run_dir.clone(),
+        demos: vec![demo_path.clone()],
+        checkpoint_every: 25,
+    };
+    let sum = commands::rl_cmd(&args, stop)?;
+    let best = sum.learners.iter().position(|l| l.0 && l.1).unwrap_or(0);
+    let best_model = run_dir.join(format!("learner-{best}.model"));
+    let (bm, _) = commands::model_and_scene(&best_model, Some(scene_path))?;
+    let (rl_rl, rl_frames) = crate::learn::play(&scene, &bm, &[rl_start]);
+    let fr: Vec<&[u8]> = rl_frames[0].chunks(n).collect();
+    let idx = crate::io::even_indices(fr.len(), 6);
+    crate::io::write_filmstrip(&dir.join("rl-from-rl-start.png"), scene.camera.width as usize, scene.camera.height as usize, &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>())?;
+    // 6. Evaluation before and after.
+    let grid = size.grid.map(|g| {
+        let d = crate::eval::Grid::default_for(&scene);
+        format!("{}:{}:{g},{}:{}:{g}", d.x.0, d.x.1, d.s.0, d.s.1)
+    });
+    let counts = commands::eval_cmd(&sl, Some(scene_path), grid.as_deref(), Some(&best_model), Some(rl), &dir.join("eval"))?;
+    // Report section.
+    let l = &scene.learning;
+    let _ = writeln!(md, "## {} \n", if name == "push" { "Pushing (§VII-A)" } else { "Pick-and-place (§VII-B)" });
+    let _ = writeln!(md, "| | this run | paper |\n|---|---|---|");
+    let _ = writeln!(md, "| demonstration (Fig. {fig_demo}) | ![]({name}/demo-strip.png) {} steps | 100 images |", demo.len());
+    let _ = writeln!(md, "| SL from the RL start ({:.1}, {:.1}) cm (Fig. {fig_before}) | ![]({name}/sl-from-rl-start.png) {}, true success {} | fails |", rl[0] * 100.0, rl[1] * 100.0, sl_rl[0].status.name(), sl_rl[0].success);
+    let _ = writeln!(md, "| after RL, learner {best} (Fig. {fig_after}) | ![]({name}/rl-from-rl-start.png) {}, true success {} | succeeds |", rl_rl[0].status.name(), rl_rl[0].success);
+    let _ = writeln!(md, "| initial positions that succeed before / after RL (Fig. {fig_map}) | ![]({name}/eval/success-map.png) {} / {} | range widens |", counts[0], counts.get(1).copied().unwrap_or(0));
+    let _ = writeln!(md, "| average cumulative reward (Fig. {fig_curve}) | ![]({name}/rl/learning-curve.png) | rises |");
+    let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
+    let _ = writeln!(md, "| supervised training | {sl_secs:.1} s, {} components | – |", m.pca.n_pc);
+    let _ = writeln!(md, "| RL success rate p ({} learners × {} episodes) | {:.2} | ≈ 0.25 |", size.learners, size.episodes.unwrap_or(l.n_max), sum.p);
+    let exp = if sum.p > 0.0 { format!("{:.0} s", sum.t_run / sum.p) } else { "∞ (no run succeeded)".into() };
+    let _ = writeln!(md, "| expected time to success, eq. (17) | {exp} | 28,000 s |\n");
+    let t = sum.timing;
+    let (pp, pb, ps, pt) = if name == "push" { (2806, 130, 3265, 6201) } else { (2526, 481, 3887, 6894) };
+    let _ = writeln!(md, "Table {table} (seconds per RL run):\n\n| | this run | paper |\n|---|---:|---:|\n| PCA | {:.1} | {pp} |\n| BPM | {:.1} | {pb} |\n| dynamics simulation and others | {:.1} | {ps} |\n| total | {:.1} | {pt} |\n", t.pca, t.bpm, t.sim_and_rest, t.total);
+    let _ = writeln!(
+        md,
+        "Table I as used: N_hidden {}, N_PC {} (effective {}), N_pixel {}×{}, N_max {}, β {}, ρ {}, α_I {}, α_H {}, γ {}, σ_normal {}, σ_goal {}, C {}, r_goal {} (calibrated; paper {}), r_fail {}, t_max {}.\n",
+        l.n_hidden,
+        l.n_pc,
+        m.pca.n_pc,
+        scene.camera.width,
+        scene.camera.height,
+        size.episodes.unwrap_or(l.n_max),
+        l.beta,
+        l.rho,
+        l.alpha_i,
+        l.alpha_h,
+        l.gamma,
+        l.sigma_normal,
+        l.sigma_goal,
+        l.c,
+        l.r_goal,
+        if name == "push" { -0.011 } else { -0.018 },
+        l.r_fail,
+        l.t_max
+    );
+    Ok(md)
+}
+
+/// Runs the reproduction and writes `out/README.md`.
+pub fn reproduce(which: Which, quick: bool, size: Size, out: &Path, seed: u64, stop: &AtomicBool) -> Result<PathBuf, String> {
+    let t0 = std::time::Instant::now();
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    let scenes: Vec<&str> = match which {
+        Which::Push => vec!["scenes/push.toml"],
+        Which::PickPlace => vec!["scenes/pick_place.toml"],
+        Which::All => vec!["scenes/push.toml", "scenes/pick_place.toml"],
+    };
+    let mut body = String::new();
+    for s in &scenes {
+        body.push_str(&task(Path::new(s), out, size, seed, stop)?);
+    }
+    let secs = t0.elapsed().as_secs_f64();
+    let mut md = String::from("# viewteach: the paper reproduced\n\n");
+    if quick {
+        let _ = writeln!(md, "> **Quick run** (`--quick`): {} learners × {} episodes and a {}-point grid per axis instead of the full setting; numbers are indicative only.\n", size.learners, size.episodes.unwrap_or(0), size.grid.unwrap_or(0));
+    }
+    let _ = writeln!(md, "Wall time: {secs:.0} s on {} thread(s).\n", rayon::current_num_threads());
+    md.push_str(&body);
+    let cpu = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())).unwrap_or_default();
+    let _ = writeln!(md, "## Manifest\n\n- seed {seed}; learners use seed … seed+K−1");
+    let _ = writeln!(md, "- git commit {}", run_cmd(&["git", "rev-parse", "HEAD"]));
+    for s in &scenes {
+        let text = std::fs::read_to_string(s).unwrap_or_default();
+        let _ = writeln!(md, "- {s}: hash {}", crate::demo::text_hash(&text));
+    }
+    let _ = writeln!(md, "- machine: {cpu}, {} thread(s)", rayon::current_num_threads());
+    let _ = writeln!(md, "- viewteach {}, {}", env!("CARGO_PKG_VERSION"), run_cmd(&["rustc", "--version"]));
+    let path = out.join("README.md");
+    crate::io::write_atomic(&path, md.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
+    println!("wrote {} ({secs:.0} s)", path.display());
+    Ok(path)
+}
