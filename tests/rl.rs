@@ -47,6 +47,9 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
         assert!(l.policy.net != model.policy.net, "retraining changed the weights");
     }
     assert_ne!(full.learners[0].policy.net, full.learners[1].policy.net, "learners have their own seeds");
+    // Exploration is applied: the learners' very first episodes (same SL net, different noise)
+    // already differ.
+    assert_ne!(full.learners[0].log[0].ret, full.learners[1].log[0].ret, "exploration noise changes the first episode");
     // Episode noise (eq. 16) starts at C and decays; eq. 15 switches σ once the goal is reached.
     assert!(full.learners.iter().all(|l| (l.log[0].sigma_e - scene.learning.c).abs() < 1e-6 || l.log[0].sigma_e == 0.0));
 

@@ -152,7 +152,14 @@ impl Plugin for LearningPlugin {
     fn build(&self, app: &mut App) {
         app.insert_resource(self.reward.clone())
             .init_resource::<ImageDistances>()
-            .add_systems(Update, (compute_rewards.in_set(SimSet::Reward), record_steps.in_set(SimSet::Learn)));
+            .add_systems(
+                Update,
+                (
+                    compute_rewards.in_set(SimSet::Reward),
+                    explore::explore_actions.in_set(SimSet::Act).after(vt_policy::act_policies),
+                    record_steps.in_set(SimSet::Learn),
+                ),
+            );
     }
 }
 
