@@ -369,7 +369,8 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         }
         None => m.scene(&a.model).map_err(|e| e.to_string())?,
     };
-    let demo_paths: Vec<PathBuf> = if a.demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { a.demos.clone() };
+    let demo_paths: Vec<PathBuf> =
+        if a.demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { a.demos.clone() };
     let demos: Vec<Demo> = load_demos(&scene, &demo_paths)
         .map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?
         .into_iter()
@@ -454,17 +455,24 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     let mut series = Vec::new();
     for (i, l) in run.learners.iter().enumerate() {
         if !ok[i] {
-            series.push(Series { label: String::new(), points: l.log.iter().map(|e| (e.episode as f32 + 1.0, e.ret)).collect(), color: [200, 200, 210], width: 1 });
+            series.push(Series {
+                label: String::new(),
+                points: l.log.iter().map(|e| (e.episode as f32 + 1.0, e.ret)).collect(),
+                color: [200, 200, 210],
+                width: 1,
+            });
         }
     }
     let succ: Vec<&crate::rl::Learner> = run.learners.iter().zip(&ok).filter(|(_, o)| **o).map(|(l, _)| l).collect();
     if !succ.is_empty() {
         let n = succ.iter().map(|l| l.log.len()).min().unwrap_or(0);
-        let pts: Vec<(f32, f32)> = (0..n).map(|e| (e as f32 + 1.0, succ.iter().map(|l| l.log[e].ret).sum::<f32>() / succ.len() as f32)).collect();
+        let pts: Vec<(f32, f32)> =
+            (0..n).map(|e| (e as f32 + 1.0, succ.iter().map(|l| l.log[e].ret).sum::<f32>() / succ.len() as f32)).collect();
         series.push(Series { label: format!("mean of {} successful learner(s)", succ.len()), points: pts, color: [200, 40, 40], width: 2 });
     }
     series.push(Series { label: "unsuccessful learners".into(), points: vec![], color: [200, 200, 210], width: 1 });
-    let img = line_plot(&series, &format!("Average cumulative reward ({})", scene.meta.name), "episode", "cumulative reward", 820, 460, false);
+    let img =
+        line_plot(&series, &format!("Average cumulative reward ({})", scene.meta.name), "episode", "cumulative reward", 820, 460, false);
     save_rgb(&a.out.join("learning-curve.png"), &img)?;
     let t = run.timing;
     let tbl = format!(
@@ -526,7 +534,14 @@ pub fn model_and_scene(model: &Path, scene: Option<&Path>) -> Result<(Model, Sce
 }
 
 /// `viewteach eval`: returns the success counts of the model (and of the compared one).
-pub fn eval_cmd(model: &Path, scene: Option<&Path>, grid: Option<&str>, compare: Option<&Path>, rl_start: Option<[f32; 2]>, out: &Path) -> Result<Vec<usize>, String> {
+pub fn eval_cmd(
+    model: &Path,
+    scene: Option<&Path>,
+    grid: Option<&str>,
+    compare: Option<&Path>,
+    rl_start: Option<[f32; 2]>,
+    out: &Path,
+) -> Result<Vec<usize>, String> {
     use crate::eval::{Grid, evaluate, success_map, write_csv};
     let (m, scene) = model_and_scene(model, scene)?;
     let g = match grid {
@@ -539,7 +554,8 @@ pub fn eval_cmd(model: &Path, scene: Option<&Path>, grid: Option<&str>, compare:
     let a = evaluate(&scene, &m, &starts, "model");
     let mut poses = starts.len();
     write_csv(&out.join("eval.csv"), &starts, &a)?;
-    let mut panels: Vec<(String, Vec<crate::learn::EpisodeReport>)> = vec![(if compare.is_some() { "before RL".into() } else { m.stage.clone() }, a)];
+    let mut panels: Vec<(String, Vec<crate::learn::EpisodeReport>)> =
+        vec![(if compare.is_some() { "before RL".into() } else { m.stage.clone() }, a)];
     if let Some(c) = compare {
         let (m2, _) = model_and_scene(c, Some(&scene.path)).or_else(|_| model_and_scene(c, None))?;
         let b = evaluate(&scene, &m2, &starts, "compare");
@@ -555,13 +571,23 @@ pub fn eval_cmd(model: &Path, scene: Option<&Path>, grid: Option<&str>, compare:
         let s = CubeStart { x, y, yaw: base.yaw };
         marks.push((s.x, second(s), "RL start", [150, 40, 170]));
     }
-    let note = format!("goal: cube centre at ({:.1}, {:.1}) cm, tolerance {:.1} cm", scene.goal.position[0] * 100.0, scene.goal.position[1] * 100.0, scene.goal.tolerance * 100.0);
+    let note = format!(
+        "goal: cube centre at ({:.1}, {:.1}) cm, tolerance {:.1} cm",
+        scene.goal.position[0] * 100.0,
+        scene.goal.position[1] * 100.0,
+        scene.goal.tolerance * 100.0
+    );
     let refs: Vec<(&str, &[crate::learn::EpisodeReport])> = panels.iter().map(|(t, r)| (t.as_str(), r.as_slice())).collect();
     let counts = success_map(&out.join("success-map.png"), &g, &refs, &marks, &note)?;
     for ((t, r), c) in panels.iter().zip(&counts) {
         let goal = r.iter().filter(|e| e.reached_goal()).count();
         println!("{t}: {c}/{} poses succeed by the true state, {goal} reach the view-based goal", r.len());
     }
-    println!("{poses} poses in {secs:.1} s ({:.1} poses/s, {} thread(s)); wrote {}", poses as f64 / secs, rayon::current_num_threads(), out.join("success-map.png").display());
+    println!(
+        "{poses} poses in {secs:.1} s ({:.1} poses/s, {} thread(s)); wrote {}",
+        poses as f64 / secs,
+        rayon::current_num_threads(),
+        out.join("success-map.png").display()
+    );
     Ok(counts)
 }

@@ -97,7 +97,9 @@ pub const CHUNK: usize = 256;
 /// Runs the noise-free actor from every start, `CHUNK` episodes per world.
 pub fn evaluate(scene: &Scene, model: &Model, starts: &[CubeStart], label: &str) -> Vec<EpisodeReport> {
     let bar = ProgressBar::new(starts.len() as u64);
-    bar.set_style(ProgressStyle::with_template(&format!("eval {label} {{bar:40}} {{pos}}/{{len}} poses ({{elapsed}}, {{per_sec}})")).unwrap());
+    bar.set_style(
+        ProgressStyle::with_template(&format!("eval {label} {{bar:40}} {{pos}}/{{len}} poses ({{elapsed}}, {{per_sec}})")).unwrap(),
+    );
     let mut out = Vec::with_capacity(starts.len());
     for c in starts.chunks(CHUNK) {
         let (r, _) = play(scene, model, c);
@@ -115,7 +117,18 @@ pub fn evaluate(scene: &Scene, model: &Model, starts: &[CubeStart], label: &str)
 pub fn write_csv(path: &Path, starts: &[CubeStart], reports: &[EpisodeReport]) -> Result<(), String> {
     let mut s = String::from("x,y,yaw,view_goal_reached,true_success,end,steps,final_distance,return\n");
     for (st, r) in starts.iter().zip(reports) {
-        s.push_str(&format!("{},{},{},{},{},{},{},{},{}\n", st.x, st.y, st.yaw, r.reached_goal(), r.success, r.status.name(), r.steps, r.final_distance, r.ret));
+        s.push_str(&format!(
+            "{},{},{},{},{},{},{},{},{}\n",
+            st.x,
+            st.y,
+            st.yaw,
+            r.reached_goal(),
+            r.success,
+            r.status.name(),
+            r.steps,
+            r.final_distance,
+            r.ret
+        ));
     }
     crate::io::write_atomic(path, s.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))
 }
@@ -168,19 +181,42 @@ fn panel(img: &mut RgbImage, ox: u32, grid: &Grid, reports: &[EpisodeReport], ti
         let _ = label;
     }
     // Axes in cm.
-    let unit = |v: f32, axis: SecondAxis, is_x: bool| if is_x || axis == SecondAxis::Y { format!("{:.1}", v * 100.0) } else { format!("{:.2}", v) };
+    let unit = |v: f32, axis: SecondAxis, is_x: bool| {
+        if is_x || axis == SecondAxis::Y { format!("{:.1}", v * 100.0) } else { format!("{:.2}", v) }
+    };
     for i in [0, nx - 1] {
         let v = Grid::at(grid.x, i);
         let s = unit(v, grid.axis, true);
-        draw_text_rgb(img, l as f32 + (i as f32 + 0.5) * cell as f32 - text_width(12.0, &s) / 2.0, (t + ns as u32 * cell + 4) as f32, 12.0, &s, [40, 40, 40]);
+        draw_text_rgb(
+            img,
+            l as f32 + (i as f32 + 0.5) * cell as f32 - text_width(12.0, &s) / 2.0,
+            (t + ns as u32 * cell + 4) as f32,
+            12.0,
+            &s,
+            [40, 40, 40],
+        );
     }
     for j in [0, ns - 1] {
         let v = Grid::at(grid.s, j);
         let s = unit(v, grid.axis, false);
-        draw_text_rgb(img, (l - 8) as f32 - text_width(12.0, &s), t as f32 + (ns - 1 - j) as f32 * cell as f32 + cell as f32 / 2.0 - 7.0, 12.0, &s, [40, 40, 40]);
+        draw_text_rgb(
+            img,
+            (l - 8) as f32 - text_width(12.0, &s),
+            t as f32 + (ns - 1 - j) as f32 * cell as f32 + cell as f32 / 2.0 - 7.0,
+            12.0,
+            &s,
+            [40, 40, 40],
+        );
     }
     let xl = "cube start x [cm]";
-    draw_text_rgb(img, l as f32 + (nx as u32 * cell) as f32 / 2.0 - text_width(13.0, xl) / 2.0, (t + ns as u32 * cell + 22) as f32, 13.0, xl, [40, 40, 40]);
+    draw_text_rgb(
+        img,
+        l as f32 + (nx as u32 * cell) as f32 / 2.0 - text_width(13.0, xl) / 2.0,
+        (t + ns as u32 * cell + 22) as f32,
+        13.0,
+        xl,
+        [40, 40, 40],
+    );
     let yl = if grid.axis == SecondAxis::Y { "y [cm]" } else { "yaw [rad]" };
     draw_text_rgb(img, (ox + 6) as f32, (t - 16) as f32, 12.0, yl, [40, 40, 40]);
     succ
@@ -188,7 +224,13 @@ fn panel(img: &mut RgbImage, ox: u32, grid: &Grid, reports: &[EpisodeReport], ti
 
 /// The success map (one or two panels), with a legend. `marks` are (x, second axis, label,
 /// colour) rings: demonstration start and RL start.
-pub fn success_map(path: &Path, grid: &Grid, panels: &[(&str, &[EpisodeReport])], marks: &[(f32, f32, &str, [u8; 3])], goal_note: &str) -> Result<Vec<usize>, String> {
+pub fn success_map(
+    path: &Path,
+    grid: &Grid,
+    panels: &[(&str, &[EpisodeReport])],
+    marks: &[(f32, f32, &str, [u8; 3])],
+    goal_note: &str,
+) -> Result<Vec<usize>, String> {
     let (nx, ns) = (grid.x.2, grid.s.2);
     let cell = (360 / nx.max(ns)).clamp(8, 60) as u32;
     let pw = 70 + nx as u32 * cell + 30;
@@ -249,7 +291,15 @@ pub fn distance_plot(scene: &Scene, out: &Path) -> Result<(), String> {
         }
         series.push(Series { label: name.into(), points: pts, color, width: 2 });
     }
-    let img = line_plot(&series, &format!("Fig. 5: image distance vs. true distance ({})", scene.meta.name), "cube-to-goal distance [cm]", "D_I(I, I_G)", 720, 440, false);
+    let img = line_plot(
+        &series,
+        &format!("Fig. 5: image distance vs. true distance ({})", scene.meta.name),
+        "cube-to-goal distance [cm]",
+        "D_I(I, I_G)",
+        720,
+        440,
+        false,
+    );
     save_rgb(out, &img)?;
     let csv_path = out.with_extension("csv");
     crate::io::write_atomic(&csv_path, csv.as_bytes()).map_err(|e| format!("{}: {e}", csv_path.display()))?;

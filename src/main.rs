@@ -394,14 +394,41 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
         Cmd::Calibrate { scene, demos, margin, write } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
-        Cmd::Rl { model, scene, start, episodes, learners, seed, schedule, until_success, resume, demos, checkpoint_every, threads, out } => {
+        Cmd::Rl {
+            model,
+            scene,
+            start,
+            episodes,
+            learners,
+            seed,
+            schedule,
+            until_success,
+            resume,
+            demos,
+            checkpoint_every,
+            threads,
+            out,
+        } => {
             init_threads(threads);
             let schedule = match schedule.as_str() {
                 "normalised" | "normalized" => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
                 "printed" => vt_learning::explore::EpisodeNoiseSchedule::Printed,
                 o => return Err(format!("--schedule: `{o}` is not `normalised` or `printed`")),
             };
-            let args = commands::RlArgs { model, scene, start, episodes, learners, seed, schedule, until_success, resume, out, demos, checkpoint_every };
+            let args = commands::RlArgs {
+                model,
+                scene,
+                start,
+                episodes,
+                learners,
+                seed,
+                schedule,
+                until_success,
+                resume,
+                out,
+                demos,
+                checkpoint_every,
+            };
             commands::rl_cmd(&args, &STOP).map(|_| ())
         }
         Cmd::Eval { model, scene, grid, compare, rl_start, threads, out } => {

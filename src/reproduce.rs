@@ -54,7 +54,8 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let dir = out.join(&name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut md = String::new();
-    let (fig_demo, fig_before, fig_after, fig_map, fig_curve, table) = if name == "push" { (6, 7, 8, 9, 10, "II") } else { (11, 12, 13, 14, 15, "III") };
+    let (fig_demo, fig_before, fig_after, fig_map, fig_curve, table) =
+        if name == "push" { (6, 7, 8, 9, 10, "II") } else { (11, 12, 13, 14, 15, "III") };
     // 1. Demonstration.
     let start = crate::app::scene_start(&scene);
     let demo = crate::teach::scripted_demos(&scene, &[start]).remove(0);
@@ -75,7 +76,12 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let n = scene.camera.pixels();
     let fr: Vec<&[u8]> = sl_frames[0].chunks(n).collect();
     let idx = crate::io::even_indices(fr.len(), 6);
-    crate::io::write_filmstrip(&dir.join("sl-from-rl-start.png"), scene.camera.width as usize, scene.camera.height as usize, &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>())?;
+    crate::io::write_filmstrip(
+        &dir.join("sl-from-rl-start.png"),
+        scene.camera.width as usize,
+        scene.camera.height as usize,
+        &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>(),
+    )?;
     // 5. RL.
     let run_dir = dir.join("rl");
     let args = RlArgs {
@@ -99,7 +105,12 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let (rl_rl, rl_frames) = crate::learn::play(&scene, &bm, &[rl_start]);
     let fr: Vec<&[u8]> = rl_frames[0].chunks(n).collect();
     let idx = crate::io::even_indices(fr.len(), 6);
-    crate::io::write_filmstrip(&dir.join("rl-from-rl-start.png"), scene.camera.width as usize, scene.camera.height as usize, &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>())?;
+    crate::io::write_filmstrip(
+        &dir.join("rl-from-rl-start.png"),
+        scene.camera.width as usize,
+        scene.camera.height as usize,
+        &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>(),
+    )?;
     // 6. Evaluation before and after.
     let grid = size.grid.map(|g| {
         let d = crate::eval::Grid::default_for(&scene);
@@ -111,18 +122,45 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let _ = writeln!(md, "## {} \n", if name == "push" { "Pushing (§VII-A)" } else { "Pick-and-place (§VII-B)" });
     let _ = writeln!(md, "| | this run | paper |\n|---|---|---|");
     let _ = writeln!(md, "| demonstration (Fig. {fig_demo}) | ![]({name}/demo-strip.png) {} steps | 100 images |", demo.len());
-    let _ = writeln!(md, "| SL from the RL start ({:.1}, {:.1}) cm (Fig. {fig_before}) | ![]({name}/sl-from-rl-start.png) {}, true success {} | fails |", rl[0] * 100.0, rl[1] * 100.0, sl_rl[0].status.name(), sl_rl[0].success);
-    let _ = writeln!(md, "| after RL, learner {best} (Fig. {fig_after}) | ![]({name}/rl-from-rl-start.png) {}, true success {} | succeeds |", rl_rl[0].status.name(), rl_rl[0].success);
-    let _ = writeln!(md, "| initial positions that succeed before / after RL (Fig. {fig_map}) | ![]({name}/eval/success-map.png) {} / {} | range widens |", counts[0], counts.get(1).copied().unwrap_or(0));
+    let _ = writeln!(
+        md,
+        "| SL from the RL start ({:.1}, {:.1}) cm (Fig. {fig_before}) | ![]({name}/sl-from-rl-start.png) {}, true success {} | fails |",
+        rl[0] * 100.0,
+        rl[1] * 100.0,
+        sl_rl[0].status.name(),
+        sl_rl[0].success
+    );
+    let _ = writeln!(
+        md,
+        "| after RL, learner {best} (Fig. {fig_after}) | ![]({name}/rl-from-rl-start.png) {}, true success {} | succeeds |",
+        rl_rl[0].status.name(),
+        rl_rl[0].success
+    );
+    let _ = writeln!(
+        md,
+        "| initial positions that succeed before / after RL (Fig. {fig_map}) | ![]({name}/eval/success-map.png) {} / {} | range widens |",
+        counts[0],
+        counts.get(1).copied().unwrap_or(0)
+    );
     let _ = writeln!(md, "| average cumulative reward (Fig. {fig_curve}) | ![]({name}/rl/learning-curve.png) | rises |");
     let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
     let _ = writeln!(md, "| supervised training | {sl_secs:.1} s, {} components | – |", m.pca.n_pc);
-    let _ = writeln!(md, "| RL success rate p ({} learners × {} episodes) | {:.2} | ≈ 0.25 |", size.learners, size.episodes.unwrap_or(l.n_max), sum.p);
+    let _ = writeln!(
+        md,
+        "| RL success rate p ({} learners × {} episodes) | {:.2} | ≈ 0.25 |",
+        size.learners,
+        size.episodes.unwrap_or(l.n_max),
+        sum.p
+    );
     let exp = if sum.p > 0.0 { format!("{:.0} s", sum.t_run / sum.p) } else { "∞ (no run succeeded)".into() };
     let _ = writeln!(md, "| expected time to success, eq. (17) | {exp} | 28,000 s |\n");
     let t = sum.timing;
     let (pp, pb, ps, pt) = if name == "push" { (2806, 130, 3265, 6201) } else { (2526, 481, 3887, 6894) };
-    let _ = writeln!(md, "Table {table} (seconds per RL run):\n\n| | this run | paper |\n|---|---:|---:|\n| PCA | {:.1} | {pp} |\n| BPM | {:.1} | {pb} |\n| dynamics simulation and others | {:.1} | {ps} |\n| total | {:.1} | {pt} |\n", t.pca, t.bpm, t.sim_and_rest, t.total);
+    let _ = writeln!(
+        md,
+        "Table {table} (seconds per RL run):\n\n| | this run | paper |\n|---|---:|---:|\n| PCA | {:.1} | {pp} |\n| BPM | {:.1} | {pb} |\n| dynamics simulation and others | {:.1} | {ps} |\n| total | {:.1} | {pt} |\n",
+        t.pca, t.bpm, t.sim_and_rest, t.total
+    );
     let _ = writeln!(
         md,
         "Table I as used: N_hidden {}, N_PC {} (effective {}), N_pixel {}×{}, N_max {}, β {}, ρ {}, α_I {}, α_H {}, γ {}, σ_normal {}, σ_goal {}, C {}, r_goal {} (calibrated; paper {}), r_fail {}, t_max {}.\n",
@@ -164,11 +202,20 @@ pub fn reproduce(which: Which, quick: bool, size: Size, out: &Path, seed: u64, s
     let secs = t0.elapsed().as_secs_f64();
     let mut md = String::from("# viewteach: the paper reproduced\n\n");
     if quick {
-        let _ = writeln!(md, "> **Quick run** (`--quick`): {} learners × {} episodes and a {}-point grid per axis instead of the full setting; numbers are indicative only.\n", size.learners, size.episodes.unwrap_or(0), size.grid.unwrap_or(0));
+        let _ = writeln!(
+            md,
+            "> **Quick run** (`--quick`): {} learners × {} episodes and a {}-point grid per axis instead of the full setting; numbers are indicative only.\n",
+            size.learners,
+            size.episodes.unwrap_or(0),
+            size.grid.unwrap_or(0)
+        );
     }
     let _ = writeln!(md, "Wall time: {secs:.0} s on {} thread(s).\n", rayon::current_num_threads());
     md.push_str(&body);
-    let cpu = std::fs::read_to_string("/proc/cpuinfo").ok().and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string())).unwrap_or_default();
+    let cpu = std::fs::read_to_string("/proc/cpuinfo")
+        .ok()
+        .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
+        .unwrap_or_default();
     let _ = writeln!(md, "## Manifest\n\n- seed {seed}; learners use seed … seed+K−1");
     let _ = writeln!(md, "- git commit {}", run_cmd(&["git", "rev-parse", "HEAD"]));
     for s in &scenes {

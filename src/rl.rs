@@ -268,7 +268,16 @@ pub fn run_rl(
                 _ => 2,
             };
             learner.r_max_prev = ep.r_max;
-            learner.log.push(EpisodeLog { episode: n, ret: ep.ret, steps: ep.actions, end, r_max: ep.r_max, sigma: *sigma, sigma_e: *sigma_e, wall: 0.0 });
+            learner.log.push(EpisodeLog {
+                episode: n,
+                ret: ep.ret,
+                steps: ep.actions,
+                end,
+                r_max: ep.r_max,
+                sigma: *sigma,
+                sigma_e: *sigma_e,
+                wall: 0.0,
+            });
         });
         let bpm = t_bpm.elapsed().as_secs_f64();
         let wall = t_round.elapsed().as_secs_f64();
@@ -317,11 +326,16 @@ pub fn save_checkpoint(run: &Run, dir: &Path) -> Result<(), String> {
     for (k, l) in run.learners.iter().enumerate() {
         let n = &l.policy.net;
         let v = &l.trainer.vel;
-        for (name, data) in [("w1", &n.w1), ("b1", &n.b1), ("w2", &n.w2), ("b2", &n.b2), ("v_w1", &v.w1), ("v_b1", &v.b1), ("v_w2", &v.w2), ("v_b2", &v.b2)] {
+        for (name, data) in
+            [("w1", &n.w1), ("b1", &n.b1), ("w2", &n.w2), ("b2", &n.b2), ("v_w1", &v.w1), ("v_b1", &v.b1), ("v_w2", &v.w2), ("v_b2", &v.b2)]
+        {
             bufs.push((format!("{k}/{name}"), vec![data.len()], fb(data)));
         }
-        let log: Vec<f32> =
-            l.log.iter().flat_map(|e| [e.episode as f32, e.ret, e.steps as f32, e.end as f32, e.r_max, e.sigma, e.sigma_e, e.wall]).collect();
+        let log: Vec<f32> = l
+            .log
+            .iter()
+            .flat_map(|e| [e.episode as f32, e.ret, e.steps as f32, e.end as f32, e.r_max, e.sigma, e.sigma_e, e.wall])
+            .collect();
         bufs.push((format!("{k}/log"), vec![l.log.len(), 8], fb(&log)));
         bufs.push((format!("{k}/r_max_prev"), vec![1], fb(&[l.r_max_prev])));
     }
@@ -400,7 +414,16 @@ pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
         let log = floats(&format!("{k}/log"), usize::MAX)?;
         l.log = log
             .chunks_exact(8)
-            .map(|c| EpisodeLog { episode: c[0] as usize, ret: c[1], steps: c[2] as usize, end: c[3] as u8, r_max: c[4], sigma: c[5], sigma_e: c[6], wall: c[7] })
+            .map(|c| EpisodeLog {
+                episode: c[0] as usize,
+                ret: c[1],
+                steps: c[2] as usize,
+                end: c[3] as u8,
+                r_max: c[4],
+                sigma: c[5],
+                sigma_e: c[6],
+                wall: c[7],
+            })
             .collect();
         l.stopped = meta.get(&format!("{k}/stopped")).cloned();
     }

@@ -14,11 +14,48 @@ fn quick_reproduction_writes_every_figure_and_table() {
         .expect("viewteach runs");
     assert!(st.success(), "reproduce failed: {st}");
     let md = std::fs::read_to_string(out.join("README.md")).unwrap();
-    for needle in ["Quick run", "Fig. 5", "Fig. 6", "Fig. 7", "Fig. 8", "Fig. 9", "Fig. 10", "Fig. 11", "Fig. 12", "Fig. 13", "Fig. 14", "Fig. 15", "Table I as used", "Table II", "Table III", "eq. (17)", "28,000", "git commit"] {
+    for needle in [
+        "Quick run",
+        "Fig. 5",
+        "Fig. 6",
+        "Fig. 7",
+        "Fig. 8",
+        "Fig. 9",
+        "Fig. 10",
+        "Fig. 11",
+        "Fig. 12",
+        "Fig. 13",
+        "Fig. 14",
+        "Fig. 15",
+        "Table I as used",
+        "Table II",
+        "Table III",
+        "eq. (17)",
+        "28,000",
+        "git commit",
+    ] {
         assert!(md.contains(needle), "report lacks `{needle}`");
     }
     for task in ["push", "pick_place"] {
-        for f in ["demo-strip.png", "sl-from-rl-start.png", "rl-from-rl-start.png", "fig5.png", "fig5.csv", "eval/success-map.png", "eval/eval.csv", "eval/eval-compare.csv", "rl/learning-curve.png", "rl/summary.md", "rl/summary.json", "rl/timing.md", "rl/learner-0.csv", "rl/learner-0.model", "sl.model", "sl-eigen.png", "sl-loss.png"] {
+        for f in [
+            "demo-strip.png",
+            "sl-from-rl-start.png",
+            "rl-from-rl-start.png",
+            "fig5.png",
+            "fig5.csv",
+            "eval/success-map.png",
+            "eval/eval.csv",
+            "eval/eval-compare.csv",
+            "rl/learning-curve.png",
+            "rl/summary.md",
+            "rl/summary.json",
+            "rl/timing.md",
+            "rl/learner-0.csv",
+            "rl/learner-0.model",
+            "sl.model",
+            "sl-eigen.png",
+            "sl-loss.png",
+        ] {
             let p = out.join(task).join(f);
             let len = std::fs::metadata(&p).unwrap_or_else(|_| panic!("{} is missing", p.display())).len();
             assert!(len > 100, "{} is trivial ({len} bytes)", p.display());

@@ -24,7 +24,14 @@ fn setup() -> (Scene, Model, Vec<viewteach::demo::Demo>) {
 }
 
 fn config(episodes: usize) -> RlConfig {
-    RlConfig { episodes, learners: 3, seed: 7, start: CubeStart { x: 0.0, y: 0.02, yaw: 0.0 }, schedule: EpisodeNoiseSchedule::Normalised, checkpoint_every: 0 }
+    RlConfig {
+        episodes,
+        learners: 3,
+        seed: 7,
+        start: CubeStart { x: 0.0, y: 0.02, yaw: 0.0 },
+        schedule: EpisodeNoiseSchedule::Normalised,
+        checkpoint_every: 0,
+    }
 }
 
 fn tmp(name: &str) -> std::path::PathBuf {
@@ -72,7 +79,9 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
     for (a, b) in full.learners.iter().zip(&resumed.learners) {
         assert_eq!(a.policy.net, b.policy.net, "weights after resume");
         assert_eq!(a.trainer.vel, b.trainer.vel, "momentum after resume");
-        let strip = |l: &viewteach::rl::Learner| l.log.iter().map(|e| (e.episode, e.ret, e.steps, e.end, e.r_max, e.sigma, e.sigma_e)).collect::<Vec<_>>();
+        let strip = |l: &viewteach::rl::Learner| {
+            l.log.iter().map(|e| (e.episode, e.ret, e.steps, e.end, e.r_max, e.sigma, e.sigma_e)).collect::<Vec<_>>()
+        };
         assert_eq!(strip(a), strip(b), "episode logs after resume");
     }
 }

@@ -150,16 +150,14 @@ pub struct LearningPlugin {
 
 impl Plugin for LearningPlugin {
     fn build(&self, app: &mut App) {
-        app.insert_resource(self.reward.clone())
-            .init_resource::<ImageDistances>()
-            .add_systems(
-                Update,
-                (
-                    compute_rewards.in_set(SimSet::Reward),
-                    explore::explore_actions.in_set(SimSet::Act).after(vt_policy::act_policies),
-                    record_steps.in_set(SimSet::Learn),
-                ),
-            );
+        app.insert_resource(self.reward.clone()).init_resource::<ImageDistances>().add_systems(
+            Update,
+            (
+                compute_rewards.in_set(SimSet::Reward),
+                explore::explore_actions.in_set(SimSet::Act).after(vt_policy::act_policies),
+                record_steps.in_set(SimSet::Learn),
+            ),
+        );
     }
 }
 
@@ -340,7 +338,16 @@ mod tests {
     use super::*;
 
     fn traj() -> Trajectory {
-        let row = |reward: f32, value: f32| StepRow { t: 0, reward, d_image: 0.0, d_hand: 0.0, dof: [0.0; N_DOF], cube: [0.0; 3], delta: [0.0; N_DOF], value };
+        let row = |reward: f32, value: f32| StepRow {
+            t: 0,
+            reward,
+            d_image: 0.0,
+            d_hand: 0.0,
+            dof: [0.0; N_DOF],
+            cube: [0.0; 3],
+            delta: [0.0; N_DOF],
+            value,
+        };
         Trajectory {
             rows: vec![row(-0.5, -2.0), row(-0.2, -1.0), row(-0.1, -0.5)],
             inputs: vec![1.0, 2.0, 3.0],
@@ -361,7 +368,11 @@ mod tests {
             // Row 0: T_a = 0.1 + 1·1.3·(0.3 − 0.1) = 0.36; T_c = −2 + 1.3 = −0.7.
             assert!((set.targets[0] - 0.36).abs() < 1e-5 && (set.targets[1] - -0.7).abs() < 1e-5, "{:?}", set.targets);
             // Row 1: a' = a, so T_a = a = 0.2; T_c = −1 + td_last.
-            assert!((set.targets[2] - 0.2).abs() < 1e-6 && (set.targets[3] - (-1.0 + td_last)).abs() < 1e-5, "{status:?}: {:?}", set.targets);
+            assert!(
+                (set.targets[2] - 0.2).abs() < 1e-6 && (set.targets[3] - (-1.0 + td_last)).abs() < 1e-5,
+                "{status:?}: {:?}",
+                set.targets
+            );
         }
         // An aborted episode teaches nothing.
         let mut set = vt_policy::TrainSet::new(1, 2);
