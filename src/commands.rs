@@ -452,25 +452,32 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     // Each learner's run took the whole world's wall time (they run in lock step).
     let t_run = run.timing.total;
     // Learning curve: average cumulative reward per episode over successful learners (Figs. 10, 15).
-    let mut series = Vec::new();
-    for (i, l) in run.learners.iter().enumerate() {
-        if !ok[i] {
-            series.push(Series {
-                label: String::new(),
-                points: l.log.iter().map(|e| (e.episode as f32 + 1.0, e.ret)).collect(),
-                color: [200, 200, 210],
-                width: 1,
-            });
-        }
-    }
+    // Mean over a group of learners, per episode, and its 25-episode moving average.
+    let mean_of = |group: &[&crate::rl::Learner]| -> Vec<(f32, f32)> {
+        let n = group.iter().map(|l| l.log.len()).min().unwrap_or(0);
+        (0..n).map(|e| (e as f32 + 1.0, group.iter().map(|l| l.log[e].ret).sum::<f32>() / group.len() as f32)).collect()
+    };
+    let smooth = |pts: &[(f32, f32)]| -> Vec<(f32, f32)> {
+        (0..pts.len())
+            .map(|i| {
+                let lo = i.saturating_sub(24);
+                (pts[i].0, pts[lo..=i].iter().map(|p| p.1).sum::<f32>() / (i - lo + 1) as f32)
+            })
+            .collect()
+    };
     let succ: Vec<&crate::rl::Learner> = run.learners.iter().zip(&ok).filter(|(_, o)| **o).map(|(l, _)| l).collect();
-    if !succ.is_empty() {
-        let n = succ.iter().map(|l| l.log.len()).min().unwrap_or(0);
-        let pts: Vec<(f32, f32)> =
-            (0..n).map(|e| (e as f32 + 1.0, succ.iter().map(|l| l.log[e].ret).sum::<f32>() / succ.len() as f32)).collect();
-        series.push(Series { label: format!("mean of {} successful learner(s)", succ.len()), points: pts, color: [200, 40, 40], width: 2 });
+    let fail: Vec<&crate::rl::Learner> = run.learners.iter().zip(&ok).filter(|(_, o)| !**o).map(|(l, _)| l).collect();
+    let mut series = Vec::new();
+    if !fail.is_empty() {
+        let m = mean_of(&fail);
+        series.push(Series { label: String::new(), points: m.clone(), color: [215, 215, 222], width: 1 });
+        series.push(Series { label: format!("unsuccessful learners ({}), 25-episode mean", fail.len()), points: smooth(&m), color: [130, 130, 150], width: 2 });
     }
-    series.push(Series { label: "unsuccessful learners".into(), points: vec![], color: [200, 200, 210], width: 1 });
+    if !succ.is_empty() {
+        let m = mean_of(&succ);
+        series.push(Series { label: String::new(), points: m.clone(), color: [240, 170, 170], width: 1 });
+        series.push(Series { label: format!("successful learners ({}), 25-episode mean", succ.len()), points: smooth(&m), color: [200, 40, 40], width: 2 });
+    }
     let img =
         line_plot(&series, &format!("Average cumulative reward ({})", scene.meta.name), "episode", "cumulative reward", 820, 460, false);
     save_rgb(&a.out.join("learning-curve.png"), &img)?;
