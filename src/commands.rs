@@ -471,12 +471,22 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     if !fail.is_empty() {
         let m = mean_of(&fail);
         series.push(Series { label: String::new(), points: m.clone(), color: [215, 215, 222], width: 1 });
-        series.push(Series { label: format!("unsuccessful learners ({}), 25-episode mean", fail.len()), points: smooth(&m), color: [130, 130, 150], width: 2 });
+        series.push(Series {
+            label: format!("unsuccessful learners ({}), 25-episode mean", fail.len()),
+            points: smooth(&m),
+            color: [130, 130, 150],
+            width: 2,
+        });
     }
     if !succ.is_empty() {
         let m = mean_of(&succ);
         series.push(Series { label: String::new(), points: m.clone(), color: [240, 170, 170], width: 1 });
-        series.push(Series { label: format!("successful learners ({}), 25-episode mean", succ.len()), points: smooth(&m), color: [200, 40, 40], width: 2 });
+        series.push(Series {
+            label: format!("successful learners ({}), 25-episode mean", succ.len()),
+            points: smooth(&m),
+            color: [200, 40, 40],
+            width: 2,
+        });
     }
     let img =
         line_plot(&series, &format!("Average cumulative reward ({})", scene.meta.name), "episode", "cumulative reward", 820, 460, false);

@@ -124,6 +124,71 @@ pub fn world_hash(text: &str) -> String {
     text_hash(&kept)
 }
 
+/// The header fields every viewteach file (demo, model) shares, checked: its `format` and
+/// `format_version`, the scene text against its hash, and the active DOFs.
+pub(crate) fn common_header(meta: &HashMap<String, String>, format: &str, version: u32, other: &str) -> Result<(String, Vec<Dof>), String> {
+    let get = |k: &str| meta.get(k).cloned().ok_or_else(|| format!("metadata field `{k}` is missing"));
+    if get("format")? != format {
+        return Err(format!("metadata `format` is `{}`, expected `{format}` ({other})", get("format")?));
+    }
+    let v: u32 = get("format_version")?.parse().map_err(|_| "metadata `format_version` is not a number".to_string())?;
+    if v != version {
+        return Err(format!("format_version {v} is not supported (this build reads {version})"));
+    }
+    let scene_text = get("scene_text")?;
+    if text_hash(&scene_text) != get("scene_hash")? {
+        return Err("metadata `scene_hash` does not match `scene_text`: the header was altered".into());
+    }
+    let active: Vec<Dof> = get("active")?
+        .split(',')
+        .map(|n| Dof::ALL.iter().copied().find(|d| d.name() == n.trim()).ok_or_else(|| format!("metadata `active`: unknown DOF `{n}`")))
+        .collect::<Result<_, _>>()?;
+    if active.is_empty() || active.len() > N_DOF {
+        return Err(format!("metadata `active` lists {} DOFs", active.len()));
+    }
+    Ok((scene_text, active))
+}
+
+/// Why a file made with (`active`, `width × height`, `scene_text`) cannot be used with `scene`,
+/// if it cannot. `made` is "recorded with" or "trained with".
+pub(crate) fn scene_mismatch(
+    made: &str,
+    active: &[Dof],
+    size: (usize, usize),
+    scene_name: &str,
+    scene_text: &str,
+    scene: &Scene,
+) -> Option<String> {
+    if active != scene.physics.hand.active.as_slice() {
+        let names = |v: &[Dof]| v.iter().map(|d| d.name()).collect::<Vec<_>>().join(",");
+        return Some(format!(
+            "{made} active DOFs [{}], scene {} has [{}]",
+            names(active),
+            scene.path.display(),
+            names(&scene.physics.hand.active)
+        ));
+    }
+    if size != (scene.camera.width as usize, scene.camera.height as usize) {
+        return Some(format!(
+            "{made} {}×{} images, scene {} renders {}×{}",
+            size.0,
+            size.1,
+            scene.path.display(),
+            scene.camera.width,
+            scene.camera.height
+        ));
+    }
+    if world_hash(scene_text) != world_hash(&scene.text) {
+        return Some(format!(
+            "{made} scene `{scene_name}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning] and [demo]",
+            world_hash(scene_text),
+            scene.path.display(),
+            world_hash(&scene.text)
+        ));
+    }
+    None
+}
+
 fn f32_bytes(v: &[f32]) -> Vec<u8> {
     v.iter().flat_map(|x| x.to_le_bytes()).collect()
 }
@@ -251,25 +316,8 @@ impl Demo {
         let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
         let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
         let meta = header.metadata().clone().ok_or("no metadata header: not a viewteach demo")?;
+        let (scene_text, active) = common_header(&meta, FORMAT, FORMAT_VERSION, "a model or other file?")?;
         let get = |k: &str| meta.get(k).cloned().ok_or_else(|| format!("metadata field `{k}` is missing"));
-        if get("format")? != FORMAT {
-            return Err(format!("metadata `format` is `{}`, expected `{FORMAT}` (a model or other file?)", get("format")?));
-        }
-        let version: u32 = get("format_version")?.parse().map_err(|_| "metadata `format_version` is not a number".to_string())?;
-        if version != FORMAT_VERSION {
-            return Err(format!("format_version {version} is not supported (this build reads {FORMAT_VERSION})"));
-        }
-        let scene_text = get("scene_text")?;
-        if text_hash(&scene_text) != get("scene_hash")? {
-            return Err("metadata `scene_hash` does not match `scene_text`: the header was altered".into());
-        }
-        let active: Vec<Dof> = get("active")?
-            .split(',')
-            .map(|n| Dof::ALL.iter().copied().find(|d| d.name() == n.trim()).ok_or_else(|| format!("metadata `active`: unknown DOF `{n}`")))
-            .collect::<Result<_, _>>()?;
-        if active.is_empty() || active.len() > N_DOF {
-            return Err(format!("metadata `active` lists {} DOFs", active.len()));
-        }
         let control_dt: f32 = get("control_dt")?.parse().map_err(|_| "metadata `control_dt` is not a number".to_string())?;
         let maker = match get("made_by")?.as_str() {
             "person" => Maker::Person,
@@ -341,36 +389,10 @@ impl Demo {
     /// Checks that this demo can be used with `scene`: same active DOFs, same image size and
     /// the same scene apart from its `[learning]` table ([`world_hash`]).
     pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), DemoError> {
-        let err = |m: String| Err(DemoError { file: file.to_path_buf(), message: m });
-        if self.active != scene.physics.hand.active {
-            let names = |v: &[Dof]| v.iter().map(|d| d.name()).collect::<Vec<_>>().join(",");
-            return err(format!(
-                "recorded with active DOFs [{}], scene {} has [{}]",
-                names(&self.active),
-                scene.path.display(),
-                names(&scene.physics.hand.active)
-            ));
+        match scene_mismatch("recorded with", &self.active, (self.width, self.height), &self.scene_name, &self.scene_text, scene) {
+            Some(m) => Err(DemoError { file: file.to_path_buf(), message: m }),
+            None => Ok(()),
         }
-        if (self.width, self.height) != (scene.camera.width as usize, scene.camera.height as usize) {
-            return err(format!(
-                "images are {}×{}, scene {} renders {}×{}",
-                self.width,
-                self.height,
-                scene.path.display(),
-                scene.camera.width,
-                scene.camera.height
-            ));
-        }
-        if world_hash(&self.scene_text) != world_hash(&scene.text) {
-            return err(format!(
-                "recorded with scene `{}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning] and [demo]",
-                self.scene_name,
-                world_hash(&self.scene_text),
-                scene.path.display(),
-                world_hash(&scene.text)
-            ));
-        }
-        Ok(())
     }
 
     /// Distance of the cube centre from the scene goal in the table plane at record `t`, m.

@@ -256,6 +256,12 @@ fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
     v.try_into().map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
 }
 
+/// The scene's cube start, or `cube` = x,y with the scene's yaw.
+fn start_at(scene: &Scene, cube: Option<[f32; 2]>) -> CubeStart {
+    let s = scene_start(scene);
+    cube.map(|[x, y]| CubeStart { x, y, yaw: s.yaw }).unwrap_or(s)
+}
+
 fn load(scene: Option<PathBuf>) -> Result<Scene, String> {
     Scene::load(scene.unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE))).map_err(|e| e.to_string())
 }
@@ -279,10 +285,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 }
                 hc.initial = h;
             }
-            let mut start = scene_start(&scene);
-            if let Some([x, y]) = cube {
-                start = CubeStart { x, y, yaw: start.yaw };
-            }
+            let start = start_at(&scene, cube);
             init_threads(None);
             let app = build_app(&scene, &[start]);
             viewteach::io::write_gray_png(&out, scene.camera.width, scene.camera.height, frame(&app, 0))?;
@@ -304,10 +307,7 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Cmd::Demo { scene, cube, out } => {
             let scene = load(scene)?;
-            let mut start = scene_start(&scene);
-            if let Some([x, y]) = cube {
-                start = CubeStart { x, y, yaw: start.yaw };
-            }
+            let start = start_at(&scene, cube);
             init_threads(None);
             let t0 = std::time::Instant::now();
             let demo = teach::scripted_demos(&scene, &[start]).remove(0);
@@ -376,10 +376,7 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Cmd::Teach { scene, cube, out, scale } => {
             let scene = load(scene)?;
-            let mut start = scene_start(&scene);
-            if let Some([x, y]) = cube {
-                start = CubeStart { x, y, yaw: start.yaw };
-            }
+            let start = start_at(&scene, cube);
             init_threads(None);
             window::teach(&scene, start, &out, scale)
         }

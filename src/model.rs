@@ -17,11 +17,11 @@ use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
-use vt_core::Dof;
+
 use vt_pca::PcaModel;
 use vt_policy::{Mlp, Policy};
 
-use crate::demo::{text_hash, world_hash};
+use crate::demo::text_hash;
 use crate::scene::Scene;
 
 /// Format name stored in the header.
@@ -146,21 +146,7 @@ impl Model {
         let meta = header.metadata().clone().ok_or("no metadata header: not a viewteach model")?;
         let get = |k: &str| meta.get(k).cloned().ok_or_else(|| format!("metadata field `{k}` is missing"));
         let num = |k: &str| -> Result<f32, String> { get(k)?.parse::<f32>().map_err(|_| format!("metadata `{k}` is not a number")) };
-        if get("format")? != FORMAT {
-            return Err(format!("metadata `format` is `{}`, expected `{FORMAT}` (a demo or other file?)", get("format")?));
-        }
-        let version: u32 = get("format_version")?.parse().map_err(|_| "metadata `format_version` is not a number".to_string())?;
-        if version != FORMAT_VERSION {
-            return Err(format!("format_version {version} is not supported (this build reads {FORMAT_VERSION})"));
-        }
-        let scene_text = get("scene_text")?;
-        if text_hash(&scene_text) != get("scene_hash")? {
-            return Err("metadata `scene_hash` does not match `scene_text`: the header was altered".into());
-        }
-        let active: Vec<Dof> = get("active")?
-            .split(',')
-            .map(|n| Dof::ALL.iter().copied().find(|d| d.name() == n.trim()).ok_or_else(|| format!("metadata `active`: unknown DOF `{n}`")))
-            .collect::<Result<_, _>>()?;
+        let (scene_text, active) = crate::demo::common_header(&meta, FORMAT, FORMAT_VERSION, "a demo or other file?")?;
         let t = |name: &str, dtype: Dtype| -> Result<(Vec<usize>, &[u8]), String> {
             let v = st.tensor(name).map_err(|_| format!("tensor `{name}` is missing"))?;
             if v.dtype() != dtype {
@@ -273,35 +259,16 @@ impl Model {
     /// scene apart from `[learning]` (whose values — r_goal, Table I — the run then takes from
     /// `scene`).
     pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), ModelError> {
-        let err = |m: String| Err(ModelError { file: file.to_path_buf(), message: m });
-        if self.policy.active != scene.physics.hand.active {
-            let names = |v: &[Dof]| v.iter().map(|d| d.name()).collect::<Vec<_>>().join(",");
-            return err(format!(
-                "trained for active DOFs [{}], scene {} has [{}]",
-                names(&self.policy.active),
-                scene.path.display(),
-                names(&scene.physics.hand.active)
-            ));
+        match crate::demo::scene_mismatch(
+            "trained with",
+            &self.policy.active,
+            (self.width, self.height),
+            &self.scene_name,
+            &self.scene_text,
+            scene,
+        ) {
+            Some(m) => Err(ModelError { file: file.to_path_buf(), message: m }),
+            None => Ok(()),
         }
-        if (self.width, self.height) != (scene.camera.width as usize, scene.camera.height as usize) {
-            return err(format!(
-                "trained on {}×{} images, scene {} renders {}×{}",
-                self.width,
-                self.height,
-                scene.path.display(),
-                scene.camera.width,
-                scene.camera.height
-            ));
-        }
-        if world_hash(&self.scene_text) != world_hash(&scene.text) {
-            return err(format!(
-                "trained with scene `{}` (world hash {}), not with {} (world hash {}); the hash covers every table but [learning] and [demo]",
-                self.scene_name,
-                world_hash(&self.scene_text),
-                scene.path.display(),
-                world_hash(&scene.text)
-            ));
-        }
-        Ok(())
     }
 }

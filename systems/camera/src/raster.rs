@@ -100,18 +100,7 @@ fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8]
     let inside = |p: Vec4| p.z >= -p.w && p.w > W_NEAR;
     let n_in = v.iter().filter(|p| inside(**p)).count();
     if n_in == 3 {
-        let s = [to_screen(cam, v[0]), to_screen(cam, v[1]), to_screen(cam, v[2])];
-        fill_triangle(s, cam.width, cam.height, |row, x0, x1, z0, dzdx| {
-            shade_span(
-                &mut image[row * cam.width..(row + 1) * cam.width],
-                &mut depth[row * cam.width..(row + 1) * cam.width],
-                x0,
-                x1,
-                z0,
-                dzdx,
-                gray,
-            )
-        });
+        fill_shaded(cam, [to_screen(cam, v[0]), to_screen(cam, v[1]), to_screen(cam, v[2])], gray, image, depth);
         return;
     }
     if n_in == 0 {
@@ -137,20 +126,17 @@ fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8]
     for k in 1..n.saturating_sub(1) {
         let tri = [poly[0], poly[k], poly[k + 1]];
         if tri.iter().all(|p| p.w > W_NEAR) {
-            let s = [to_screen(cam, tri[0]), to_screen(cam, tri[1]), to_screen(cam, tri[2])];
-            fill_triangle(s, cam.width, cam.height, |row, x0, x1, z0, dzdx| {
-                shade_span(
-                    &mut image[row * cam.width..(row + 1) * cam.width],
-                    &mut depth[row * cam.width..(row + 1) * cam.width],
-                    x0,
-                    x1,
-                    z0,
-                    dzdx,
-                    gray,
-                )
-            });
+            fill_shaded(cam, [to_screen(cam, tri[0]), to_screen(cam, tri[1]), to_screen(cam, tri[2])], gray, image, depth);
         }
     }
+}
+
+/// Fills a screen-space triangle with one gray level, depth-tested.
+fn fill_shaded(cam: &Intrinsics, s: [Vec3; 3], gray: u8, image: &mut [u8], depth: &mut [f32]) {
+    let w = cam.width;
+    fill_triangle(s, w, cam.height, |row, x0, x1, z0, dzdx| {
+        shade_span(&mut image[row * w..(row + 1) * w], &mut depth[row * w..(row + 1) * w], x0, x1, z0, dzdx, gray)
+    });
 }
 
 /// Clip space → screen space: x right and y down in pixels, z = z_ndc.
