@@ -47,6 +47,18 @@ fn strip(d: &crate::demo::Demo, path: &Path) -> Result<(), String> {
     crate::io::write_filmstrip(path, d.width, d.height, &fr)
 }
 
+/// A six-frame filmstrip of an episode's frames (`frames` is every tick's image, concatenated).
+fn episode_strip(scene: &Scene, frames: &[u8], path: &Path) -> Result<(), String> {
+    let fr: Vec<&[u8]> = frames.chunks(scene.camera.pixels()).collect();
+    let idx = crate::io::even_indices(fr.len(), 6);
+    crate::io::write_filmstrip(
+        path,
+        scene.camera.width as usize,
+        scene.camera.height as usize,
+        &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>(),
+    )
+}
+
 /// Runs one task into `out/<task>/` and returns its report section.
 fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool) -> Result<String, String> {
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
@@ -73,15 +85,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let rl = scene.demo.rl_start.unwrap_or([start.x + 0.03, start.y]);
     let rl_start = CubeStart { x: rl[0], y: rl[1], yaw: start.yaw };
     let (sl_rl, sl_frames) = crate::learn::play(&scene, &m, &[rl_start]);
-    let n = scene.camera.pixels();
-    let fr: Vec<&[u8]> = sl_frames[0].chunks(n).collect();
-    let idx = crate::io::even_indices(fr.len(), 6);
-    crate::io::write_filmstrip(
-        &dir.join("sl-from-rl-start.png"),
-        scene.camera.width as usize,
-        scene.camera.height as usize,
-        &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>(),
-    )?;
+    episode_strip(&scene, &sl_frames[0], &dir.join("sl-from-rl-start.png"))?;
     // 5. RL.
     let run_dir = dir.join("rl");
     let args = RlArgs {
@@ -103,14 +107,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let best_model = run_dir.join(format!("learner-{best}.model"));
     let (bm, _) = commands::model_and_scene(&best_model, Some(scene_path))?;
     let (rl_rl, rl_frames) = crate::learn::play(&scene, &bm, &[rl_start]);
-    let fr: Vec<&[u8]> = rl_frames[0].chunks(n).collect();
-    let idx = crate::io::even_indices(fr.len(), 6);
-    crate::io::write_filmstrip(
-        &dir.join("rl-from-rl-start.png"),
-        scene.camera.width as usize,
-        scene.camera.height as usize,
-        &idx.iter().map(|&i| fr[i]).collect::<Vec<_>>(),
-    )?;
+    episode_strip(&scene, &rl_frames[0], &dir.join("rl-from-rl-start.png"))?;
     // 6. Evaluation before and after.
     let grid = size.grid.map(|g| {
         let d = crate::eval::Grid::default_for(&scene);
