@@ -1,4 +1,5 @@
-//! Step throughput: physics only, render only, physics + render, at batch 1, 64 and 256.
+//! Step throughput: physics only, render only, physics + render, PCA projection, actor with
+//! noise, and the full step, at batch 1, 64 and 256.
 //! Criterion reports elements (episode control steps) per second. The thread count is the
 //! global rayon pool's (a bevy `App` is not `Send`, so it cannot move into a local pool):
 //! `cargo bench --bench step` uses all cores; `RAYON_NUM_THREADS=1 cargo bench --bench step`
@@ -9,19 +10,23 @@ use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use viewteach::app::build_app;
-use viewteach::bench::{Stage, run_stage, spread_starts};
+use viewteach::bench::{Stage, agent_world, bench_model, run_stage, spread_starts};
 use viewteach::scene::Scene;
 
 fn step_throughput(c: &mut Criterion) {
     let scene = Scene::load("scenes/push.toml").expect("bundled scene");
+    let model = bench_model(&scene);
     {
         let threads = rayon::current_num_threads();
         let mut group = c.benchmark_group(format!("step/{threads}t"));
         group.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
         for batch in [1usize, 64, 256] {
             group.throughput(Throughput::Elements(batch as u64));
-            for stage in [Stage::Physics, Stage::Render, Stage::PhysicsRender] {
-                let mut app = build_app(&scene, &spread_starts(&scene, batch));
+            for stage in [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::Actor, Stage::Full] {
+                let mut app = match stage {
+                    Stage::Physics | Stage::Render | Stage::PhysicsRender => build_app(&scene, &spread_starts(&scene, batch)),
+                    _ => agent_world(&scene, &model, batch),
+                };
                 let mut t = 0;
                 group.bench_function(format!("{}/batch{batch}", stage.label()), |b| {
                     b.iter(|| {

@@ -1,6 +1,7 @@
 //! Step-throughput measurement shared by `viewteach bench` and the criterion benches: control
-//! steps per second for physics only, render only, and physics + render, at a batch size, on the
-//! global rayon pool.
+//! steps per second for physics only, render only, physics + render, PCA projection only, actor
+//! (with exploration) only, and the full step, at a batch size, on the global rayon pool.
+//! Trajectories grow during long measurements of the full step (the recorder keeps every step).
 
 use std::time::Instant;
 
@@ -47,8 +48,14 @@ pub enum Stage {
     Physics,
     /// Rasterizing every episode's view.
     Render,
-    /// One whole control step as `App::update()` runs it.
+    /// One physics + render control step as `App::update()` runs it (no agents).
     PhysicsRender,
+    /// The batched PCA projection of every episode's frame (eq. 1).
+    Project,
+    /// The actor network and exploration noise for every episode (eqs. 6–10).
+    Actor,
+    /// The whole step: apply action → physics → render → PCA → reward → actor with noise → record.
+    Full,
 }
 
 impl Stage {
@@ -58,6 +65,9 @@ impl Stage {
             Stage::Physics => "physics",
             Stage::Render => "render",
             Stage::PhysicsRender => "physics+render",
+            Stage::Project => "pca",
+            Stage::Actor => "actor",
+            Stage::Full => "full step",
         }
     }
 }
@@ -82,19 +92,61 @@ pub fn run_stage(app: &mut App, scene: &Scene, stage: Stage, step: usize) {
         Stage::Render => {
             let _ = app.world_mut().run_system_once(vt_camera::render_views);
         }
-        Stage::PhysicsRender => {
-            let a = sweep_action(scene, step);
-            let deltas = vec![a; n];
-            set_commands(app, &deltas);
+        Stage::PhysicsRender | Stage::Full => {
+            if stage == Stage::PhysicsRender {
+                let a = sweep_action(scene, step);
+                let deltas = vec![a; n];
+                set_commands(app, &deltas);
+            }
             app.update();
+        }
+        Stage::Project => {
+            let _ = app.world_mut().run_system_once(vt_pca::project_frames);
+        }
+        Stage::Actor => {
+            let world = app.world_mut();
+            let _ = world.run_system_once(vt_policy::act_policies);
+            let _ = world.run_system_once(vt_learning::explore::explore_actions);
         }
     }
 }
 
-/// Control steps per second (episode-steps, i.e. batch × ticks per second) of `stage`.
-pub fn measure(scene: &Scene, batch: usize, stage: Stage, min_seconds: f64) -> f64 {
+/// A quickly trained model of `scene` (few epochs: the weights do not matter for throughput).
+pub fn bench_model(scene: &Scene) -> crate::model::Model {
+    let mut s = scene.clone();
+    s.learning.sl_epochs = 20;
+    let start = crate::app::scene_start(&s);
+    let demo = crate::teach::scripted_demos(&s, &[start]).remove(0);
+    crate::learn::train_supervised(&s, &[("bench".into(), demo, String::new())], 1, |_, _| {}).expect("bench model trains").model
+}
+
+/// A world of `batch` agents with exploration whose episodes never end (for timing).
+pub fn agent_world(scene: &Scene, model: &crate::model::Model, batch: usize) -> App {
+    use rand::SeedableRng;
     let starts = spread_starts(scene, batch);
-    let mut app = build_app(scene, &starts);
+    let mut app = crate::learn::build_agent_app(scene, model, vec![model.policy.clone()], &starts, &vec![0; batch]);
+    let world = app.world_mut();
+    {
+        // Episodes never end while timing.
+        let mut r = world.resource_mut::<vt_learning::RewardModel>();
+        r.t_max = usize::MAX;
+        r.r_goal = f32::INFINITY;
+    }
+    let agents: Vec<_> = world.query_filtered::<bevy_ecs::entity::Entity, bevy_ecs::query::With<vt_policy::Agent>>().iter(world).collect();
+    let n_act = model.policy.n_act();
+    for (k, e) in agents.into_iter().enumerate() {
+        let rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(k as u64);
+        world.entity_mut(e).insert(vt_learning::explore::Exploration::start(0.1, 0.05, n_act, rng));
+    }
+    app
+}
+
+/// Control steps per second (episode-steps, i.e. batch × ticks per second) of `stage`.
+pub fn measure(scene: &Scene, model: &crate::model::Model, batch: usize, stage: Stage, min_seconds: f64) -> f64 {
+    let mut app = match stage {
+        Stage::Physics | Stage::Render | Stage::PhysicsRender => build_app(scene, &spread_starts(scene, batch)),
+        Stage::Project | Stage::Actor | Stage::Full => agent_world(scene, model, batch),
+    };
     for s in 0..3 {
         run_stage(&mut app, scene, stage, s);
     }

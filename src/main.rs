@@ -240,7 +240,7 @@ enum Cmd {
         /// Scene file (default: the bundled pushing scene).
         scene: Option<PathBuf>,
         /// Batch sizes (episodes in one world), comma separated.
-        #[arg(long, default_value = "1,64,256", value_delimiter = ',')]
+        #[arg(long, default_value = "1,8,64,256", value_delimiter = ',')]
         episodes: Vec<usize>,
         /// Worker threads (default: all cores).
         #[arg(long)]
@@ -463,14 +463,18 @@ fn run(cli: Cli) -> Result<(), String> {
                 scene.physics.control_dt(),
                 t
             );
-            println!("{:>8} {:>16} {:>16} {:>16}", "batch", "physics", "render", "physics+render");
+            let model = viewteach::bench::bench_model(&scene);
+            let stages = [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::Actor, Stage::Full];
+            println!(
+                "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10}",
+                "batch", "physics", "render", "physics+render", "pca", "actor", "full step"
+            );
             for b in episodes {
                 if b == 0 {
                     return Err("--episodes: batch sizes must be at least 1".into());
                 }
-                let r: Vec<f64> =
-                    [Stage::Physics, Stage::Render, Stage::PhysicsRender].iter().map(|s| measure(&scene, b, *s, seconds)).collect();
-                println!("{:>8} {:>16.0} {:>16.0} {:>16.0}", b, r[0], r[1], r[2]);
+                let r: Vec<f64> = stages.iter().map(|s| measure(&scene, &model, b, *s, seconds)).collect();
+                println!("{:>6} {:>10.0} {:>10.0} {:>15.0} {:>10.0} {:>10.0} {:>10.0}", b, r[0], r[1], r[2], r[3], r[4], r[5]);
             }
             println!("(control steps per second = episodes × ticks / wall second)");
             Ok(())

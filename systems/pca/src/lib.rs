@@ -92,6 +92,10 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     if n < 2 {
         return Err(PcaError::TooFewImages(n));
     }
+    // Sequential faer: its parallel routines run on a pool of their own whose idle threads
+    // spin and took a core from the rayon pool for the rest of the process (measured: physics
+    // fell from 17,400 to 6,300 steps/s at batch 64 after one fit). The fit is a one-time cost.
+    faer::set_global_parallelism(Par::Seq);
     // Centred data X (n × P), f64.
     let mut mean = vec![0f64; n_pixel];
     for img in images.chunks_exact(n_pixel) {
@@ -109,7 +113,7 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     let xm = MatRef::from_row_major_slice(&x, n, n_pixel);
     // Gram matrix G = X Xᵀ (n × n).
     let mut g = faer::Mat::<f64>::zeros(n, n);
-    matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::rayon(0));
+    matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::Seq);
     let evd = g.self_adjoint_eigen(Side::Lower).map_err(|e| PcaError::Eigen(format!("{e:?}")))?;
     let s = evd.S().column_vector();
     let u = evd.U();
@@ -132,7 +136,7 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
         }
     }
     let mut basis64 = vec![0f64; n_pixel * k];
-    matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::rayon(0));
+    matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
     // Fix each component's sign deterministically (largest-magnitude pixel positive).
     for c in 0..k {
         let (mut best, mut arg) = (0.0f64, 0);
