@@ -30,6 +30,8 @@ pub fn build_app(scene: &Scene, starts: &[CubeStart]) -> App {
 /// Sizes the global rayon pool once (the only thread pool doing work). `None`: all cores.
 /// Returns the thread count in force (an already-initialised pool keeps its size).
 pub fn init_threads(threads: Option<usize>) -> usize {
+    // faer must never start its own pool (see vt_pca::fit): all parallel work is rayon's.
+    faer::set_global_parallelism(faer::Par::Seq);
     let mut b = rayon::ThreadPoolBuilder::new();
     if let Some(t) = threads {
         b = b.num_threads(t.max(1));

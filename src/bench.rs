@@ -142,10 +142,12 @@ pub fn agent_world(scene: &Scene, model: &crate::model::Model, batch: usize) -> 
 }
 
 /// Control steps per second (episode-steps, i.e. batch × ticks per second) of `stage`.
-pub fn measure(scene: &Scene, model: &crate::model::Model, batch: usize, stage: Stage, min_seconds: f64) -> f64 {
-    let mut app = match stage {
-        Stage::Physics | Stage::Render | Stage::PhysicsRender => build_app(scene, &spread_starts(scene, batch)),
-        Stage::Project | Stage::Actor | Stage::Full => agent_world(scene, model, batch),
+/// `model` is needed by the PCA, actor and full-step stages (see [`bench_model`]).
+pub fn measure(scene: &Scene, model: Option<&crate::model::Model>, batch: usize, stage: Stage, min_seconds: f64) -> f64 {
+    let mut app = match (stage, model) {
+        (Stage::Physics | Stage::Render | Stage::PhysicsRender, _) => build_app(scene, &spread_starts(scene, batch)),
+        (_, Some(m)) => agent_world(scene, m, batch),
+        (_, None) => panic!("the {} stage needs a model", stage.label()),
     };
     for s in 0..3 {
         run_stage(&mut app, scene, stage, s);

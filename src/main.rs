@@ -463,7 +463,8 @@ fn run(cli: Cli) -> Result<(), String> {
                 scene.physics.control_dt(),
                 t
             );
-            let model = viewteach::bench::bench_model(&scene);
+            // Built on first use, after the stages that do not need it.
+            let mut model: Option<viewteach::model::Model> = None;
             let stages = [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::Actor, Stage::Full];
             println!(
                 "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10}",
@@ -473,7 +474,14 @@ fn run(cli: Cli) -> Result<(), String> {
                 if b == 0 {
                     return Err("--episodes: batch sizes must be at least 1".into());
                 }
-                let r: Vec<f64> = stages.iter().map(|s| measure(&scene, &model, b, *s, seconds)).collect();
+                let mut r = Vec::with_capacity(stages.len());
+                for s in stages {
+                    let needs = matches!(s, Stage::Project | Stage::Actor | Stage::Full);
+                    if needs && model.is_none() {
+                        model = Some(viewteach::bench::bench_model(&scene));
+                    }
+                    r.push(measure(&scene, if needs { model.as_ref() } else { None }, b, s, seconds));
+                }
                 println!("{:>6} {:>10.0} {:>10.0} {:>15.0} {:>10.0} {:>10.0} {:>10.0}", b, r[0], r[1], r[2], r[3], r[4], r[5]);
             }
             println!("(control steps per second = episodes × ticks / wall second)");
