@@ -160,8 +160,8 @@ enum Cmd {
         #[arg(long, default_value_t = 1)]
         seed: u64,
         /// Reading of eq. 16: `normalised` (σ_e = C (N_max − N) / N_max) or `printed`.
-        #[arg(long, default_value = "normalised")]
-        schedule: String,
+        #[arg(long, value_enum, default_value_t = ScheduleArg::Normalised)]
+        schedule: ScheduleArg,
         /// Stop at the first learner whose run succeeds (checked at every checkpoint).
         #[arg(long)]
         until_success: bool,
@@ -214,8 +214,8 @@ enum Cmd {
     /// Run the paper end to end on the bundled scenes and write report/README.md.
     Reproduce {
         /// push, pick-place or all.
-        #[arg(long, default_value = "all")]
-        task: String,
+        #[arg(long, value_enum, default_value_t = TaskArg::All)]
+        task: TaskArg,
         /// Fewer learners and episodes and a coarser grid (minutes instead of an hour).
         #[arg(long)]
         quick: bool,
@@ -249,6 +249,26 @@ enum Cmd {
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
     },
+}
+
+/// Reading of eq. 16 (`--schedule`).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum ScheduleArg {
+    /// σ_e = C (N_max − N) / N_max.
+    Normalised,
+    /// σ_e = C (N_max − N), as printed.
+    Printed,
+}
+
+/// Tasks of `reproduce` (`--task`).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum TaskArg {
+    /// Pushing.
+    Push,
+    /// Pick-and-place.
+    PickPlace,
+    /// Both.
+    All,
 }
 
 fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
@@ -407,10 +427,9 @@ fn run(cli: Cli) -> Result<(), String> {
             out,
         } => {
             init_threads(threads);
-            let schedule = match schedule.as_str() {
-                "normalised" | "normalized" => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
-                "printed" => vt_learning::explore::EpisodeNoiseSchedule::Printed,
-                o => return Err(format!("--schedule: `{o}` is not `normalised` or `printed`")),
+            let schedule = match schedule {
+                ScheduleArg::Normalised => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
+                ScheduleArg::Printed => vt_learning::explore::EpisodeNoiseSchedule::Printed,
             };
             let args = commands::RlArgs {
                 model,
@@ -439,11 +458,10 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Cmd::Reproduce { task, quick, learners, episodes, seed, threads, out } => {
             init_threads(threads);
-            let which = match task.as_str() {
-                "push" => viewteach::reproduce::Which::Push,
-                "pick-place" | "pick_place" => viewteach::reproduce::Which::PickPlace,
-                "all" => viewteach::reproduce::Which::All,
-                o => return Err(format!("--task: `{o}` is not push, pick-place or all")),
+            let which = match task {
+                TaskArg::Push => viewteach::reproduce::Which::Push,
+                TaskArg::PickPlace => viewteach::reproduce::Which::PickPlace,
+                TaskArg::All => viewteach::reproduce::Which::All,
             };
             let size = if quick {
                 viewteach::reproduce::Size { learners: learners.unwrap_or(4), episodes: Some(episodes.unwrap_or(60)), grid: Some(5) }
