@@ -225,11 +225,9 @@ pub fn run_rl(
         app.world_mut().insert_resource(Policies(run.learners.iter().map(|l| l.policy.clone()).collect()));
         reset_round(&mut app, scene, run, n);
         let clock0 = *app.world().resource::<StageClock>();
-        let t_sim = Instant::now();
         while !crate::learn::all_done(&mut app) {
             app.update();
         }
-        let sim = t_sim.elapsed().as_secs_f64();
         let clock = *app.world().resource::<StageClock>();
         let pca = clock.project - clock0.project;
         // Collect every learner's finished episode.
@@ -290,7 +288,6 @@ pub fn run_rl(
         run.timing.bpm += bpm;
         run.timing.sim_and_rest += wall - pca - bpm;
         run.timing.total += wall;
-        let _ = sim;
         run.done += 1;
         let live: Vec<f32> = run.learners.iter().filter_map(|l| l.log.last().filter(|e| e.episode == n).map(|e| e.ret)).collect();
         progress(run.done, run.config.episodes, live.iter().sum::<f32>() / live.len().max(1) as f32);

@@ -104,6 +104,17 @@ pub fn teach_bundle(teacher: Teacher) -> (Teacher, DemoTrack, TeacherDone) {
     (teacher, DemoTrack::default(), TeacherDone(false))
 }
 
+/// Every cube's pose indexed by slot, in a buffer reused across ticks.
+fn cube_poses_by_slot(cubes: &Query<(&Slot, &CubeState)>, out: &mut Vec<vt_core::Pose>) {
+    out.clear();
+    for (slot, c) in cubes {
+        if out.len() <= slot.index() {
+            out.resize(slot.index() + 1, vt_core::Pose::IDENTITY);
+        }
+        out[slot.index()] = c.pose;
+    }
+}
+
 /// Turns each teacher's key presses into the hand's next command. Reads [`HandState`],
 /// [`CubeState`], [`KeyboardKeys`]; writes [`HandCommand`], [`Teacher`], [`TeacherDone`].
 pub fn drive_teachers(
@@ -111,16 +122,10 @@ pub fn drive_teachers(
     keys: Res<KeyboardKeys>,
     model: Res<PhysicsModel>,
     cubes: Query<(&Slot, &CubeState)>,
-    mut cube_by_slot: Local<Vec<glam::Vec3>>,
+    mut cube_by_slot: Local<Vec<vt_core::Pose>>,
     mut hands: Query<(&Slot, &HandState, &mut HandCommand, &mut Teacher, &mut TeacherDone, &DemoTrack), With<Hand>>,
 ) {
-    cube_by_slot.clear();
-    for (slot, c) in &cubes {
-        if cube_by_slot.len() <= slot.index() {
-            cube_by_slot.resize(slot.index() + 1, glam::Vec3::ZERO);
-        }
-        cube_by_slot[slot.index()] = c.pose.translation;
-    }
+    cube_poses_by_slot(&cubes, &mut cube_by_slot);
     for (slot, hand, mut cmd, mut teacher, mut done, track) in &mut hands {
         if done.0 || track.finished {
             cmd.delta = [0.0; N_DOF];
@@ -135,7 +140,7 @@ pub fn drive_teachers(
                 keys.held
             }
             Teacher::Script(s) => {
-                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_by_slot[slot.index()] };
+                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_by_slot[slot.index()].translation };
                 let k = s.keys(&spec.script, &view);
                 if s.phase == Phase::Done {
                     done.0 = true;
@@ -157,15 +162,15 @@ pub fn record_demo_steps(
     model: Res<PhysicsModel>,
     frames: Res<FrameBatch>,
     cubes: Query<(&Slot, &CubeState)>,
+    mut cube_by_slot: Local<Vec<vt_core::Pose>>,
     mut hands: Query<(&Slot, &HandState, &HandCommand, &TeacherDone, &mut DemoTrack), With<Hand>>,
 ) {
+    cube_poses_by_slot(&cubes, &mut cube_by_slot);
     for (slot, hand, cmd, done, mut track) in &mut hands {
         if track.finished {
             continue;
         }
-        let Some((_, cube)) = cubes.iter().find(|(s, _)| *s == slot) else {
-            continue;
-        };
+        let p = cube_by_slot[slot.index()];
         // The commanded Δx, as the teacher pressed it (inactive DOFs zero). The hand clamps
         // its targets to the limits when it applies it; recording the command rather than the
         // clamped difference makes a replay apply bit-identical targets.
@@ -174,7 +179,6 @@ pub fn record_demo_steps(
             action[i] = if model.active[i] { cmd.delta[i] } else { 0.0 };
         }
         let t = track.len() as f32 * spec.control_dt;
-        let p = cube.pose;
         track.images.extend_from_slice(frames.frame(slot.index()));
         track.actions.push(action);
         track.dof.push(hand.dof);
