@@ -50,8 +50,11 @@ pub enum Stage {
     Render,
     /// One physics + render control step as `App::update()` runs it (no agents).
     PhysicsRender,
-    /// The batched PCA projection of every episode's frame (eq. 1).
+    /// The batched PCA projection of every episode's frame (eq. 1), with the scene's
+    /// `pca_precision` (int8 by default).
     Project,
+    /// The same projection in f32 (for comparison with the int8 path).
+    ProjectF32,
     /// The actor network and exploration noise for every episode (eqs. 6–10).
     Actor,
     /// The whole step: apply action → physics → render → PCA → reward → actor with noise → record.
@@ -66,6 +69,7 @@ impl Stage {
             Stage::Render => "render",
             Stage::PhysicsRender => "physics+render",
             Stage::Project => "pca",
+            Stage::ProjectF32 => "pca f32",
             Stage::Actor => "actor",
             Stage::Full => "full step",
         }
@@ -100,7 +104,7 @@ pub fn run_stage(app: &mut App, scene: &Scene, stage: Stage, step: usize) {
             }
             app.update();
         }
-        Stage::Project => {
+        Stage::Project | Stage::ProjectF32 => {
             let _ = app.world_mut().run_system_once(vt_pca::project_frames);
         }
         Stage::Actor => {
@@ -146,6 +150,11 @@ pub fn agent_world(scene: &Scene, model: &crate::model::Model, batch: usize) -> 
 pub fn measure(scene: &Scene, model: Option<&crate::model::Model>, batch: usize, stage: Stage, min_seconds: f64) -> f64 {
     let mut app = match (stage, model) {
         (Stage::Physics | Stage::Render | Stage::PhysicsRender, _) => build_app(scene, &spread_starts(scene, batch)),
+        (Stage::ProjectF32, Some(m)) => {
+            let mut m = m.clone();
+            m.pca.set_precision(vt_pca::Precision::F32).expect("f32 always works");
+            agent_world(scene, &m, batch)
+        }
         (_, Some(m)) => agent_world(scene, m, batch),
         (_, None) => panic!("the {} stage needs a model", stage.label()),
     };

@@ -93,12 +93,9 @@ pub fn write_eigen_grid(m: &Model, path: &Path) -> Result<(), String> {
 pub fn write_reconstructions(m: &Model, d: &Demo, path: &Path) -> Result<(), String> {
     let mut imgs = Vec::new();
     let mut caps = Vec::new();
-    let mut px = vec![0f32; m.pca.n_pixel];
-    let mut w = vec![0f32; m.pca.n_pc];
     let mut out = vec![0u8; m.pca.n_pixel];
     for t in crate::io::even_indices(d.len(), 4) {
-        vt_pca::normalise_pixels(d.frame(t), &mut px);
-        m.pca.project(&px, 1, &mut w, false);
+        let w = m.pca.project_image(d.frame(t));
         m.pca.reconstruct(&w, m.pca.n_pc, &mut out);
         let mae: f32 = d.frame(t).iter().zip(&out).map(|(a, b)| (*a as f32 - *b as f32).abs()).sum::<f32>() / out.len() as f32 / 255.0;
         imgs.push(d.frame(t).to_vec());

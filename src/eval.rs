@@ -269,8 +269,7 @@ pub fn distance_plot(scene: &Scene, out: &Path) -> Result<(), String> {
     let s0 = crate::app::scene_start(scene);
     let goal_start = CubeStart { x: g[0], y: g[1], yaw: s0.yaw };
     let goal_app = crate::app::build_app(scene, &[goal_start]);
-    let mut goal = vec![0f32; scene.camera.pixels()];
-    vt_pca::normalise_pixels(crate::app::frame(&goal_app, 0), &mut goal);
+    let goal = crate::app::frame(&goal_app, 0).to_vec();
     let n = 41;
     let mut csv = String::from("path,x,y,true_distance,d_image\n");
     let mut series = Vec::new();

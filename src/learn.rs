@@ -10,7 +10,7 @@ use vt_core::{N_DOF, Slot, Task, derive_seed};
 use vt_learning::reward::{hand_distance, image_distance, reward};
 use vt_learning::targets::demo_values;
 use vt_learning::{Episode, EpisodeStatus, LastReward, LearningPlugin, RewardModel, StepRow, Trajectory};
-use vt_pca::{PcaModel, PcaPlugin, normalise_pixels};
+use vt_pca::{PcaModel, PcaPlugin};
 use vt_physics::CubeStart;
 use vt_policy::{Agent, Mlp, Policies, Policy, PolicyPlugin, TrainSet, Trainer};
 
@@ -33,8 +33,7 @@ pub mod streams {
 /// the hand's last position. Returns (r_t, D_I, D_H) per record.
 pub fn demo_rewards(scene: &Scene, demo: &Demo) -> Vec<(f32, f32, f32)> {
     let last = demo.len() - 1;
-    let mut goal = vec![0f32; demo.frame_len()];
-    normalise_pixels(demo.frame(last), &mut goal);
+    let goal = demo.frame(last).to_vec();
     let xg = demo.dof_at(last);
     let l = &scene.learning;
     (0..demo.len())
@@ -53,7 +52,7 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
     let k = pca.n_pc;
     let a = policy.n_act();
     let mut set = TrainSet::new(k + a, a + 1);
-    let mut px = vec![0f32; pca.n_pixel];
+    let mut scratch = pca.scratch(1);
     let mut w = vec![0f32; k];
     let mut x = vec![0f32; k + a];
     let mut tgt = vec![0f32; a + 1];
@@ -63,8 +62,7 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         demo_values(&rewards, scene.learning.gamma, &mut values);
         let mut prev = [0f32; N_DOF];
         for t in 0..d.len() {
-            normalise_pixels(d.frame(t), &mut px);
-            pca.project(&px, 1, &mut w, false);
+            pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
             policy.input(&w, &prev, &mut x);
             let act = d.action_full(t);
             policy.to_norm(&act, &mut tgt[..a]);
@@ -102,7 +100,8 @@ pub fn train_supervised(
     }
     let n = images.len() / np;
     let fit = vt_pca::fit(&images, n, np, scene.learning.n_pc).map_err(|e| e.to_string())?;
-    let pca = fit.model;
+    let mut pca = fit.model;
+    pca.set_precision(scene.learning.pca_precision.into())?;
     let l = &scene.learning;
     let active = scene.physics.hand.active.clone();
     let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
@@ -146,11 +145,9 @@ pub fn train_supervised(
 
 /// The reward model of a trained model in `scene`.
 pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
-    let mut goal = vec![0f32; model.goal_image.len()];
-    normalise_pixels(&model.goal_image, &mut goal);
     let l = &scene.learning;
     RewardModel {
-        goal_image: goal,
+        goal_image: model.goal_image.clone(),
         hand_goal: model.hand_goal,
         alpha_i: l.alpha_i,
         alpha_h: l.alpha_h,

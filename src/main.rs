@@ -483,10 +483,20 @@ fn run(cli: Cli) -> Result<(), String> {
             );
             // Built on first use, after the stages that do not need it.
             let mut model: Option<viewteach::model::Model> = None;
-            let stages = [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::Actor, Stage::Full];
+            let stages =
+                [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::ProjectF32, Stage::Actor, Stage::Full];
             println!(
-                "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10}",
-                "batch", "physics", "render", "physics+render", "pca", "actor", "full step"
+                "PCA projection: {} ({}); full step uses it",
+                scene.learning.pca_precision_name(),
+                if scene.learning.pca_precision == viewteach::scene::PcaPrecision::Int8 {
+                    vt_pca::int8::kernel_name()
+                } else {
+                    "f32 fixed-order kernel"
+                }
+            );
+            println!(
+                "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10} {:>10}",
+                "batch", "physics", "render", "physics+render", "pca", "pca f32", "actor", "full step"
             );
             for b in episodes {
                 if b == 0 {
@@ -494,13 +504,16 @@ fn run(cli: Cli) -> Result<(), String> {
                 }
                 let mut r = Vec::with_capacity(stages.len());
                 for s in stages {
-                    let needs = matches!(s, Stage::Project | Stage::Actor | Stage::Full);
+                    let needs = matches!(s, Stage::Project | Stage::ProjectF32 | Stage::Actor | Stage::Full);
                     if needs && model.is_none() {
                         model = Some(viewteach::bench::bench_model(&scene));
                     }
                     r.push(measure(&scene, if needs { model.as_ref() } else { None }, b, s, seconds));
                 }
-                println!("{:>6} {:>10.0} {:>10.0} {:>15.0} {:>10.0} {:>10.0} {:>10.0}", b, r[0], r[1], r[2], r[3], r[4], r[5]);
+                println!(
+                    "{:>6} {:>10.0} {:>10.0} {:>15.0} {:>10.0} {:>10.0} {:>10.0} {:>10.0}",
+                    b, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
+                );
             }
             println!("(control steps per second = episodes × ticks / wall second)");
             Ok(())

@@ -123,6 +123,7 @@ impl Model {
         m.insert("value_scale".into(), p.value_scale.to_string());
         m.insert("seed".into(), self.seed.to_string());
         m.insert("stage".into(), self.stage.clone());
+        m.insert("pca_precision".into(), self.pca.precision.as_str().into());
         safetensors::serialize(views, Some(m)).map_err(|e| e.to_string())
     }
 
@@ -209,8 +210,17 @@ impl Model {
             basis: floats("pca_basis", &bs, bb)?,
             eigenvalues: floats("pca_eigenvalues", &es, eb)?,
             offset: vec![],
+            precision: vt_pca::Precision::F32,
+            int8: None,
         };
         pca.refresh_offset();
+        // Models written before the 8-bit projection existed carry no field: they were trained
+        // with f32 scores, so they keep f32.
+        let precision = match meta.get("pca_precision") {
+            None => vt_pca::Precision::F32,
+            Some(v) => vt_pca::Precision::parse(v).ok_or_else(|| format!("metadata `pca_precision` is `{v}`, expected `int8` or `f32`"))?,
+        };
+        pca.set_precision(precision).map_err(|e| format!("metadata `pca_precision`: {e}"))?;
         let net = Mlp {
             n_in: k + a,
             n_hidden: h,

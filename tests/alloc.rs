@@ -60,17 +60,19 @@ fn the_engine_hot_kernels_allocate_nothing() {
     let demo = viewteach::teach::scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
     let m = viewteach::learn::train_supervised(&scene, &[("d".into(), demo.clone(), "h".into())], 1, |_, _| {}).unwrap().model;
     let cam = scene.camera.intrinsics();
-    let shapes = vt_core::SceneShapes { shapes: vt_physics::world::scene_shapes(&scene.physics) };
+    let shapes = vt_core::SceneShapes { shapes: vt_physics::world::scene_shapes(&scene.physics), fixed: 1 };
     let ep = vt_physics::world::build_episode_world(&scene.physics, scene_start(&scene), scene.physics.hand.initial);
     let mut poses = [vt_core::Pose::IDENTITY; vt_physics::SHAPES_PER_EPISODE];
     vt_physics::world::write_poses(&ep, &mut poses);
     let b = 64;
     let np = scene.camera.pixels();
     let mut frames = vec![0u8; b * np];
-    let mut pixels = vec![0f32; b * np];
+    let layer = vt_camera::StaticLayer::new(&cam, &shapes, &poses);
     let mut scores = vec![0f32; b * m.pca.n_pc];
-    let mut goal = vec![0f32; np];
-    vt_pca::normalise_pixels(demo.frame(demo.len() - 1), &mut goal);
+    let goal = demo.frame(demo.len() - 1).to_vec();
+    let mut f32_pca = m.pca.clone();
+    f32_pca.set_precision(vt_pca::Precision::F32).unwrap();
+    let (mut scratch_i8, mut scratch_f32) = (m.pca.scratch(b), f32_pca.scratch(b));
     let mut agent_scratch = vt_policy::Scratch::new(&m.policy.net);
     let mut x = vec![0f32; m.policy.net.n_in];
     let mut ex = {
@@ -79,11 +81,16 @@ fn the_engine_hot_kernels_allocate_nothing() {
     };
     let mut noisy = [0f32; 3];
     let mut step = || {
-        for f in frames.chunks_mut(np) {
-            vt_camera::render_frame(&cam, &shapes, &poses, f);
+        for (k, f) in frames.chunks_mut(np).enumerate() {
+            if k % 2 == 0 {
+                vt_camera::render_frame(&cam, &shapes, &poses, f);
+            } else {
+                vt_camera::render_frame_over(&cam, &layer, &shapes, &poses, f);
+            }
         }
-        vt_pca::normalise_pixels(&frames, &mut pixels);
-        m.pca.project(&pixels, b, &mut scores, false); // sequential: rayon's work-stealing deques may grow at any time
+        // Sequential: rayon's work-stealing deques may grow at any time.
+        f32_pca.project_frames_u8(&frames, b, &mut scores, &mut scratch_f32, false);
+        m.pca.project_frames_u8(&frames, b, &mut scores, &mut scratch_i8, false);
         let mut total = 0.0;
         for k in 0..b {
             total += vt_learning::reward::image_distance(&frames[k * np..(k + 1) * np], &goal);

@@ -156,3 +156,31 @@ fn moving_the_cube_one_centimetre_changes_the_image_and_rendering_repeats_exactl
     let (t, c, hnd) = (shapes[0].albedo, shapes[1].albedo, shapes[2].albedo);
     assert!((t - c).abs() > 0.2 && (t - hnd).abs() > 0.2 && (c - hnd).abs() > 0.2);
 }
+
+#[test]
+fn frames_over_the_static_layer_equal_full_renders_bit_for_bit() {
+    // The camera renders the table once and draws only the moving boxes over a copy of it; that
+    // must give exactly the pixels of drawing everything, whatever the hand and cube do.
+    let scene = push();
+    let cam = scene.camera.intrinsics();
+    let shapes = vt_core::SceneShapes { shapes: scene_shapes(&scene.physics), fixed: 1 };
+    let mut checked = 0;
+    for (i, (cx, cy)) in [(0.0f32, 0.0f32), (0.03, -0.02), (-0.05, 0.04), (0.08, 0.08)].into_iter().enumerate() {
+        let mut hand = scene.physics.hand.initial;
+        hand[0] += 0.01 * i as f32;
+        hand[2] = 0.01 + 0.02 * i as f32;
+        hand[4] = 0.1 * i as f32;
+        let ep = build_episode_world(&scene.physics, CubeStart { x: cx, y: cy, yaw: 0.2 * i as f32 }, hand);
+        let mut poses = [Pose::IDENTITY; SHAPES_PER_EPISODE];
+        write_poses(&ep, &mut poses);
+        let layer = vt_camera::StaticLayer::new(&cam, &shapes, &poses);
+        let n = cam.width * cam.height;
+        let (mut full, mut over) = (vec![0u8; n], vec![1u8; n]);
+        vt_camera::render_frame(&cam, &shapes, &poses, &mut full);
+        vt_camera::render_frame_over(&cam, &layer, &shapes, &poses, &mut over);
+        assert_eq!(full, over, "pose {i}: layered render differs");
+        assert!(full.iter().any(|&p| p != layer.image[0]), "pose {i}: the frame shows something");
+        checked += 1;
+    }
+    assert_eq!(checked, 4);
+}

@@ -193,11 +193,43 @@ impl Plugin for CameraPlugin {
         for k in 0..n {
             app.world_mut().spawn((Camera, Slot(k as u32)));
         }
+        if n > 0 {
+            let world = app.world();
+            if let (Some(shapes), Some(poses)) = (world.get_resource::<SceneShapes>(), world.get_resource::<PoseBatch>()) {
+                let layer = StaticLayer::new(&intrinsics, shapes, poses.row(0));
+                app.insert_resource(layer);
+            }
+        }
         app.insert_resource(CameraModel { config: self.config.clone(), intrinsics })
             .insert_resource(frames)
             .add_systems(Update, render_views.in_set(SimSet::Render));
         let world = app.world_mut();
         let _ = world.run_system_cached(render_views);
+    }
+}
+
+/// The fixed boxes (the table) rendered once: every frame starts as a copy of this image and
+/// depth buffer and draws only the moving boxes over it. Bit-identical to drawing everything,
+/// because the fixed boxes come first in draw order (tested in tests/raster.rs).
+#[derive(Resource, Debug, Clone)]
+pub struct StaticLayer {
+    /// Gray levels of the background and the fixed boxes.
+    pub image: Vec<u8>,
+    /// Their depth buffer.
+    pub depth: Vec<f32>,
+    /// Boxes drawn into the layer (the first ones of [`SceneShapes`]).
+    pub fixed: usize,
+}
+
+impl StaticLayer {
+    /// Renders `shapes[..fixed]` at `poses[..fixed]`.
+    pub fn new(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Pose]) -> Self {
+        let n = cam.width * cam.height;
+        let (mut image, mut depth) = (vec![0u8; n], vec![0f32; n]);
+        let fixed = shapes.fixed.min(shapes.shapes.len());
+        raster::clear(cam, &mut image, &mut depth);
+        raster::draw_boxes(cam, &shapes.shapes[..fixed], &poses[..fixed], &mut image, &mut depth);
+        StaticLayer { image, depth, fixed }
     }
 }
 
@@ -219,21 +251,41 @@ pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Po
     });
 }
 
+/// Renders one episode's view over the [`StaticLayer`]: copies it, then draws the moving boxes.
+pub fn render_frame_over(cam: &Intrinsics, layer: &StaticLayer, shapes: &SceneShapes, poses: &[vt_core::Pose], image: &mut [u8]) {
+    DEPTH.with(|d| {
+        let mut depth = d.borrow_mut();
+        if depth.len() != layer.depth.len() {
+            depth.resize(layer.depth.len(), f32::INFINITY);
+        }
+        image.copy_from_slice(&layer.image);
+        depth.copy_from_slice(&layer.depth);
+        let f = layer.fixed;
+        raster::draw_boxes(cam, &shapes.shapes[f..], &poses[f..], image, &mut depth);
+    });
+}
+
 /// Rasterizes every episode's view. Reads [`PoseBatch`] and [`SceneShapes`]; writes
 /// [`FrameBatch`]. After the physics stage; in parallel across episodes.
 pub fn render_views(
     model: Res<CameraModel>,
     shapes: Res<SceneShapes>,
     poses: Res<PoseBatch>,
+    layer: Option<Res<StaticLayer>>,
     mut frames: ResMut<FrameBatch>,
     clock: Option<ResMut<vt_core::StageClock>>,
 ) {
     let t0 = std::time::Instant::now();
     let cam = model.intrinsics;
     let n = frames.frame_len();
-    frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
-        render_frame(&cam, &shapes, poses.row(slot), image);
-    });
+    match layer {
+        Some(layer) => frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
+            render_frame_over(&cam, &layer, &shapes, poses.row(slot), image);
+        }),
+        None => frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
+            render_frame(&cam, &shapes, poses.row(slot), image);
+        }),
+    }
     if let Some(mut c) = clock {
         c.render += t0.elapsed().as_secs_f64();
     }

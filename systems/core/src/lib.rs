@@ -174,6 +174,9 @@ pub struct BoxShape {
 pub struct SceneShapes {
     /// The boxes, in pose order.
     pub shapes: Vec<BoxShape>,
+    /// The first `fixed` boxes belong to fixed bodies (the table): their poses are the same in
+    /// every episode and every tick, so the camera renders them once (see `vt_camera`).
+    pub fixed: usize,
 }
 
 /// World poses of every [`SceneShapes`] box for every episode: row `slot` holds

@@ -26,8 +26,8 @@ pub use targets::StepEnd;
 /// The reward of eq. (14) and the episode limits of §VI-B, shared by all agents of a world.
 #[derive(Resource, Debug, Clone)]
 pub struct RewardModel {
-    /// I_G: the goal image of the demonstration, [0, 1]-normalised.
-    pub goal_image: Vec<f32>,
+    /// I_G: the goal image of the demonstration, 8-bit (eq. 12 normalises both images).
+    pub goal_image: Vec<u8>,
     /// x_G: the hand position at the goal of the demonstration, metres.
     pub hand_goal: [f32; 3],
     /// α_I.

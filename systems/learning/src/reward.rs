@@ -1,18 +1,19 @@
 //! The view-based reward of §VI-B: image distance (eq. 12), hand distance (eq. 13) and their
 //! weighted sum (eq. 14). Plain functions.
 
-/// Eq. (12): D_I(I₁, I₂) = Σ_j |I₁j − I₂j| / N_pixel on [0, 1]-normalised pixels. `a` is an
-/// 8-bit image, `goal` the goal image already normalised.
-pub fn image_distance(a: &[u8], goal: &[f32]) -> f32 {
+/// Eq. (12): D_I(I₁, I₂) = Σ_j |I₁j − I₂j| / N_pixel on [0, 1]-normalised pixels, for two
+/// 8-bit images: |a/255 − g/255| = |a − g|/255, so the sum is an exact integer sum of absolute
+/// differences (a vectorised SAD), divided once. The result is exact up to the final rounding
+/// and independent of thread count or batch composition.
+pub fn image_distance(a: &[u8], goal: &[u8]) -> f32 {
     assert_eq!(a.len(), goal.len(), "image sizes");
-    // Sum in chunks of f32 (exact for ≤ 2^24 / 255 pixels per chunk) then in f64: the result
-    // does not depend on thread count or batch composition.
-    let mut total = 0f64;
+    let mut total = 0u64;
+    // u32 partial sums per 4,096-pixel chunk cannot overflow (4,096 × 255 < 2^32).
     for (ca, cg) in a.chunks(4096).zip(goal.chunks(4096)) {
-        let s: f32 = ca.iter().zip(cg).map(|(&p, &g)| (p as f32 * (1.0 / 255.0) - g).abs()).sum();
-        total += s as f64;
+        let s: u32 = ca.iter().zip(cg).map(|(&p, &g)| p.abs_diff(g) as u32).sum();
+        total += s as u64;
     }
-    (total / a.len() as f64) as f32
+    (total as f64 / (255.0 * a.len() as f64)) as f32
 }
 
 /// Eq. (13): D_H(x, x_G) = √((x − x_G)² + (y − y_G)² + (z − z_G)²), metres.
@@ -32,8 +33,10 @@ mod tests {
 
     #[test]
     fn distances_and_reward_by_hand() {
-        // Two pixels: |255/255 − 0.5| + |0 − 0.5| = 1 → D_I = 0.5.
-        assert!((image_distance(&[255, 0], &[0.5, 0.5]) - 0.5).abs() < 1e-6);
+        // Two pixels: |255 − 0| + |0 − 255| = 510 → D_I = 510 / (255 · 2) = 1; and
+        // |255 − 51| + |0 − 51| = 255 → 0.5.
+        assert_eq!(image_distance(&[255, 0], &[0, 255]), 1.0);
+        assert_eq!(image_distance(&[255, 0], &[51, 51]), 0.5);
         assert!((hand_distance([1.0, 2.0, 2.0], [0.0, 0.0, 0.0]) - 3.0).abs() < 1e-6);
         // Eq. 14: −1.0·0.5 − 0.1·3 = −0.8.
         assert!((reward(1.0, 0.1, 0.5, 3.0) - -0.8).abs() < 1e-6);

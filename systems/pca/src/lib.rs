@@ -5,10 +5,15 @@
 //! reads). Reads [`vt_camera::FrameBatch`]. The projection runs once per tick for all episodes
 //! as one batched matrix product.
 //!
-//! Layout: the basis is stored **[N_pixel × N_PC] row-major** (each pixel's N_PC weights
-//! contiguous, `../shared/MEASURED.md`), and the projection is our own fixed-order kernel so
-//! that every episode's scores are independent of the batch it runs in (see
-//! [`PcaModel::project`]); faer is used for the fit.
+//! Two projections, chosen by [`Precision`] (the scene's `[learning] pca_precision`):
+//! - **int8** (default): u8 pixels × the basis rounded to i8 per component, exact i32 sums, on
+//!   AVX-512 VNNI where the CPU has it ([`int8`]). About 5× faster than f32 here; the scores
+//!   differ from f32 by the basis rounding only (measured in the README).
+//! - **f32**: the basis **[N_pixel × N_PC] row-major** (each pixel's N_PC weights contiguous,
+//!   `../shared/MEASURED.md`) and our own fixed-order kernel ([`PcaModel::project`]).
+//!
+//! Both give every episode scores independent of the batch it runs in and of the thread count;
+//! faer is used for the fit only.
 //!
 //! Fitting uses the eigen-decomposition of the small Gram matrix X Xᵀ (n × n for n images)
 //! rather than an SVD of the n × 65,536 data matrix: n ≪ N_pixel, so the Gram route costs one
@@ -21,6 +26,47 @@ use faer::{Accum, MatMut, MatRef, Par, Side};
 use rayon::prelude::*;
 use vt_camera::FrameBatch;
 use vt_core::{BatchSize, SimSet};
+
+pub mod int8;
+pub use int8::QuantBasis;
+
+/// Arithmetic of the projection (the scene's `[learning] pca_precision`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum Precision {
+    /// u8 × i8 with exact integer sums ([`int8`]).
+    #[default]
+    Int8,
+    /// f32 pixels × f32 basis.
+    F32,
+}
+
+impl Precision {
+    /// `int8` or `f32`, as in scene and model files.
+    pub fn as_str(self) -> &'static str {
+        match self {
+            Precision::Int8 => "int8",
+            Precision::F32 => "f32",
+        }
+    }
+
+    /// Parses [`Self::as_str`]'s names.
+    pub fn parse(s: &str) -> Option<Self> {
+        match s {
+            "int8" => Some(Precision::Int8),
+            "f32" => Some(Precision::F32),
+            _ => None,
+        }
+    }
+}
+
+/// Caller-owned scratch of a projection of up to `b` frames (no allocation per tick).
+#[derive(Debug, Clone, Default)]
+pub struct Scratch {
+    /// `b × n_pixel` normalised pixels (f32 path only).
+    pub pixels: Vec<f32>,
+    /// `b × lanes` i32 accumulators (int8 path only).
+    pub acc: Vec<i32>,
+}
 
 /// Rows projected together (each group of four basis rows is reused across them from L1).
 pub const ROW_BLOCK: usize = 8;
@@ -41,6 +87,10 @@ pub struct PcaModel {
     pub eigenvalues: Vec<f32>,
     /// I_avg · u_i, subtracted after the product so the projection never centres the pixels.
     pub offset: Vec<f32>,
+    /// The arithmetic [`PcaModel::project_frames_u8`] uses.
+    pub precision: Precision,
+    /// The quantised basis, present when `precision` is [`Precision::Int8`].
+    pub int8: Option<QuantBasis>,
 }
 
 /// Why a PCA fit failed.
@@ -156,7 +206,8 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     let basis: Vec<f32> = basis64.iter().map(|&b| b as f32).collect();
     let eigenvalues: Vec<f32> = order.iter().take(k).map(|&i| (s[i] / (n - 1) as f64) as f32).collect();
     let mean32: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
-    let mut model = PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k] };
+    let mut model =
+        PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k], precision: Precision::F32, int8: None };
     model.offset = model.compute_offset();
     Ok(Fit { model, warning })
 }
@@ -177,6 +228,53 @@ impl PcaModel {
     /// Recomputes derived fields after loading.
     pub fn refresh_offset(&mut self) {
         self.offset = self.compute_offset();
+        if self.int8.is_some() {
+            self.int8 = QuantBasis::new(&self.basis, &self.mean, self.n_pixel, self.n_pc).ok();
+        }
+    }
+
+    /// Selects the projection's arithmetic (builds the quantised basis for int8). Errors when
+    /// the basis cannot be projected exactly in 8 bits (see [`QuantBasis::new`]).
+    pub fn set_precision(&mut self, precision: Precision) -> Result<(), String> {
+        self.int8 = match precision {
+            Precision::Int8 => Some(QuantBasis::new(&self.basis, &self.mean, self.n_pixel, self.n_pc)?),
+            Precision::F32 => None,
+        };
+        self.precision = precision;
+        Ok(())
+    }
+
+    /// Scratch for projecting up to `b` frames with [`Self::project_frames_u8`].
+    pub fn scratch(&self, b: usize) -> Scratch {
+        match &self.int8 {
+            Some(q) => Scratch { pixels: Vec::new(), acc: vec![0; b * q.lanes()] },
+            None => Scratch { pixels: vec![0.0; b * self.n_pixel], acc: Vec::new() },
+        }
+    }
+
+    /// Factor scores (eq. 1) of `b` 8-bit frames with the model's [`Precision`]: the one entry
+    /// point every caller uses, so demonstrations, training and runs see the same scores.
+    pub fn project_frames_u8(&self, frames: &[u8], b: usize, scores: &mut [f32], scratch: &mut Scratch, split: bool) {
+        match &self.int8 {
+            Some(q) => q.project(frames, b, scores, &mut scratch.acc, split),
+            None => {
+                let px = &mut scratch.pixels[..b * self.n_pixel];
+                if split {
+                    px.par_chunks_mut(self.n_pixel).zip(frames.par_chunks(self.n_pixel)).for_each(|(d, s)| normalise_pixels(s, d));
+                } else {
+                    normalise_pixels(frames, px);
+                }
+                self.project(px, b, scores, split);
+            }
+        }
+    }
+
+    /// Scores of one 8-bit frame (allocates its scratch; for tools, not the tick).
+    pub fn project_image(&self, frame: &[u8]) -> Vec<f32> {
+        let mut w = vec![0f32; self.n_pc];
+        let mut s = self.scratch(1);
+        self.project_frames_u8(frame, 1, &mut w, &mut s, false);
+        w
     }
 
     /// Factor scores of `b` images (`pixels` is `b × n_pixel`, normalised) into `scores`
@@ -286,8 +384,8 @@ pub struct ScoreBatch {
     pub n_pc: usize,
     /// `batch × n_pc` factor scores w_t.
     pub scores: Vec<f32>,
-    /// `batch × n_pixel` normalised pixels (scratch, reused every tick).
-    pub pixels: Vec<f32>,
+    /// Projection scratch, reused every tick.
+    pub scratch: Scratch,
 }
 
 impl ScoreBatch {
@@ -307,7 +405,7 @@ impl Plugin for PcaPlugin {
     fn build(&self, app: &mut App) {
         let n = app.world().resource::<BatchSize>().0;
         let m = self.model.clone();
-        app.insert_resource(ScoreBatch { n_pc: m.n_pc, scores: vec![0.0; n * m.n_pc], pixels: vec![0.0; n * m.n_pixel] })
+        app.insert_resource(ScoreBatch { n_pc: m.n_pc, scores: vec![0.0; n * m.n_pc], scratch: m.scratch(n) })
             .insert_resource(m)
             .add_systems(Update, project_frames.in_set(SimSet::Project));
         let _ = app.world_mut().run_system_cached(project_frames);
@@ -325,8 +423,7 @@ pub fn project_frames(
     let t0 = std::time::Instant::now();
     let b = frames.pixels.len() / model.n_pixel;
     let batch = &mut *batch;
-    batch.pixels.par_chunks_mut(model.n_pixel).zip(frames.pixels.par_chunks(model.n_pixel)).for_each(|(d, s)| normalise_pixels(s, d));
-    model.project(&batch.pixels, b, &mut batch.scores, rayon::current_num_threads() >= 2);
+    model.project_frames_u8(&frames.pixels, b, &mut batch.scores, &mut batch.scratch, rayon::current_num_threads() >= 2);
     if let Some(mut c) = clock {
         c.project += t0.elapsed().as_secs_f64();
     }

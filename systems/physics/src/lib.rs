@@ -102,7 +102,7 @@ impl Plugin for PhysicsPlugin {
         }
         app.insert_resource(PhysicsModel { config: cfg, active })
             .insert_resource(PhysicsWorlds(worlds))
-            .insert_resource(SceneShapes { shapes })
+            .insert_resource(SceneShapes { shapes, fixed: 1 })
             .insert_resource(poses)
             .add_systems(
                 Update,

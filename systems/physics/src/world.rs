@@ -69,6 +69,7 @@ fn finger_sign(i: usize) -> f32 {
 }
 
 /// The render boxes of a scene, in pose-row order (table, cube, palm, thumb ×3, index ×3).
+/// The table comes first: it is the one fixed body (`SceneShapes::fixed` = 1).
 pub fn scene_shapes(cfg: &PhysicsConfig) -> Vec<BoxShape> {
     let g = &cfg.hand.geometry;
     let link = BoxShape { half_extents: Vec3::new(g.link_half_thickness, g.link_half_width, g.link_length / 2.0), albedo: g.albedo };
