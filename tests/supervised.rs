@@ -83,3 +83,44 @@ fn model_files_round_trip_and_bad_ones_give_clear_errors() {
     let e = model.check_matches(&pick, &p).unwrap_err().to_string();
     assert!(e.contains("active DOFs"), "{e}");
 }
+
+#[test]
+fn int8_projection_costs_little_accuracy_against_f32() {
+    // The accuracy cost of the 8-bit projection (README, "PCA precision"): on every frame of the
+    // demonstration, the factor scores (in units of √λ₁, as the network sees them) and the
+    // network's actions (in key presses) with the int8 path against the f32 path.
+    for name in ["push", "pick_place"] {
+        let (_, demo, model) = trained(name);
+        assert_eq!(model.pca.precision, vt_pca::Precision::Int8, "{name}: int8 is the default");
+        let mut f32_pca = model.pca.clone();
+        f32_pca.set_precision(vt_pca::Precision::F32).unwrap();
+        let p = &model.policy;
+        let (mut s8, mut s32) = (vt_policy::Scratch::new(&p.net), vt_policy::Scratch::new(&p.net));
+        let mut x = vec![0f32; p.net.n_in];
+        let (mut worst_score, mut worst_action, mut sum_action) = (0f32, 0f32, 0f32);
+        for t in 0..demo.len() {
+            let w8 = model.pca.project_image(demo.frame(t));
+            let w32 = f32_pca.project_image(demo.frame(t));
+            for (a, b) in w8.iter().zip(&w32) {
+                worst_score = worst_score.max((a - b).abs() * p.score_scale);
+            }
+            let prev = if t > 0 { demo.action_full(t - 1) } else { [0.0; 5] };
+            p.input(&w8, &prev, &mut x);
+            p.net.forward(&x, &mut s8);
+            p.input(&w32, &prev, &mut x);
+            p.net.forward(&x, &mut s32);
+            for j in 0..p.n_act() {
+                let d = (s8.out[j] - s32.out[j]).abs();
+                worst_action = worst_action.max(d);
+                sum_action += d;
+            }
+        }
+        let mean_action = sum_action / (demo.len() * p.n_act()) as f32;
+        println!(
+            "{name}: int8 vs f32 over {} frames: worst score difference {worst_score:.4} √λ₁, actions: worst {worst_action:.4}, mean {mean_action:.5} key presses",
+            demo.len()
+        );
+        assert!(worst_score < 0.05, "{name}: scores moved by {worst_score} √λ₁");
+        assert!(worst_action < 0.1, "{name}: an action moved by {worst_action} key presses");
+    }
+}
