@@ -1,5 +1,5 @@
 //! Step throughput: physics only, render only, physics + render, PCA projection, actor with
-//! noise, and the full step, at batch 1, 64 and 256.
+//! noise, and the full step, at batch 1, 8, 64 and 256 (the PCA stage with int8 and f32).
 //! Criterion reports elements (episode control steps) per second. The thread count is the
 //! global rayon pool's (a bevy `App` is not `Send`, so it cannot move into a local pool):
 //! `cargo bench --bench step` uses all cores; `RAYON_NUM_THREADS=1 cargo bench --bench step`
@@ -16,15 +16,18 @@ use viewteach::scene::Scene;
 fn step_throughput(c: &mut Criterion) {
     let scene = Scene::load("scenes/push.toml").expect("bundled scene");
     let model = bench_model(&scene);
+    let mut f32_model = model.clone();
+    f32_model.pca.set_precision(vt_pca::Precision::F32).expect("f32 always works");
     {
         let threads = rayon::current_num_threads();
         let mut group = c.benchmark_group(format!("step/{threads}t"));
         group.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(2));
-        for batch in [1usize, 64, 256] {
+        for batch in [1usize, 8, 64, 256] {
             group.throughput(Throughput::Elements(batch as u64));
-            for stage in [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::Actor, Stage::Full] {
+            for stage in Stage::ALL {
                 let mut app = match stage {
                     Stage::Physics | Stage::Render | Stage::PhysicsRender => build_app(&scene, &spread_starts(&scene, batch)),
+                    Stage::ProjectF32 => agent_world(&scene, &f32_model, batch),
                     _ => agent_world(&scene, &model, batch),
                 };
                 let mut t = 0;

@@ -29,10 +29,17 @@ pub fn build_app(scene: &Scene, starts: &[CubeStart]) -> App {
 
 /// Sizes the global rayon pool once (the only thread pool doing work). `None`: all cores.
 /// Returns the thread count in force (an already-initialised pool keeps its size).
+///
+/// The calling thread (the one that runs the bevy schedule) becomes worker 0 of the pool
+/// (`use_current_thread`): `--threads 2` is then exactly two busy threads, the serial parts of a
+/// tick run on a thread that also does parallel work, and a system's `par_iter` pushes its jobs
+/// on the caller's own deque. Calling rayon from a thread outside the pool instead goes through
+/// rayon's global injector, which allocates a queue block every 63 jobs (found by the
+/// counting-allocator test, tests/alloc.rs). Call it from the thread that will drive the app.
 pub fn init_threads(threads: Option<usize>) -> usize {
     // faer must never start its own pool (see vt_pca::fit): all parallel work is rayon's.
     faer::set_global_parallelism(faer::Par::Seq);
-    let mut b = rayon::ThreadPoolBuilder::new();
+    let mut b = rayon::ThreadPoolBuilder::new().use_current_thread();
     if let Some(t) = threads {
         b = b.num_threads(t.max(1));
     }

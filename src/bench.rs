@@ -62,6 +62,15 @@ pub enum Stage {
 }
 
 impl Stage {
+    /// Every stage, in table order.
+    pub const ALL: [Stage; 7] =
+        [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::ProjectF32, Stage::Actor, Stage::Full];
+
+    /// Parses [`Self::label`] names (and `pca-f32`, `full`, `physics-render`).
+    pub fn parse(s: &str) -> Option<Stage> {
+        Stage::ALL.into_iter().find(|st| st.label() == s || st.label().replace([' ', '+'], "-") == s || (s == "full" && *st == Stage::Full))
+    }
+
     /// Label for tables.
     pub fn label(self) -> &'static str {
         match self {
@@ -168,4 +177,36 @@ pub fn measure(scene: &Scene, model: Option<&crate::model::Model>, batch: usize,
         ticks += 1;
     }
     (ticks * batch) as f64 / t0.elapsed().as_secs_f64()
+}
+
+/// Where the full step's time goes: wall seconds per episode-step of physics, rendering, PCA
+/// projection and everything else (reward, actor, exploration, recording, the schedule).
+#[derive(Debug, Clone, Copy)]
+pub struct Breakdown {
+    /// Episode control steps per wall second.
+    pub steps_per_second: f64,
+    /// Microseconds per episode-step: physics, render, PCA, the rest.
+    pub micros: [f64; 4],
+}
+
+/// Times the full step with the stage clocks on (see [`Breakdown`]).
+pub fn full_step_breakdown(scene: &Scene, model: &crate::model::Model, batch: usize, min_seconds: f64) -> Breakdown {
+    let mut app = agent_world(scene, model, batch);
+    for s in 0..3 {
+        run_stage(&mut app, scene, Stage::Full, s);
+    }
+    app.insert_resource(vt_core::StageClock::default());
+    let t0 = Instant::now();
+    let mut ticks = 0usize;
+    while t0.elapsed().as_secs_f64() < min_seconds || ticks < 3 {
+        run_stage(&mut app, scene, Stage::Full, ticks + 3);
+        ticks += 1;
+    }
+    let wall = t0.elapsed().as_secs_f64();
+    let c = *app.world().resource::<vt_core::StageClock>();
+    let per = 1e6 / (ticks * batch) as f64;
+    Breakdown {
+        steps_per_second: (ticks * batch) as f64 / wall,
+        micros: [c.physics * per, c.render * per, c.project * per, (wall - c.physics - c.render - c.project) * per],
+    }
 }

@@ -248,6 +248,10 @@ enum Cmd {
         /// Seconds per measurement.
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
+        /// Stages to time (default: all): physics, render, physics-render, pca, pca-f32, actor,
+        /// full. Others print as "NaN".
+        #[arg(long, value_delimiter = ',')]
+        stages: Option<Vec<String>>,
     },
 }
 
@@ -470,7 +474,19 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
         }
-        Cmd::Bench { scene, episodes, threads, seconds } => {
+        Cmd::Bench { scene, episodes, threads, seconds, stages: only } => {
+            let only: Option<Vec<Stage>> = match only {
+                None => None,
+                Some(v) => Some(
+                    v.iter()
+                        .map(|s| {
+                            Stage::parse(s).ok_or_else(|| {
+                                format!("--stages: unknown stage `{s}` (physics, render, physics-render, pca, pca-f32, actor, full)")
+                            })
+                        })
+                        .collect::<Result<_, _>>()?,
+                ),
+            };
             let scene = load(scene)?;
             let t = init_threads(threads);
             println!(
@@ -483,8 +499,7 @@ fn run(cli: Cli) -> Result<(), String> {
             );
             // Built on first use, after the stages that do not need it.
             let mut model: Option<viewteach::model::Model> = None;
-            let stages =
-                [Stage::Physics, Stage::Render, Stage::PhysicsRender, Stage::Project, Stage::ProjectF32, Stage::Actor, Stage::Full];
+            let stages = Stage::ALL;
             println!(
                 "PCA projection: {} ({}); full step uses it",
                 scene.learning.pca_precision_name(),
@@ -498,12 +513,17 @@ fn run(cli: Cli) -> Result<(), String> {
                 "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10} {:>10}",
                 "batch", "physics", "render", "physics+render", "pca", "pca f32", "actor", "full step"
             );
+            let batches = episodes.clone();
             for b in episodes {
                 if b == 0 {
                     return Err("--episodes: batch sizes must be at least 1".into());
                 }
                 let mut r = Vec::with_capacity(stages.len());
                 for s in stages {
+                    if only.as_ref().is_some_and(|o| !o.contains(&s)) {
+                        r.push(f64::NAN);
+                        continue;
+                    }
                     let needs = matches!(s, Stage::Project | Stage::ProjectF32 | Stage::Actor | Stage::Full);
                     if needs && model.is_none() {
                         model = Some(viewteach::bench::bench_model(&scene));
@@ -516,6 +536,14 @@ fn run(cli: Cli) -> Result<(), String> {
                 );
             }
             println!("(control steps per second = episodes × ticks / wall second)");
+            if let Some(m) = model.as_ref().filter(|_| only.as_ref().is_none_or(|o| o.contains(&Stage::Full))) {
+                println!("full step, µs of wall time per episode-step (stage clocks):");
+                println!("{:>6} {:>9} {:>9} {:>9} {:>9}", "batch", "physics", "render", "pca", "rest");
+                for &b in &batches {
+                    let d = viewteach::bench::full_step_breakdown(&scene, m, b, seconds);
+                    println!("{:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", b, d.micros[0], d.micros[1], d.micros[2], d.micros[3]);
+                }
+            }
             Ok(())
         }
     }

@@ -1,9 +1,10 @@
-//! The engine's hot kernels allocate nothing: a counting global allocator over 100 steps of 64
-//! episodes of rendering, PCA projection, reward, actor and exploration noise.
+//! The engine allocates nothing in a steady-state step: a counting global allocator over 100
+//! steps of 64 episodes (1) of the hot kernels alone (rendering, PCA projection in int8 and f32,
+//! reward, actor, exploration noise) and (2) of whole `App::update()` ticks of an agent world.
 //!
-//! Not covered, measured instead: rapier3d 0.36 allocates about 19 times per physics step
-//! inside `PhysicsPipeline::step` (38 per control step of one world), so a whole
-//! `App::update()` is not allocation-free; see the note on the throughput issue.
+//! The one exception, counted separately and printed: rapier3d 0.36 allocates inside
+//! `PhysicsPipeline::step` (temporary `Vec`s in its substep and solver code, not reachable from
+//! its API); `vt_physics::world::in_rapier_step` marks those calls.
 //!
 //! `unsafe` is allowed here only for the counting `GlobalAlloc`, which must forward to `System`.
 #![allow(unsafe_code)]
@@ -13,6 +14,7 @@ use std::sync::atomic::{AtomicUsize, Ordering};
 
 struct Counting;
 static ALLOCS: AtomicUsize = AtomicUsize::new(0);
+static RAPIER_ALLOCS: AtomicUsize = AtomicUsize::new(0);
 
 thread_local! {
     /// Only threads doing the measured work count (the test harness's own threads do not).
@@ -21,7 +23,11 @@ thread_local! {
 
 fn count() {
     if COUNTED.with(|c| c.get()) {
-        ALLOCS.fetch_add(1, Ordering::Relaxed);
+        if vt_physics::world::in_rapier_step() {
+            RAPIER_ALLOCS.fetch_add(1, Ordering::Relaxed);
+        } else {
+            ALLOCS.fetch_add(1, Ordering::Relaxed);
+        }
     }
 }
 
@@ -48,12 +54,16 @@ unsafe impl GlobalAlloc for Counting {
 #[global_allocator]
 static A: Counting = Counting;
 
-/// The counter is global: the tests of this file take turns.
-static SERIAL: std::sync::Mutex<()> = std::sync::Mutex::new(());
-
 #[test]
+fn steady_state_steps_allocate_nothing() {
+    // One test, so that its thread is the one the pool adopts as worker 0 (as the CLI's main
+    // thread is; see viewteach::app::init_threads).
+    assert_eq!(viewteach::app::init_threads(Some(2)), 2);
+    the_engine_hot_kernels_allocate_nothing();
+    a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier();
+}
+
 fn the_engine_hot_kernels_allocate_nothing() {
-    let _turn = SERIAL.lock().unwrap_or_else(|e| e.into_inner());
     use viewteach::app::scene_start;
     let mut scene = viewteach::scene::Scene::load("scenes/push.toml").unwrap();
     scene.learning.sl_epochs = 5;
@@ -111,4 +121,31 @@ fn the_engine_hot_kernels_allocate_nothing() {
     }
     let n = ALLOCS.load(Ordering::SeqCst) - before;
     assert_eq!(n, 0, "render, PCA projection, reward, actor and exploration allocated {n} times in 100 steps of 64 episodes");
+}
+
+fn a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier() {
+    let mut scene = viewteach::scene::Scene::load("scenes/push.toml").unwrap();
+    scene.learning.sl_epochs = 5;
+    let start = viewteach::app::scene_start(&scene);
+    let demo = viewteach::teach::scripted_demos(&scene, &[start]).remove(0);
+    let m = viewteach::learn::train_supervised(&scene, &[("d".into(), demo, "h".into())], 1, |_, _| {}).unwrap().model;
+    // apply → physics → render → PCA → reward → actor with noise → record, as `bench` times it;
+    // trajectories were reserved for t_max = 120 steps, more than the 105 ticks here.
+    let mut app = viewteach::bench::agent_world(&scene, &m, 64);
+    for _ in 0..5 {
+        app.update();
+    }
+    count_here_and_in_rayon();
+    let (before, rapier_before) = (ALLOCS.load(Ordering::SeqCst), RAPIER_ALLOCS.load(Ordering::SeqCst));
+    for _ in 0..100 {
+        app.update();
+    }
+    let n = ALLOCS.load(Ordering::SeqCst) - before;
+    let r = RAPIER_ALLOCS.load(Ordering::SeqCst) - rapier_before;
+    let world_steps = 100 * 64 * scene.physics.sim.substeps as usize;
+    println!(
+        "100 ticks × 64 episodes: {n} allocations outside rapier; {r} inside rapier's step ({:.1} per world-step)",
+        r as f64 / world_steps as f64
+    );
+    assert_eq!(n, 0, "a steady-state tick allocated {n} times outside rapier's step in 100 ticks of 64 episodes");
 }

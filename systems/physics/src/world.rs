@@ -213,11 +213,24 @@ pub fn set_hand_targets(ep: &mut EpisodeWorld, cfg: &PhysicsConfig, target: &[f3
     }
 }
 
+thread_local! {
+    static IN_RAPIER: std::cell::Cell<bool> = const { std::cell::Cell::new(false) };
+}
+
+/// Whether this thread is inside rapier's `PhysicsWorld::step` (for allocation accounting:
+/// rapier3d 0.36 allocates inside its pipeline step, which this crate cannot change; the
+/// counting-allocator test attributes those allocations to rapier and requires zero elsewhere).
+pub fn in_rapier_step() -> bool {
+    IN_RAPIER.with(|c| c.get())
+}
+
 /// Advances the world by `substeps` physics steps (one control step).
 pub fn step_episode(ep: &mut EpisodeWorld, substeps: u32) {
+    IN_RAPIER.with(|c| c.set(true));
     for _ in 0..substeps {
         ep.world.step();
     }
+    IN_RAPIER.with(|c| c.set(false));
 }
 
 /// The hand's measured DOF values `[x, y, z, θ, α]` (α: mean bend of the six finger joints).
