@@ -27,6 +27,16 @@ pub fn build_app(scene: &Scene, starts: &[CubeStart]) -> App {
     app
 }
 
+/// Set by the CLI's Ctrl-C / SIGTERM handler. Long loops that do not take a stop flag of their
+/// own (supervised epochs, evaluation chunks) check it through [`stop_requested`] and end
+/// without writing partial outputs; RL checkpoints and stops.
+pub static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
+/// Whether Ctrl-C or SIGTERM arrived.
+pub fn stop_requested() -> bool {
+    STOP.load(std::sync::atomic::Ordering::SeqCst)
+}
+
 /// Sizes the global rayon pool once (the only thread pool doing work). `None`: all cores.
 /// Returns the thread count in force (an already-initialised pool keeps its size).
 ///

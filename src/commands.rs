@@ -565,7 +565,17 @@ pub fn eval_cmd(
     let starts = g.starts(&scene);
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let t0 = std::time::Instant::now();
+    let interrupted = |done: usize| {
+        format!(
+            "interrupted after {done} of {} poses: nothing written to {} (earlier files are untouched); run again",
+            starts.len(),
+            out.display()
+        )
+    };
     let a = evaluate(&scene, &m, &starts, "model");
+    if a.len() < starts.len() {
+        return Err(interrupted(a.len()));
+    }
     let mut poses = starts.len();
     write_csv(&out.join("eval.csv"), &starts, &a)?;
     let mut panels: Vec<(String, Vec<crate::learn::EpisodeReport>)> =
@@ -573,6 +583,9 @@ pub fn eval_cmd(
     if let Some(c) = compare {
         let (m2, _) = model_and_scene(c, Some(&scene.path)).or_else(|_| model_and_scene(c, None))?;
         let b = evaluate(&scene, &m2, &starts, "compare");
+        if b.len() < starts.len() {
+            return Err(interrupted(b.len()));
+        }
         write_csv(&out.join("eval-compare.csv"), &starts, &b)?;
         poses += starts.len();
         panels.push(("after RL".into(), b));

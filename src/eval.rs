@@ -95,6 +95,8 @@ impl Grid {
 pub const CHUNK: usize = 256;
 
 /// Runs the noise-free actor from every start, `CHUNK` episodes per world.
+/// Stops between chunks on Ctrl-C / SIGTERM ([`crate::app::stop_requested`]): the result is
+/// then shorter than `starts`.
 pub fn evaluate(scene: &Scene, model: &Model, starts: &[CubeStart], label: &str) -> Vec<EpisodeReport> {
     let bar = ProgressBar::new(starts.len() as u64);
     bar.set_style(
@@ -102,6 +104,9 @@ pub fn evaluate(scene: &Scene, model: &Model, starts: &[CubeStart], label: &str)
     );
     let mut out = Vec::with_capacity(starts.len());
     for c in starts.chunks(CHUNK) {
+        if crate::app::stop_requested() {
+            break;
+        }
         let (r, _) = play(scene, model, c);
         out.extend(r.into_iter().map(|mut e| {
             e.rows.clear();

@@ -119,6 +119,9 @@ pub fn train_supervised(
         let loss = c.first().copied().unwrap_or(f32::NAN);
         curve.push(loss);
         progress(e, loss);
+        if crate::app::stop_requested() {
+            return Err(format!("interrupted at epoch {e} of {}: no model written (earlier files are untouched)", l.sl_epochs));
+        }
         if !loss.is_finite() || !policy.net.is_finite() {
             return Err(format!("training diverged at epoch {e} (loss {loss}); lower learning.learning_rate"));
         }

@@ -15,6 +15,10 @@ use vt_physics::CubeStart;
 #[derive(Parser)]
 #[command(name = "viewteach", version, about = "Teach a virtual robot hand by keyboard, then improve it by view-based RL")]
 struct Cli {
+    /// Worker threads for every parallel part: the one rayon pool, whose worker 0 is the thread
+    /// running the ECS schedule (default: all cores). Results do not depend on it.
+    #[arg(long, global = true)]
+    threads: Option<usize>,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -98,9 +102,6 @@ enum Cmd {
         /// Seed of the weight initialisation and shuffles.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
     },
     /// Print a summary of a model file.
     Inspect {
@@ -174,9 +175,6 @@ enum Cmd {
         /// Checkpoint every this many episodes.
         #[arg(long, default_value_t = 50)]
         checkpoint_every: usize,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
         /// Run folder.
         #[arg(long)]
         out: PathBuf,
@@ -196,9 +194,6 @@ enum Cmd {
         /// Mark this RL start x,y on the map.
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         rl_start: Option<[f32; 2]>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -228,9 +223,6 @@ enum Cmd {
         /// Run seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
         /// Report folder.
         #[arg(long, default_value = "report")]
         out: PathBuf,
@@ -242,9 +234,6 @@ enum Cmd {
         /// Batch sizes (episodes in one world), comma separated.
         #[arg(long, default_value = "1,8,64,256", value_delimiter = ',')]
         episodes: Vec<usize>,
-        /// Worker threads (default: all cores).
-        #[arg(long)]
-        threads: Option<usize>,
         /// Seconds per measurement.
         #[arg(long, default_value_t = 2.0)]
         seconds: f64,
@@ -291,6 +280,10 @@ fn load(scene: Option<PathBuf>) -> Result<Scene, String> {
 }
 
 fn run(cli: Cli) -> Result<(), String> {
+    let threads = cli.threads;
+    if threads == Some(0) {
+        return Err("--threads: must be at least 1".into());
+    }
     match cli.cmd {
         Cmd::Render { scene, cube, hand, out } => {
             let mut scene = load(scene)?;
@@ -310,7 +303,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 hc.initial = h;
             }
             let start = start_at(&scene, cube);
-            init_threads(None);
+            init_threads(threads);
             let app = build_app(&scene, &[start]);
             viewteach::io::write_gray_png(&out, scene.camera.width, scene.camera.height, frame(&app, 0))?;
             println!("wrote {} ({}×{}, cube at {:.3},{:.3})", out.display(), scene.camera.width, scene.camera.height, start.x, start.y);
@@ -332,7 +325,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Demo { scene, cube, out } => {
             let scene = load(scene)?;
             let start = start_at(&scene, cube);
-            init_threads(None);
+            init_threads(threads);
             let t0 = std::time::Instant::now();
             let demo = teach::scripted_demos(&scene, &[start]).remove(0);
             let secs = t0.elapsed().as_secs_f64();
@@ -384,7 +377,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Replay { demo } => {
             let d = Demo::load(&demo).map_err(|e| e.to_string())?;
             let scene = d.scene(&demo).map_err(|e| e.to_string())?;
-            init_threads(None);
+            init_threads(threads);
             let r = teach::replay(&scene, &d);
             if r.identical() {
                 println!("{}: all {} records reproduced bit for bit (images, hand DOFs, cube poses)", demo.display(), r.records);
@@ -401,35 +394,21 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Teach { scene, cube, out, scale } => {
             let scene = load(scene)?;
             let start = start_at(&scene, cube);
-            init_threads(None);
+            init_threads(threads);
             window::teach(&scene, start, &out, scale)
         }
-        Cmd::Train { scene, demos, out, seed, threads } => {
+        Cmd::Train { scene, demos, out, seed } => {
             let scene = load(scene)?;
             init_threads(threads);
             commands::train(&scene, &demos, &out, seed).map(|_| ())
         }
         Cmd::Inspect { model } => commands::inspect(&model),
         Cmd::Play { model, scene, cube, gif, strip, csv } => {
-            init_threads(None);
+            init_threads(threads);
             commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
         Cmd::Calibrate { scene, demos, margin, write } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
-        Cmd::Rl {
-            model,
-            scene,
-            start,
-            episodes,
-            learners,
-            seed,
-            schedule,
-            until_success,
-            resume,
-            demos,
-            checkpoint_every,
-            threads,
-            out,
-        } => {
+        Cmd::Rl { model, scene, start, episodes, learners, seed, schedule, until_success, resume, demos, checkpoint_every, out } => {
             init_threads(threads);
             let schedule = match schedule {
                 ScheduleArg::Normalised => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
@@ -451,16 +430,16 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             commands::rl_cmd(&args, &STOP).map(|_| ())
         }
-        Cmd::Eval { model, scene, grid, compare, rl_start, threads, out } => {
+        Cmd::Eval { model, scene, grid, compare, rl_start, out } => {
             init_threads(threads);
             commands::eval_cmd(&model, scene.as_deref(), grid.as_deref(), compare.as_deref(), rl_start, &out).map(|_| ())
         }
         Cmd::DistancePlot { scene, out } => {
             let scene = load(scene)?;
-            init_threads(None);
+            init_threads(threads);
             viewteach::eval::distance_plot(&scene, &out)
         }
-        Cmd::Reproduce { task, quick, learners, episodes, seed, threads, out } => {
+        Cmd::Reproduce { task, quick, learners, episodes, seed, out } => {
             init_threads(threads);
             let which = match task {
                 TaskArg::Push => viewteach::reproduce::Which::Push,
@@ -474,7 +453,7 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
         }
-        Cmd::Bench { scene, episodes, threads, seconds, stages: only } => {
+        Cmd::Bench { scene, episodes, seconds, stages: only } => {
             let only: Option<Vec<Stage>> = match only {
                 None => None,
                 Some(v) => Some(
@@ -549,7 +528,7 @@ fn run(cli: Cli) -> Result<(), String> {
     }
 }
 
-static STOP: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+use viewteach::app::STOP;
 
 fn main() -> ExitCode {
     // Ctrl-C / SIGTERM: long commands finish their current unit of work, save, and stop.
@@ -568,7 +547,8 @@ fn main() -> ExitCode {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");
-            ExitCode::FAILURE
+            // 130 = interrupted by a signal (shell convention), 1 = any other failure.
+            if viewteach::app::stop_requested() { ExitCode::from(130) } else { ExitCode::FAILURE }
         }
     }
 }

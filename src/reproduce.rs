@@ -68,16 +68,30 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let mut md = String::new();
     let (fig_demo, fig_before, fig_after, fig_map, fig_curve, table) =
         if name == "push" { (6, 7, 8, 9, 10, "II") } else { (11, 12, 13, 14, 15, "III") };
+    // An interrupted earlier run left an RL checkpoint: continue it with the demonstration and
+    // SL model it started from (kept on disk), instead of making new ones.
+    let resuming = crate::rl::checkpoint_path(&dir.join("rl")).exists();
     // 1. Demonstration.
     let start = crate::app::scene_start(&scene);
-    let demo = crate::teach::scripted_demos(&scene, &[start]).remove(0);
     let demo_path = dir.join("demo.demo");
-    demo.save(&demo_path).map_err(|e| e.to_string())?;
+    let sl = dir.join("sl.model");
+    let reuse = resuming && demo_path.exists() && sl.exists();
+    let demo = if reuse {
+        crate::demo::Demo::load(&demo_path).map_err(|e| e.to_string())?
+    } else {
+        let d = crate::teach::scripted_demos(&scene, &[start]).remove(0);
+        d.save(&demo_path).map_err(|e| e.to_string())?;
+        d
+    };
     strip(&demo, &dir.join("demo-strip.png"))?;
     // 2. Supervised learning.
-    let sl = dir.join("sl.model");
     let t0 = std::time::Instant::now();
-    let m = commands::train(&scene, &[demo_path.clone()], &sl, seed)?;
+    let m = if reuse {
+        println!("{name}: resuming the interrupted run: keeping {} and {}", demo_path.display(), sl.display());
+        commands::model_and_scene(&sl, Some(scene_path))?.0
+    } else {
+        commands::train(&scene, &[demo_path.clone()], &sl, seed)?
+    };
     let sl_secs = t0.elapsed().as_secs_f64();
     // 3. Fig. 5.
     crate::eval::distance_plot(&scene, &dir.join("fig5.png"))?;
