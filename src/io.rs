@@ -71,3 +71,68 @@ pub fn even_indices(len: usize, n: usize) -> Vec<usize> {
     }
     (0..n).map(|k| k * (len - 1) / (n - 1)).collect()
 }
+
+/// Serialises tensors and metadata in the safetensors format with a **deterministic** header:
+/// metadata keys sorted, tensors ordered by (element size, descending; name), so that the same
+/// content always gives the same bytes (the `safetensors` crate writes its metadata `HashMap` in
+/// a random per-process order, which made two identical runs' files differ). Read back with
+/// `safetensors::SafeTensors::deserialize` as usual.
+pub fn serialize_sorted(
+    mut views: Vec<(&str, safetensors::tensor::TensorView<'_>)>,
+    meta: std::collections::HashMap<String, String>,
+) -> Result<Vec<u8>, String> {
+    fn esc(s: &str, out: &mut String) {
+        out.push('"');
+        for c in s.chars() {
+            match c {
+                '"' => out.push_str("\\\""),
+                '\\' => out.push_str("\\\\"),
+                '\n' => out.push_str("\\n"),
+                '\r' => out.push_str("\\r"),
+                '\t' => out.push_str("\\t"),
+                c if (c as u32) < 0x20 => out.push_str(&format!("\\u{:04x}", c as u32)),
+                c => out.push(c),
+            }
+        }
+        out.push('"');
+    }
+    views.sort_by(|a, b| b.1.dtype().bitsize().cmp(&a.1.dtype().bitsize()).then(a.0.cmp(b.0)));
+    let mut keys: Vec<&String> = meta.keys().collect();
+    keys.sort();
+    let mut h = String::from("{\"__metadata__\":{");
+    for (i, k) in keys.iter().enumerate() {
+        if i > 0 {
+            h.push(',');
+        }
+        esc(k, &mut h);
+        h.push(':');
+        esc(&meta[*k], &mut h);
+    }
+    h.push('}');
+    let mut offset = 0usize;
+    for (name, v) in &views {
+        h.push(',');
+        esc(name, &mut h);
+        let shape: Vec<String> = v.shape().iter().map(|d| d.to_string()).collect();
+        let n = v.data().len();
+        h.push_str(&format!(
+            ":{{\"dtype\":\"{:?}\",\"shape\":[{}],\"data_offsets\":[{},{}]}}",
+            v.dtype(),
+            shape.join(","),
+            offset,
+            offset + n
+        ));
+        offset += n;
+    }
+    h.push('}');
+    while (8 + h.len()) % 8 != 0 {
+        h.push(' ');
+    }
+    let mut out = Vec::with_capacity(8 + h.len() + offset);
+    out.extend_from_slice(&(h.len() as u64).to_le_bytes());
+    out.extend_from_slice(h.as_bytes());
+    for (_, v) in &views {
+        out.extend_from_slice(v.data());
+    }
+    Ok(out)
+}

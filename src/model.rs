@@ -124,7 +124,7 @@ impl Model {
         m.insert("seed".into(), self.seed.to_string());
         m.insert("stage".into(), self.stage.clone());
         m.insert("pca_precision".into(), self.pca.precision.as_str().into());
-        safetensors::serialize(views, Some(m)).map_err(|e| e.to_string())
+        crate::io::serialize_sorted(views, m)
     }
 
     /// Writes the file atomically.

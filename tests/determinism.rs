@@ -1,0 +1,77 @@
+//! The same seed gives the same bits with 1 and with 2 threads: `rl` (weights, momentum-trained
+//! models, per-episode logs) and `eval` (every pose's outcome), run as the CLI runs them. The
+//! thread count is fixed per process (one rayon pool), so each run is its own process.
+
+use std::path::{Path, PathBuf};
+use std::process::Command;
+
+fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_viewteach"))
+}
+
+fn tmp(name: &str) -> PathBuf {
+    let d = std::env::temp_dir().join(format!("vt-determinism-{name}-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&d);
+    std::fs::create_dir_all(&d).unwrap();
+    d
+}
+
+fn ok(c: &mut Command) {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{:?}: {}", c, String::from_utf8_lossy(&o.stderr));
+}
+
+fn model(dir: &Path) -> PathBuf {
+    let demo = dir.join("push.demo");
+    let model = dir.join("push.model");
+    ok(bin().args(["demo", "scenes/push.toml", "--out"]).arg(&demo));
+    ok(bin().args(["train", "scenes/push.toml", "--demos"]).arg(&demo).arg("--out").arg(&model));
+    model
+}
+
+/// A CSV without its wall-time column (the only column that may differ between runs).
+fn without_wall_time(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let wall = header.iter().position(|h| h.starts_with("wall"));
+    text.lines()
+        .map(|l| l.split(',').enumerate().filter(|(i, _)| Some(*i) != wall).map(|(_, c)| c).collect::<Vec<_>>().join(","))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
+
+#[test]
+fn rl_gives_bit_identical_learners_with_one_and_two_threads() {
+    let dir = tmp("rl");
+    let m = model(&dir);
+    for t in ["1", "2"] {
+        ok(bin()
+            .args(["--threads", t, "rl"])
+            .arg(&m)
+            .args(["--start", "0,0.04", "--episodes", "8", "--learners", "3", "--out"])
+            .arg(dir.join(format!("t{t}"))));
+    }
+    for k in 0..3 {
+        let name = format!("learner-{k}.model");
+        let (a, b) = (std::fs::read(dir.join("t1").join(&name)).unwrap(), std::fs::read(dir.join("t2").join(&name)).unwrap());
+        assert!(a == b, "{name} differs between 1 and 2 threads");
+        let csv = format!("learner-{k}.csv");
+        let (a, b) = (without_wall_time(&dir.join("t1").join(&csv)), without_wall_time(&dir.join("t2").join(&csv)));
+        assert_eq!(a, b, "{csv} differs between 1 and 2 threads");
+        assert_eq!(a.lines().count(), 9, "header + 8 episodes");
+    }
+}
+
+#[test]
+fn eval_gives_bit_identical_results_with_one_and_two_threads() {
+    let dir = tmp("eval");
+    let m = model(&dir);
+    for t in ["1", "2"] {
+        ok(bin().args(["--threads", t, "eval"]).arg(&m).args(["--grid=-0.06:0.06:5,-0.04:0.04:4", "--out"]).arg(dir.join(format!("t{t}"))));
+    }
+    let a = std::fs::read(dir.join("t1/eval.csv")).unwrap();
+    let b = std::fs::read(dir.join("t2/eval.csv")).unwrap();
+    assert_eq!(String::from_utf8_lossy(&a).lines().count(), 21, "header + 20 poses");
+    assert!(a == b, "eval.csv differs between 1 and 2 threads");
+    assert_eq!(std::fs::read(dir.join("t1/success-map.png")).unwrap(), std::fs::read(dir.join("t2/success-map.png")).unwrap());
+}
