@@ -27,6 +27,12 @@ pub fn load_demos(scene: &Scene, paths: &[PathBuf]) -> Result<Vec<(String, Demo,
 /// `viewteach train`.
 pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<Model, String> {
     let demos = load_demos(scene, demos)?;
+    let n_images: usize = demos.iter().map(|d| d.1.len()).sum();
+    crate::limits::check(
+        &format!("the PCA fit of {n_images} images of {}×{} pixels", scene.camera.width, scene.camera.height),
+        crate::limits::fit_bytes(scene, n_images),
+        "use fewer or shorter demonstrations, or a smaller camera",
+    )?;
     let epochs = scene.learning.sl_epochs;
     let bar = ProgressBar::new(epochs as u64);
     bar.set_style(ProgressStyle::with_template("training {bar:40} {pos}/{len} epochs, loss {msg} ({elapsed})").unwrap());
@@ -373,6 +379,13 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         .into_iter()
         .map(|d| d.1)
         .collect();
+    // K learners: one world of K episodes, and per learner its network, trainer and targets.
+    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 64 * 1024;
+    crate::limits::check(
+        &format!("{} learners", a.learners),
+        crate::limits::world_bytes(&scene, a.learners, true) + a.learners as u64 * per_learner,
+        "use fewer --learners",
+    )?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let mut run = if a.resume {
         load_checkpoint(&m, &a.out)?
@@ -563,6 +576,12 @@ pub fn eval_cmd(
         None => Grid::default_for(&scene),
     };
     let starts = g.starts(&scene);
+    // One world of up to CHUNK episodes at a time, plus one small report per pose.
+    crate::limits::check(
+        &format!("evaluating {} poses", starts.len()),
+        crate::limits::world_bytes(&scene, starts.len().min(crate::eval::CHUNK), false) + 256 * starts.len() as u64 * 2,
+        "use a coarser --grid",
+    )?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
     let t0 = std::time::Instant::now();
     let interrupted = |done: usize| {

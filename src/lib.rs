@@ -12,6 +12,7 @@ pub mod demo;
 pub mod eval;
 pub mod io;
 pub mod learn;
+pub mod limits;
 pub mod model;
 pub mod plot;
 pub mod reproduce;

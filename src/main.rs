@@ -497,6 +497,11 @@ fn run(cli: Cli) -> Result<(), String> {
                 if b == 0 {
                     return Err("--episodes: batch sizes must be at least 1".into());
                 }
+                viewteach::limits::check(
+                    &format!("a benchmark world of {b} episodes"),
+                    viewteach::limits::world_bytes(&scene, b, true),
+                    "use smaller --episodes",
+                )?;
                 let mut r = Vec::with_capacity(stages.len());
                 for s in stages {
                     if only.as_ref().is_some_and(|o| !o.contains(&s)) {

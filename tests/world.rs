@@ -142,3 +142,12 @@ fn render_command_writes_a_png_of_the_scene_size() {
     let img = image::open(&out).unwrap().to_luma8();
     assert_eq!((img.width(), img.height()), (256, 256));
 }
+
+#[test]
+fn requests_beyond_the_machine_s_memory_are_refused_up_front_with_the_estimate() {
+    // 10 million episodes in one benchmark world: refused before anything is built.
+    let out = std::process::Command::new(env!("CARGO_BIN_EXE_viewteach")).args(["bench", "--episodes", "10000000"]).output().unwrap();
+    let err = String::from_utf8_lossy(&out.stderr);
+    assert_eq!(out.status.code(), Some(1), "{err}");
+    assert!(err.contains("would need about") && err.contains("GiB") && err.contains("available"), "{err}");
+}

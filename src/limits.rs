@@ -1,0 +1,72 @@
+//! Clear limits: the memory a command will need, estimated before it starts, and a refusal
+//! that names the estimate when the machine does not have it (rather than the kernel's OOM
+//! killer discovering it halfway). Estimates are deliberately simple upper-side sums of the
+//! big buffers; the per-episode physics figure was measured (4,096 episodes: 683 MB max RSS).
+
+use crate::scene::Scene;
+
+/// Measured resident bytes of one episode's rapier world, ECS entities and small buffers.
+pub const PHYSICS_BYTES_PER_EPISODE: u64 = 110_000;
+
+/// Bytes one world of `episodes` episodes needs: physics, frames, the PCA projection scratch
+/// (f32 pixels for the f32 path), trajectories of t_max steps when agents run.
+pub fn world_bytes(scene: &Scene, episodes: usize, agents: bool) -> u64 {
+    let px = scene.camera.pixels() as u64;
+    let l = &scene.learning;
+    let scratch = if l.pca_precision == crate::scene::PcaPrecision::F32 { 4 * px } else { 4 * 128 };
+    let n_in = (l.n_pc + scene.physics.hand.active.len()) as u64;
+    let traj = if agents { (l.t_max as u64 + 1) * (n_in + 16) * 4 } else { 0 };
+    episodes as u64 * (PHYSICS_BYTES_PER_EPISODE + px + scratch + traj)
+}
+
+/// Bytes the PCA fit of `n_images` frames needs: the centred f64 data matrix, the f64 basis and
+/// its f32 copy, the Gram matrix.
+pub fn fit_bytes(scene: &Scene, n_images: usize) -> u64 {
+    let (px, n, k) = (scene.camera.pixels() as u64, n_images as u64, scene.learning.n_pc as u64);
+    8 * n * px + 12 * px * k.min(n) + 8 * n * n + n * px
+}
+
+/// MemAvailable from /proc/meminfo, bytes (None where it cannot be read).
+pub fn available_bytes() -> Option<u64> {
+    let s = std::fs::read_to_string("/proc/meminfo").ok()?;
+    let line = s.lines().find(|l| l.starts_with("MemAvailable:"))?;
+    let kb: u64 = line.split_whitespace().nth(1)?.parse().ok()?;
+    Some(kb * 1024)
+}
+
+/// Human-readable size.
+pub fn human(b: u64) -> String {
+    if b >= 1 << 30 { format!("{:.1} GiB", b as f64 / (1u64 << 30) as f64) } else { format!("{:.0} MiB", b as f64 / (1u64 << 20) as f64) }
+}
+
+/// Refuses `what` when its estimate `need` exceeds 80 % of the available memory (`avail`, or
+/// the machine's when `None`), saying what to change (`hint`).
+pub fn check_with(what: &str, need: u64, avail: Option<u64>, hint: &str) -> Result<(), String> {
+    match avail {
+        Some(a) if need > a / 10 * 8 => {
+            Err(format!("{what} would need about {} of memory, but only {} is available: {hint}", human(need), human(a)))
+        }
+        _ => Ok(()),
+    }
+}
+
+/// [`check_with`] against this machine's available memory.
+pub fn check(what: &str, need: u64, hint: &str) -> Result<(), String> {
+    check_with(what, need, available_bytes(), hint)
+}
+
+#[cfg(test)]
+mod tests {
+    use super::*;
+
+    #[test]
+    fn estimates_scale_and_refusals_name_the_estimate() {
+        let s = Scene::load("scenes/push.toml").unwrap();
+        assert!(world_bytes(&s, 64, true) > 64 * 65_536, "frames alone");
+        assert_eq!(world_bytes(&s, 128, true), 2 * world_bytes(&s, 64, true));
+        let e = check_with("a world of 10,000,000 episodes", world_bytes(&s, 10_000_000, true), Some(24 << 30), "use fewer").unwrap_err();
+        assert!(e.contains("GiB") && e.contains("24.0 GiB") && e.contains("use fewer"), "{e}");
+        assert!(check_with("a small world", world_bytes(&s, 64, true), Some(24 << 30), "").is_ok());
+        assert!(check_with("anything", u64::MAX, None, "").is_ok(), "unknown memory: no refusal");
+    }
+}
