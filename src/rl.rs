@@ -180,6 +180,10 @@ fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
     let _ = world.run_system_cached(vt_pca::project_frames);
 }
 
+/// A retraining loss above this stops the learner: targets are normalised (actions in key
+/// presses, values by |r_fail|), so a healthy loss is below 1.
+pub const LOSS_LIMIT: f32 = 1e4;
+
 /// What stopped [`run_rl`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum RunEnd {
@@ -259,6 +263,8 @@ pub fn run_rl(
             let curve = learner.trainer.train(&mut learner.policy.net, &set, rl_epochs, lr_, mom, &mut rng);
             if !learner.policy.net.is_finite() || curve.last().is_some_and(|c| !c.is_finite()) {
                 learner.stopped = Some(format!("non-finite weights or loss after episode {n}"));
+            } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
+                learner.stopped = Some(format!("retraining loss exploded to {c:.3e} after episode {n} (limit {LOSS_LIMIT:e})"));
             }
             let end = match ep.status {
                 EpisodeStatus::Goal => 0,

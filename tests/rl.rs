@@ -85,3 +85,21 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
         assert_eq!(strip(a), strip(b), "episode logs after resume");
     }
 }
+
+#[test]
+fn a_diverging_learner_is_stopped_with_its_reason_while_the_others_go_on() {
+    let (scene, model, demos) = setup();
+    let never = AtomicBool::new(false);
+    let mut run = Run::new(&model, config(4));
+    // Learner 1's network blows up: one output weight becomes non-finite.
+    run.learners[1].policy.net.w2[0] = f32::INFINITY;
+    let end = run_rl(&scene, &model, &demos, &mut run, &tmp("diverge"), &never, |_, _, _| {}).unwrap();
+    assert_eq!(end, RunEnd::Finished);
+    let why = run.learners[1].stopped.clone().expect("learner 1 is stopped");
+    assert!(why.contains("non-finite"), "reason: {why}");
+    for k in [0, 2] {
+        assert!(run.learners[k].stopped.is_none(), "learner {k} went on");
+        assert_eq!(run.learners[k].log.len(), 4, "learner {k} ran every episode");
+        assert!(run.learners[k].policy.net.is_finite());
+    }
+}
