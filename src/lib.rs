@@ -18,6 +18,7 @@ pub mod plot;
 pub mod reproduce;
 pub mod rl;
 pub mod scene;
+pub mod soak;
 pub mod teach;
 pub mod text;
 pub mod window;

@@ -227,6 +227,9 @@ enum Cmd {
         #[arg(long, default_value = "report")]
         out: PathBuf,
     },
+    /// Physics soak: thousands of episodes of random actions; counts non-finite states,
+    /// exploding velocities and tunnelling (the cube below the table). Exit 1 if any.
+    Soak(SoakArgs),
     /// Measure control steps per second: physics only, render only, both.
     Bench {
         /// Scene file (default: the bundled pushing scene).
@@ -242,6 +245,22 @@ enum Cmd {
         #[arg(long, value_delimiter = ',')]
         stages: Option<Vec<String>>,
     },
+}
+
+/// Physics soak (`viewteach soak`).
+#[derive(clap::Args)]
+struct SoakArgs {
+    /// Scene files (default: both bundled scenes).
+    scenes: Vec<PathBuf>,
+    /// Episodes per scene.
+    #[arg(long, default_value_t = 10_000)]
+    episodes: usize,
+    /// Random actions per episode.
+    #[arg(long, default_value_t = 60)]
+    steps: usize,
+    /// Seed of the per-episode RNGs.
+    #[arg(long, default_value_t = 1)]
+    seed: u64,
 }
 
 /// Reading of eq. 16 (`--schedule`).
@@ -452,6 +471,47 @@ fn run(cli: Cli) -> Result<(), String> {
                 viewteach::reproduce::Size { learners: learners.unwrap_or(16), episodes, grid: None }
             };
             viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
+        }
+        Cmd::Soak(a) => {
+            let t = init_threads(threads);
+            let scenes = if a.scenes.is_empty() {
+                vec![PathBuf::from("scenes/push.toml"), PathBuf::from("scenes/pick_place.toml")]
+            } else {
+                a.scenes
+            };
+            let mut bad = 0;
+            for p in scenes {
+                let scene = Scene::load(&p).map_err(|e| e.to_string())?;
+                let bar = indicatif::ProgressBar::new(a.episodes as u64);
+                bar.set_style(
+                    indicatif::ProgressStyle::with_template("soak {msg} {bar:40} {pos}/{len} episodes ({elapsed}, eta {eta})").unwrap(),
+                );
+                bar.set_message(scene.meta.name.clone());
+                let t0 = std::time::Instant::now();
+                let r = viewteach::soak::soak(&scene, a.episodes, a.steps, a.seed, viewteach::eval::CHUNK, |e| bar.set_position(e as u64));
+                bar.finish_and_clear();
+                let secs = t0.elapsed().as_secs_f64();
+                println!(
+                    "{}: {} episodes × {} random actions ({} steps, {:.0} steps/s on {t} thread(s)): {} faults {:?}, {} non-finite states, cube z in [{:.4}, {:.4}] m",
+                    scene.meta.name,
+                    r.episodes,
+                    a.steps,
+                    r.steps,
+                    r.steps as f64 / secs,
+                    r.faults.values().sum::<usize>(),
+                    r.faults,
+                    r.non_finite,
+                    r.min_cube_z,
+                    r.max_cube_z
+                );
+                if !r.clean() {
+                    bad += 1;
+                }
+                if viewteach::app::stop_requested() {
+                    return Err("interrupted".into());
+                }
+            }
+            if bad > 0 { Err(format!("{bad} scene(s) had physics faults")) } else { Ok(()) }
         }
         Cmd::Bench { scene, episodes, seconds, stages: only } => {
             let only: Option<Vec<Stage>> = match only {

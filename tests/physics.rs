@@ -208,3 +208,16 @@ fn closing_the_fingers_and_raising_lifts_holds_and_releases_the_cube() {
     println!("released: cube z {z_end:.4} (rest {z_rest:.4})");
     assert!((z_end - z_rest).abs() < 0.003, "cube did not come back to the table: z = {z_end}");
 }
+
+#[test]
+fn soak_of_random_actions_has_no_nan_no_explosion_and_no_tunnelling() {
+    // The CI-sized soak (the 10,000-episode one is `viewteach soak`; see the README).
+    for name in ["push", "pick_place"] {
+        let scene = viewteach::scene::Scene::load(format!("scenes/{name}.toml")).unwrap();
+        let r = viewteach::soak::soak(&scene, 256, 60, 3, 128, |_| {});
+        println!("{name}: {r:?}");
+        assert_eq!(r.episodes, 256);
+        assert!(r.clean(), "{name}: {:?}, {} non-finite", r.faults, r.non_finite);
+        assert!(r.min_cube_z > 0.02, "{name}: the cube sank to z = {} (half size 0.025)", r.min_cube_z);
+    }
+}
