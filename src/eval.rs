@@ -240,7 +240,11 @@ pub fn success_map(
     let cell = (360 / nx.max(ns)).clamp(8, 60) as u32;
     let pw = 70 + nx as u32 * cell + 30;
     let h = 50 + ns as u32 * cell + 90;
-    let mut img = RgbImage::from_pixel(pw * panels.len() as u32, h.max(200), Rgb([255, 255, 255]));
+    // Wide enough for the legend too (a narrow grid once drew it past the right edge).
+    let legend = ["true success", "view-based goal only", "failure"].iter().map(|l| 24.0 + text_width(12.0, l)).sum::<f32>()
+        + marks.iter().map(|m| 20.0 + text_width(12.0, m.2) + text_width(12.0, "○ ")).sum::<f32>()
+        + 20.0;
+    let mut img = RgbImage::from_pixel((pw * panels.len() as u32).max(legend.ceil() as u32), h.max(200), Rgb([255, 255, 255]));
     let mut counts = Vec::new();
     for (k, (title, r)) in panels.iter().enumerate() {
         counts.push(panel(&mut img, k as u32 * pw, grid, r, title, marks));
