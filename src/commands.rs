@@ -403,9 +403,37 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         Run::new(&m, cfg)
     };
     let n_max = run.config.episodes;
-    let bar = ProgressBar::new(n_max as u64);
-    bar.set_style(ProgressStyle::with_template("RL {bar:40} {pos}/{len} episodes × {msg} ({elapsed}, eta {eta})").unwrap());
+    // One bar for the run and one per learner: its episodes, its share of view-based goals over
+    // the last 50 episodes, its mean return there, and why it stopped if it did.
+    let multi = indicatif::MultiProgress::new();
+    let bar = multi.add(ProgressBar::new(n_max as u64));
+    bar.set_style(ProgressStyle::with_template("RL  {bar:30} {pos}/{len} episodes × {msg} ({elapsed}, eta {eta})").unwrap());
     bar.set_position(run.done as u64);
+    let style = ProgressStyle::with_template("  learner {prefix:>2} {bar:20} {pos}/{len} {msg}").unwrap();
+    let bars: Vec<ProgressBar> = (0..run.learners.len())
+        .map(|i| {
+            let b = multi.add(ProgressBar::new(n_max as u64));
+            b.set_style(style.clone());
+            b.set_prefix(i.to_string());
+            b
+        })
+        .collect();
+    let show = |r: &crate::rl::Run| {
+        bar.set_position(r.done as u64);
+        let mut total = 0.0;
+        for (l, b) in r.learners.iter().zip(&bars) {
+            b.set_position(l.log.len() as u64);
+            let tail = &l.log[l.log.len().saturating_sub(50)..];
+            let goals = tail.iter().filter(|e| e.end == 0).count();
+            let ret = tail.iter().map(|e| e.ret).sum::<f32>() / tail.len().max(1) as f32;
+            total += l.log.last().map_or(0.0, |e| e.ret);
+            b.set_message(match &l.stopped {
+                Some(why) => format!("stopped: {why}"),
+                None => format!("goal {goals}/{} of the last episodes, mean return {ret:.2}", tail.len()),
+            });
+        }
+        bar.set_message(format!("{} learners, mean return {:.2}", r.learners.len(), total / r.learners.len().max(1) as f32));
+    };
     let k = run.learners.len();
     let t0 = std::time::Instant::now();
     let end = if a.until_success {
@@ -415,10 +443,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         let target = n_max;
         loop {
             run.config.episodes = (run.done + chunk).min(target);
-            end = run_rl(&scene, &m, &demos, &mut run, &a.out, stop, |d, _, r| {
-                bar.set_position(d as u64);
-                bar.set_message(format!("{k} learners, mean return {r:.2}"));
-            })?;
+            end = run_rl(&scene, &m, &demos, &mut run, &a.out, stop, show)?;
             run.config.episodes = target;
             if end == RunEnd::Interrupted || run.done >= target {
                 break;
@@ -430,12 +455,10 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         crate::rl::save_checkpoint(&run, &a.out)?;
         end
     } else {
-        run_rl(&scene, &m, &demos, &mut run, &a.out, stop, |d, _, r| {
-            bar.set_position(d as u64);
-            bar.set_message(format!("{k} learners, mean return {r:.2}"));
-        })?
+        run_rl(&scene, &m, &demos, &mut run, &a.out, stop, show)?
     };
     bar.finish();
+    bars.iter().for_each(|b| b.finish());
     let wall = t0.elapsed().as_secs_f64();
     if end == RunEnd::Interrupted {
         println!("interrupted after {} episodes; checkpoint in {}; continue with --resume", run.done, a.out.display());

@@ -194,7 +194,7 @@ pub enum RunEnd {
 }
 
 /// Runs (or continues) `run` until N_max episodes or `stop` is set; checkpoints into `dir`.
-/// `progress(done, n_max, mean return of the last round)` is called after every round.
+/// `progress(run)` is called after every round (the CLI draws one bar per learner from it).
 pub fn run_rl(
     scene: &Scene,
     model: &Model,
@@ -202,7 +202,7 @@ pub fn run_rl(
     run: &mut Run,
     dir: &Path,
     stop: &AtomicBool,
-    mut progress: impl FnMut(usize, usize, f32),
+    mut progress: impl FnMut(&Run),
 ) -> Result<RunEnd, String> {
     let k = run.learners.len();
     let starts = vec![run.config.start; k];
@@ -295,8 +295,7 @@ pub fn run_rl(
         run.timing.sim_and_rest += wall - pca - bpm;
         run.timing.total += wall;
         run.done += 1;
-        let live: Vec<f32> = run.learners.iter().filter_map(|l| l.log.last().filter(|e| e.episode == n).map(|e| e.ret)).collect();
-        progress(run.done, run.config.episodes, live.iter().sum::<f32>() / live.len().max(1) as f32);
+        progress(run);
         if run.config.checkpoint_every > 0 && run.done % run.config.checkpoint_every == 0 {
             save_checkpoint(run, dir)?;
         }

@@ -67,11 +67,16 @@ fn eval_gives_bit_identical_results_with_one_and_two_threads() {
     let dir = tmp("eval");
     let m = model(&dir);
     for t in ["1", "2"] {
-        ok(bin().args(["--threads", t, "eval"]).arg(&m).args(["--grid=-0.06:0.06:5,-0.04:0.04:4", "--out"]).arg(dir.join(format!("t{t}"))));
+        ok(bin()
+            .args(["--threads", t, "eval"])
+            .arg(&m)
+            .args(["--grid=-0.06:0.06:3,-0.04:0.04:7", "--rl-start", "0,0.04", "--out"])
+            .arg(dir.join(format!("t{t}"))));
     }
     let a = std::fs::read(dir.join("t1/eval.csv")).unwrap();
     let b = std::fs::read(dir.join("t2/eval.csv")).unwrap();
-    assert_eq!(String::from_utf8_lossy(&a).lines().count(), 21, "header + 20 poses");
+    // A narrow grid with both marks: its legend once ran past the image edge (panic).
+    assert_eq!(String::from_utf8_lossy(&a).lines().count(), 22, "header + 21 poses");
     assert!(a == b, "eval.csv differs between 1 and 2 threads");
     assert_eq!(std::fs::read(dir.join("t1/success-map.png")).unwrap(), std::fs::read(dir.join("t2/success-map.png")).unwrap());
 }

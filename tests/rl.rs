@@ -45,7 +45,7 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
     let (scene, model, demos) = setup();
     let never = AtomicBool::new(false);
     let mut full = Run::new(&model, config(6));
-    let end = run_rl(&scene, &model, &demos, &mut full, &tmp("full"), &never, |_, _, _| {}).unwrap();
+    let end = run_rl(&scene, &model, &demos, &mut full, &tmp("full"), &never, |_| {}).unwrap();
     assert_eq!(end, RunEnd::Finished);
     assert_eq!(full.done, 6);
     for l in &full.learners {
@@ -64,8 +64,8 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
     let dir = tmp("resumed");
     let stop = AtomicBool::new(false);
     let mut part = Run::new(&model, config(6));
-    let end = run_rl(&scene, &model, &demos, &mut part, &dir, &stop, |done, _, _| {
-        if done == 2 {
+    let end = run_rl(&scene, &model, &demos, &mut part, &dir, &stop, |r| {
+        if r.done == 2 {
             stop.store(true, Ordering::SeqCst);
         }
     })
@@ -74,7 +74,7 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
     assert_eq!(part.done, 2);
     let mut resumed = load_checkpoint(&model, &dir).unwrap();
     assert_eq!(resumed.done, 2);
-    let end = run_rl(&scene, &model, &demos, &mut resumed, &dir, &never, |_, _, _| {}).unwrap();
+    let end = run_rl(&scene, &model, &demos, &mut resumed, &dir, &never, |_| {}).unwrap();
     assert_eq!(end, RunEnd::Finished);
     for (a, b) in full.learners.iter().zip(&resumed.learners) {
         assert_eq!(a.policy.net, b.policy.net, "weights after resume");
@@ -93,7 +93,7 @@ fn a_diverging_learner_is_stopped_with_its_reason_while_the_others_go_on() {
     let mut run = Run::new(&model, config(4));
     // Learner 1's network blows up: one output weight becomes non-finite.
     run.learners[1].policy.net.w2[0] = f32::INFINITY;
-    let end = run_rl(&scene, &model, &demos, &mut run, &tmp("diverge"), &never, |_, _, _| {}).unwrap();
+    let end = run_rl(&scene, &model, &demos, &mut run, &tmp("diverge"), &never, |_| {}).unwrap();
     assert_eq!(end, RunEnd::Finished);
     let why = run.learners[1].stopped.clone().expect("learner 1 is stopped");
     assert!(why.contains("non-finite"), "reason: {why}");

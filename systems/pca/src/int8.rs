@@ -222,7 +222,7 @@ mod vnni {
 
     /// Quads `q0..q1` of `n ≤ ROWS` frames, all component blocks, into their accumulators.
     pub(super) fn rows(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], n: usize, q0: usize, q1: usize) {
-        assert!(n >= 1 && n <= ROWS && frames.len() == n * qb.n_pixel && acc.len() == n * qb.lanes());
+        assert!((1..=ROWS).contains(&n) && frames.len() == n * qb.n_pixel && acc.len() == n * qb.lanes());
         assert!(4 * q1 <= qb.n_pixel && q1 <= qb.nq && q0 <= q1);
         let mut j = 0;
         while j < qb.kb {
@@ -257,6 +257,7 @@ mod vnni {
 
     /// R frames × G component blocks: R·G accumulator registers live across the quad loop.
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
+    #[allow(clippy::needless_range_loop)] // register arrays indexed by row and block, unrolled
     unsafe fn block<const R: usize, const G: usize>(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], j: usize, q0: usize, q1: usize) {
         let (p, kb, lanes) = (qb.n_pixel, qb.kb, qb.lanes());
         let fp = frames.as_ptr();
