@@ -358,6 +358,8 @@ pub struct RlSummary {
     pub wall: f64,
     /// Stage times per run.
     pub timing: crate::rl::Timing,
+    /// Episodes each learner ran (fewer than N_max when `--until-success` stopped early).
+    pub episodes_run: usize,
 }
 
 /// `viewteach rl`.
@@ -566,7 +568,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     );
     crate::io::write_atomic(&a.out.join("summary.json"), json.as_bytes()).map_err(|e| e.to_string())?;
     println!("{}", md);
-    Ok(RlSummary { learners, p, t_run, wall, timing: t })
+    Ok(RlSummary { learners, p, t_run, wall, timing: t, episodes_run: run.done })
 }
 
 /// Loads a model and the scene it runs in (the given one, checked, or its own).

@@ -110,7 +110,11 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         learners: size.learners,
         seed,
         schedule: vt_learning::explore::EpisodeNoiseSchedule::Normalised,
-        until_success: false,
+        // The restart strategy of §VII-C done in parallel: stop at the first checkpoint where a
+        // learner's noise-free actor succeeds from both starts (measured: with Table I's
+        // parameters pick-and-place learners succeed within 25 episodes and later drift away
+        // again in a full 1,000-episode run; README, "Measured RL runs").
+        until_success: true,
         resume: crate::rl::checkpoint_path(&run_dir).exists(),
         out: run_dir.clone(),
         demos: vec![demo_path.clone()],
@@ -158,8 +162,9 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let _ = writeln!(md, "| supervised training | {sl_secs:.1} s, {} components | – |", m.pca.n_pc);
     let _ = writeln!(
         md,
-        "| RL success rate p ({} learners × {} episodes) | {:.2} | ≈ 0.25 |",
+        "| RL success rate p ({} learners; stopped at the first success after {} of at most {} episodes) | {:.2} | ≈ 0.25 |",
         size.learners,
+        sum.episodes_run,
         size.episodes.unwrap_or(l.n_max),
         sum.p
     );
