@@ -20,7 +20,8 @@ fn tmp(name: &str) -> PathBuf {
 }
 
 fn signal(child: &Child, sig: &str) {
-    let st = Command::new("kill").args([&format!("-{sig}"), &child.id().to_string()]).status().unwrap();
+    // The shell's builtin `kill`: no procps needed on the CI machine.
+    let st = Command::new("sh").arg("-c").arg(format!("kill -{sig} {}", child.id())).status().unwrap();
     assert!(st.success(), "kill -{sig}");
 }
 
@@ -140,7 +141,7 @@ fn demo_output_is_either_absent_or_complete_whenever_the_signal_lands() {
         let out = dir.join(format!("d{i}.demo"));
         let child = bin().args(["demo", "scenes/push.toml", "--out"]).arg(&out).spawn().unwrap();
         std::thread::sleep(Duration::from_millis(ms));
-        let _ = Command::new("kill").args(["-TERM", &child.id().to_string()]).status();
+        let _ = Command::new("sh").arg("-c").arg(format!("kill -TERM {} 2>/dev/null", child.id())).status();
         let (code, _) = finish(child);
         if out.exists() {
             let show = bin().args(["replay"]).arg(&out).output().unwrap();
