@@ -101,7 +101,7 @@ pub fn train_supervised(
     let n = images.len() / np;
     let fit = vt_pca::fit(&images, n, np, scene.learning.n_pc).map_err(|e| e.to_string())?;
     let mut pca = fit.model;
-    pca.set_precision(scene.learning.pca_precision.into())?;
+    pca.set_precision(scene.learning.pca_precision)?;
     let l = &scene.learning;
     let active = scene.physics.hand.active.clone();
     let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();

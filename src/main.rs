@@ -541,8 +541,8 @@ fn run(cli: Cli) -> Result<(), String> {
             let stages = Stage::ALL;
             println!(
                 "PCA projection: {} ({}); full step uses it",
-                scene.learning.pca_precision_name(),
-                if scene.learning.pca_precision == viewteach::scene::PcaPrecision::Int8 {
+                scene.learning.pca_precision.as_str(),
+                if scene.learning.pca_precision == vt_pca::Precision::Int8 {
                     vt_pca::int8::kernel_name()
                 } else {
                     "f32 fixed-order kernel"

@@ -123,7 +123,7 @@ impl Model {
         m.insert("value_scale".into(), p.value_scale.to_string());
         m.insert("seed".into(), self.seed.to_string());
         m.insert("stage".into(), self.stage.clone());
-        m.insert("pca_precision".into(), self.pca.precision.as_str().into());
+        m.insert("pca_precision".into(), self.pca.precision().as_str().into());
         crate::io::serialize_sorted(views, m)
     }
 
@@ -210,7 +210,6 @@ impl Model {
             basis: floats("pca_basis", &bs, bb)?,
             eigenvalues: floats("pca_eigenvalues", &es, eb)?,
             offset: vec![],
-            precision: vt_pca::Precision::F32,
             int8: None,
         };
         pca.refresh_offset();

@@ -137,37 +137,10 @@ pub struct LearningConfig {
     #[serde(default = "default_rl_epochs")]
     pub rl_epochs: usize,
     /// Arithmetic of the PCA projection: `int8` (u8 pixels × i8 basis, exact integer sums; the
-    /// default, about 5× faster) or `f32`. Not in the paper; a trained model keeps the one it was
-    /// trained with.
+    /// default, 10–15× faster in `viewteach bench`) or `f32`. Not in the paper; a trained model
+    /// keeps the one it was trained with.
     #[serde(default)]
-    pub pca_precision: PcaPrecision,
-}
-
-/// `[learning] pca_precision` (see [`vt_pca::Precision`]).
-#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
-#[serde(rename_all = "lowercase")]
-pub enum PcaPrecision {
-    /// u8 × i8, exact i32 sums.
-    #[default]
-    Int8,
-    /// f32.
-    F32,
-}
-
-impl LearningConfig {
-    /// `int8` or `f32`.
-    pub fn pca_precision_name(&self) -> &'static str {
-        vt_pca::Precision::from(self.pca_precision).as_str()
-    }
-}
-
-impl From<PcaPrecision> for vt_pca::Precision {
-    fn from(p: PcaPrecision) -> Self {
-        match p {
-            PcaPrecision::Int8 => vt_pca::Precision::Int8,
-            PcaPrecision::F32 => vt_pca::Precision::F32,
-        }
-    }
+    pub pca_precision: vt_pca::Precision,
 }
 
 fn default_lr() -> f32 {

@@ -91,7 +91,7 @@ fn int8_projection_costs_little_accuracy_against_f32() {
     // network's actions (in key presses) with the int8 path against the f32 path.
     for name in ["push", "pick_place"] {
         let (_, demo, model) = trained(name);
-        assert_eq!(model.pca.precision, vt_pca::Precision::Int8, "{name}: int8 is the default");
+        assert_eq!(model.pca.precision(), vt_pca::Precision::Int8, "{name}: int8 is the default");
         let mut f32_pca = model.pca.clone();
         f32_pca.set_precision(vt_pca::Precision::F32).unwrap();
         let p = &model.policy;

@@ -137,17 +137,16 @@ impl QuantBasis {
                 quad(self, x, full, &mut acc[r * lanes..(r + 1) * lanes]);
             }
         }
-        for r in 0..rows {
-            let a = &acc[r * lanes..(r + 1) * lanes];
-            for (i, s) in scores[r * k..(r + 1) * k].iter_mut().enumerate() {
-                *s = (a[(i / 16) * 16 + i % 16] as f64 * self.scale[i] - self.offset[i]) as f32;
-            }
+        for (a, s) in acc.chunks_exact(lanes).zip(scores.chunks_exact_mut(k)) {
+            self.finish(a, s);
         }
     }
 
-    /// Scores of one 8-bit frame (sequential; `acc` holds at least `lanes()` values).
-    pub fn project_one(&self, frame: &[u8], scores: &mut [f32], acc: &mut [i32]) {
-        self.project(frame, 1, scores, acc, false);
+    /// Scores from one frame's integer sums: w_i = (s_i / 255) · acc_i − s_i Σ_p I_avg,p q_i(p).
+    fn finish(&self, acc: &[i32], scores: &mut [f32]) {
+        for (i, s) in scores.iter_mut().enumerate() {
+            *s = (acc[i] as f64 * self.scale[i] - self.offset[i]) as f32;
+        }
     }
 }
 
@@ -191,24 +190,6 @@ pub fn vnni_available() -> bool {
 /// Name of the kernel [`QuantBasis::project`] uses on this CPU.
 pub fn kernel_name() -> &'static str {
     if vnni_available() { "u8×i8 AVX-512 VNNI" } else { "u8×i8 portable" }
-}
-
-/// Projects frames with the same arithmetic, one at a time and without tiling, for tests.
-pub fn project_portable(qb: &QuantBasis, frames: &[u8], scores: &mut [f32]) {
-    let (p, k, lanes) = (qb.n_pixel, qb.n_pc, qb.lanes());
-    let mut acc = vec![0i32; lanes];
-    for (f, s) in frames.chunks_exact(p).zip(scores.chunks_exact_mut(k)) {
-        acc.fill(0);
-        portable_quads(qb, f, &mut acc, 0, p / 4);
-        if p / 4 < qb.nq {
-            let mut x = [0u8; 4];
-            x[..p % 4].copy_from_slice(&f[p / 4 * 4..]);
-            quad(qb, x, p / 4, &mut acc);
-        }
-        for (i, v) in s.iter_mut().enumerate() {
-            *v = (acc[i] as f64 * qb.scale[i] - qb.offset[i]) as f32;
-        }
-    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -295,6 +276,22 @@ mod vnni {
 mod tests {
     use super::*;
 
+    /// Projects frames with the same arithmetic, one at a time and without tiling, for tests.
+    fn project_portable(qb: &QuantBasis, frames: &[u8], scores: &mut [f32]) {
+        let (p, k, lanes) = (qb.n_pixel, qb.n_pc, qb.lanes());
+        let mut acc = vec![0i32; lanes];
+        for (f, s) in frames.chunks_exact(p).zip(scores.chunks_exact_mut(k)) {
+            acc.fill(0);
+            portable_quads(qb, f, &mut acc, 0, p / 4);
+            if p / 4 < qb.nq {
+                let mut x = [0u8; 4];
+                x[..p % 4].copy_from_slice(&f[p / 4 * 4..]);
+                quad(qb, x, p / 4, &mut acc);
+            }
+            qb.finish(&acc, s);
+        }
+    }
+
     fn basis(n_pixel: usize, n_pc: usize) -> (Vec<f32>, Vec<f32>) {
         let b: Vec<f32> = (0..n_pixel * n_pc).map(|i| ((i * 7919 % 1000) as f32 / 1000.0 - 0.5) * 0.02).collect();
         let m: Vec<f32> = (0..n_pixel).map(|p| (p % 17) as f32 / 17.0).collect();
@@ -320,7 +317,7 @@ mod tests {
             }
             for r in 0..n {
                 let mut one = vec![0f32; k];
-                qb.project_one(&frames[r * p..(r + 1) * p], &mut one, &mut acc);
+                qb.project(&frames[r * p..(r + 1) * p], 1, &mut one, &mut acc, false);
                 assert_eq!(one, want[r * k..(r + 1) * k], "frame {r} alone");
             }
         }

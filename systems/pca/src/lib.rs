@@ -7,8 +7,9 @@
 //!
 //! Two projections, chosen by [`Precision`] (the scene's `[learning] pca_precision`):
 //! - **int8** (default): u8 pixels × the basis rounded to i8 per component, exact i32 sums, on
-//!   AVX-512 VNNI where the CPU has it ([`int8`]). About 5× faster than f32 here; the scores
-//!   differ from f32 by the basis rounding only (measured in the README).
+//!   AVX-512 VNNI where the CPU has it ([`int8`]). `viewteach bench` measured 42,781 against
+//!   2,934 frames/s for f32 at batch 64 on 2 threads; the scores differ from f32 by the basis
+//!   rounding only (measured in the README).
 //! - **f32**: the basis **[N_pixel × N_PC] row-major** (each pixel's N_PC weights contiguous,
 //!   `../shared/MEASURED.md`) and our own fixed-order kernel ([`PcaModel::project`]).
 //!
@@ -30,8 +31,9 @@ use vt_core::{BatchSize, SimSet};
 pub mod int8;
 pub use int8::QuantBasis;
 
-/// Arithmetic of the projection (the scene's `[learning] pca_precision`).
-#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+/// Arithmetic of the projection (the scene's `[learning] pca_precision`, `"int8"` or `"f32"`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "lowercase")]
 pub enum Precision {
     /// u8 × i8 with exact integer sums ([`int8`]).
     #[default]
@@ -87,9 +89,8 @@ pub struct PcaModel {
     pub eigenvalues: Vec<f32>,
     /// I_avg · u_i, subtracted after the product so the projection never centres the pixels.
     pub offset: Vec<f32>,
-    /// The arithmetic [`PcaModel::project_frames_u8`] uses.
-    pub precision: Precision,
-    /// The quantised basis, present when `precision` is [`Precision::Int8`].
+    /// The quantised basis: present exactly when the model projects in [`Precision::Int8`]
+    /// (see [`PcaModel::precision`]).
     pub int8: Option<QuantBasis>,
 }
 
@@ -206,8 +207,7 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     let basis: Vec<f32> = basis64.iter().map(|&b| b as f32).collect();
     let eigenvalues: Vec<f32> = order.iter().take(k).map(|&i| (s[i] / (n - 1) as f64) as f32).collect();
     let mean32: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
-    let mut model =
-        PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k], precision: Precision::F32, int8: None };
+    let mut model = PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k], int8: None };
     model.offset = model.compute_offset();
     Ok(Fit { model, warning })
 }
@@ -225,12 +225,14 @@ impl PcaModel {
         off.iter().map(|&o| o as f32).collect()
     }
 
-    /// Recomputes derived fields after loading.
+    /// Recomputes the f32 offset after loading (the int8 basis is built by [`Self::set_precision`]).
     pub fn refresh_offset(&mut self) {
         self.offset = self.compute_offset();
-        if self.int8.is_some() {
-            self.int8 = QuantBasis::new(&self.basis, &self.mean, self.n_pixel, self.n_pc).ok();
-        }
+    }
+
+    /// The arithmetic [`Self::project_frames_u8`] uses.
+    pub fn precision(&self) -> Precision {
+        if self.int8.is_some() { Precision::Int8 } else { Precision::F32 }
     }
 
     /// Selects the projection's arithmetic (builds the quantised basis for int8). Errors when
@@ -240,7 +242,6 @@ impl PcaModel {
             Precision::Int8 => Some(QuantBasis::new(&self.basis, &self.mean, self.n_pixel, self.n_pc)?),
             Precision::F32 => None,
         };
-        self.precision = precision;
         Ok(())
     }
 
