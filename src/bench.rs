@@ -179,18 +179,10 @@ pub fn measure(scene: &Scene, model: Option<&crate::model::Model>, batch: usize,
     (ticks * batch) as f64 / t0.elapsed().as_secs_f64()
 }
 
-/// Where the full step's time goes: wall seconds per episode-step of physics, rendering, PCA
-/// projection and everything else (reward, actor, exploration, recording, the schedule).
-#[derive(Debug, Clone, Copy)]
-pub struct Breakdown {
-    /// Episode control steps per wall second.
-    pub steps_per_second: f64,
-    /// Microseconds per episode-step: physics, render, PCA, the rest.
-    pub micros: [f64; 4],
-}
-
-/// Times the full step with the stage clocks on (see [`Breakdown`]).
-pub fn full_step_breakdown(scene: &Scene, model: &crate::model::Model, batch: usize, min_seconds: f64) -> Breakdown {
+/// Times the full step with the stage clocks on: microseconds of wall time per episode-step
+/// spent in physics, rendering, the PCA projection and everything else (reward, actor,
+/// exploration, recording, the schedule).
+pub fn full_step_breakdown(scene: &Scene, model: &crate::model::Model, batch: usize, min_seconds: f64) -> [f64; 4] {
     let mut app = agent_world(scene, model, batch);
     for s in 0..3 {
         run_stage(&mut app, scene, Stage::Full, s);
@@ -205,8 +197,5 @@ pub fn full_step_breakdown(scene: &Scene, model: &crate::model::Model, batch: us
     let wall = t0.elapsed().as_secs_f64();
     let c = *app.world().resource::<vt_core::StageClock>();
     let per = 1e6 / (ticks * batch) as f64;
-    Breakdown {
-        steps_per_second: (ticks * batch) as f64 / wall,
-        micros: [c.physics * per, c.render * per, c.project * per, (wall - c.physics - c.render - c.project) * per],
-    }
+    [c.physics * per, c.render * per, c.project * per, (wall - c.physics - c.render - c.project) * per]
 }

@@ -295,7 +295,7 @@ impl Demo {
         let cs = self.cube_start;
         meta.insert("cube_start".to_string(), format!("{},{},{}", cs.x, cs.y, cs.yaw));
         meta.insert("hand_initial".to_string(), self.hand_initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","));
-        crate::io::serialize_sorted(tensors, meta)
+        Ok(crate::io::serialize_sorted(tensors, meta))
     }
 
     /// Writes the file atomically.

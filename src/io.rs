@@ -80,7 +80,7 @@ pub fn even_indices(len: usize, n: usize) -> Vec<usize> {
 pub fn serialize_sorted(
     mut views: Vec<(&str, safetensors::tensor::TensorView<'_>)>,
     meta: std::collections::HashMap<String, String>,
-) -> Result<Vec<u8>, String> {
+) -> Vec<u8> {
     fn esc(s: &str, out: &mut String) {
         out.push('"');
         for c in s.chars() {
@@ -134,5 +134,5 @@ pub fn serialize_sorted(
     for (_, v) in &views {
         out.extend_from_slice(v.data());
     }
-    Ok(out)
+    out
 }

@@ -585,7 +585,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 println!("{:>6} {:>9} {:>9} {:>9} {:>9}", "batch", "physics", "render", "pca", "rest");
                 for &b in &batches {
                     let d = viewteach::bench::full_step_breakdown(&scene, m, b, seconds);
-                    println!("{:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", b, d.micros[0], d.micros[1], d.micros[2], d.micros[3]);
+                    println!("{:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", b, d[0], d[1], d[2], d[3]);
                 }
             }
             Ok(())

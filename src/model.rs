@@ -124,7 +124,7 @@ impl Model {
         m.insert("seed".into(), self.seed.to_string());
         m.insert("stage".into(), self.stage.clone());
         m.insert("pca_precision".into(), self.pca.precision().as_str().into());
-        crate::io::serialize_sorted(views, m)
+        Ok(crate::io::serialize_sorted(views, m))
     }
 
     /// Writes the file atomically.

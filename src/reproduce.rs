@@ -70,7 +70,8 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         if name == "push" { (6, 7, 8, 9, 10, "II") } else { (11, 12, 13, 14, 15, "III") };
     // An interrupted earlier run left an RL checkpoint: continue it with the demonstration and
     // SL model it started from (kept on disk), instead of making new ones.
-    let resuming = crate::rl::checkpoint_path(&dir.join("rl")).exists();
+    let run_dir = dir.join("rl");
+    let resuming = crate::rl::checkpoint_path(&run_dir).exists();
     // 1. Demonstration.
     let start = crate::app::scene_start(&scene);
     let demo_path = dir.join("demo.demo");
@@ -92,7 +93,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     } else {
         commands::train(&scene, &[demo_path.clone()], &sl, seed)?
     };
-    let sl_secs = t0.elapsed().as_secs_f64();
+    let sl_time = if reuse { "kept from the interrupted run".to_string() } else { format!("{:.1} s", t0.elapsed().as_secs_f64()) };
     // 3. Fig. 5.
     crate::eval::distance_plot(&scene, &dir.join("fig5.png"))?;
     // 4. RL start and SL playback from it.
@@ -101,7 +102,6 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let (sl_rl, sl_frames) = crate::learn::play(&scene, &m, &[rl_start]);
     episode_strip(&scene, &sl_frames[0], &dir.join("sl-from-rl-start.png"))?;
     // 5. RL.
-    let run_dir = dir.join("rl");
     let args = RlArgs {
         model: sl.clone(),
         scene: Some(scene_path.to_path_buf()),
@@ -115,7 +115,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         // parameters pick-and-place learners succeed within 25 episodes and later drift away
         // again in a full 1,000-episode run; README, "Measured RL runs").
         until_success: true,
-        resume: crate::rl::checkpoint_path(&run_dir).exists(),
+        resume: resuming,
         out: run_dir.clone(),
         demos: vec![demo_path.clone()],
         checkpoint_every: 25,
@@ -159,7 +159,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     );
     let _ = writeln!(md, "| average cumulative reward (Fig. {fig_curve}) | ![]({name}/rl/learning-curve.png) | rises |");
     let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
-    let _ = writeln!(md, "| supervised training | {sl_secs:.1} s, {} components | – |", m.pca.n_pc);
+    let _ = writeln!(md, "| supervised training | {sl_time}, {} components | – |", m.pca.n_pc);
     let _ = writeln!(
         md,
         "| RL success rate p ({} learners; stopped at the first success after {} of at most {} episodes) | {:.2} | ≈ 0.25 |",

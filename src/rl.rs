@@ -360,7 +360,7 @@ pub fn save_checkpoint(run: &Run, dir: &Path) -> Result<(), String> {
             meta.insert(format!("{k}/stopped"), s.clone());
         }
     }
-    let bytes = crate::io::serialize_sorted(views.iter().map(|(n, v)| (n.as_str(), v.clone())).collect(), meta)?;
+    let bytes = crate::io::serialize_sorted(views.iter().map(|(n, v)| (n.as_str(), v.clone())).collect(), meta);
     crate::io::write_atomic(&checkpoint_path(dir), &bytes).map_err(|e| format!("{}: {e}", checkpoint_path(dir).display()))
 }
 

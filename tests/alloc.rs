@@ -70,7 +70,7 @@ fn the_engine_hot_kernels_allocate_nothing() {
     let demo = viewteach::teach::scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
     let m = viewteach::learn::train_supervised(&scene, &[("d".into(), demo.clone(), "h".into())], 1, |_, _| {}).unwrap().model;
     let cam = scene.camera.intrinsics();
-    let shapes = vt_core::SceneShapes { shapes: vt_physics::world::scene_shapes(&scene.physics), fixed: 1 };
+    let shapes = vt_physics::world::scene_shapes(&scene.physics);
     let ep = vt_physics::world::build_episode_world(&scene.physics, scene_start(&scene), scene.physics.hand.initial);
     let mut poses = [vt_core::Pose::IDENTITY; vt_physics::SHAPES_PER_EPISODE];
     vt_physics::world::write_poses(&ep, &mut poses);

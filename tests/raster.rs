@@ -23,7 +23,7 @@ fn render(scene: &Scene, cube: CubeStart, hand: [f32; 5], keep: &[usize]) -> Vec
     let ep = build_episode_world(cfg, cube, hand);
     let mut poses = [Pose::IDENTITY; SHAPES_PER_EPISODE];
     write_poses(&ep, &mut poses);
-    let all = scene_shapes(cfg);
+    let all = scene_shapes(cfg).shapes;
     let shapes: Vec<BoxShape> = keep.iter().map(|&i| all[i]).collect();
     let sel: Vec<Pose> = keep.iter().map(|&i| poses[i]).collect();
     let cam = scene.camera.intrinsics();
@@ -152,7 +152,7 @@ fn moving_the_cube_one_centimetre_changes_the_image_and_rendering_repeats_exactl
     assert!(mad > 0.0);
     assert_eq!(a, again, "the same state renders the same bytes");
     // Table, cube and hand are distinct gray levels.
-    let shapes = scene_shapes(&s.physics);
+    let shapes = scene_shapes(&s.physics).shapes;
     let (t, c, hnd) = (shapes[0].albedo, shapes[1].albedo, shapes[2].albedo);
     assert!((t - c).abs() > 0.2 && (t - hnd).abs() > 0.2 && (c - hnd).abs() > 0.2);
 }
@@ -163,7 +163,7 @@ fn frames_over_the_static_layer_equal_full_renders_bit_for_bit() {
     // must give exactly the pixels of drawing everything, whatever the hand and cube do.
     let scene = push();
     let cam = scene.camera.intrinsics();
-    let shapes = vt_core::SceneShapes { shapes: scene_shapes(&scene.physics), fixed: 1 };
+    let shapes = scene_shapes(&scene.physics);
     let mut checked = 0;
     for (i, (cx, cy)) in [(0.0f32, 0.0f32), (0.03, -0.02), (-0.05, 0.04), (0.08, 0.08)].into_iter().enumerate() {
         let mut hand = scene.physics.hand.initial;

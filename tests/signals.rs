@@ -137,12 +137,15 @@ fn demo_output_is_either_absent_or_complete_whenever_the_signal_lands() {
     // `demo` takes a few tens of milliseconds; signals at staggered delays hit it at different
     // points. The file is written to a temporary name and renamed, so it is never partial.
     let dir = tmp("demo");
-    for (i, ms) in [0u64, 5, 10, 20, 40].into_iter().enumerate() {
+    // The last delay lands after the demo has finished: that file must exist and be complete,
+    // so the completeness check below runs at least once.
+    for (i, ms) in [0u64, 5, 10, 20, 40, 3000].into_iter().enumerate() {
         let out = dir.join(format!("d{i}.demo"));
         let child = bin().args(["demo", "scenes/push.toml", "--out"]).arg(&out).spawn().unwrap();
         std::thread::sleep(Duration::from_millis(ms));
         let _ = Command::new("sh").arg("-c").arg(format!("kill -TERM {} 2>/dev/null", child.id())).status();
         let (code, _) = finish(child);
+        assert!(ms < 3000 || out.exists(), "demo did not write {} within 3 s", out.display());
         if out.exists() {
             let show = bin().args(["replay"]).arg(&out).output().unwrap();
             assert!(show.status.success(), "delay {ms} ms (exit {code:?}): the demo file is not complete");

@@ -17,7 +17,7 @@ pub mod world;
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
-use vt_core::{N_DOF, Pose, PoseBatch, SceneShapes, SimSet, Slot};
+use vt_core::{N_DOF, Pose, PoseBatch, SimSet, Slot};
 
 pub use config::{ConfigError, CubeConfig, HandConfig, HandGeometry, PhysicsConfig, SimConfig, TableConfig};
 pub use world::{CubeStart, EpisodeWorld, SHAPES_PER_EPISODE};
@@ -91,7 +91,8 @@ impl Plugin for PhysicsPlugin {
         let active = cfg.active_mask();
         let worlds: Vec<EpisodeWorld> = self.starts.par_iter().map(|s| world::build_episode_world(&cfg, *s, cfg.hand.initial)).collect();
         let shapes = world::scene_shapes(&cfg);
-        let mut poses = PoseBatch { poses: vec![Pose::IDENTITY; worlds.len() * shapes.len()], shapes_per_episode: shapes.len() };
+        let n_shapes = shapes.shapes.len();
+        let mut poses = PoseBatch { poses: vec![Pose::IDENTITY; worlds.len() * n_shapes], shapes_per_episode: n_shapes };
         poses.poses.par_chunks_mut(SHAPES_PER_EPISODE).zip(worlds.par_iter()).for_each(|(row, ep)| world::write_poses(ep, row));
         let world_mut = app.world_mut();
         for (k, ep) in worlds.iter().enumerate() {
@@ -102,7 +103,7 @@ impl Plugin for PhysicsPlugin {
         }
         app.insert_resource(PhysicsModel { config: cfg, active })
             .insert_resource(PhysicsWorlds(worlds))
-            .insert_resource(SceneShapes { shapes, fixed: 1 })
+            .insert_resource(shapes)
             .insert_resource(poses)
             .add_systems(
                 Update,

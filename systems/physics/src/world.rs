@@ -14,7 +14,7 @@
 
 use glam::{Quat, Vec3};
 use rapier3d::prelude::*;
-use vt_core::{BoxShape, Dof, N_DOF, Pose};
+use vt_core::{BoxShape, Dof, N_DOF, Pose, SceneShapes};
 
 use crate::config::PhysicsConfig;
 
@@ -69,8 +69,8 @@ fn finger_sign(i: usize) -> f32 {
 }
 
 /// The render boxes of a scene, in pose-row order (table, cube, palm, thumb ×3, index ×3).
-/// The table comes first: it is the one fixed body (`SceneShapes::fixed` = 1).
-pub fn scene_shapes(cfg: &PhysicsConfig) -> Vec<BoxShape> {
+/// The table comes first: it is the one fixed body, so `fixed` is 1 and the camera renders it once.
+pub fn scene_shapes(cfg: &PhysicsConfig) -> SceneShapes {
     let g = &cfg.hand.geometry;
     let link = BoxShape { half_extents: Vec3::new(g.link_half_thickness, g.link_half_width, g.link_length / 2.0), albedo: g.albedo };
     let mut v = vec![
@@ -82,7 +82,7 @@ pub fn scene_shapes(cfg: &PhysicsConfig) -> Vec<BoxShape> {
         BoxShape { half_extents: Vec3::from(g.palm_half_extents), albedo: g.albedo },
     ];
     v.extend(std::iter::repeat_n(link, 6));
-    v
+    SceneShapes { shapes: v, fixed: 1 }
 }
 
 /// Builds one episode's world with the cube at `cube` and the hand at `hand0` (DOF order).
