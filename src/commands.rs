@@ -274,15 +274,86 @@ pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
     rewards[first].0 * (1.0 + margin)
 }
 
+/// Reward (eq. 14) of the demonstration's final scene, re-rendered with the hand at its final
+/// pose x_G and the cube moved by `offset` (metres, world frame) from where the demonstration
+/// left it, against the demonstration's last view I_G.
+pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32 {
+    use vt_physics::world::{CUBE_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
+    let last = d.len() - 1;
+    let xg = d.dof_at(last);
+    let c = d.cube_at(last);
+    let q = &d.cube[last * 7 + 3..last * 7 + 7];
+    let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, xg);
+    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
+    write_poses(&ep, &mut poses);
+    poses[CUBE_SHAPE] = vt_core::Pose {
+        translation: c + offset,
+        rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize(),
+    };
+    let mut image = vec![0u8; scene.camera.pixels()];
+    vt_camera::render_frame(&scene.camera.intrinsics(), &scene_shapes(&scene.physics), &poses, &mut image);
+    let di = vt_learning::reward::image_distance(&image, d.frame(last));
+    let hand = [xg[0], xg[1], xg[2]];
+    let l = &scene.learning;
+    vt_learning::reward::reward(l.alpha_i, l.alpha_h, di, vt_learning::reward::hand_distance(hand, hand))
+}
+
+/// r_goal from the goal tolerance (`viewteach calibrate --method tolerance`, the default): the
+/// highest reward (eq. 14) among the demonstration's final scene with the cube moved by
+/// `goal.tolerance` along +x, −x, +y and −y (and, for pick-and-place, lifted by it), the hand
+/// at x_G. That is the cube's least visible direction: with r ≥ r_goal the view cannot show a
+/// cube a tolerance away from where the demonstration left it, so the view-based goal implies
+/// the true-state one for a hand where the demonstration ended (any other hand pose only lowers
+/// the reward). Why this and not the demonstration's own reward: under our oblique camera a
+/// cube 1 cm off in y changes D_I less than 1 cm in x (README, Fig. 5), and the reward at the
+/// demonstration's first successful record (the `first-success` method) let a 3 cm y offset
+/// count as a goal.
+pub fn tolerance_r_goal(scene: &Scene, d: &Demo) -> f32 {
+    let tol = scene.goal.tolerance;
+    let mut dirs = vec![glam::Vec3::X, -glam::Vec3::X, glam::Vec3::Y, -glam::Vec3::Y];
+    if scene.meta.task == vt_core::Task::PickPlace {
+        dirs.push(glam::Vec3::Z);
+    }
+    dirs.iter().map(|&v| displaced_goal_reward(scene, d, v * tol)).fold(f32::MIN, f32::max)
+}
+
+/// How `viewteach calibrate` derives r_goal.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
+pub enum CalibrateMethod {
+    /// [`tolerance_r_goal`]: the cube moved by the goal tolerance in its least visible direction.
+    Tolerance,
+    /// [`calibrated_r_goal`]: the demonstration's reward where its true-state success begins.
+    FirstSuccess,
+}
+
 /// `viewteach calibrate`: prints r_goal from the demos and, with `write`, stores it in the
 /// scene file (atomically, editing only the `r_goal` line).
-pub fn calibrate(scene_path: &Path, demos: &[PathBuf], margin: f32, write: bool) -> Result<f32, String> {
+pub fn calibrate(scene_path: &Path, demos: &[PathBuf], method: CalibrateMethod, margin: f32, write: bool) -> Result<f32, String> {
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
     let demos = load_demos(&scene, demos)?;
-    let vals: Vec<f32> = demos.iter().map(|(_, d, _)| calibrated_r_goal(&scene, d, margin)).collect();
+    let vals: Vec<f32> = demos
+        .iter()
+        .map(|(_, d, _)| match method {
+            CalibrateMethod::Tolerance => tolerance_r_goal(&scene, d) * (1.0 + margin),
+            CalibrateMethod::FirstSuccess => calibrated_r_goal(&scene, d, margin),
+        })
+        .collect();
     let r = vals.iter().copied().fold(f32::MAX, f32::min);
+    if let (CalibrateMethod::Tolerance, Some((_, d, _))) = (method, demos.first()) {
+        let tol = scene.goal.tolerance;
+        let at = |v: glam::Vec3| displaced_goal_reward(&scene, d, v);
+        println!(
+            "reward of the demo's final scene re-rendered: as recorded {:.5}; cube moved {tol} m in +x {:.5}, -x {:.5}, +y {:.5}, -y {:.5}, +z {:.5}",
+            at(glam::Vec3::ZERO),
+            at(glam::Vec3::X * tol),
+            at(-glam::Vec3::X * tol),
+            at(glam::Vec3::Y * tol),
+            at(-glam::Vec3::Y * tol),
+            at(glam::Vec3::Z * tol),
+        );
+    }
     println!(
-        "r_goal from {} demo(s): {:?} → {r:.5} (Table I had {}; margin {:.0}%)",
+        "r_goal ({method:?}) from {} demo(s): {:?} → {r:.5} (the scene had {}; margin {:.0}%)",
         demos.len(),
         vals,
         scene.learning.r_goal,
@@ -444,9 +515,9 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         let mut end;
         let target = n_max;
         loop {
-            run.config.episodes = (run.done + chunk).min(target);
-            end = run_rl(&scene, &m, &demos, &mut run, &a.out, stop, show)?;
-            run.config.episodes = target;
+            // Pause after the chunk; eq. 16 keeps counting towards the run's N_max.
+            let until = (run.done + chunk).min(target);
+            end = crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, until, show)?;
             if end == RunEnd::Interrupted || run.done >= target {
                 break;
             }

@@ -202,8 +202,28 @@ pub fn run_rl(
     run: &mut Run,
     dir: &Path,
     stop: &AtomicBool,
+    progress: impl FnMut(&Run),
+) -> Result<RunEnd, String> {
+    let n_max = run.config.episodes;
+    run_rl_until(scene, model, demos, run, dir, stop, n_max, progress)
+}
+
+/// [`run_rl`] that pauses after episode `until` (≤ N_max) and returns `Finished` there, so a
+/// caller can look at the learners between chunks (`--until-success`). Eq. (16) still counts
+/// towards the run's N_max (`run.config.episodes`), not towards `until`: running in chunks
+/// gives the same episodes, bit for bit, as running straight through (tests/rl.rs).
+#[allow(clippy::too_many_arguments)]
+pub fn run_rl_until(
+    scene: &Scene,
+    model: &Model,
+    demos: &[crate::demo::Demo],
+    run: &mut Run,
+    dir: &Path,
+    stop: &AtomicBool,
+    until: usize,
     mut progress: impl FnMut(&Run),
 ) -> Result<RunEnd, String> {
+    let until = until.min(run.config.episodes);
     let k = run.learners.len();
     let starts = vec![run.config.start; k];
     let nets: Vec<usize> = (0..k).collect();
@@ -219,7 +239,7 @@ pub fn run_rl(
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();
     let params = TargetParams { gamma: l.gamma, beta: l.beta, rho: l.rho, r_fail: l.r_fail, value_scale: model.policy.value_scale };
-    while run.done < run.config.episodes {
+    while run.done < until {
         if stop.load(Ordering::SeqCst) {
             save_checkpoint(run, dir)?;
             return Ok(RunEnd::Interrupted);

@@ -6,7 +6,7 @@ use std::sync::atomic::{AtomicBool, Ordering};
 use viewteach::app::scene_start;
 use viewteach::learn::train_supervised;
 use viewteach::model::{Model, bytes_hash};
-use viewteach::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_rl};
+use viewteach::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_rl, run_rl_until};
 use viewteach::scene::Scene;
 use viewteach::teach::scripted_demos;
 use vt_learning::explore::EpisodeNoiseSchedule;
@@ -59,6 +59,19 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
     assert_ne!(full.learners[0].log[0].ret, full.learners[1].log[0].ret, "exploration noise changes the first episode");
     // Episode noise (eq. 16) starts at C and decays; eq. 15 switches σ once the goal is reached.
     assert!(full.learners.iter().all(|l| (l.log[0].sigma_e - scene.learning.c).abs() < 1e-6 || l.log[0].sigma_e == 0.0));
+
+    // Run in chunks of 2 (as `--until-success` does): eq. 16 keeps counting towards N_max = 6,
+    // so the chunked run is the straight run, bit for bit (a chunk end once stood in for N_max).
+    let mut chunked = Run::new(&model, config(6));
+    for until in [2, 4, 6] {
+        let end = run_rl_until(&scene, &model, &demos, &mut chunked, &tmp("chunked"), &never, until, |_| {}).unwrap();
+        assert_eq!((end, chunked.done), (RunEnd::Finished, until));
+    }
+    for (a, b) in full.learners.iter().zip(&chunked.learners) {
+        assert_eq!(a.policy.net, b.policy.net, "weights after chunked run");
+        let sig = |l: &viewteach::rl::Learner| l.log.iter().map(|e| (e.sigma, e.sigma_e, e.ret)).collect::<Vec<_>>();
+        assert_eq!(sig(a), sig(b), "σ, σ_e and returns of the chunked run");
+    }
 
     // Interrupt after 2 episodes, then resume from the checkpoint.
     let dir = tmp("resumed");
