@@ -282,7 +282,7 @@ pub fn distance_plot(scene: &Scene, out: &Path) -> Result<(), String> {
     let n = 41;
     let mut csv = String::from("path,x,y,true_distance,d_image\n");
     let mut series = Vec::new();
-    for (name, dy, color) in [("toward the goal", 0.0f32, [30, 90, 200]), ("same path, 3 cm off in y", 0.03, [220, 120, 30])] {
+    for (name, dy, color) in [("toward the goal", 0.0f32, [30, 90, 200]), ("same path 3 cm off in y", 0.03, [220, 120, 30])] {
         let starts: Vec<CubeStart> = (0..n)
             .map(|i| {
                 let f = i as f32 / (n - 1) as f32;
@@ -294,6 +294,7 @@ pub fn distance_plot(scene: &Scene, out: &Path) -> Result<(), String> {
         for (k, st) in starts.iter().enumerate() {
             let d = ((st.x - g[0]).powi(2) + (st.y - g[1]).powi(2)).sqrt();
             let di = vt_learning::reward::image_distance(crate::app::frame(&app, k), &goal);
+            // Labels hold no comma, so the CSV needs no quoting.
             csv.push_str(&format!("{name},{},{},{d},{di}\n", st.x, st.y));
             pts.push((d * 100.0, di));
         }

@@ -134,9 +134,13 @@ enum Cmd {
         /// Demonstration files.
         #[arg(long, num_args = 1.., required = true)]
         demos: Vec<PathBuf>,
-        /// Fraction by which the threshold is lowered below the demo's reward at success (negative:
-        /// stricter, between that reward and 0).
-        #[arg(long, default_value_t = 0.1, allow_hyphen_values = true)]
+        /// How r_goal is derived: `tolerance` (the cube moved by the goal tolerance in its least
+        /// visible direction, hand at x_G) or `first-success` (the demo's reward where its
+        /// true-state success begins).
+        #[arg(long, value_enum, default_value_t = commands::CalibrateMethod::Tolerance)]
+        method: commands::CalibrateMethod,
+        /// Fraction by which the threshold is lowered (negative: stricter, between it and 0).
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
         margin: f32,
         /// Write the value into the scene file.
         #[arg(long)]
@@ -426,7 +430,7 @@ fn run(cli: Cli) -> Result<(), String> {
             init_threads(threads);
             commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
-        Cmd::Calibrate { scene, demos, margin, write } => commands::calibrate(&scene, &demos, margin, write).map(|_| ()),
+        Cmd::Calibrate { scene, demos, method, margin, write } => commands::calibrate(&scene, &demos, method, margin, write).map(|_| ()),
         Cmd::Rl { model, scene, start, episodes, learners, seed, schedule, until_success, resume, demos, checkpoint_every, out } => {
             init_threads(threads);
             let schedule = match schedule {

@@ -63,6 +63,11 @@ fn quick_reproduction_writes_every_figure_and_table() {
         let img = image::open(out.join(task).join("eval/success-map.png")).unwrap().to_rgb8();
         let distinct: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
         assert!(distinct.len() > 10, "{task}: success map has content");
+        let fig5 = std::fs::read_to_string(out.join(task).join("fig5.csv")).unwrap();
+        let header = fig5.lines().next().unwrap().split(',').count();
+        for (i, line) in fig5.lines().enumerate() {
+            assert_eq!(line.split(',').count(), header, "{task}: fig5.csv line {} has the wrong field count: {line}", i + 1);
+        }
         let csv = std::fs::read_to_string(out.join(task).join("rl/learner-0.csv")).unwrap();
         assert_eq!(csv.lines().count(), 13, "{task}: 12 episodes logged");
     }
