@@ -224,6 +224,7 @@ pub fn play_cmd(
     let mut start = crate::app::scene_start(&scene);
     if let Some([x, y]) = cube {
         start = CubeStart { x, y, yaw: start.yaw };
+        check_start_clear(&scene, start, "--cube")?;
     }
     let (reports, frames) = play(&scene, &m, &[start]);
     let r = &reports[0];
@@ -250,6 +251,21 @@ pub fn play_cmd(
         println!("wrote {}", s.display());
     }
     Ok(r.success)
+}
+
+/// Refuses a cube start that overlaps the hand at its initial pose (see
+/// [`vt_physics::world::start_overlaps_hand`]), naming the option and the hand part.
+pub fn check_start_clear(scene: &Scene, start: CubeStart, option: &str) -> Result<(), String> {
+    match vt_physics::world::start_overlaps_hand(&scene.physics, start) {
+        None => Ok(()),
+        Some(part) => Err(format!(
+            "{option} {},{}: a cube there would overlap the hand's {part} at its initial pose {:?} ({}), so rapier would push them apart on the first step; choose a start clear of the hand",
+            start.x,
+            start.y,
+            scene.physics.hand.initial,
+            scene.path.display()
+        )),
+    }
 }
 
 /// r_goal calibrated from a demonstration: the reward (eq. 14) at the first record from which
@@ -465,6 +481,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     } else {
         let base = crate::app::scene_start(&scene);
         let start = a.start.map(|[x, y]| CubeStart { x, y, yaw: base.yaw }).unwrap_or(base);
+        check_start_clear(&scene, start, "--start")?;
         let cfg = RlConfig {
             episodes: a.episodes.unwrap_or(scene.learning.n_max),
             learners: a.learners.max(1),
@@ -672,6 +689,13 @@ pub fn eval_cmd(
         None => Grid::default_for(&scene),
     };
     let starts = g.starts(&scene);
+    let overlapping = starts.iter().filter(|s| vt_physics::world::start_overlaps_hand(&scene.physics, **s).is_some()).count();
+    if overlapping > 0 {
+        eprintln!(
+            "note: {overlapping} of {} grid starts put the cube inside the hand at its initial pose; rapier separates them on the first step, so those cells show a scene no demonstrator could set up",
+            starts.len()
+        );
+    }
     // One world of up to CHUNK episodes at a time, plus one small report per pose.
     crate::limits::check(
         &format!("evaluating {} poses", starts.len()),

@@ -221,3 +221,24 @@ fn soak_of_random_actions_has_no_nan_no_explosion_and_no_tunnelling() {
         assert!(r.min_cube_z > 0.02, "{name}: the cube sank to z = {} (half size 0.025)", r.min_cube_z);
     }
 }
+
+#[test]
+fn cube_starts_inside_the_hand_are_detected() {
+    use glam::{Quat, Vec3};
+    use vt_core::Pose;
+    use vt_physics::world::{boxes_overlap, start_overlaps_hand};
+    let at = |x: f32, yaw: f32| Pose { translation: Vec3::new(x, 0.0, 0.0), rotation: Quat::from_rotation_z(yaw) };
+    let h = Vec3::ONE;
+    assert!(boxes_overlap(h, &at(0.0, 0.0), h, &at(1.9, 0.0)));
+    assert!(!boxes_overlap(h, &at(0.0, 0.0), h, &at(2.1, 0.0)));
+    assert!(!boxes_overlap(h, &at(0.0, 0.0), h, &at(2.0, 0.0)), "touching is not overlapping");
+    // Turned 45°, the second box reaches 1 + √2 ≈ 2.41 along x.
+    assert!(boxes_overlap(h, &at(0.0, 0.0), h, &at(2.3, std::f32::consts::FRAC_PI_4)));
+    assert!(!boxes_overlap(h, &at(0.0, 0.0), h, &at(2.5, std::f32::consts::FRAC_PI_4)));
+    let scene = viewteach::scene::Scene::load("scenes/push.toml").unwrap();
+    let s = |x: f32, y: f32| CubeStart { x, y, yaw: 0.0 };
+    assert_eq!(start_overlaps_hand(&scene.physics, s(0.0, 0.0)), None, "the demonstration start is clear");
+    assert_eq!(start_overlaps_hand(&scene.physics, s(-0.09, 0.0)), None);
+    assert!(start_overlaps_hand(&scene.physics, s(-0.11, 0.0)).is_some(), "x = -0.11 puts the cube on the index finger");
+    assert_eq!(start_overlaps_hand(&scene.physics, s(-0.11, 0.2)), None, "far to the side is clear");
+}

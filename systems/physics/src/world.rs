@@ -298,3 +298,47 @@ pub fn physics_fault(ep: &EpisodeWorld) -> Option<&'static str> {
     }
     None
 }
+
+/// Whether two boxes overlap (touching does not count): the separating-axis test over the 15
+/// candidate axes of two oriented boxes. `h*` are half extents in the box's own frame.
+pub fn boxes_overlap(ha: Vec3, pa: &Pose, hb: Vec3, pb: &Pose) -> bool {
+    const EPS: f32 = 1e-5;
+    let ax = [pa.rotation * Vec3::X, pa.rotation * Vec3::Y, pa.rotation * Vec3::Z];
+    let bx = [pb.rotation * Vec3::X, pb.rotation * Vec3::Y, pb.rotation * Vec3::Z];
+    let d = pb.translation - pa.translation;
+    let radius = |axes: &[Vec3; 3], h: Vec3, n: Vec3| h.x * axes[0].dot(n).abs() + h.y * axes[1].dot(n).abs() + h.z * axes[2].dot(n).abs();
+    let separated = |n: Vec3| {
+        let len = n.length();
+        if len < 1e-6 {
+            return false; // parallel edges: covered by the face axes
+        }
+        let n = n / len;
+        d.dot(n).abs() >= radius(&ax, ha, n) + radius(&bx, hb, n) - EPS
+    };
+    let mut axes = Vec::with_capacity(15);
+    axes.extend(ax);
+    axes.extend(bx);
+    for a in ax {
+        for b in bx {
+            axes.push(a.cross(b));
+        }
+    }
+    !axes.into_iter().any(separated)
+}
+
+/// The hand box that a cube placed at `start` would overlap while the hand is at its initial
+/// pose, if any: such a start is not a scene the demonstrator could set up — rapier pushes the
+/// two apart on the first step (the finger ends up on the cube's edge). `rl --start` and
+/// `play --cube` refuse these starts; `eval` counts them.
+pub fn start_overlaps_hand(cfg: &PhysicsConfig, start: CubeStart) -> Option<&'static str> {
+    const NAMES: [&str; SHAPES_PER_EPISODE] =
+        ["table", "cube", "palm", "thumb link 1", "thumb link 2", "thumb link 3", "index link 1", "index link 2", "index link 3"];
+    let ep = build_episode_world(cfg, start, cfg.hand.initial);
+    let mut poses = [Pose::default(); SHAPES_PER_EPISODE];
+    write_poses(&ep, &mut poses);
+    let shapes = scene_shapes(cfg);
+    let cube_h = shapes.shapes[CUBE_SHAPE].half_extents;
+    (PALM_SHAPE..SHAPES_PER_EPISODE)
+        .find(|&i| boxes_overlap(cube_h, &poses[CUBE_SHAPE], shapes.shapes[i].half_extents, &poses[i]))
+        .map(|i| NAMES[i])
+}
