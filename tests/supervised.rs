@@ -34,6 +34,26 @@ fn one_demonstration_per_task_plays_back_successfully_by_both_notions() {
 }
 
 #[test]
+fn tolerance_calibration_separates_a_cube_at_the_goal_from_one_a_tolerance_away() {
+    use glam::Vec3;
+    use viewteach::commands::{displaced_goal_reward, tolerance_r_goal};
+    let scene = Scene::load("scenes/push.toml").unwrap();
+    let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+    let r_goal = tolerance_r_goal(&scene, &demo);
+    let tol = scene.goal.tolerance;
+    let at = |v: Vec3| displaced_goal_reward(&scene, &demo, v);
+    // Re-rendering the recorded final scene reproduces I_G (up to PD lag of the fingers).
+    assert!(at(Vec3::ZERO) > -1e-4, "recorded scene re-rendered: {}", at(Vec3::ZERO));
+    assert!(at(Vec3::ZERO) > r_goal);
+    for v in [Vec3::X, -Vec3::X, Vec3::Y, -Vec3::Y] {
+        assert!(at(v * tol) <= r_goal, "cube a tolerance off along {v} reaches r_goal {r_goal}");
+        assert!(at(v * 1.5 * tol) < r_goal, "cube 1.5 tolerances off along {v} reaches r_goal {r_goal}");
+    }
+    // The least visible direction of our oblique camera is y: the threshold comes from it.
+    assert_eq!(r_goal, at(Vec3::Y * tol).max(at(-Vec3::Y * tol)));
+}
+
+#[test]
 fn playback_is_deterministic_and_a_batch_matches_single_runs() {
     let (scene, _, model) = trained("push");
     let starts = spread_starts(&scene, 4);
