@@ -302,16 +302,13 @@ pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32
     let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, xg);
     let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
     write_poses(&ep, &mut poses);
-    poses[CUBE_SHAPE] = vt_core::Pose {
-        translation: c + offset,
-        rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize(),
-    };
+    poses[CUBE_SHAPE] = vt_core::Pose { translation: c + offset, rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize() };
     let mut image = vec![0u8; scene.camera.pixels()];
     vt_camera::render_frame(&scene.camera.intrinsics(), &scene_shapes(&scene.physics), &poses, &mut image);
     let di = vt_learning::reward::image_distance(&image, d.frame(last));
-    let hand = [xg[0], xg[1], xg[2]];
     let l = &scene.learning;
-    vt_learning::reward::reward(l.alpha_i, l.alpha_h, di, vt_learning::reward::hand_distance(hand, hand))
+    // The hand is at x_G, so D_H = 0.
+    vt_learning::reward::reward(l.alpha_i, l.alpha_h, di, 0.0)
 }
 
 /// r_goal from the goal tolerance (`viewteach calibrate --method tolerance`, the default): the
@@ -325,12 +322,18 @@ pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32
 /// demonstration's first successful record (the `first-success` method) let a 3 cm y offset
 /// count as a goal.
 pub fn tolerance_r_goal(scene: &Scene, d: &Demo) -> f32 {
+    tolerance_rewards(scene, d).iter().map(|r| r.1).fold(f32::MIN, f32::max)
+}
+
+/// The rewards [`tolerance_r_goal`] takes the highest of: the cube moved by the goal tolerance
+/// along each direction, with the direction's name.
+pub fn tolerance_rewards(scene: &Scene, d: &Demo) -> Vec<(&'static str, f32)> {
     let tol = scene.goal.tolerance;
-    let mut dirs = vec![glam::Vec3::X, -glam::Vec3::X, glam::Vec3::Y, -glam::Vec3::Y];
+    let mut dirs = vec![("+x", glam::Vec3::X), ("-x", -glam::Vec3::X), ("+y", glam::Vec3::Y), ("-y", -glam::Vec3::Y)];
     if scene.meta.task == vt_core::Task::PickPlace {
-        dirs.push(glam::Vec3::Z);
+        dirs.push(("+z", glam::Vec3::Z));
     }
-    dirs.iter().map(|&v| displaced_goal_reward(scene, d, v * tol)).fold(f32::MIN, f32::max)
+    dirs.into_iter().map(|(name, v)| (name, displaced_goal_reward(scene, d, v * tol))).collect()
 }
 
 /// How `viewteach calibrate` derives r_goal.
@@ -356,16 +359,12 @@ pub fn calibrate(scene_path: &Path, demos: &[PathBuf], method: CalibrateMethod, 
         .collect();
     let r = vals.iter().copied().fold(f32::MAX, f32::min);
     if let (CalibrateMethod::Tolerance, Some((_, d, _))) = (method, demos.first()) {
-        let tol = scene.goal.tolerance;
-        let at = |v: glam::Vec3| displaced_goal_reward(&scene, d, v);
+        let moved: Vec<String> = tolerance_rewards(&scene, d).iter().map(|(n, r)| format!("{n} {r:.5}")).collect();
         println!(
-            "reward of the demo's final scene re-rendered: as recorded {:.5}; cube moved {tol} m in +x {:.5}, -x {:.5}, +y {:.5}, -y {:.5}, +z {:.5}",
-            at(glam::Vec3::ZERO),
-            at(glam::Vec3::X * tol),
-            at(-glam::Vec3::X * tol),
-            at(glam::Vec3::Y * tol),
-            at(-glam::Vec3::Y * tol),
-            at(glam::Vec3::Z * tol),
+            "reward of the demo's final scene re-rendered: as recorded {:.5}; cube moved {} m in {}",
+            displaced_goal_reward(&scene, d, glam::Vec3::ZERO),
+            scene.goal.tolerance,
+            moved.join(", ")
         );
     }
     println!(

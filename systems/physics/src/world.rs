@@ -315,15 +315,8 @@ pub fn boxes_overlap(ha: Vec3, pa: &Pose, hb: Vec3, pb: &Pose) -> bool {
         let n = n / len;
         d.dot(n).abs() >= radius(&ax, ha, n) + radius(&bx, hb, n) - EPS
     };
-    let mut axes = Vec::with_capacity(15);
-    axes.extend(ax);
-    axes.extend(bx);
-    for a in ax {
-        for b in bx {
-            axes.push(a.cross(b));
-        }
-    }
-    !axes.into_iter().any(separated)
+    let edges = ax.iter().flat_map(|a| bx.iter().map(move |b| a.cross(*b)));
+    !ax.into_iter().chain(bx).chain(edges).any(separated)
 }
 
 /// The hand box that a cube placed at `start` would overlap while the hand is at its initial
