@@ -174,7 +174,7 @@ fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
         let sigma = step_sigma(lr.r_max_prev, l.r_goal, l.sigma_normal, l.sigma_goal);
         let sigma_e = episode_sigma(lr.r_max_prev, l.r_goal, l.c, n, run.config.episodes, run.config.schedule);
         let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed(&run.config, s), EXPLORE + n as u64));
-        *ex = Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng);
+        *ex = Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period);
     }
     let _ = world.run_system_cached(vt_camera::render_views);
     let _ = world.run_system_cached(vt_pca::project_frames);
@@ -238,7 +238,14 @@ pub fn run_rl_until(
     }
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();
-    let params = TargetParams { gamma: l.gamma, beta: l.beta, rho: l.rho, r_fail: l.r_fail, value_scale: model.policy.value_scale };
+    let params = TargetParams {
+        gamma: l.gamma,
+        beta: l.beta,
+        rho: l.rho,
+        r_fail: l.r_fail,
+        value_scale: model.policy.value_scale,
+        lambda: l.td_lambda,
+    };
     while run.done < until {
         if stop.load(Ordering::SeqCst) {
             save_checkpoint(run, dir)?;

@@ -136,6 +136,17 @@ pub struct LearningConfig {
     /// demonstrations, §VI-A). Default 10.
     #[serde(default = "default_rl_epochs")]
     pub rl_epochs: usize,
+    /// λ of the TD(λ) error used in eqs. (5) and (11) instead of eq. (4)'s one-step error:
+    /// δ^λ_t = Σ_k (γλ)^k TD_error_{t+k} over the rest of the episode. Not in the paper;
+    /// default 0, which is eq. (4) exactly. With λ > 0 the goal's (or r_fail's) TD error reaches
+    /// the earlier steps of the same episode instead of one step per episode (README,
+    /// "Credit over an episode").
+    #[serde(default)]
+    pub td_lambda: f32,
+    /// Steps after which R_e (eqs. 9–10) is drawn anew within an episode. Not in the paper;
+    /// default 0: once per episode, as printed (README, "Credit over an episode").
+    #[serde(default)]
+    pub episode_noise_period: usize,
     /// Arithmetic of the PCA projection: `int8` (u8 pixels × i8 basis, exact integer sums; the
     /// default, 10–15× faster in `viewteach bench`) or `f32`. Not in the paper; a trained model
     /// keeps the one it was trained with.
@@ -333,6 +344,12 @@ impl Scene {
         }
         if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
             return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
+        }
+        if !(0.0..=1.0).contains(&l.td_lambda) {
+            return bad("learning.td_lambda", format!("must be in [0, 1], got {}", l.td_lambda));
+        }
+        if l.episode_noise_period > 100_000 {
+            return bad("learning.episode_noise_period", format!("must be at most 100000 steps, got {}", l.episode_noise_period));
         }
         if l.rl_epochs > 100_000 {
             return bad("learning.rl_epochs", format!("must be at most 100000, got {}", l.rl_epochs));

@@ -60,6 +60,11 @@ pub struct Exploration {
     pub r_e: [f32; N_DOF],
     /// The episode's RNG, seeded from (run seed, learner, episode).
     pub rng: Xoshiro256PlusPlus,
+    /// Redraw R_e every this many steps; 0 (the default) keeps it for the whole episode, as
+    /// eqs. (9)–(10) say. Not in the paper; see [`Exploration::with_period`].
+    pub period: usize,
+    /// Steps perturbed so far in this episode.
+    pub steps: usize,
 }
 
 impl Exploration {
@@ -69,11 +74,27 @@ impl Exploration {
         for r in r_e.iter_mut().take(n_act) {
             *r = gaussian(&mut rng, sigma_e);
         }
-        Exploration { sigma, sigma_e, r_e, rng }
+        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0 }
     }
 
-    /// Eq. (6): a' = a + R_t + R_e for the first `a.len()` actions, drawing R_t now.
+    /// R_e redrawn (with the same σ_e, from the same RNG) every `period` steps instead of once
+    /// per episode: a drift that can change direction within an episode, e.g. turn the hand
+    /// one way to steer the cube and back the other way to end as the goal image shows. Not
+    /// in the paper (eqs. 9–10 draw R_e once per episode, which `period` = 0 keeps).
+    pub fn with_period(mut self, period: usize) -> Self {
+        self.period = period;
+        self
+    }
+
+    /// Eq. (6): a' = a + R_t + R_e for the first `a.len()` actions, drawing R_t now (and R_e
+    /// anew at each multiple of a non-zero `period`).
     pub fn perturb(&mut self, a: &[f32], out: &mut [f32]) {
+        if self.period > 0 && self.steps > 0 && self.steps.is_multiple_of(self.period) {
+            for r in self.r_e.iter_mut().take(a.len()) {
+                *r = gaussian(&mut self.rng, self.sigma_e);
+            }
+        }
+        self.steps += 1;
         for j in 0..a.len() {
             let r_t = gaussian(&mut self.rng, self.sigma);
             out[j] = a[j] + r_t + self.r_e[j];
@@ -143,6 +164,29 @@ mod tests {
         assert!(firsts.windows(2).any(|w| w[0] != w[1]), "R_t is redrawn each step");
         assert_ne!(mk(2).r_e, r_e, "R_e is redrawn for the next episode");
         assert!(r_e[..3].iter().all(|v| *v != 0.0) && r_e[3] == 0.0);
+    }
+
+    #[test]
+    fn a_period_redraws_episode_noise_every_period_steps() {
+        let mut e = Exploration::start(0.0, 0.05, 2, Xoshiro256PlusPlus::seed_from_u64(3)).with_period(4);
+        let mut out = [0.0; 2];
+        let mut seen = Vec::new();
+        for _ in 0..12 {
+            e.perturb(&[0.0; 2], &mut out);
+            seen.push(out);
+        }
+        // σ = 0: the output is R_e itself, constant within each block of 4 steps, new at 4 and 8.
+        for b in 0..3 {
+            assert!(seen[4 * b..4 * b + 4].iter().all(|o| *o == seen[4 * b]), "block {b}: {seen:?}");
+        }
+        assert!(seen[0] != seen[4] && seen[4] != seen[8]);
+        // Period 0 is eqs. (9)–(10): one R_e for the whole episode.
+        let mut e = Exploration::start(0.0, 0.05, 2, Xoshiro256PlusPlus::seed_from_u64(3));
+        let first = e.r_e;
+        for _ in 0..12 {
+            e.perturb(&[0.0; 2], &mut out);
+            assert_eq!(out, [first[0], first[1]]);
+        }
     }
 
     #[test]

@@ -296,12 +296,16 @@ pub struct TargetParams {
     pub r_fail: f32,
     /// Divisor of values in the network's output.
     pub value_scale: f32,
+    /// λ of the TD(λ) error ([`targets::lambda_errors`]); 0 is eq. (4) as printed.
+    pub lambda: f32,
 }
 
 /// The desired outputs of one finished episode (§VI-A): for every transition s_t → s_{t+1},
 /// TD_error (eq. 4), T_c (eq. 5) and T_a (eq. 11), appended to `out` as (s_t, [T_a, T_c]).
 /// The last transition ends at the goal or at t_max (terminal: no bootstrap, r_fail added at
-/// t_max); an aborted episode contributes nothing. Returns the number of rows added.
+/// t_max); an aborted episode contributes nothing. With `p.lambda > 0` eqs. (5) and (11) use
+/// the TD(λ) error of [`targets::lambda_errors`] in place of eq. (4)'s. Returns the number of
+/// rows added.
 pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParams, out: &mut vt_policy::TrainSet) -> usize {
     let n = traj.rows.len();
     if n < 2 || matches!(status, EpisodeStatus::Aborted(_) | EpisodeStatus::Running) {
@@ -309,6 +313,8 @@ pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParam
     }
     let (n_in, a) = (out.n_in, out.n_out - 1);
     let mut tgt = vec![0f32; a + 1];
+    // Eq. (4) for every transition first, then (when λ > 0) their discounted tails.
+    let mut tds = Vec::with_capacity(n - 1);
     for t in 0..n - 1 {
         let last = t + 1 == n - 1;
         let end = if !last {
@@ -322,7 +328,10 @@ pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParam
         if end == StepEnd::TimeLimit {
             r_next += p.r_fail;
         }
-        let td = targets::td_error(r_next, p.gamma, traj.rows[t + 1].value, traj.rows[t].value, end);
+        tds.push(targets::td_error(r_next, p.gamma, traj.rows[t + 1].value, traj.rows[t].value, end));
+    }
+    targets::lambda_errors(&mut tds, p.gamma, p.lambda);
+    for (t, &td) in tds.iter().enumerate() {
         let mean = &traj.mean_actions[t * a..(t + 1) * a];
         let taken = &traj.taken_actions[t * a..(t + 1) * a];
         // T_a in the network's normalised action units; the TD error is in reward units.
@@ -358,7 +367,7 @@ mod tests {
 
     #[test]
     fn terminal_and_truncated_episodes_get_their_own_targets() {
-        let p = TargetParams { gamma: 0.5, beta: 1.0, rho: 1.0, r_fail: -10.0, value_scale: 1.0 };
+        let p = TargetParams { gamma: 0.5, beta: 1.0, rho: 1.0, r_fail: -10.0, value_scale: 1.0, lambda: 0.0 };
         // Transition 0 → 1 bootstraps: TD = −0.2 + 0.5·(−1) + 2 = 1.3 in both cases.
         // Transition 1 → 2 ends the episode. Goal: TD = −0.1 + 0 + 1 = 0.9.
         // Time limit: r_fail is added: TD = −10.1 + 1 = −9.1.
@@ -373,6 +382,17 @@ mod tests {
                 "{status:?}: {:?}",
                 set.targets
             );
+        }
+        // TD(λ = 1): transition 0 takes 1.3 + 0.5 · td_last, i.e. G_0 − V(s_0).
+        for (status, td_last) in [(EpisodeStatus::Goal, 0.9f32), (EpisodeStatus::TimeLimit, -9.1)] {
+            let mut set = vt_policy::TrainSet::new(1, 2);
+            episode_targets(&traj(), status, &TargetParams { lambda: 1.0, ..p }, &mut set);
+            let td0 = 1.3 + 0.5 * td_last;
+            // G_0 = −0.2 + 0.5 · (−0.1 [+ r_fail]) and V(s_0) = −2.
+            let g0 = -0.2 + 0.5 * (-0.1 + if status == EpisodeStatus::Goal { 0.0 } else { -10.0 });
+            assert!((td0 - (g0 + 2.0)).abs() < 1e-5);
+            assert!((set.targets[0] - (0.1 + td0 * 0.2)).abs() < 1e-5 && (set.targets[1] - (-2.0 + td0)).abs() < 1e-5, "{:?}", set.targets);
+            assert!((set.targets[3] - (-1.0 + td_last)).abs() < 1e-5, "the last transition keeps its own error");
         }
         // An aborted episode teaches nothing.
         let mut set = vt_policy::TrainSet::new(1, 2);

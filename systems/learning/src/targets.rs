@@ -40,6 +40,22 @@ pub fn td_error(r_next: f32, gamma: f32, v_next: f32, v: f32, end: StepEnd) -> f
     r_next + gamma * bootstrap - v
 }
 
+/// TD(λ) in place: turns the one-step errors of eq. (4) along one episode, `td[t]` for the
+/// transition s_t → s_{t+1}, into δ^λ_t = Σ_k (γλ)^k TD_error_{t+k}, summed to the episode's
+/// end (the last transition is terminal, so nothing is bootstrapped past it). λ = 0 leaves eq.
+/// (4) unchanged; λ = 1 gives G_t − V(s_t), the discounted return minus the critic's value.
+/// Not in the paper: eq. (4) moves the goal's large TD error back by one step per episode, so
+/// a correction needed early in an episode is credited only after as many goal episodes as it
+/// is steps before the goal.
+pub fn lambda_errors(td: &mut [f32], gamma: f32, lambda: f32) {
+    if lambda == 0.0 {
+        return;
+    }
+    for t in (0..td.len().saturating_sub(1)).rev() {
+        td[t] += gamma * lambda * td[t + 1];
+    }
+}
+
 /// Eq. (5): T_c(s_t) = V(s_t) + β · TD_error.
 pub fn critic_target(v: f32, beta: f32, td: f32) -> f32 {
     v + beta * td
@@ -55,6 +71,22 @@ pub fn actor_target(a: &[f32], a_taken: &[f32], rho: f32, td: f32, out: &mut [f3
 #[cfg(test)]
 mod tests {
     use super::*;
+
+    #[test]
+    fn lambda_errors_sum_the_discounted_tail() {
+        // γ = 0.5, λ = 0.5: γλ = 0.25. δ = [1, 2, 4] → [1 + 0.25·(2 + 0.25·4), 2 + 0.25·4, 4].
+        let mut td = [1.0, 2.0, 4.0];
+        lambda_errors(&mut td, 0.5, 0.5);
+        assert_eq!(td, [1.75, 3.0, 4.0]);
+        let mut td = [1.0, 2.0, 4.0];
+        lambda_errors(&mut td, 0.5, 0.0);
+        assert_eq!(td, [1.0, 2.0, 4.0], "λ = 0 is eq. (4)");
+        // λ = 1: the return minus the value. r = [−1, −1, −1] after V = [−3, −2, −1], γ = 1,
+        // terminal after the third: TD = [−1 − 2 + 3, −1 − 1 + 2, −1 + 1] = [0, 0, 0].
+        let mut td = [0.0, 0.0, 0.0];
+        lambda_errors(&mut td, 1.0, 1.0);
+        assert_eq!(td, [0.0, 0.0, 0.0]);
+    }
 
     #[test]
     fn demo_values_match_a_hand_worked_three_step_case() {
