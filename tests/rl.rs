@@ -116,3 +116,36 @@ fn a_diverging_learner_is_stopped_with_its_reason_while_the_others_go_on() {
         assert!(run.learners[k].policy.net.is_finite());
     }
 }
+
+/// Eq. (11) compares a(s_t) with a'(s_t) = a + R_t + R_e of eq. (6). The pushing policy's x
+/// action sits at the actuator's +1 limit for most of the episode; if the trajectory kept the
+/// clamped action, a' − a would be biased negative there (E[min(R, 0)] = −σ/√(2π) ≈ −0.12 for
+/// σ = 0.3), and a negative TD error would push a further past the limit every episode (how
+/// TD(λ) runs diverged). The recorded deviations must be the drawn noise: mean ≈ 0, sd ≈ σ.
+#[test]
+fn recorded_exploration_is_the_drawn_noise_even_at_the_actuator_limit() {
+    use bevy_ecs::prelude::*;
+    use rand::SeedableRng;
+    let (scene, model, _) = setup();
+    let sigma = 0.3;
+    let mut app = viewteach::learn::build_agent_app(&scene, &model, vec![model.policy.clone()], &[scene_start(&scene)], &[0]);
+    {
+        let world = app.world_mut();
+        let e = world.query_filtered::<Entity, With<vt_policy::Agent>>().single(world).unwrap();
+        let ex = vt_learning::explore::Exploration::start(sigma, 0.0, 3, rand::rngs::Xoshiro256PlusPlus::seed_from_u64(11));
+        world.entity_mut(e).insert(ex);
+    }
+    while !viewteach::learn::all_done(&mut app) {
+        app.update();
+    }
+    let world = app.world_mut();
+    let traj = world.query::<&vt_learning::Trajectory>().single(world).unwrap().clone();
+    let n = traj.rows.len() - 1;
+    let dev: Vec<f32> = (0..n).map(|t| traj.taken_actions[t * 3] - traj.mean_actions[t * 3]).collect();
+    let saturated = (0..n).filter(|t| traj.mean_actions[t * 3] > 0.9).count();
+    assert!(saturated > n / 3, "the x action is near its limit for most of the push ({saturated} of {n})");
+    let mean = dev.iter().sum::<f32>() / n as f32;
+    let sd = (dev.iter().map(|d| (d - mean).powi(2)).sum::<f32>() / n as f32).sqrt();
+    assert!(mean.abs() < 0.08, "mean of a' − a in x = {mean} over {n} steps");
+    assert!((sd - sigma).abs() < 0.08, "sd of a' − a in x = {sd}");
+}

@@ -65,6 +65,11 @@ pub struct Exploration {
     pub period: usize,
     /// Steps perturbed so far in this episode.
     pub steps: usize,
+    /// a'(s_t) of the last [`Exploration::perturb`], in key presses and before the actuator's
+    /// ±1 clamp: what eq. (11) compares with a(s_t). (With the clamped value, a saturated mean
+    /// a > 1 would always see a' − a < 0, and eq. (11) with a negative TD error would push a
+    /// further out every episode.)
+    pub taken: [f32; N_DOF],
 }
 
 impl Exploration {
@@ -74,7 +79,7 @@ impl Exploration {
         for r in r_e.iter_mut().take(n_act) {
             *r = gaussian(&mut rng, sigma_e);
         }
-        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0 }
+        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0, taken: [0.0; N_DOF] }
     }
 
     /// R_e redrawn (with the same σ_e, from the same RNG) every `period` steps instead of once
@@ -98,6 +103,7 @@ impl Exploration {
         for j in 0..a.len() {
             let r_t = gaussian(&mut self.rng, self.sigma);
             out[j] = a[j] + r_t + self.r_e[j];
+            self.taken[j] = out[j];
         }
     }
 }

@@ -113,7 +113,8 @@ pub struct Trajectory {
     pub inputs: Vec<f32>,
     /// Noise-free actor outputs a(s_t), normalised, `rows × A`.
     pub mean_actions: Vec<f32>,
-    /// Applied actions a'(s_t), normalised, `rows × A`.
+    /// Actions a'(s_t) of eq. (6), normalised, `rows × A`: as drawn (before the ±1 clamp of
+    /// the actuator) when the agent explores, else as applied.
     pub taken_actions: Vec<f32>,
 }
 
@@ -234,7 +235,7 @@ pub fn record_steps(
     hands: Query<(&Slot, &HandState, &HandCommand), With<Hand>>,
     cubes: Query<(&Slot, &vt_physics::CubeState)>,
     mut by_slot: Local<Vec<([f32; N_DOF], [f32; N_DOF], [f32; 3])>>,
-    mut agents: Query<(&Slot, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory)>,
+    mut agents: Query<(&Slot, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory, Option<&explore::Exploration>)>,
 ) {
     by_slot.clear();
     for (slot, h, cmd) in &hands {
@@ -250,7 +251,7 @@ pub fn record_steps(
             e.2 = [p.x, p.y, p.z];
         }
     }
-    for (slot, mut agent, mut ep, mut last, mut traj) in &mut agents {
+    for (slot, mut agent, mut ep, mut last, mut traj, ex) in &mut agents {
         if !last.fresh {
             continue;
         }
@@ -273,8 +274,13 @@ pub fn record_steps(
         traj.mean_actions.extend_from_slice(&agent.action);
         let a = p.n_act();
         for j in 0..a {
-            let d = p.active[j].index();
-            traj.taken_actions.push(applied[d] / p.increment[j]);
+            // a'(s_t) of eq. (6) as drawn (before the actuator's clamp) when exploring;
+            // otherwise the applied action.
+            let taken = match ex {
+                Some(ex) if acting => ex.taken[j],
+                _ => applied[p.active[j].index()] / p.increment[j],
+            };
+            traj.taken_actions.push(taken);
         }
         if acting {
             agent.prev_action = applied;
