@@ -22,6 +22,7 @@ const EXPECTED: &[(&str, &str)] = &[
     ("scene/huge_camera.toml", "camera.width"),
     ("scene/bad_dof.toml", "unknown variant"),
     ("scene/duplicate_table.toml", "duplicate"),
+    ("scene/bad_lambda.toml", "learning.td_lambda"),
     ("demo/empty.demo", "truncated or corrupt"),
     ("demo/garbage.demo", "truncated or corrupt"),
     ("demo/truncated.demo", "truncated or corrupt"),
