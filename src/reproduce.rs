@@ -160,14 +160,13 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let _ = writeln!(md, "| average cumulative reward (Fig. {fig_curve}) | ![]({name}/rl/learning-curve.png) | rises |");
     let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
     let _ = writeln!(md, "| supervised training | {sl_time}, {} components | – |", m.pca.n_pc);
-    let _ = writeln!(
-        md,
-        "| RL success rate p ({} learners; stopped at the first success after {} of at most {} episodes) | {:.2} | ≈ 0.25 |",
-        size.learners,
-        sum.episodes_run,
-        size.episodes.unwrap_or(l.n_max),
-        sum.p
-    );
+    let n_max = size.episodes.unwrap_or(l.n_max);
+    let how = if sum.p > 0.0 {
+        format!("stopped at the first success, after {} of at most {n_max} episodes", sum.episodes_run)
+    } else {
+        format!("no success in {} episodes", sum.episodes_run)
+    };
+    let _ = writeln!(md, "| RL success rate p ({} learners; {how}) | {:.2} | ≈ 0.25 |", size.learners, sum.p);
     let exp = if sum.p > 0.0 { format!("{:.0} s", sum.t_run / sum.p) } else { "∞ (no run succeeded)".into() };
     let _ = writeln!(md, "| expected time to success, eq. (17) | {exp} | 28,000 s |\n");
     let t = sum.timing;
@@ -198,6 +197,20 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         if name == "push" { -0.011 } else { -0.018 },
         l.r_fail,
         l.t_max
+    );
+    let _ = writeln!(
+        md,
+        "Not in Table I: TD(λ) λ = {} ({}), {}, BPM η {}, μ {}, {} retraining epochs per episode.\n",
+        l.td_lambda,
+        if l.td_lambda == 0.0 { "eq. 4's one-step TD error" } else { "in place of eq. 4's one-step error" },
+        if l.episode_noise_period == 0 {
+            "R_e drawn once per episode (eqs. 9–10)".to_string()
+        } else {
+            format!("R_e redrawn every {} steps", l.episode_noise_period)
+        },
+        l.learning_rate,
+        l.momentum,
+        l.rl_epochs
     );
     Ok(md)
 }
