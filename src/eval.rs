@@ -26,7 +26,10 @@ pub struct Grid {
 
 impl Grid {
     /// The scene's default: its `[demo]` region widened to three times its size (at least
-    /// ±4 cm in x), 9 × 9 (9 × 5 when the second axis is yaw).
+    /// ±4 cm in x), 9 × 9 (9 × 5 when the second axis is yaw). Along an axis where the scene's
+    /// `rl_start` lies off the demonstration start by d, the 9 points are instead the
+    /// demonstration start ± 4d in steps of d, so the map shows the RL start and the poses
+    /// between it and the demonstration's (Figs. 9 and 14).
     pub fn default_for(scene: &Scene) -> Grid {
         let d = &scene.demo;
         let widen = |r: [f32; 2], min_half: f32| {
@@ -34,10 +37,18 @@ impl Grid {
             let h = (1.5 * (r[1] - r[0])).max(min_half);
             (c - h, c + h)
         };
-        let (x0, x1) = widen(d.x_range, 0.04);
+        let demo = crate::app::scene_start(scene);
+        let around_rl = |range: (f32, f32), demo_at: f32, rl_at: Option<f32>| match rl_at {
+            Some(r) if (r - demo_at).abs() > 1e-4 => {
+                let step = (r - demo_at).abs();
+                (demo_at - 4.0 * step, demo_at + 4.0 * step)
+            }
+            _ => range,
+        };
+        let (x0, x1) = around_rl(widen(d.x_range, 0.04), demo.x, d.rl_start.map(|r| r[0]));
         match d.second_axis() {
             SecondAxis::Y => {
-                let (y0, y1) = widen(d.y_range, 0.04);
+                let (y0, y1) = around_rl(widen(d.y_range, 0.04), demo.y, d.rl_start.map(|r| r[1]));
                 Grid { x: (x0, x1, 9), s: (y0, y1, 9), axis: SecondAxis::Y }
             }
             SecondAxis::Yaw => {

@@ -73,3 +73,19 @@ fn quick_reproduction_writes_every_figure_and_table() {
     }
     let _ = std::fs::remove_dir_all(&out);
 }
+
+/// The default evaluation grid of a scene with an RL start holds that start and the demo's, so
+/// the success maps (Figs. 9, 14) can show what RL changed there.
+#[test]
+fn default_grid_holds_the_rl_start_and_the_demo_start() {
+    for path in ["scenes/push.toml", "scenes/pick_place.toml"] {
+        let scene = viewteach::scene::Scene::load(path).unwrap();
+        let grid = viewteach::eval::Grid::default_for(&scene);
+        let starts = grid.starts(&scene);
+        let rl = scene.demo.rl_start.expect("bundled scenes have an RL start");
+        let demo = viewteach::app::scene_start(&scene);
+        let has = |x: f32, y: f32| starts.iter().any(|s| (s.x - x).abs() < 1e-5 && (s.y - y).abs() < 1e-5);
+        assert!(has(rl[0], rl[1]), "{path}: RL start {rl:?} not on the grid");
+        assert!(has(demo.x, demo.y), "{path}: demo start not on the grid");
+    }
+}
