@@ -450,7 +450,7 @@ pub struct RlSummary {
 
 /// `viewteach rl`.
 pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSummary, String> {
-    use crate::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_rl, run_success};
+    use crate::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_check, run_rl, run_success};
     let m = Model::load(&a.model).map_err(|e| e.to_string())?;
     let scene = match &a.scene {
         Some(p) => {
@@ -555,8 +555,17 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     }
     // Outputs.
     let mut learners = Vec::new();
+    // Per learner, from the RL start: (view-based goal reached, final cube-to-goal distance).
+    let mut from_rl: Vec<Option<(bool, f32)>> = Vec::new();
     for (i, l) in run.learners.iter().enumerate() {
-        let (rl_ok, demo_ok) = if l.stopped.is_none() { run_success(&scene, &m, &l.policy, run.config.start) } else { (false, false) };
+        let (rl_ok, demo_ok) = if l.stopped.is_none() {
+            let r = run_check(&scene, &m, &l.policy, run.config.start);
+            from_rl.push(Some((r[0].reached_goal(), r[0].final_distance)));
+            (r[0].success, r[1].success)
+        } else {
+            from_rl.push(None);
+            (false, false)
+        };
         learners.push((rl_ok, demo_ok, l.stopped.clone()));
         let mut lm = m.clone();
         lm.policy = l.policy.clone();
@@ -632,17 +641,21 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         run.config.schedule
     );
     md.push_str(&format!(
-        "A run succeeds when, after its episodes, the noise-free actor reaches the goal by the true state from the RL start **and** from the demonstration's start.\n\n| learner | from RL start | from demo start | run success | stopped |\n|---|---|---|---|---|\n"
+        "A run succeeds when, after its episodes, the noise-free actor reaches the goal by the true state from the RL start **and** from the demonstration's start. The view-based goal (r ≥ r_goal) and the final cube-to-goal distance from the RL start are shown beside it.\n\n| learner | from RL start | from demo start | run success | view-based goal from RL start | final distance from RL start | stopped |\n|---|---|---|---|---|---:|---|\n"
     ));
-    for (i, l) in learners.iter().enumerate() {
-        md.push_str(&format!("| {i} | {} | {} | {} | {} |\n", l.0, l.1, l.0 && l.1, l.2.clone().unwrap_or_default()));
+    for (i, (l, f)) in learners.iter().zip(&from_rl).enumerate() {
+        let (goal, dist) = match f {
+            Some((g, d)) => (g.to_string(), format!("{:.2} cm", d * 100.0)),
+            None => ("–".into(), "–".into()),
+        };
+        md.push_str(&format!("| {i} | {} | {} | {} | {goal} | {dist} | {} |\n", l.0, l.1, l.0 && l.1, l.2.clone().unwrap_or_default()));
     }
     md.push_str(&format!(
         "\n- success rate p = {p:.3}\n- wall time per run T = {t_run:.1} s (the {k} runs share one world and one wall clock: {wall:.1} s for all of them)\n- expected time to success, eq. (17): T / p = {expected:.1} s (paper: 28,000 s)\n\n{tbl}"
     ));
     crate::io::write_atomic(&a.out.join("summary.md"), md.as_bytes()).map_err(|e| e.to_string())?;
     let json = format!(
-        "{{\"scene\":\"{}\",\"learners\":{k},\"episodes\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{wall},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}]}}\n",
+        "{{\"scene\":\"{}\",\"learners\":{k},\"episodes\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{wall},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}],\"view_based_goal_from_rl_start\":[{}],\"final_distance_from_rl_start_m\":[{}]}}\n",
         scene.meta.name,
         run.done,
         run.config.seed,
@@ -651,7 +664,9 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         t.bpm,
         t.sim_and_rest,
         t.total,
-        ok.iter().map(|o| o.to_string()).collect::<Vec<_>>().join(",")
+        ok.iter().map(|o| o.to_string()).collect::<Vec<_>>().join(","),
+        from_rl.iter().map(|f| f.map_or("null".into(), |f| f.0.to_string())).collect::<Vec<_>>().join(","),
+        from_rl.iter().map(|f| f.filter(|f| f.1.is_finite()).map_or("null".into(), |f| f.1.to_string())).collect::<Vec<_>>().join(",")
     );
     crate::io::write_atomic(&a.out.join("summary.json"), json.as_bytes()).map_err(|e| e.to_string())?;
     println!("{}", md);

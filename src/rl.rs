@@ -334,10 +334,16 @@ pub fn run_rl_until(
 /// Whether a learner's final policy succeeds by the true state from the RL start and from the
 /// demonstration's own start (the run-success definition of the README).
 pub fn run_success(scene: &Scene, model: &Model, policy: &Policy, rl_start: CubeStart) -> (bool, bool) {
+    let r = run_check(scene, model, policy, rl_start);
+    (r[0].success, r[1].success)
+}
+
+/// The noise-free episodes behind [`run_success`]: from the RL start, then from the
+/// demonstration's start (each with its view-based end and final distance as well).
+pub fn run_check(scene: &Scene, model: &Model, policy: &Policy, rl_start: CubeStart) -> Vec<crate::learn::EpisodeReport> {
     let mut m = model.clone();
     m.policy = policy.clone();
-    let (r, _) = play(scene, &m, &[rl_start, crate::app::scene_start(scene)]);
-    (r[0].success, r[1].success)
+    play(scene, &m, &[rl_start, crate::app::scene_start(scene)]).0
 }
 
 fn fb(v: &[f32]) -> Vec<u8> {

@@ -63,6 +63,19 @@ fn quick_reproduction_writes_every_figure_and_table() {
         let img = image::open(out.join(task).join("eval/success-map.png")).unwrap().to_rgb8();
         let distinct: std::collections::HashSet<[u8; 3]> = img.pixels().map(|p| p.0).collect();
         assert!(distinct.len() > 10, "{task}: success map has content");
+        // The summary gives, per learner, the run success and beside it the view-based goal and
+        // final distance from the RL start.
+        let md = std::fs::read_to_string(out.join(task).join("rl/summary.md")).unwrap();
+        let row0 = md.lines().find(|l| l.starts_with("| 0 |")).unwrap_or_else(|| panic!("{task}: no learner row in {md}"));
+        assert_eq!(row0.matches('|').count(), 8, "{task}: learner row has 7 columns: {row0}");
+        assert!(row0.contains(" cm |"), "{task}: final distance in cm: {row0}");
+        let json = std::fs::read_to_string(out.join(task).join("rl/summary.json")).unwrap();
+        for key in ["\"success\":[", "\"view_based_goal_from_rl_start\":[", "\"final_distance_from_rl_start_m\":["] {
+            let at = json.find(key).unwrap_or_else(|| panic!("{task}: {key} missing in {json}"));
+            let list = &json[at + key.len()..];
+            let n = list[..list.find(']').unwrap()].split(',').count();
+            assert_eq!(n, 2, "{task}: {key} lists one entry per learner: {json}");
+        }
         let fig5 = std::fs::read_to_string(out.join(task).join("fig5.csv")).unwrap();
         let header = fig5.lines().next().unwrap().split(',').count();
         for (i, line) in fig5.lines().enumerate() {
