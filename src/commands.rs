@@ -526,14 +526,25 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     let k = run.learners.len();
     let t0 = std::time::Instant::now();
     let end = if a.until_success {
-        // Run in chunks; after each, look for a successful learner.
+        // Run in chunks; after each, look for a successful learner. Within a chunk, a learner
+        // whose exploring episode just reached the view-based goal is checked at once (eq. 15
+        // then lowers its noise, and its noise-free actor is most likely to succeed right
+        // there); the check only reads the run, so the episodes stay bit-identical.
         let chunk = run.config.checkpoint_every.max(1);
         let mut end;
         let target = n_max;
+        let start = run.config.start;
+        let after_goal = |r: &crate::rl::Run| {
+            r.learners.iter().any(|l| {
+                l.stopped.is_none()
+                    && l.log.last().is_some_and(|e| e.end == 0 && e.episode + 1 == r.done)
+                    && run_success(&scene, &m, &l.policy, start) == (true, true)
+            })
+        };
         loop {
             // Pause after the chunk; eq. 16 keeps counting towards the run's N_max.
             let until = (run.done + chunk).min(target);
-            end = crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, until, show)?;
+            end = crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, until, show, after_goal)?;
             if end == RunEnd::Interrupted || run.done >= target {
                 break;
             }

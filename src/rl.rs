@@ -205,13 +205,15 @@ pub fn run_rl(
     progress: impl FnMut(&Run),
 ) -> Result<RunEnd, String> {
     let n_max = run.config.episodes;
-    run_rl_until(scene, model, demos, run, dir, stop, n_max, progress)
+    run_rl_until(scene, model, demos, run, dir, stop, n_max, progress, |_| false)
 }
 
-/// [`run_rl`] that pauses after episode `until` (≤ N_max) and returns `Finished` there, so a
-/// caller can look at the learners between chunks (`--until-success`). Eq. (16) still counts
-/// towards the run's N_max (`run.config.episodes`), not towards `until`: running in chunks
-/// gives the same episodes, bit for bit, as running straight through (tests/rl.rs).
+/// [`run_rl`] that pauses after episode `until` (≤ N_max), or after any round for which
+/// `pause(run)` says true, and returns `Finished` there (with a checkpoint), so a caller can
+/// look at the learners between chunks (`--until-success`). `pause` only reads the run. Eq.
+/// (16) still counts towards the run's N_max (`run.config.episodes`), not towards `until`:
+/// running in chunks gives the same episodes, bit for bit, as running straight through
+/// (tests/rl.rs).
 #[allow(clippy::too_many_arguments)]
 pub fn run_rl_until(
     scene: &Scene,
@@ -222,6 +224,7 @@ pub fn run_rl_until(
     stop: &AtomicBool,
     until: usize,
     mut progress: impl FnMut(&Run),
+    mut pause: impl FnMut(&Run) -> bool,
 ) -> Result<RunEnd, String> {
     let until = until.min(run.config.episodes);
     let k = run.learners.len();
@@ -325,6 +328,9 @@ pub fn run_rl_until(
         progress(run);
         if run.config.checkpoint_every > 0 && run.done % run.config.checkpoint_every == 0 {
             save_checkpoint(run, dir)?;
+        }
+        if run.done < until && pause(run) {
+            break;
         }
     }
     save_checkpoint(run, dir)?;

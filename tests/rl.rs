@@ -62,9 +62,13 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
 
     // Run in chunks of 2 (as `--until-success` does): eq. 16 keeps counting towards N_max = 6,
     // so the chunked run is the straight run, bit for bit (a chunk end once stood in for N_max).
+    // The first chunk is also cut short by `pause` after episode 1 (as `--until-success` does
+    // after a goal episode), which must not change the episodes either.
     let mut chunked = Run::new(&model, config(6));
+    let end = run_rl_until(&scene, &model, &demos, &mut chunked, &tmp("chunked"), &never, 2, |_| {}, |r| r.done == 1).unwrap();
+    assert_eq!((end, chunked.done), (RunEnd::Finished, 1), "pause stops after the round it is asked for");
     for until in [2, 4, 6] {
-        let end = run_rl_until(&scene, &model, &demos, &mut chunked, &tmp("chunked"), &never, until, |_| {}).unwrap();
+        let end = run_rl_until(&scene, &model, &demos, &mut chunked, &tmp("chunked"), &never, until, |_| {}, |_| false).unwrap();
         assert_eq!((end, chunked.done), (RunEnd::Finished, until));
     }
     for (a, b) in full.learners.iter().zip(&chunked.learners) {
