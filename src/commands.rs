@@ -526,34 +526,22 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     let k = run.learners.len();
     let t0 = std::time::Instant::now();
     let end = if a.until_success {
-        // Run in chunks; after each, look for a successful learner. Within a chunk, a learner
-        // whose exploring episode just reached the view-based goal is checked at once (eq. 15
-        // then lowers its noise, and its noise-free actor is most likely to succeed right
-        // there); the check only reads the run, so the episodes stay bit-identical.
+        // One straight run that pauses at the first successful learner. Every `chunk` episodes
+        // all learners are checked; in between, a learner whose exploring episode just reached
+        // the view-based goal is checked at once (eq. 15 then lowers its noise, and its
+        // noise-free actor is most likely to succeed right there). The check only reads the
+        // run, so the episodes are those of a run without it (tests/rl.rs).
         let chunk = run.config.checkpoint_every.max(1);
-        let mut end;
-        let target = n_max;
         let start = run.config.start;
-        let after_goal = |r: &crate::rl::Run| {
+        let succeeded = |r: &crate::rl::Run| {
+            let all_due = r.done.is_multiple_of(chunk);
             r.learners.iter().any(|l| {
                 l.stopped.is_none()
-                    && l.log.last().is_some_and(|e| e.end == 0 && e.episode + 1 == r.done)
+                    && (all_due || l.log.last().is_some_and(|e| e.end == 0 && e.episode + 1 == r.done))
                     && run_success(&scene, &m, &l.policy, start) == (true, true)
             })
         };
-        loop {
-            // Pause after the chunk; eq. 16 keeps counting towards the run's N_max.
-            let until = (run.done + chunk).min(target);
-            end = crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, until, show, after_goal)?;
-            if end == RunEnd::Interrupted || run.done >= target {
-                break;
-            }
-            if run.learners.iter().any(|l| l.stopped.is_none() && run_success(&scene, &m, &l.policy, run.config.start) == (true, true)) {
-                break;
-            }
-        }
-        crate::rl::save_checkpoint(&run, &a.out)?;
-        end
+        crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, n_max, show, succeeded)?
     } else {
         run_rl(&scene, &m, &demos, &mut run, &a.out, stop, show)?
     };

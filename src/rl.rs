@@ -209,8 +209,8 @@ pub fn run_rl(
 }
 
 /// [`run_rl`] that pauses after episode `until` (≤ N_max), or after any round for which
-/// `pause(run)` says true, and returns `Finished` there (with a checkpoint), so a caller can
-/// look at the learners between chunks (`--until-success`). `pause` only reads the run. Eq.
+/// `pause(run)` says true, and returns `Finished` there (with a checkpoint): `--until-success`
+/// stops at its first successful learner this way. `pause` only reads the run. Eq.
 /// (16) still counts towards the run's N_max (`run.config.episodes`), not towards `until`:
 /// running in chunks gives the same episodes, bit for bit, as running straight through
 /// (tests/rl.rs).

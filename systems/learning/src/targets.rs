@@ -81,11 +81,12 @@ mod tests {
         let mut td = [1.0, 2.0, 4.0];
         lambda_errors(&mut td, 0.5, 0.0);
         assert_eq!(td, [1.0, 2.0, 4.0], "λ = 0 is eq. (4)");
-        // λ = 1: the return minus the value. r = [−1, −1, −1] after V = [−3, −2, −1], γ = 1,
-        // terminal after the third: TD = [−1 − 2 + 3, −1 − 1 + 2, −1 + 1] = [0, 0, 0].
-        let mut td = [0.0, 0.0, 0.0];
-        lambda_errors(&mut td, 1.0, 1.0);
-        assert_eq!(td, [0.0, 0.0, 0.0]);
+        // λ = 1: the return minus the value. γ = 0.5, r = [−1, −1, −4] after V = [0, 0, 0],
+        // terminal after the third: TD = r, and δ^λ_t = G_t − V(s_t) with
+        // G = [−1 − 0.5 − 0.25·4, −1 − 0.5·4, −4] = [−2.5, −3, −4].
+        let mut td = [-1.0, -1.0, -4.0];
+        lambda_errors(&mut td, 0.5, 1.0);
+        assert_eq!(td, [-2.5, -3.0, -4.0]);
     }
 
     #[test]
