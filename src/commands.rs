@@ -429,28 +429,29 @@ pub struct RlArgs {
     pub demos: Vec<PathBuf>,
     /// Checkpoint interval.
     pub checkpoint_every: usize,
+    /// Which learner.
+    pub algo: Algo,
+    /// For [`Algo::Vsil`]: which of its changes are on.
+    pub components: crate::sil::Components,
+    /// For [`Algo::Vsil`]: episodes per learner per update.
+    pub per_round: usize,
 }
 
-/// A summary of a finished run.
-#[derive(Debug, Clone)]
-pub struct RlSummary {
-    /// Per learner: (success from the RL start, success from the demo start, stopped reason).
-    pub learners: Vec<(bool, bool, Option<String>)>,
-    /// Run success rate p.
-    pub p: f64,
-    /// Mean wall time per learner run T, seconds (the world's wall time; the K runs share it).
-    pub t_run: f64,
-    /// Whole-run wall time.
-    pub wall: f64,
-    /// Stage times per run.
-    pub timing: crate::rl::Timing,
-    /// Episodes each learner ran (fewer than N_max when `--until-success` stopped early).
-    pub episodes_run: usize,
+/// The RL algorithm of `viewteach rl --algo`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Algo {
+    /// The paper's view-based actor-critic (eqs. 4–16), [`crate::rl`]: the baseline.
+    Paper,
+    /// View-based self-imitation over a distribution of starts, [`crate::sil`]: the engine's
+    /// recommendation.
+    Vsil,
 }
+
+pub use crate::run_report::RlSummary;
 
 /// `viewteach rl`.
 pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSummary, String> {
-    use crate::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_check, run_rl, run_success};
+    use crate::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_check, run_rl};
     let m = Model::load(&a.model).map_err(|e| e.to_string())?;
     let scene = match &a.scene {
         Some(p) => {
@@ -467,6 +468,9 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         .into_iter()
         .map(|d| d.1)
         .collect();
+    if a.algo == Algo::Vsil {
+        return vsil_cmd(a, &m, &scene, &demos, stop);
+    }
     // K learners: one world of K episodes, and per learner its network, trainer and targets.
     let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 64 * 1024;
     crate::limits::check(
@@ -523,25 +527,25 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         }
         bar.set_message(format!("{} learners, mean return {:.2}", r.learners.len(), total / r.learners.len().max(1) as f32));
     };
-    let k = run.learners.len();
     let t0 = std::time::Instant::now();
     let end = if a.until_success {
-        // One straight run that pauses at the first successful learner. Every `chunk` episodes
-        // all learners are checked; in between, a learner whose exploring episode just reached
-        // the view-based goal is checked at once (eq. 15 then lowers its noise, and its
-        // noise-free actor is most likely to succeed right there). The check only reads the
-        // run, so the episodes are those of a run without it (tests/rl.rs).
+        // One straight run that pauses at the first learner whose noise-free actor reaches the
+        // *view-based* goal (r ≥ r_goal) from the RL start: the robot's own criterion, never
+        // the cube's true pose. Every `chunk` episodes all learners are checked; in between, a
+        // learner whose exploring episode just reached the view-based goal is checked at once.
+        // The check only reads the run, so the episodes are those of a run without it
+        // (tests/rl.rs). The run is then judged, like any other, by the true state.
         let chunk = run.config.checkpoint_every.max(1);
         let start = run.config.start;
-        let succeeded = |r: &crate::rl::Run| {
+        let reached = |r: &crate::rl::Run| {
             let all_due = r.done.is_multiple_of(chunk);
             r.learners.iter().any(|l| {
                 l.stopped.is_none()
                     && (all_due || l.log.last().is_some_and(|e| e.end == 0 && e.episode + 1 == r.done))
-                    && run_success(&scene, &m, &l.policy, start) == (true, true)
+                    && run_check(&scene, &m, &l.policy, start)[0].reached_goal()
             })
         };
-        crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, n_max, show, succeeded)?
+        crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, n_max, show, reached)?
     } else {
         run_rl(&scene, &m, &demos, &mut run, &a.out, stop, show)?
     };
@@ -552,124 +556,132 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         println!("interrupted after {} episodes; checkpoint in {}; continue with --resume", run.done, a.out.display());
         return Err("interrupted".into());
     }
-    // Outputs.
-    let mut learners = Vec::new();
-    // Per learner, from the RL start: (view-based goal reached, final cube-to-goal distance).
-    let mut from_rl: Vec<Option<(bool, f32)>> = Vec::new();
-    for (i, l) in run.learners.iter().enumerate() {
-        let (rl_ok, demo_ok) = if l.stopped.is_none() {
-            let r = run_check(&scene, &m, &l.policy, run.config.start);
-            from_rl.push(Some((r[0].reached_goal(), r[0].final_distance)));
-            (r[0].success, r[1].success)
-        } else {
-            from_rl.push(None);
-            (false, false)
-        };
-        learners.push((rl_ok, demo_ok, l.stopped.clone()));
-        let mut lm = m.clone();
-        lm.policy = l.policy.clone();
-        lm.stage = format!("rl learner {i} after {} episodes (seed {})", run.done, run.config.seed + i as u64);
-        lm.save(&a.out.join(format!("learner-{i}.model"))).map_err(|e| e.to_string())?;
-        let mut csv = String::from("episode,return,steps,end,r_max,sigma,sigma_e,wall_s\n");
-        for e in &l.log {
-            let end = ["goal", "time_limit", "aborted"][e.end.min(2) as usize];
-            csv.push_str(&format!("{},{},{},{},{},{},{},{}\n", e.episode, e.ret, e.steps, end, e.r_max, e.sigma, e.sigma_e, e.wall));
+    let results: Vec<crate::run_report::LearnerResult> = run
+        .learners
+        .iter()
+        .map(|l| crate::run_report::LearnerResult { policy: &l.policy, log: &l.log, starts: None, stopped: l.stopped.clone() })
+        .collect();
+    let notes = format!(
+        "The paper's view-based actor-critic (eqs. 4–16), eq. 16 {:?}{}.",
+        run.config.schedule,
+        if a.until_success { "; `--until-success`: paused at the first learner whose noise-free actor reached the view-based goal from the RL start" } else { "" }
+    );
+    let facts = crate::run_report::RunFacts {
+        algo: "paper".into(),
+        episodes: run.done,
+        n_max,
+        seed: run.config.seed,
+        start: run.config.start,
+        timing: run.timing,
+        wall,
+        notes: &notes,
+    };
+    crate::run_report::write_run(&scene, &m, &a.out, &results, &facts)
+}
+
+/// `viewteach rl --algo vsil`: the view-based self-imitation learner ([`crate::sil`]).
+fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sync::atomic::AtomicBool) -> Result<RlSummary, String> {
+    use crate::sil::{SilConfig, SilRun, refit_on_views, run_sil};
+    if a.resume || a.until_success {
+        return Err("--resume and --until-success are options of --algo paper; a vsil run is judged after its N_max episodes".into());
+    }
+    let base = crate::app::scene_start(scene);
+    let rl = scene.demo.rl_start.unwrap_or([base.x + 0.03, base.y]);
+    let [x, y] = a.start.unwrap_or(rl);
+    let start = CubeStart { x, y, yaw: base.yaw };
+    check_start_clear(scene, start, "--start")?;
+    let mut cfg = SilConfig::for_scene(scene, start, a.learners.max(1), a.seed);
+    cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
+    cfg.components = a.components;
+    cfg.per_round = a.per_round.max(1);
+    cfg.schedule = a.schedule;
+    let slots = cfg.learners * cfg.per_round;
+    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 8 * 1024 * 1024;
+    crate::limits::check(
+        &format!("{} learners × {} episodes per round", cfg.learners, cfg.per_round),
+        crate::limits::world_bytes(scene, slots, true) + cfg.learners as u64 * per_learner,
+        "use fewer --learners or a smaller --per-round",
+    )?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    let t0 = std::time::Instant::now();
+    let start_model = if cfg.components.views {
+        let spin = ProgressBar::new_spinner();
+        let vm = refit_on_views(scene, m, demos, &cfg.region, crate::sil::VIEW_EPISODES, crate::sil::VIEW_STRIDE, |msg| {
+            spin.set_message(msg.to_string());
+            spin.tick();
+        })?;
+        spin.finish_and_clear();
+        let p = a.out.join("sl-views.model");
+        vm.save(&p).map_err(|e| e.to_string())?;
+        println!(
+            "views: PCA refitted on the demonstrations and {} noisy SL episodes ({} components); SL retrained: {}",
+            crate::sil::VIEW_EPISODES,
+            vm.pca.n_pc,
+            p.display()
+        );
+        vm
+    } else {
+        m.clone()
+    };
+    let views_s = t0.elapsed().as_secs_f64();
+    let mut run = SilRun::new(&start_model, cfg.clone());
+    let total = run.total_rounds();
+    let bar = ProgressBar::new(total as u64);
+    bar.set_style(ProgressStyle::with_template("vsil {bar:30} {pos}/{len} rounds × {msg} ({elapsed}, eta {eta})").unwrap());
+    let show = |r: &SilRun| {
+        bar.set_position(r.rounds as u64);
+        let e = r.config.per_round;
+        let (mut goals, mut eps, mut kept) = (0, 0, 0);
+        for l in &r.learners {
+            let tail = &l.log[l.log.len().saturating_sub(10 * e)..];
+            goals += tail.iter().filter(|x| x.end == 0).count();
+            eps += tail.len();
+            kept += l.kept_episodes();
         }
-        crate::io::write_atomic(&a.out.join(format!("learner-{i}.csv")), csv.as_bytes()).map_err(|e| e.to_string())?;
-    }
-    let ok: Vec<bool> = learners.iter().map(|l| l.0 && l.1).collect();
-    let p = ok.iter().filter(|o| **o).count() as f64 / ok.len().max(1) as f64;
-    // Each learner's run took the whole world's wall time (they run in lock step).
-    let t_run = run.timing.total;
-    // Learning curve: average cumulative reward per episode over successful learners (Figs. 10, 15).
-    // Mean over a group of learners, per episode, and its 25-episode moving average.
-    let mean_of = |group: &[&crate::rl::Learner]| -> Vec<(f32, f32)> {
-        let n = group.iter().map(|l| l.log.len()).min().unwrap_or(0);
-        (0..n).map(|e| (e as f32 + 1.0, group.iter().map(|l| l.log[e].ret).sum::<f32>() / group.len() as f32)).collect()
+        bar.set_message(format!(
+            "{} learners × {e} episodes; view-based goals {goals}/{eps} of the last 10 rounds; {kept} goal episodes kept",
+            r.learners.len()
+        ));
     };
-    let smooth = |pts: &[(f32, f32)]| -> Vec<(f32, f32)> {
-        (0..pts.len())
-            .map(|i| {
-                let lo = i.saturating_sub(24);
-                (pts[i].0, pts[lo..=i].iter().map(|p| p.1).sum::<f32>() / (i - lo + 1) as f32)
-            })
-            .collect()
+    let finished = run_sil(scene, &start_model, demos, &mut run, stop, 1.0, show)?;
+    bar.finish();
+    if !finished {
+        println!("interrupted after {} of {total} rounds: nothing written to {} (earlier files are untouched)", run.rounds, a.out.display());
+        return Err("interrupted".into());
+    }
+    let results: Vec<crate::run_report::LearnerResult> = run
+        .learners
+        .iter()
+        .map(|l| crate::run_report::LearnerResult { policy: &l.policy, log: &l.log, starts: Some(&l.starts), stopped: l.stopped.clone() })
+        .collect();
+    let g = cfg.region;
+    let notes = format!(
+        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}",
+        cfg.components.name(),
+        cfg.per_round,
+        g.x.0,
+        g.x.1,
+        g.axis,
+        g.s.0,
+        g.s.1,
+        g.x.2,
+        g.s.2,
+        cfg.keep_per_cell,
+        cfg.sil_rows,
+        cfg.epochs,
+        if cfg.components.views { format!("PCA refitted on the views of {} noisy SL episodes before RL ({views_s:.1} s, not in T).", crate::sil::VIEW_EPISODES) } else { String::new() }
+    );
+    let facts = crate::run_report::RunFacts {
+        algo: format!("vsil:{}", cfg.components.name()),
+        episodes: run.episodes_done(),
+        n_max: cfg.episodes,
+        seed: cfg.seed,
+        start,
+        timing: run.timing,
+        wall: t0.elapsed().as_secs_f64(),
+        notes: &notes,
     };
-    let succ: Vec<&crate::rl::Learner> = run.learners.iter().zip(&ok).filter(|(_, o)| **o).map(|(l, _)| l).collect();
-    let fail: Vec<&crate::rl::Learner> = run.learners.iter().zip(&ok).filter(|(_, o)| !**o).map(|(l, _)| l).collect();
-    let mut series = Vec::new();
-    if !fail.is_empty() {
-        let m = mean_of(&fail);
-        series.push(Series { label: String::new(), points: m.clone(), color: [215, 215, 222], width: 1 });
-        series.push(Series {
-            label: format!("unsuccessful learners ({}), 25-episode mean", fail.len()),
-            points: smooth(&m),
-            color: [130, 130, 150],
-            width: 2,
-        });
-    }
-    if !succ.is_empty() {
-        let m = mean_of(&succ);
-        series.push(Series { label: String::new(), points: m.clone(), color: [240, 170, 170], width: 1 });
-        series.push(Series {
-            label: format!("successful learners ({}), 25-episode mean", succ.len()),
-            points: smooth(&m),
-            color: [200, 40, 40],
-            width: 2,
-        });
-    }
-    let img =
-        line_plot(&series, &format!("Average cumulative reward ({})", scene.meta.name), "episode", "cumulative reward", 820, 460, false);
-    save_rgb(&a.out.join("learning-curve.png"), &img)?;
-    let t = run.timing;
-    let tbl = format!(
-        "| stage | seconds per run |\n|---|---:|\n| PCA projection | {:.1} |\n| BPM | {:.1} |\n| dynamics simulation, rendering and the rest | {:.1} |\n| total | {:.1} |\n",
-        t.pca, t.bpm, t.sim_and_rest, t.total
-    );
-    crate::io::write_atomic(&a.out.join("timing.md"), tbl.as_bytes()).map_err(|e| e.to_string())?;
-    let expected = if p > 0.0 { t_run / p } else { f64::INFINITY };
-    let mut md = format!(
-        "# RL run: {}\n\n{} learners × {} episodes from cube start ({:.3}, {:.3}), seeds {}..{}, eq. 16 {:?}.\n\n",
-        scene.meta.name,
-        k,
-        run.done,
-        run.config.start.x,
-        run.config.start.y,
-        run.config.seed,
-        run.config.seed + k as u64 - 1,
-        run.config.schedule
-    );
-    md.push_str(&format!(
-        "A run succeeds when, after its episodes, the noise-free actor reaches the goal by the true state from the RL start **and** from the demonstration's start. The view-based goal (r ≥ r_goal) and the final cube-to-goal distance from the RL start are shown beside it.\n\n| learner | from RL start | from demo start | run success | view-based goal from RL start | final distance from RL start | stopped |\n|---|---|---|---|---|---:|---|\n"
-    ));
-    for (i, (l, f)) in learners.iter().zip(&from_rl).enumerate() {
-        let (goal, dist) = match f {
-            Some((g, d)) => (g.to_string(), format!("{:.2} cm", d * 100.0)),
-            None => ("–".into(), "–".into()),
-        };
-        md.push_str(&format!("| {i} | {} | {} | {} | {goal} | {dist} | {} |\n", l.0, l.1, l.0 && l.1, l.2.clone().unwrap_or_default()));
-    }
-    md.push_str(&format!(
-        "\n- success rate p = {p:.3}\n- wall time per run T = {t_run:.1} s (the {k} runs share one world and one wall clock: {wall:.1} s for all of them)\n- expected time to success, eq. (17): T / p = {expected:.1} s (paper: 28,000 s)\n\n{tbl}"
-    ));
-    crate::io::write_atomic(&a.out.join("summary.md"), md.as_bytes()).map_err(|e| e.to_string())?;
-    let json = format!(
-        "{{\"scene\":\"{}\",\"learners\":{k},\"episodes\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{wall},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}],\"view_based_goal_from_rl_start\":[{}],\"final_distance_from_rl_start_m\":[{}]}}\n",
-        scene.meta.name,
-        run.done,
-        run.config.seed,
-        if expected.is_finite() { format!("{expected}") } else { "null".into() },
-        t.pca,
-        t.bpm,
-        t.sim_and_rest,
-        t.total,
-        ok.iter().map(|o| o.to_string()).collect::<Vec<_>>().join(","),
-        from_rl.iter().map(|f| f.map_or("null".into(), |f| f.0.to_string())).collect::<Vec<_>>().join(","),
-        from_rl.iter().map(|f| f.filter(|f| f.1.is_finite()).map_or("null".into(), |f| f.1.to_string())).collect::<Vec<_>>().join(",")
-    );
-    crate::io::write_atomic(&a.out.join("summary.json"), json.as_bytes()).map_err(|e| e.to_string())?;
-    println!("{}", md);
-    Ok(RlSummary { learners, p, t_run, wall, timing: t, episodes_run: run.done })
+    crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
 }
 
 /// Loads a model and the scene it runs in (the given one, checked, or its own).

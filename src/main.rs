@@ -179,6 +179,17 @@ enum Cmd {
         /// Checkpoint every this many episodes.
         #[arg(long, default_value_t = 50)]
         checkpoint_every: usize,
+        /// The learner: `paper` (eqs. 4–16 as printed, the baseline) or `vsil` (view-based
+        /// self-imitation over a distribution of starts, the engine's recommendation).
+        #[arg(long, value_enum, default_value_t = AlgoArg::Paper)]
+        algo: AlgoArg,
+        /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views
+        /// (or all, none) — for ablations.
+        #[arg(long, default_value = "all")]
+        components: String,
+        /// vsil only: episodes per learner per update.
+        #[arg(long, default_value_t = 8)]
+        per_round: usize,
         /// Run folder.
         #[arg(long)]
         out: PathBuf,
@@ -221,12 +232,16 @@ enum Cmd {
         /// Learners (default: 16, quick: 4).
         #[arg(long)]
         learners: Option<usize>,
-        /// Episodes per learner (default: Table I's N_max, quick: 60).
+        /// Episodes per learner (default: Table I's N_max, quick: 160).
         #[arg(long)]
         episodes: Option<usize>,
         /// Run seed.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// RL algorithm: `vsil` (the engine's learner, default), `paper` (eqs. 4–16 as
+        /// printed), or `both` side by side with the same seeds and budget.
+        #[arg(long, value_enum, default_value_t = AlgosArg::Vsil)]
+        algo: AlgosArg,
         /// Report folder.
         #[arg(long, default_value = "report")]
         out: PathBuf,
@@ -265,6 +280,26 @@ struct SoakArgs {
     /// Seed of the per-episode RNGs.
     #[arg(long, default_value_t = 1)]
     seed: u64,
+}
+
+/// RL algorithms of `reproduce` (`--algo`).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum AlgosArg {
+    /// The paper's view-based actor-critic.
+    Paper,
+    /// View-based self-imitation over a distribution of starts.
+    Vsil,
+    /// Both, side by side.
+    Both,
+}
+
+/// RL algorithm (`--algo`).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum AlgoArg {
+    /// The paper's view-based actor-critic.
+    Paper,
+    /// View-based self-imitation over a distribution of starts.
+    Vsil,
 }
 
 /// Reading of eq. 16 (`--schedule`).
@@ -431,7 +466,23 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
         Cmd::Calibrate { scene, demos, method, margin, write } => commands::calibrate(&scene, &demos, method, margin, write).map(|_| ()),
-        Cmd::Rl { model, scene, start, episodes, learners, seed, schedule, until_success, resume, demos, checkpoint_every, out } => {
+        Cmd::Rl {
+            model,
+            scene,
+            start,
+            episodes,
+            learners,
+            seed,
+            schedule,
+            until_success,
+            resume,
+            demos,
+            checkpoint_every,
+            algo,
+            components,
+            per_round,
+            out,
+        } => {
             init_threads(threads);
             let schedule = match schedule {
                 ScheduleArg::Normalised => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
@@ -450,6 +501,12 @@ fn run(cli: Cli) -> Result<(), String> {
                 out,
                 demos,
                 checkpoint_every,
+                algo: match algo {
+                    AlgoArg::Paper => commands::Algo::Paper,
+                    AlgoArg::Vsil => commands::Algo::Vsil,
+                },
+                components: viewteach::sil::Components::parse(&components)?,
+                per_round,
             };
             commands::rl_cmd(&args, &STOP).map(|_| ())
         }
@@ -462,7 +519,12 @@ fn run(cli: Cli) -> Result<(), String> {
             init_threads(threads);
             viewteach::eval::distance_plot(&scene, &out)
         }
-        Cmd::Reproduce { task, quick, learners, episodes, seed, out } => {
+        Cmd::Reproduce { task, quick, learners, episodes, seed, algo, out } => {
+            let algo = match algo {
+                AlgosArg::Paper => viewteach::reproduce::Algos::Paper,
+                AlgosArg::Vsil => viewteach::reproduce::Algos::Vsil,
+                AlgosArg::Both => viewteach::reproduce::Algos::Both,
+            };
             init_threads(threads);
             let which = match task {
                 TaskArg::Push => viewteach::reproduce::Which::Push,
@@ -470,9 +532,9 @@ fn run(cli: Cli) -> Result<(), String> {
                 TaskArg::All => viewteach::reproduce::Which::All,
             };
             let size = if quick {
-                viewteach::reproduce::Size { learners: learners.unwrap_or(4), episodes: Some(episodes.unwrap_or(60)), grid: Some(5) }
+                viewteach::reproduce::Size { learners: learners.unwrap_or(4), episodes: Some(episodes.unwrap_or(160)), grid: Some(5), algo }
             } else {
-                viewteach::reproduce::Size { learners: learners.unwrap_or(16), episodes, grid: None }
+                viewteach::reproduce::Size { learners: learners.unwrap_or(16), episodes, grid: None, algo }
             };
             viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
         }

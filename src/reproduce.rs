@@ -30,7 +30,88 @@ pub struct Size {
     pub episodes: Option<usize>,
     /// Grid points per axis (None: the scene's default grid).
     pub grid: Option<usize>,
+    /// Which RL algorithm(s) to run.
+    pub algo: Algos,
 }
+
+/// The RL algorithms a reproduction runs.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Algos {
+    /// The paper's actor-critic only (`rl --algo paper`).
+    Paper,
+    /// The engine's view-based self-imitation learner only (`rl --algo vsil`), the default.
+    Vsil,
+    /// Both, side by side, from the same SL model with the same seeds and budget.
+    Both,
+}
+
+/// One RL run of a reproduction, scored on the evaluation grid.
+struct Scored {
+    algo: commands::Algo,
+    dir: PathBuf,
+    sum: commands::RlSummary,
+    /// Per learner: grid starts succeeding by the true state, and reaching the view-based goal.
+    counts: Vec<(usize, usize)>,
+    /// The learner shown "after RL": the most view-based goals on the grid (ties: the lowest
+    /// index). A view-based choice: the true state only scores it.
+    shown: usize,
+}
+
+fn algo_name(a: commands::Algo) -> &'static str {
+    match a {
+        commands::Algo::Paper => "paper",
+        commands::Algo::Vsil => "vsil",
+    }
+}
+
+/// Runs one RL algorithm into `dir` and scores every learner on `starts`.
+#[allow(clippy::too_many_arguments)]
+fn rl_and_score(
+    scene: &Scene,
+    scene_path: &Path,
+    sl: &Path,
+    demo_path: &Path,
+    rl: [f32; 2],
+    size: Size,
+    seed: u64,
+    algo: commands::Algo,
+    dir: PathBuf,
+    starts: &[CubeStart],
+    stop: &AtomicBool,
+) -> Result<Scored, String> {
+    let resuming = algo == commands::Algo::Paper && crate::rl::checkpoint_path(&dir).exists();
+    let args = RlArgs {
+        model: sl.to_path_buf(),
+        scene: Some(scene_path.to_path_buf()),
+        start: Some(rl),
+        episodes: size.episodes,
+        learners: size.learners,
+        seed,
+        schedule: vt_learning::explore::EpisodeNoiseSchedule::Normalised,
+        // Judged like the paper: after N_max episodes, no early stop.
+        until_success: false,
+        resume: resuming,
+        out: dir.clone(),
+        demos: vec![demo_path.to_path_buf()],
+        checkpoint_every: 25,
+        algo,
+        components: crate::sil::Components::ALL,
+        per_round: 8,
+    };
+    let sum = commands::rl_cmd(&args, stop)?;
+    let mut counts = Vec::new();
+    for i in 0..sum.learners.len() {
+        let (lm, _) = commands::model_and_scene(&dir.join(format!("learner-{i}.model")), Some(scene_path))?;
+        let r = crate::eval::evaluate(scene, &lm, starts, &format!("{} learner {i}", algo_name(algo)));
+        if r.len() < starts.len() {
+            return Err("interrupted while scoring the learners".into());
+        }
+        counts.push((r.iter().filter(|e| e.success).count(), r.iter().filter(|e| e.reached_goal()).count()));
+    }
+    let shown = (0..counts.len()).max_by_key(|&i| (counts[i].1, std::cmp::Reverse(i))).unwrap_or(0);
+    Ok(Scored { algo, dir, sum, counts, shown })
+}
+
 
 fn run_cmd(args: &[&str]) -> String {
     std::process::Command::new(args[0])
@@ -71,7 +152,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     // An interrupted earlier run left an RL checkpoint: continue it with the demonstration and
     // SL model it started from (kept on disk), instead of making new ones.
     let run_dir = dir.join("rl");
-    let resuming = crate::rl::checkpoint_path(&run_dir).exists();
+    let resuming = crate::rl::checkpoint_path(&run_dir).exists() || crate::rl::checkpoint_path(&dir.join("rl-paper")).exists();
     // 1. Demonstration.
     let start = crate::app::scene_start(&scene);
     let demo_path = dir.join("demo.demo");
@@ -101,37 +182,33 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let rl_start = CubeStart { x: rl[0], y: rl[1], yaw: start.yaw };
     let (sl_rl, sl_frames) = crate::learn::play(&scene, &m, &[rl_start]);
     episode_strip(&scene, &sl_frames[0], &dir.join("sl-from-rl-start.png"))?;
-    // 5. RL.
-    let args = RlArgs {
-        model: sl.clone(),
-        scene: Some(scene_path.to_path_buf()),
-        start: Some(rl),
-        episodes: size.episodes,
-        learners: size.learners,
-        seed,
-        schedule: vt_learning::explore::EpisodeNoiseSchedule::Normalised,
-        // The restart strategy of §VII-C done in parallel: stop at the first checkpoint where a
-        // learner's noise-free actor succeeds from both starts (measured: with Table I's
-        // parameters pick-and-place learners succeed within 25 episodes and later drift away
-        // again in a full 1,000-episode run; README, "Measured RL runs").
-        until_success: true,
-        resume: resuming,
-        out: run_dir.clone(),
-        demos: vec![demo_path.clone()],
-        checkpoint_every: 25,
+    // 5. RL, judged after N_max episodes, every learner scored on the evaluation grid.
+    let g = crate::eval::Grid::default_for(&scene);
+    let grid = size.grid.map(|n| format!("{}:{}:{n},{}:{}:{n}", g.x.0, g.x.1, g.s.0, g.s.1));
+    let grid_starts = match &grid {
+        Some(s) => crate::eval::Grid::parse(s, scene.demo.second_axis())?.starts(&scene),
+        None => g.starts(&scene),
     };
-    let sum = commands::rl_cmd(&args, stop)?;
-    let best = sum.learners.iter().position(|l| l.0 && l.1).unwrap_or(0);
-    let best_model = run_dir.join(format!("learner-{best}.model"));
+    let algos: Vec<commands::Algo> = match size.algo {
+        Algos::Paper => vec![commands::Algo::Paper],
+        Algos::Vsil => vec![commands::Algo::Vsil],
+        Algos::Both => vec![commands::Algo::Paper, commands::Algo::Vsil],
+    };
+    let mut runs = Vec::new();
+    for &al in &algos {
+        let sub = if algos.len() == 1 { run_dir.clone() } else { dir.join(format!("rl-{}", algo_name(al))) };
+        runs.push(rl_and_score(&scene, scene_path, &sl, &demo_path, rl, size, seed, al, sub, &grid_starts, stop)?);
+    }
+    // The recommended learner's run is the one the figures show when both ran.
+    let main_run = runs.last().expect("at least one algorithm");
+    let best = main_run.shown;
+    let best_model = main_run.dir.join(format!("learner-{best}.model"));
     let (bm, _) = commands::model_and_scene(&best_model, Some(scene_path))?;
     let (rl_rl, rl_frames) = crate::learn::play(&scene, &bm, &[rl_start]);
     episode_strip(&scene, &rl_frames[0], &dir.join("rl-from-rl-start.png"))?;
-    // 6. Evaluation before and after.
-    let grid = size.grid.map(|g| {
-        let d = crate::eval::Grid::default_for(&scene);
-        format!("{}:{}:{g},{}:{}:{g}", d.x.0, d.x.1, d.s.0, d.s.1)
-    });
+    // 6. Evaluation before and after (the shown learner).
     let counts = commands::eval_cmd(&sl, Some(scene_path), grid.as_deref(), Some(&best_model), Some(rl), &dir.join("eval"))?;
+    let sum = &main_run.sum;
     // Report section.
     let l = &scene.learning;
     let _ = writeln!(md, "## {} \n", if name == "push" { "Pushing (§VII-A)" } else { "Pick-and-place (§VII-B)" });
@@ -147,7 +224,8 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     );
     let _ = writeln!(
         md,
-        "| after RL, learner {best} (Fig. {fig_after}) | ![]({name}/rl-from-rl-start.png) {}, true success {} | succeeds |",
+        "| after RL ({}), learner {best}: the most view-based goals on the grid (Fig. {fig_after}) | ![]({name}/rl-from-rl-start.png) {}, true success {} | succeeds |",
+        algo_name(main_run.algo),
         rl_rl[0].status.name(),
         rl_rl[0].success
     );
@@ -157,18 +235,44 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         counts[0],
         counts.get(1).copied().unwrap_or(0)
     );
-    let _ = writeln!(md, "| average cumulative reward (Fig. {fig_curve}) | ![]({name}/rl/learning-curve.png) | rises |");
+    let curve = main_run.dir.strip_prefix(out).unwrap_or(&main_run.dir).join("learning-curve.png");
+    let _ = writeln!(md, "| average cumulative reward from the RL start (Fig. {fig_curve}) | ![]({}) | rises |", curve.display());
     let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
     let _ = writeln!(md, "| supervised training | {sl_time}, {} components | – |", m.pca.n_pc);
     let n_max = size.episodes.unwrap_or(l.n_max);
-    let how = if sum.p > 0.0 {
-        format!("stopped at the first success, after {} of at most {n_max} episodes", sum.episodes_run)
-    } else {
-        format!("no success in {} episodes", sum.episodes_run)
-    };
-    let _ = writeln!(md, "| RL success rate p ({} learners; {how}) | {:.2} | ≈ 0.25 |", size.learners, sum.p);
+    let _ = writeln!(md, "| RL success rate p ({} learners × {n_max} episodes, judged after N_max) | {:.2} | ≈ 0.25 |", size.learners, sum.p);
     let exp = if sum.p > 0.0 { format!("{:.0} s", sum.t_run / sum.p) } else { "∞ (no run succeeded)".into() };
-    let _ = writeln!(md, "| expected time to success, eq. (17) | {exp} | 28,000 s |\n");
+    let _ = writeln!(md, "| expected time to success, eq. (17): T / p, T the wall time of one learner's N_max episodes | {exp} | 28,000 s |\n");
+    let _ = writeln!(
+        md,
+        "Per algorithm, same SL model, seeds and budget; grid counts by the true state over {} starts (SL: {} by the true state):\n\n| algorithm | p | learners succeeding | grid successes per learner: min / median / max | shown learner (view-based choice) | mean return from the RL start, first → last 25 episodes | T per run |\n|---|---:|---:|---|---|---|---:|",
+        grid_starts.len(),
+        counts[0]
+    );
+    for r in &runs {
+        let mut c: Vec<usize> = r.counts.iter().map(|c| c.0).collect();
+        c.sort();
+        let ok = r.sum.learners.iter().filter(|l| l.0 && l.1).count();
+        let json = std::fs::read_to_string(r.dir.join("summary.json")).unwrap_or_default();
+        let num = |k: &str| json.split(&format!("\"{k}\":")).nth(1).and_then(|t| t.split([',', '}']).next()).and_then(|v| v.parse::<f32>().ok()).unwrap_or(f32::NAN);
+        let _ = writeln!(
+            md,
+            "| {} | {:.2} | {ok} / {} | {} / {} / {} | {} ({} true, {} view-based) | {:.2} → {:.2} | {:.0} s |",
+            algo_name(r.algo),
+            r.sum.p,
+            r.sum.learners.len(),
+            c[0],
+            c[c.len() / 2],
+            c[c.len() - 1],
+            r.shown,
+            r.counts[r.shown].0,
+            r.counts[r.shown].1,
+            num("return_first_25"),
+            num("return_last_25"),
+            r.sum.t_run
+        );
+    }
+    md.push('\n');
     let t = sum.timing;
     let (pp, pb, ps, pt) = if name == "push" { (2806, 130, 3265, 6201) } else { (2526, 481, 3887, 6894) };
     let _ = writeln!(

@@ -132,14 +132,34 @@ impl Run {
 /// Puts every learner's episode back at the RL start with fresh exploration for episode `n`.
 fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
     let l = &scene.learning;
-    let k = run.learners.len();
+    let starts = vec![run.config.start; run.learners.len()];
+    reset_slots(app, scene, &starts, |s| {
+        let lr = &run.learners[s];
+        if lr.stopped.is_some() {
+            return None;
+        }
+        let sigma = step_sigma(lr.r_max_prev, l.r_goal, l.sigma_normal, l.sigma_goal);
+        let sigma_e = episode_sigma(lr.r_max_prev, l.r_goal, l.c, n, run.config.episodes, run.config.schedule);
+        let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed(&run.config, s), EXPLORE + n as u64));
+        Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period))
+    });
+}
+
+/// Puts the episode of every slot `s` back at `starts[s]`: a fresh physics world, the hand,
+/// cube, agent, episode, trajectory and reward components reset, and the first view rendered
+/// and projected. `explore(s)` gives the slot's exploration for the new episode, or `None` for
+/// a slot that must not run (its learner was stopped). Shared by the paper's RL loop and the
+/// view-based self-imitation learner ([`crate::sil`]).
+pub(crate) fn reset_slots(app: &mut App, scene: &Scene, starts: &[CubeStart], mut explore: impl FnMut(usize) -> Option<Exploration>) {
+    let _ = scene;
+    let k = starts.len();
     let world = app.world_mut();
     {
         let cfg = world.resource::<PhysicsModel>().config.clone();
         world.resource_scope(|world, mut worlds: Mut<PhysicsWorlds>| {
             let mut poses = world.resource_mut::<PoseBatch>();
-            for s in 0..k {
-                vt_physics::reset_world(&mut worlds, &mut poses, &cfg, s, run.config.start);
+            for (s, start) in starts.iter().enumerate() {
+                vt_physics::reset_world(&mut worlds, &mut poses, &cfg, s, *start);
             }
         });
         let worlds = world.resource::<PhysicsWorlds>();
@@ -161,20 +181,19 @@ fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
     let mut q = world.query::<(&Slot, &mut Agent, &mut Episode, &mut Trajectory, &mut LastReward, &mut Exploration)>();
     for (slot, mut agent, mut ep, mut traj, mut last, mut ex) in q.iter_mut(world) {
         let s = slot.index();
-        let lr = &run.learners[s];
         agent.reset();
-        if lr.stopped.is_some() {
-            agent.active = false;
-            ep.status = EpisodeStatus::Aborted("learner stopped");
-        } else {
-            *ep = Episode::default();
-        }
         traj.clear();
         *last = LastReward::default();
-        let sigma = step_sigma(lr.r_max_prev, l.r_goal, l.sigma_normal, l.sigma_goal);
-        let sigma_e = episode_sigma(lr.r_max_prev, l.r_goal, l.c, n, run.config.episodes, run.config.schedule);
-        let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed(&run.config, s), EXPLORE + n as u64));
-        *ex = Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period);
+        match explore(s) {
+            Some(e) => {
+                *ep = Episode::default();
+                *ex = e;
+            }
+            None => {
+                agent.active = false;
+                ep.status = EpisodeStatus::Aborted("learner stopped");
+            }
+        }
     }
     let _ = world.run_system_cached(vt_camera::render_views);
     let _ = world.run_system_cached(vt_pca::project_frames);

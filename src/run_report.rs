@@ -1,0 +1,261 @@
+//! The outputs of an RL run, for either algorithm (`--algo paper`, [`crate::rl`]; `--algo
+//! vsil`, [`crate::sil`]): per learner its model, its episode CSV and its noise-free checks;
+//! for the run the learning curve (Figs. 10, 15), the timing table (Tables II, III) and the
+//! summary (p, T, eq. 17) in Markdown and JSON.
+//!
+//! **How a run is judged** (the paper's way): after its N_max episodes, a learner's run
+//! succeeds when its noise-free actor reaches the goal by the true state from the RL start and
+//! still from the demonstration's start. The true state scores; nothing that chose or stopped
+//! a learner read it.
+//!
+//! **Eq. (17), like for like**: T is the wall time of one learner's run of N_max episodes. The
+//! K learners run in lock step in one world, so each run's T is the world's wall time. A run
+//! that paused early (`--until-success`, paper algorithm only) reports the time it ran, and its
+//! p is not a per-run success rate of N_max episodes: the summary says so and gives no eq. 17.
+
+use std::fmt::Write as _;
+use std::path::Path;
+
+use vt_physics::CubeStart;
+use vt_policy::Policy;
+
+use crate::model::Model;
+use crate::plot::{Series, line_plot, save_rgb};
+use crate::rl::{EpisodeLog, Timing};
+use crate::scene::Scene;
+
+/// One learner's result, whatever algorithm made it.
+pub struct LearnerResult<'a> {
+    /// Its final network.
+    pub policy: &'a Policy,
+    /// Its episodes.
+    pub log: &'a [EpisodeLog],
+    /// The start of each episode (None: all from the RL start).
+    pub starts: Option<&'a [CubeStart]>,
+    /// Why it stopped, if it did.
+    pub stopped: Option<String>,
+}
+
+/// What describes the run as a whole.
+pub struct RunFacts<'a> {
+    /// `paper` or `vsil`, with its components.
+    pub algo: String,
+    /// Episodes each learner ran.
+    pub episodes: usize,
+    /// N_max the run was set up for.
+    pub n_max: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// The RL start.
+    pub start: CubeStart,
+    /// Stage times per run.
+    pub timing: Timing,
+    /// Wall time of the whole command.
+    pub wall: f64,
+    /// Extra Markdown lines (the algorithm's settings).
+    pub notes: &'a str,
+}
+
+/// A summary of a finished run.
+#[derive(Debug, Clone)]
+pub struct RlSummary {
+    /// Per learner: (success from the RL start, success from the demo start, stopped reason).
+    pub learners: Vec<(bool, bool, Option<String>)>,
+    /// Per learner: the noise-free actor reached the view-based goal from the RL start.
+    pub view_goal: Vec<bool>,
+    /// Run success rate p.
+    pub p: f64,
+    /// Wall time per learner run T, seconds (the world's wall time; the K runs share it).
+    pub t_run: f64,
+    /// Whole-run wall time.
+    pub wall: f64,
+    /// Stage times per run.
+    pub timing: Timing,
+    /// Episodes each learner ran (fewer than N_max when `--until-success` stopped early).
+    pub episodes_run: usize,
+}
+
+/// Mean, 25th and 75th percentile over learners of each learner's return, per point of `xs`
+/// (episode indices into each log that exist for every learner), smoothed over `window` points.
+fn curve_bands(logs: &[Vec<(usize, f32)>], window: usize) -> [Vec<(f32, f32)>; 3] {
+    let n = logs.iter().map(|l| l.len()).min().unwrap_or(0);
+    let mut out = [Vec::new(), Vec::new(), Vec::new()];
+    if n == 0 {
+        return out;
+    }
+    // Each learner's moving average first, then the statistics across learners.
+    let smooth: Vec<Vec<f32>> = logs
+        .iter()
+        .map(|l| {
+            (0..n)
+                .map(|i| {
+                    let lo = i.saturating_sub(window - 1);
+                    l[lo..=i].iter().map(|p| p.1).sum::<f32>() / (i - lo + 1) as f32
+                })
+                .collect()
+        })
+        .collect();
+    for i in 0..n {
+        let mut v: Vec<f32> = smooth.iter().map(|s| s[i]).collect();
+        v.sort_by(f32::total_cmp);
+        let q = |f: f32| v[((v.len() - 1) as f32 * f).round() as usize];
+        let x = logs[0][i].0 as f32 + 1.0;
+        out[0].push((x, v.iter().sum::<f32>() / v.len() as f32));
+        out[1].push((x, q(0.25)));
+        out[2].push((x, q(0.75)));
+    }
+    out
+}
+
+/// The learning curve (Figs. 10, 15): per learner the cumulative reward of its episodes from
+/// the RL start (all of them for the paper's algorithm; slot 0 of each round for vsil, whose
+/// other episodes start elsewhere and are not comparable), smoothed over 25 of them; the mean
+/// over learners with the 25–75 % band. Returns (mean of the first and of the last window).
+pub fn learning_curve(scene: &Scene, learners: &[LearnerResult], start: CubeStart, path: &Path) -> Result<(f32, f32), String> {
+    let logs: Vec<Vec<(usize, f32)>> = learners
+        .iter()
+        .map(|l| {
+            l.log
+                .iter()
+                .enumerate()
+                .filter(|(i, _)| l.starts.is_none_or(|s| s[*i] == start))
+                .map(|(_, e)| (e.episode, e.ret))
+                .collect()
+        })
+        .collect();
+    let [mean, q25, q75] = curve_bands(&logs, 25);
+    let series = vec![
+        Series { label: "25–75 % of learners".into(), points: q25, color: [170, 190, 230], width: 1 },
+        Series { label: String::new(), points: q75, color: [170, 190, 230], width: 1 },
+        Series { label: format!("mean of {} learners, 25-episode moving average", learners.len()), points: mean.clone(), color: [200, 40, 40], width: 2 },
+    ];
+    let img = line_plot(
+        &series,
+        &format!("Cumulative reward from the RL start ({})", scene.meta.name),
+        "episode",
+        "cumulative reward",
+        820,
+        460,
+        false,
+    );
+    save_rgb(path, &img)?;
+    let first = mean.first().map_or(f32::NAN, |p| p.1);
+    // The last point's window is the last 25 episodes: the first point's is its first only, so
+    // compare with the mean of the first 25 raw points instead.
+    let n0 = logs.iter().map(|l| l.len()).min().unwrap_or(0).min(25);
+    let start_mean = if n0 == 0 {
+        first
+    } else {
+        logs.iter().map(|l| l[..n0].iter().map(|p| p.1).sum::<f32>() / n0 as f32).sum::<f32>() / logs.len() as f32
+    };
+    Ok((start_mean, mean.last().map_or(f32::NAN, |p| p.1)))
+}
+
+/// Writes every output of a finished run into `out` and returns its summary. `model` is the
+/// model the learners started from (its PCA is theirs).
+pub fn write_run(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerResult], f: &RunFacts) -> Result<RlSummary, String> {
+    let k = learners.len();
+    let mut judged = Vec::new();
+    let mut from_rl: Vec<Option<(bool, f32)>> = Vec::new();
+    for (i, l) in learners.iter().enumerate() {
+        let (rl_ok, demo_ok) = if l.stopped.is_none() {
+            let r = crate::rl::run_check(scene, model, l.policy, f.start);
+            from_rl.push(Some((r[0].reached_goal(), r[0].final_distance)));
+            (r[0].success, r[1].success)
+        } else {
+            from_rl.push(None);
+            (false, false)
+        };
+        judged.push((rl_ok, demo_ok, l.stopped.clone()));
+        let mut lm = model.clone();
+        lm.policy = l.policy.clone();
+        lm.stage = format!("rl ({}) learner {i} after {} episodes (seed {})", f.algo, f.episodes, f.seed + i as u64);
+        lm.save(&out.join(format!("learner-{i}.model"))).map_err(|e| e.to_string())?;
+        let mut csv = String::from("episode,start_x,start_y,start_yaw,return,steps,end,r_max,sigma,sigma_e,wall_s\n");
+        for (j, e) in l.log.iter().enumerate() {
+            let s = l.starts.map_or(f.start, |s| s[j]);
+            let end = ["goal", "time_limit", "aborted"][e.end.min(2) as usize];
+            let _ = writeln!(
+                csv,
+                "{},{},{},{},{},{},{end},{},{},{},{}",
+                e.episode, s.x, s.y, s.yaw, e.ret, e.steps, e.r_max, e.sigma, e.sigma_e, e.wall
+            );
+        }
+        crate::io::write_atomic(&out.join(format!("learner-{i}.csv")), csv.as_bytes()).map_err(|e| e.to_string())?;
+    }
+    let ok: Vec<bool> = judged.iter().map(|l| l.0 && l.1).collect();
+    let p = ok.iter().filter(|o| **o).count() as f64 / ok.len().max(1) as f64;
+    let t_run = f.timing.total;
+    let (ret0, ret1) = learning_curve(scene, learners, f.start, &out.join("learning-curve.png"))?;
+    let t = f.timing;
+    let tbl = format!(
+        "| stage | seconds per run |\n|---|---:|\n| PCA projection | {:.1} |\n| BPM | {:.1} |\n| dynamics simulation, rendering and the rest | {:.1} |\n| total | {:.1} |\n",
+        t.pca, t.bpm, t.sim_and_rest, t.total
+    );
+    crate::io::write_atomic(&out.join("timing.md"), tbl.as_bytes()).map_err(|e| e.to_string())?;
+    let full = f.episodes >= f.n_max;
+    let expected = if p > 0.0 && full { t_run / p } else { f64::INFINITY };
+    let mut md = format!(
+        "# RL run: {} ({})\n\n{k} learners × {} episodes (N_max {}) from cube start ({:.3}, {:.3}), seeds {}..{}.\n\n{}\n",
+        scene.meta.name,
+        f.algo,
+        f.episodes,
+        f.n_max,
+        f.start.x,
+        f.start.y,
+        f.seed,
+        f.seed + k as u64 - 1,
+        f.notes
+    );
+    md.push_str("A run succeeds when, after its episodes, the noise-free actor reaches the goal by the true state from the RL start **and** from the demonstration's start (the true state only scores; no choice during the run read it). The view-based goal (r ≥ r_goal) and the final cube-to-goal distance from the RL start are shown beside it.\n\n| learner | from RL start | from demo start | run success | view-based goal from RL start | final distance from RL start | stopped |\n|---|---|---|---|---|---:|---|\n");
+    for (i, (l, fr)) in judged.iter().zip(&from_rl).enumerate() {
+        let (goal, dist) = match fr {
+            Some((g, d)) => (g.to_string(), format!("{:.2} cm", d * 100.0)),
+            None => ("–".into(), "–".into()),
+        };
+        let _ = writeln!(md, "| {i} | {} | {} | {} | {goal} | {dist} | {} |", l.0, l.1, l.0 && l.1, l.2.clone().unwrap_or_default());
+    }
+    let eq17 = if !full {
+        format!("not given: the run stopped after {} of its {} episodes, so p is not the success rate of N_max-episode runs", f.episodes, f.n_max)
+    } else if expected.is_finite() {
+        format!("T / p = {expected:.1} s (paper: 28,000 s)")
+    } else {
+        "∞ (no run succeeded)".into()
+    };
+    let _ = write!(
+        md,
+        "\n- success rate p = {p:.3} ({} of {k})\n- wall time per run T = {t_run:.1} s (the {k} runs share one world and one wall clock: {:.1} s for all of them)\n- expected time to success, eq. (17): {eq17}\n- mean cumulative reward from the RL start over learners: first 25 episodes {ret0:.2}, last 25 {ret1:.2}\n\n{tbl}",
+        ok.iter().filter(|o| **o).count(),
+        f.wall
+    );
+    crate::io::write_atomic(&out.join("summary.md"), md.as_bytes()).map_err(|e| e.to_string())?;
+    let list = |v: Vec<String>| v.join(",");
+    let json = format!(
+        "{{\"scene\":\"{}\",\"algo\":\"{}\",\"learners\":{k},\"episodes\":{},\"n_max\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"return_first_25\":{ret0},\"return_last_25\":{ret1},\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}],\"view_based_goal_from_rl_start\":[{}],\"final_distance_from_rl_start_m\":[{}]}}\n",
+        scene.meta.name,
+        f.algo,
+        f.episodes,
+        f.n_max,
+        f.seed,
+        f.wall,
+        if expected.is_finite() { format!("{expected}") } else { "null".into() },
+        t.pca,
+        t.bpm,
+        t.sim_and_rest,
+        t.total,
+        list(ok.iter().map(|o| o.to_string()).collect()),
+        list(from_rl.iter().map(|f| f.map_or("null".into(), |f| f.0.to_string())).collect()),
+        list(from_rl.iter().map(|f| f.filter(|f| f.1.is_finite()).map_or("null".into(), |f| f.1.to_string())).collect())
+    );
+    crate::io::write_atomic(&out.join("summary.json"), json.as_bytes()).map_err(|e| e.to_string())?;
+    println!("{md}");
+    Ok(RlSummary {
+        learners: judged,
+        view_goal: from_rl.iter().map(|f| f.is_some_and(|f| f.0)).collect(),
+        p,
+        t_run,
+        wall: f.wall,
+        timing: t,
+        episodes_run: f.episodes,
+    })
+}

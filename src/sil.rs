@@ -1,0 +1,579 @@
+//! The engine's recommended learner, `--algo vsil`: **view-based self-imitation over a
+//! distribution of starts**. The paper's actor-critic (eqs. 4–16, [`crate::rl`], `--algo
+//! paper`) stays the baseline; this learner keeps its state, reward, exploration and targets
+//! and adds three changes, each of which can be switched off for an ablation ([`Components`]):
+//!
+//! 1. **Starts** (`curriculum`): every round each learner runs `per_round` episodes at once,
+//!    slot 0 from the RL start and the others from a region of starts (by default the
+//!    evaluation grid's box), sampled cell by cell with weight p(1 − p) + ε, where p is the
+//!    learner's own rate of *view-based* goals (r ≥ r_goal) in that cell: the frontier between
+//!    what it can and cannot do yet. Training from one start moves the success region; training
+//!    over the region widens it.
+//! 2. **Self-imitation** (`self_imitation`): an exploring episode that reached the view-based
+//!    goal becomes a teaching signal like a demonstration (§V): actor target the action a'_t
+//!    the hand executed, critic target the discounted return to go (eqs. 2–3 on its rewards).
+//!    The learner keeps the newest `keep_per_cell` such episodes per start cell, so what
+//!    exploration found is not lost by the next update, and one cell cannot crowd out the others.
+//! 3. **Views** (`views`): the PCA of eq. (1) is refitted on the demonstration images plus the
+//!    frames of noisy SL episodes from starts over the region, and the network is retrained by
+//!    BPM on the demonstrations in that basis before RL ([`refit_on_views`]). One straight
+//!    demonstration gives a basis with no mode for what it never shows (for pushing: the cube's
+//!    y offset), so the state cannot tell y = +1 cm from −1 cm.
+//!
+//! The paper's targets (eqs. 4, 5, 11, with the scene's TD(λ)) are still computed for every
+//! episode (`actor_critic`) and trained on together with the demonstrations' signals.
+//!
+//! **View-based**: every decision of the learner — the goal that ends an episode, which
+//! episodes are kept, the curriculum's per-cell rates — uses only r_t (image and hand DOFs).
+//! The cube's true pose is never read here (tests/sil.rs hides it and compares weights); it
+//! scores the results in the report only. Every random draw comes from
+//! `derive_seed(run seed + learner, stream + index)`: the same seed gives the same bits at any
+//! thread count.
+
+use std::collections::VecDeque;
+use std::sync::atomic::{AtomicBool, Ordering};
+use std::time::Instant;
+
+use bevy_ecs::prelude::*;
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::{RngExt, SeedableRng};
+use rayon::prelude::*;
+use vt_core::{Slot, StageClock, derive_seed};
+use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, step_sigma};
+use vt_learning::targets::demo_values;
+use vt_learning::{Episode, EpisodeStatus, TargetParams, Trajectory, episode_targets};
+use vt_physics::CubeStart;
+use vt_policy::{Agent, Mlp, Policies, Policy, TrainSet, Trainer};
+
+use crate::demo::Demo;
+use crate::eval::Grid;
+use crate::learn::{build_agent_app, streams, teaching_signals};
+use crate::model::Model;
+use crate::rl::{EpisodeLog, LOSS_LIMIT, Timing};
+use crate::scene::{Scene, SecondAxis};
+
+/// Seed streams of this learner (with an index added), apart from [`crate::rl`]'s.
+const EXPLORE: u64 = 3 << 40;
+const RETRAIN: u64 = 4 << 40;
+const STARTS: u64 = 5 << 40;
+const VIEWS: u64 = 6 << 40;
+
+/// Noisy SL episodes whose views refit the PCA ([`refit_on_views`]).
+pub const VIEW_EPISODES: usize = 48;
+/// Every this many ticks a view is kept.
+pub const VIEW_STRIDE: usize = 4;
+
+/// Which of the learner's changes to the paper are on (all, for `--algo vsil`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Components {
+    /// Starts over a region with a frontier curriculum (else every episode from the RL start).
+    pub curriculum: bool,
+    /// Keep view-based-goal episodes as teaching signals.
+    pub self_imitation: bool,
+    /// The paper's actor-critic targets (eqs. 4, 5, 11) from every episode.
+    pub actor_critic: bool,
+    /// The PCA refitted on exploration views before RL (applied to the model by the caller,
+    /// [`refit_on_views`]; recorded here for the report).
+    pub views: bool,
+}
+
+impl Components {
+    /// Every change on.
+    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true };
+
+    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views` (or `all`, `none`).
+    pub fn parse(s: &str) -> Result<Components, String> {
+        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false };
+        for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
+            match p {
+                "all" => c = Components::ALL,
+                "none" => {}
+                "curriculum" => c.curriculum = true,
+                "sil" => c.self_imitation = true,
+                "ac" => c.actor_critic = true,
+                "views" => c.views = true,
+                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, all, none")),
+            }
+        }
+        Ok(c)
+    }
+
+    /// The comma list [`Components::parse`] reads.
+    pub fn name(&self) -> String {
+        let mut v = Vec::new();
+        if self.curriculum {
+            v.push("curriculum");
+        }
+        if self.self_imitation {
+            v.push("sil");
+        }
+        if self.actor_critic {
+            v.push("ac");
+        }
+        if self.views {
+            v.push("views");
+        }
+        if v.is_empty() { "none".into() } else { v.join(",") }
+    }
+}
+
+/// How a run of the learner is set up.
+#[derive(Debug, Clone, PartialEq)]
+pub struct SilConfig {
+    /// N_max: episodes per learner (Table I's budget, counted over all of its slots).
+    pub episodes: usize,
+    /// K: independent learners.
+    pub learners: usize,
+    /// Run seed; learner k uses seed + k.
+    pub seed: u64,
+    /// The RL start: slot 0 of every round, and where a run's success is judged.
+    pub rl_start: CubeStart,
+    /// Episodes per learner per update (one world of K × `per_round` episodes per round).
+    pub per_round: usize,
+    /// The region of starts and its cells (the curriculum's unit).
+    pub region: Grid,
+    /// What is on.
+    pub components: Components,
+    /// Goal episodes kept per start cell.
+    pub keep_per_cell: usize,
+    /// Kept rows sampled into each retraining.
+    pub sil_rows: usize,
+    /// BPM epochs over each retraining's set.
+    pub epochs: usize,
+    /// How eq. (16) is read.
+    pub schedule: EpisodeNoiseSchedule,
+}
+
+impl SilConfig {
+    /// The defaults for a scene: Table I's N_max, 8 episodes per round over the scene's default
+    /// evaluation grid, 2 goal episodes kept per cell, 600 of their rows and 2 epochs per
+    /// retraining (measured in docs/experiments.md).
+    pub fn for_scene(scene: &Scene, rl_start: CubeStart, learners: usize, seed: u64) -> SilConfig {
+        SilConfig {
+            episodes: scene.learning.n_max,
+            learners,
+            seed,
+            rl_start,
+            per_round: 8,
+            region: Grid::default_for(scene),
+            components: Components::ALL,
+            keep_per_cell: 2,
+            sil_rows: 600,
+            epochs: 2,
+            schedule: EpisodeNoiseSchedule::Normalised,
+        }
+    }
+
+    fn cells(&self) -> usize {
+        self.region.x.2 * self.region.s.2
+    }
+
+    fn cell_of(&self, st: CubeStart) -> usize {
+        let idx = |v: f32, r: (f32, f32, usize)| {
+            if r.2 <= 1 || r.1 <= r.0 {
+                return 0;
+            }
+            (((v - r.0) / (r.1 - r.0) * (r.2 - 1) as f32).round().max(0.0) as usize).min(r.2 - 1)
+        };
+        let s = match self.region.axis {
+            SecondAxis::Y => st.y,
+            SecondAxis::Yaw => st.yaw,
+        };
+        idx(s, self.region.s) * self.region.x.2 + idx(st.x, self.region.x)
+    }
+
+    /// A start drawn uniformly within cell `c` (cells are centred on the grid's points).
+    fn sample_in(&self, c: usize, base: CubeStart, rng: &mut Xoshiro256PlusPlus) -> CubeStart {
+        let at = |r: (f32, f32, usize), i: usize, u: f32| {
+            if r.2 <= 1 {
+                return 0.5 * (r.0 + r.1);
+            }
+            let step = (r.1 - r.0) / (r.2 - 1) as f32;
+            r.0 + step * (i as f32 + u - 0.5)
+        };
+        let (i, j) = (c % self.region.x.2, c / self.region.x.2);
+        let x = at(self.region.x, i, rng.random::<f32>());
+        let s = at(self.region.s, j, rng.random::<f32>());
+        match self.region.axis {
+            SecondAxis::Y => CubeStart { x, y: s, yaw: base.yaw },
+            SecondAxis::Yaw => CubeStart { x, y: base.y, yaw: s },
+        }
+    }
+}
+
+/// One kept goal episode: its teaching signals.
+#[derive(Debug, Clone)]
+struct Kept {
+    set: TrainSet,
+}
+
+/// A learner's state between rounds.
+#[derive(Debug, Clone)]
+pub struct SilLearner {
+    /// Its network.
+    pub policy: Policy,
+    /// Its BPM momentum.
+    pub trainer: Trainer,
+    /// Per-episode log (episodes in the order they were run: round by round, slot by slot).
+    pub log: Vec<EpisodeLog>,
+    /// The start of each logged episode.
+    pub starts: Vec<CubeStart>,
+    /// Per cell: episodes tried and view-based goals reached.
+    pub tries: Vec<(u32, u32)>,
+    /// Per cell: r_max of the last episode from it (eqs. 15–16 per start cell).
+    pub r_max_prev: Vec<f32>,
+    /// Why it was stopped, if it was.
+    pub stopped: Option<String>,
+    kept: Vec<VecDeque<Kept>>,
+}
+
+impl SilLearner {
+    /// Goal episodes kept now.
+    pub fn kept_episodes(&self) -> usize {
+        self.kept.iter().map(|k| k.len()).sum()
+    }
+}
+
+/// A run in progress or finished.
+pub struct SilRun {
+    /// Set-up.
+    pub config: SilConfig,
+    /// Learners.
+    pub learners: Vec<SilLearner>,
+    /// Rounds completed.
+    pub rounds: usize,
+    /// Time per stage.
+    pub timing: Timing,
+}
+
+impl SilRun {
+    /// A fresh run: every learner starts from `model`'s policy.
+    pub fn new(model: &Model, config: SilConfig) -> SilRun {
+        let cells = config.cells();
+        let learners = (0..config.learners)
+            .map(|_| SilLearner {
+                policy: model.policy.clone(),
+                trainer: Trainer::new(&model.policy.net),
+                log: Vec::new(),
+                starts: Vec::new(),
+                tries: vec![(0, 0); cells],
+                r_max_prev: vec![f32::NEG_INFINITY; cells],
+                stopped: None,
+                kept: vec![VecDeque::new(); cells],
+            })
+            .collect();
+        SilRun { config, learners, rounds: 0, timing: Timing::default() }
+    }
+
+    /// Episodes each learner has run.
+    pub fn episodes_done(&self) -> usize {
+        (self.rounds * self.config.per_round).min(self.config.episodes)
+    }
+
+    /// Rounds of a whole run: N_max / per_round, rounded up.
+    pub fn total_rounds(&self) -> usize {
+        self.config.episodes.div_ceil(self.config.per_round.max(1))
+    }
+}
+
+/// The start of slot `j` of learner `k` in round `n`: slot 0 the RL start, the others drawn
+/// cell by cell with weight p(1 − p) + 0.02 from the learner's view-based goal rate p
+/// (Laplace-smoothed: an untried cell has p = ½, the largest weight).
+fn pick_starts(cfg: &SilConfig, learner: &SilLearner, k: usize, n: usize) -> Vec<CubeStart> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add(k as u64), STARTS + n as u64));
+    let weights: Vec<f64> = learner
+        .tries
+        .iter()
+        .map(|&(t, g)| {
+            let p = (g as f64 + 1.0) / (t as f64 + 2.0);
+            p * (1.0 - p) + 0.02
+        })
+        .collect();
+    let total: f64 = weights.iter().sum();
+    (0..cfg.per_round)
+        .map(|j| {
+            if j == 0 || !cfg.components.curriculum {
+                return cfg.rl_start;
+            }
+            let mut u = rng.random::<f64>() * total;
+            let mut c = weights.len() - 1;
+            for (i, w) in weights.iter().enumerate() {
+                if u < *w {
+                    c = i;
+                    break;
+                }
+                u -= w;
+            }
+            cfg.sample_in(c, cfg.rl_start, &mut rng)
+        })
+        .collect()
+}
+
+/// The teaching signals of a goal episode (§V applied to the learner's own success): for every
+/// step at which it acted, input s_t, actor target the executed action a'_t (clamped to the
+/// actuator's ±1), critic target V(s_t) by eqs. (2)–(3) on the episode's rewards, V = 0 at the
+/// goal. `sign` = −1 turns it into the opposite of imitation (a broken variant for the tests).
+fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32) -> TrainSet {
+    let n = traj.rows.len();
+    let mut set = TrainSet::new(n_in, a + 1);
+    if n < 2 {
+        return set;
+    }
+    let rewards: Vec<f32> = traj.rows.iter().map(|r| r.reward).collect();
+    let mut values = vec![0f32; n];
+    demo_values(&rewards, gamma, &mut values);
+    let mut tgt = vec![0f32; a + 1];
+    // The last row is the goal observation, at which the agent no longer acted (its input is
+    // stale): only rows 0..n−1 teach.
+    for t in 0..n - 1 {
+        for j in 0..a {
+            let mean = traj.mean_actions[t * a + j];
+            let taken = traj.taken_actions[t * a + j].clamp(-1.0, 1.0);
+            tgt[j] = mean + sign * (taken - mean);
+        }
+        tgt[a] = values[t] / value_scale;
+        set.push(&traj.inputs[t * n_in..(t + 1) * n_in], &tgt);
+    }
+    set
+}
+
+/// Runs (or continues) `run` for all its rounds or until `stop` is set; `progress(run)` after
+/// every round. `sign` is +1 (−1 only in the tests' broken variant).
+pub fn run_sil(
+    scene: &Scene,
+    model: &Model,
+    demos: &[Demo],
+    run: &mut SilRun,
+    stop: &AtomicBool,
+    sign: f32,
+    mut progress: impl FnMut(&SilRun),
+) -> Result<bool, String> {
+    let cfg = run.config.clone();
+    let k = run.learners.len();
+    let e = cfg.per_round.max(1);
+    let total = run.total_rounds();
+    let slots = k * e;
+    let nets: Vec<usize> = (0..slots).map(|s| s / e).collect();
+    let mut app = build_agent_app(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; slots], &nets);
+    app.insert_resource(StageClock::default());
+    {
+        let world = app.world_mut();
+        let agents: Vec<Entity> = world.query_filtered::<Entity, With<Agent>>().iter(world).collect();
+        for ent in agents {
+            world.entity_mut(ent).insert(Exploration::start(0.0, 0.0, 0, Xoshiro256PlusPlus::seed_from_u64(0)));
+        }
+    }
+    let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
+    let l = scene.learning.clone();
+    let params = TargetParams {
+        gamma: l.gamma,
+        beta: l.beta,
+        rho: l.rho,
+        r_fail: l.r_fail,
+        value_scale: model.policy.value_scale,
+        lambda: l.td_lambda,
+    };
+    let n_in = demo_set.n_in;
+    let a = demo_set.n_out - 1;
+    while run.rounds < total {
+        if stop.load(Ordering::SeqCst) {
+            return Ok(false);
+        }
+        let n = run.rounds;
+        // The last round runs only the episodes left of N_max.
+        let live = e.min(cfg.episodes - n * e);
+        let t_round = Instant::now();
+        app.world_mut().insert_resource(Policies(run.learners.iter().map(|l| l.policy.clone()).collect()));
+        let starts: Vec<CubeStart> = (0..k).flat_map(|i| pick_starts(&cfg, &run.learners[i], i, n)).collect();
+        let cells: Vec<usize> = starts.iter().map(|s| cfg.cell_of(*s)).collect();
+        // Eqs. (15)–(16) per start cell: the previous episode from the same cell decides σ.
+        let mut sig = vec![(0f32, 0f32); slots];
+        crate::rl::reset_slots(&mut app, scene, &starts, |s| {
+            let lr = &run.learners[s / e];
+            if lr.stopped.is_some() || s % e >= live {
+                return None;
+            }
+            let prev = lr.r_max_prev[cells[s]];
+            let ep_index = (n * e + s % e) as u64;
+            let sigma = step_sigma(prev, l.r_goal, l.sigma_normal, l.sigma_goal);
+            let sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
+            sig[s] = (sigma, sigma_e);
+            let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add((s / e) as u64), EXPLORE + ep_index));
+            Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period))
+        });
+        let clock0 = *app.world().resource::<StageClock>();
+        while !crate::learn::all_done(&mut app) {
+            app.update();
+        }
+        let clock = *app.world().resource::<StageClock>();
+        let pca = clock.project - clock0.project;
+        let world = app.world_mut();
+        let mut eps: Vec<(usize, Episode, Trajectory)> =
+            world.query::<(&Slot, &Episode, &Trajectory)>().iter(world).map(|(s, ep, t)| (s.index(), ep.clone(), t.clone())).collect();
+        eps.sort_by_key(|x| x.0);
+        let t_bpm = Instant::now();
+        let (lr_, mom) = (l.learning_rate, l.momentum);
+        run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+            if learner.stopped.is_some() {
+                return;
+            }
+            let mine = &eps[i * e..i * e + live];
+            let mut set = TrainSet::new(n_in, a + 1);
+            for (j, (s, ep, traj)) in mine.iter().enumerate() {
+                debug_assert_eq!(*s, i * e + j);
+                let c = cells[*s];
+                let goal = ep.status == EpisodeStatus::Goal;
+                if !matches!(ep.status, EpisodeStatus::Aborted(_)) {
+                    learner.tries[c].0 += 1;
+                    learner.tries[c].1 += goal as u32;
+                    learner.r_max_prev[c] = ep.r_max;
+                }
+                if cfg.components.actor_critic {
+                    episode_targets(traj, ep.status, &params, &mut set);
+                }
+                if cfg.components.self_imitation && goal {
+                    let kept = &mut learner.kept[c];
+                    kept.push_back(Kept { set: goal_signals(traj, l.gamma, params.value_scale, n_in, a, sign) });
+                    while kept.len() > cfg.keep_per_cell.max(1) {
+                        kept.pop_front();
+                    }
+                }
+                learner.log.push(EpisodeLog {
+                    episode: n * e + j,
+                    ret: ep.ret,
+                    steps: ep.actions,
+                    end: match ep.status {
+                        EpisodeStatus::Goal => 0,
+                        EpisodeStatus::TimeLimit => 1,
+                        _ => 2,
+                    },
+                    r_max: ep.r_max,
+                    sigma: sig[*s].0,
+                    sigma_e: sig[*s].1,
+                    wall: 0.0,
+                });
+                learner.starts.push(starts[*s]);
+            }
+            if set.targets.iter().any(|v| !v.is_finite()) {
+                learner.stopped = Some(format!("non-finite TD targets in round {n}"));
+                return;
+            }
+            set.extend(&demo_set);
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + n as u64));
+            // A sample of the kept goal episodes' rows (uniform over rows).
+            let pool: usize = learner.kept.iter().flat_map(|q| q.iter()).map(|k| k.set.len()).sum();
+            if pool > 0 {
+                let take = cfg.sil_rows.min(pool);
+                let rows: Vec<(&TrainSet, usize)> =
+                    learner.kept.iter().flat_map(|q| q.iter()).flat_map(|k| (0..k.set.len()).map(move |r| (&k.set, r))).collect();
+                for _ in 0..take {
+                    let (ks, r) = rows[rng.random_range(0..rows.len())];
+                    set.push(&ks.inputs[r * n_in..(r + 1) * n_in], &ks.targets[r * (a + 1)..(r + 1) * (a + 1)]);
+                }
+            }
+            let curve = learner.trainer.train(&mut learner.policy.net, &set, cfg.epochs, lr_, mom, &mut rng);
+            if !learner.policy.net.is_finite() || curve.last().is_some_and(|c| !c.is_finite()) {
+                learner.stopped = Some(format!("non-finite weights or loss after round {n}"));
+            } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
+                learner.stopped = Some(format!("retraining loss exploded to {c:.3e} after round {n}"));
+            }
+        });
+        let bpm = t_bpm.elapsed().as_secs_f64();
+        let wall = t_round.elapsed().as_secs_f64();
+        for learner in &mut run.learners {
+            for le in learner.log.iter_mut().rev().take(live) {
+                le.wall = wall as f32;
+            }
+        }
+        run.timing.pca += pca;
+        run.timing.bpm += bpm;
+        run.timing.sim_and_rest += wall - pca - bpm;
+        run.timing.total += wall;
+        run.rounds += 1;
+        progress(run);
+    }
+    Ok(true)
+}
+
+/// Change 3 ([`Components::views`]): a copy of `model` whose PCA (eq. 1) is fitted on the
+/// demonstration images plus frames of `episodes` noisy SL episodes from starts drawn over
+/// `region` (every `stride`-th frame), and whose network is retrained by BPM on the
+/// demonstrations' teaching signals (eqs. 2–3) in that basis, from the model's seed. The
+/// episodes explore as the paper's first RL episode does (σ_normal, σ_e = C). Only images are
+/// used: the starts place the cube, the frames are what the camera saw.
+pub fn refit_on_views(
+    scene: &Scene,
+    model: &Model,
+    demos: &[Demo],
+    region: &Grid,
+    episodes: usize,
+    stride: usize,
+    mut progress: impl FnMut(&str),
+) -> Result<Model, String> {
+    let cfg = SilConfig { region: *region, per_round: 1, ..SilConfig::for_scene(scene, crate::app::scene_start(scene), 1, model.seed) };
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, VIEWS));
+    let base = crate::app::scene_start(scene);
+    let starts: Vec<CubeStart> =
+        (0..episodes).map(|i| cfg.sample_in(i % cfg.cells(), base, &mut rng)).collect();
+    let mut app = build_agent_app(scene, model, vec![model.policy.clone()], &starts, &vec![0; episodes]);
+    let l = &scene.learning;
+    let a = model.policy.n_act();
+    crate::rl::reset_slots(&mut app, scene, &starts, |s| {
+        let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, VIEWS + 1 + s as u64));
+        Some(Exploration::start(l.sigma_normal, l.c, a, rng).with_period(l.episode_noise_period))
+    });
+    let np = scene.camera.pixels();
+    let mut images: Vec<u8> = Vec::new();
+    for d in demos {
+        images.extend_from_slice(&d.images);
+    }
+    let mut tick = 0usize;
+    progress("views: noisy SL episodes");
+    while !crate::learn::all_done(&mut app) {
+        if tick.is_multiple_of(stride.max(1)) {
+            let world = app.world_mut();
+            let running: Vec<usize> = world
+                .query::<(&Slot, &Episode)>()
+                .iter(world)
+                .filter(|(_, e)| e.status == EpisodeStatus::Running)
+                .map(|(s, _)| s.index())
+                .collect();
+            let fb = app.world().resource::<vt_camera::FrameBatch>();
+            for s in running {
+                images.extend_from_slice(&fb.pixels[s * np..(s + 1) * np]);
+            }
+        }
+        app.update();
+        tick += 1;
+    }
+    let n = images.len() / np;
+    progress(&format!("views: PCA of {n} images"));
+    let fit = vt_pca::fit(&images, n, np, l.n_pc).map_err(|e| e.to_string())?;
+    let mut pca = fit.model;
+    pca.set_precision(l.pca_precision)?;
+    let mut init = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::INIT));
+    let net = Mlp::new(pca.n_pc + a, l.n_hidden, a + 1, &mut init);
+    let mut policy = Policy { net, score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(), ..model.policy.clone() };
+    let set = teaching_signals(scene, &pca, &policy, demos);
+    let mut trainer = Trainer::new(&policy.net);
+    let mut srng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::SL_SHUFFLE));
+    progress("views: BPM on the demonstrations");
+    let mut curve = Vec::with_capacity(l.sl_epochs);
+    for _ in 0..l.sl_epochs {
+        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
+        curve.push(c.first().copied().unwrap_or(f32::NAN));
+        if crate::app::stop_requested() {
+            return Err("interrupted while refitting on views".into());
+        }
+    }
+    if !policy.net.is_finite() {
+        return Err("training on the refitted views diverged".into());
+    }
+    Ok(Model {
+        pca,
+        policy,
+        loss_curve: curve,
+        stage: format!("supervised on a PCA refitted with {episodes} exploring episodes' views ({n} images)"),
+        ..model.clone()
+    })
+}
