@@ -142,6 +142,10 @@ pub struct SilConfig {
     pub epochs: usize,
     /// How eq. (16) is read.
     pub schedule: EpisodeNoiseSchedule,
+    /// Overwrite the cube's true pose in every recorded step with NaN before the learner sees
+    /// the episodes: the same weights come out (tests/sil.rs), which shows that no learning
+    /// decision reads it.
+    pub blind_true_state: bool,
 }
 
 impl SilConfig {
@@ -161,10 +165,12 @@ impl SilConfig {
             sil_rows: 600,
             epochs: 2,
             schedule: EpisodeNoiseSchedule::Normalised,
+            blind_true_state: false,
         }
     }
 
-    fn cells(&self) -> usize {
+    /// Cells of the region.
+    pub fn cells(&self) -> usize {
         self.region.x.2 * self.region.s.2
     }
 
@@ -228,6 +234,20 @@ pub struct SilLearner {
 }
 
 impl SilLearner {
+    /// A fresh learner with `policy` over a region of `cells` cells.
+    pub fn new(policy: &Policy, cells: usize) -> SilLearner {
+        SilLearner {
+            policy: policy.clone(),
+            trainer: Trainer::new(&policy.net),
+            log: Vec::new(),
+            starts: Vec::new(),
+            tries: vec![(0, 0); cells],
+            r_max_prev: vec![f32::NEG_INFINITY; cells],
+            stopped: None,
+            kept: vec![VecDeque::new(); cells],
+        }
+    }
+
     /// Goal episodes kept now.
     pub fn kept_episodes(&self) -> usize {
         self.kept.iter().map(|k| k.len()).sum()
@@ -250,18 +270,7 @@ impl SilRun {
     /// A fresh run: every learner starts from `model`'s policy.
     pub fn new(model: &Model, config: SilConfig) -> SilRun {
         let cells = config.cells();
-        let learners = (0..config.learners)
-            .map(|_| SilLearner {
-                policy: model.policy.clone(),
-                trainer: Trainer::new(&model.policy.net),
-                log: Vec::new(),
-                starts: Vec::new(),
-                tries: vec![(0, 0); cells],
-                r_max_prev: vec![f32::NEG_INFINITY; cells],
-                stopped: None,
-                kept: vec![VecDeque::new(); cells],
-            })
-            .collect();
+        let learners = (0..config.learners).map(|_| SilLearner::new(&model.policy, cells)).collect();
         SilRun { config, learners, rounds: 0, timing: Timing::default() }
     }
 
@@ -373,8 +382,6 @@ pub fn run_sil(
         value_scale: model.policy.value_scale,
         lambda: l.td_lambda,
     };
-    let n_in = demo_set.n_in;
-    let a = demo_set.n_out - 1;
     while run.rounds < total {
         if stop.load(Ordering::SeqCst) {
             return Ok(false);
@@ -411,72 +418,29 @@ pub fn run_sil(
         let mut eps: Vec<(usize, Episode, Trajectory)> =
             world.query::<(&Slot, &Episode, &Trajectory)>().iter(world).map(|(s, ep, t)| (s.index(), ep.clone(), t.clone())).collect();
         eps.sort_by_key(|x| x.0);
+        if cfg.blind_true_state {
+            for (_, _, t) in &mut eps {
+                t.rows.iter_mut().for_each(|r| r.cube = [f32::NAN; 3]);
+            }
+        }
         let t_bpm = Instant::now();
-        let (lr_, mom) = (l.learning_rate, l.momentum);
+        let hyper = Update { params, gamma: l.gamma, learning_rate: l.learning_rate, momentum: l.momentum, sign };
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
             if learner.stopped.is_some() {
                 return;
             }
-            let mine = &eps[i * e..i * e + live];
-            let mut set = TrainSet::new(n_in, a + 1);
-            for (j, (s, ep, traj)) in mine.iter().enumerate() {
-                debug_assert_eq!(*s, i * e + j);
-                let c = cells[*s];
-                let goal = ep.status == EpisodeStatus::Goal;
-                if !matches!(ep.status, EpisodeStatus::Aborted(_)) {
-                    learner.tries[c].0 += 1;
-                    learner.tries[c].1 += goal as u32;
-                    learner.r_max_prev[c] = ep.r_max;
-                }
-                if cfg.components.actor_critic {
-                    episode_targets(traj, ep.status, &params, &mut set);
-                }
-                if cfg.components.self_imitation && goal {
-                    let kept = &mut learner.kept[c];
-                    kept.push_back(Kept { set: goal_signals(traj, l.gamma, params.value_scale, n_in, a, sign) });
-                    while kept.len() > cfg.keep_per_cell.max(1) {
-                        kept.pop_front();
-                    }
-                }
-                learner.log.push(EpisodeLog {
-                    episode: n * e + j,
-                    ret: ep.ret,
-                    steps: ep.actions,
-                    end: match ep.status {
-                        EpisodeStatus::Goal => 0,
-                        EpisodeStatus::TimeLimit => 1,
-                        _ => 2,
-                    },
-                    r_max: ep.r_max,
-                    sigma: sig[*s].0,
-                    sigma_e: sig[*s].1,
-                    wall: 0.0,
-                });
-                learner.starts.push(starts[*s]);
-            }
-            if set.targets.iter().any(|v| !v.is_finite()) {
-                learner.stopped = Some(format!("non-finite TD targets in round {n}"));
-                return;
-            }
-            set.extend(&demo_set);
-            let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + n as u64));
-            // A sample of the kept goal episodes' rows (uniform over rows).
-            let pool: usize = learner.kept.iter().flat_map(|q| q.iter()).map(|k| k.set.len()).sum();
-            if pool > 0 {
-                let take = cfg.sil_rows.min(pool);
-                let rows: Vec<(&TrainSet, usize)> =
-                    learner.kept.iter().flat_map(|q| q.iter()).flat_map(|k| (0..k.set.len()).map(move |r| (&k.set, r))).collect();
-                for _ in 0..take {
-                    let (ks, r) = rows[rng.random_range(0..rows.len())];
-                    set.push(&ks.inputs[r * n_in..(r + 1) * n_in], &ks.targets[r * (a + 1)..(r + 1) * (a + 1)]);
-                }
-            }
-            let curve = learner.trainer.train(&mut learner.policy.net, &set, cfg.epochs, lr_, mom, &mut rng);
-            if !learner.policy.net.is_finite() || curve.last().is_some_and(|c| !c.is_finite()) {
-                learner.stopped = Some(format!("non-finite weights or loss after round {n}"));
-            } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
-                learner.stopped = Some(format!("retraining loss exploded to {c:.3e} after round {n}"));
-            }
+            let mine: Vec<Finished> = eps[i * e..i * e + live]
+                .iter()
+                .map(|(s, ep, traj)| Finished {
+                    cell: cells[*s],
+                    start: starts[*s],
+                    episode: ep,
+                    trajectory: traj,
+                    sigma: sig[*s],
+                })
+                .collect();
+            let seed = derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + n as u64);
+            update_learner(learner, &cfg, &hyper, &demo_set, &mine, n, seed);
         });
         let bpm = t_bpm.elapsed().as_secs_f64();
         let wall = t_round.elapsed().as_secs_f64();
@@ -493,6 +457,104 @@ pub fn run_sil(
         progress(run);
     }
     Ok(true)
+}
+
+/// One finished episode of a learner's round, as [`update_learner`] reads it.
+pub struct Finished<'a> {
+    /// Its start's cell of the region.
+    pub cell: usize,
+    /// Its start (logged, never learned from).
+    pub start: CubeStart,
+    /// How it ended (view-based).
+    pub episode: &'a Episode,
+    /// What the agent saw and did.
+    pub trajectory: &'a Trajectory,
+    /// (σ, σ_e) it explored with.
+    pub sigma: (f32, f32),
+}
+
+/// The learning constants of [`update_learner`].
+#[derive(Debug, Clone, Copy)]
+pub struct Update {
+    /// The paper's target parameters (eqs. 4, 5, 11).
+    pub params: TargetParams,
+    /// γ of eqs. (2)–(3) for the kept episodes' values.
+    pub gamma: f32,
+    /// BPM learning rate.
+    pub learning_rate: f32,
+    /// BPM momentum.
+    pub momentum: f32,
+    /// +1; −1 imitates the opposite of what succeeded (the tests' broken variant).
+    pub sign: f32,
+}
+
+/// A learner's update after round `n` (the algorithm of this module, step by step):
+/// 1. per episode: count it in its cell's view-based goal rate and keep its r_max (eqs. 15–16
+///    per cell); the paper's targets (eqs. 4, 5, 11) when `actor_critic` is on; a goal episode
+///    becomes teaching signals kept in its cell (`self_imitation`);
+/// 2. the retraining set: those targets, the demonstrations' teaching signals (§V), and
+///    `sil_rows` rows drawn uniformly from the kept episodes;
+/// 3. `epochs` of BPM over it, shuffled by `seed`; a non-finite or exploding loss stops the
+///    learner.
+///
+/// Reads only the episodes' rewards, ends, inputs and actions: nothing of the cube's pose.
+pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, demo_set: &TrainSet, eps: &[Finished], n: usize, seed: u64) {
+    let (n_in, a) = (demo_set.n_in, demo_set.n_out - 1);
+    let mut set = TrainSet::new(n_in, a + 1);
+    for (j, f) in eps.iter().enumerate() {
+        let (c, ep, traj) = (f.cell, f.episode, f.trajectory);
+        let goal = ep.status == EpisodeStatus::Goal;
+        if !matches!(ep.status, EpisodeStatus::Aborted(_)) {
+            learner.tries[c].0 += 1;
+            learner.tries[c].1 += goal as u32;
+            learner.r_max_prev[c] = ep.r_max;
+        }
+        if cfg.components.actor_critic {
+            episode_targets(traj, ep.status, &u.params, &mut set);
+        }
+        if cfg.components.self_imitation && goal {
+            let kept = &mut learner.kept[c];
+            kept.push_back(Kept { set: goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign) });
+            while kept.len() > cfg.keep_per_cell.max(1) {
+                kept.pop_front();
+            }
+        }
+        learner.log.push(EpisodeLog {
+            episode: n * cfg.per_round.max(1) + j,
+            ret: ep.ret,
+            steps: ep.actions,
+            end: match ep.status {
+                EpisodeStatus::Goal => 0,
+                EpisodeStatus::TimeLimit => 1,
+                _ => 2,
+            },
+            r_max: ep.r_max,
+            sigma: f.sigma.0,
+            sigma_e: f.sigma.1,
+            wall: 0.0,
+        });
+        learner.starts.push(f.start);
+    }
+    if set.targets.iter().any(|v| !v.is_finite()) {
+        learner.stopped = Some(format!("non-finite TD targets in round {n}"));
+        return;
+    }
+    set.extend(demo_set);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let rows: Vec<(&TrainSet, usize)> =
+        learner.kept.iter().flat_map(|q| q.iter()).flat_map(|k| (0..k.set.len()).map(move |r| (&k.set, r))).collect();
+    if !rows.is_empty() {
+        for _ in 0..cfg.sil_rows.min(rows.len()) {
+            let (ks, r) = rows[rng.random_range(0..rows.len())];
+            set.push(&ks.inputs[r * n_in..(r + 1) * n_in], &ks.targets[r * (a + 1)..(r + 1) * (a + 1)]);
+        }
+    }
+    let curve = learner.trainer.train(&mut learner.policy.net, &set, cfg.epochs, u.learning_rate, u.momentum, &mut rng);
+    if !learner.policy.net.is_finite() || curve.last().is_some_and(|c| !c.is_finite()) {
+        learner.stopped = Some(format!("non-finite weights or loss after round {n}"));
+    } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
+        learner.stopped = Some(format!("retraining loss exploded to {c:.3e} after round {n}"));
+    }
 }
 
 /// Change 3 ([`Components::views`]): a copy of `model` whose PCA (eq. 1) is fitted on the

@@ -1,0 +1,163 @@
+//! The view-based self-imitation learner (`--algo vsil`, `viewteach::sil`): that it learns
+//! (and that a broken update does not), that it never reads the cube's true pose, and that
+//! its runs are reproducible.
+
+use std::sync::atomic::AtomicBool;
+
+use rand::rngs::Xoshiro256PlusPlus;
+use rand::SeedableRng;
+use viewteach::app::scene_start;
+use viewteach::eval::Grid;
+use viewteach::learn::train_supervised;
+use viewteach::model::bytes_hash;
+use viewteach::scene::{Scene, SecondAxis};
+use viewteach::sil::{Components, Finished, SilConfig, SilLearner, SilRun, Update, run_sil, update_learner};
+use viewteach::teach::scripted_demos;
+use vt_core::N_DOF;
+use vt_learning::explore::{EpisodeNoiseSchedule, gaussian};
+use vt_learning::{Episode, EpisodeStatus, StepRow, TargetParams, Trajectory};
+use vt_physics::CubeStart;
+use vt_policy::{Mlp, Policy, Scratch, TrainSet};
+
+/// A one-step bandit through the learner's real update ([`update_learner`]: the paper's
+/// targets, the kept goal episodes, BPM): the state is one fixed input, the action one key
+/// press, and the "view-based goal" is an action within 0.25 of 0.8. The SL policy (trained on
+/// one demonstration row saying 0) almost never reaches it; exploration (σ = 0.3) sometimes
+/// does. Returns the goal rate of the noisy actor over 400 fresh draws before and after 40
+/// rounds of 8 episodes, and the final noise-free action.
+fn bandit(sign: f32) -> (f32, f32, f32) {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
+    let net = Mlp::new(2, 16, 2, &mut rng);
+    let policy = Policy { net, active: vec![vt_core::Dof::X], increment: vec![0.003], score_scale: 1.0, value_scale: 10.0 };
+    let x = [0.5f32, 0.0];
+    // The "demonstration": at this state, press nothing; value 0 (at the goal).
+    let mut demo = TrainSet::new(2, 2);
+    demo.push(&x, &[0.0, 0.0]);
+    let mut learner = SilLearner::new(&policy, 1);
+    // Fit the SL policy first (as supervised learning would).
+    let mut sl_rng = Xoshiro256PlusPlus::seed_from_u64(3);
+    learner.trainer.train(&mut learner.policy.net, &demo, 300, 0.01, 0.9, &mut sl_rng);
+    let region = Grid { x: (0.0, 0.0, 1), s: (0.0, 0.0, 1), axis: SecondAxis::Y };
+    let cfg = SilConfig {
+        episodes: 320,
+        learners: 1,
+        seed: 1,
+        rl_start: CubeStart { x: 0.0, y: 0.0, yaw: 0.0 },
+        per_round: 8,
+        region,
+        components: Components::ALL,
+        keep_per_cell: 4,
+        sil_rows: 200,
+        epochs: 2,
+        schedule: EpisodeNoiseSchedule::Normalised,
+        blind_true_state: false,
+    };
+    let u = Update {
+        params: TargetParams { gamma: 0.98, beta: 0.1, rho: 0.1, r_fail: -10.0, value_scale: 10.0, lambda: 0.0 },
+        gamma: 0.98,
+        learning_rate: 0.01,
+        momentum: 0.9,
+        sign,
+    };
+    let mut scratch = Scratch::new(&learner.policy.net);
+    let mean = |l: &SilLearner, s: &mut Scratch| {
+        l.policy.net.forward(&x, s);
+        s.out[0]
+    };
+    let goal = |a: f32| (a.clamp(-1.0, 1.0) - 0.8).abs() < 0.25;
+    let rate = |m: f32, rng: &mut Xoshiro256PlusPlus| (0..400).filter(|_| goal(m + gaussian(rng, 0.3))).count() as f32 / 400.0;
+    let mut eval_rng = Xoshiro256PlusPlus::seed_from_u64(99);
+    let before = rate(mean(&learner, &mut scratch), &mut eval_rng);
+    for n in 0..40 {
+        let m = mean(&learner, &mut scratch);
+        let mut eps = Vec::new();
+        for _ in 0..8 {
+            let taken = m + gaussian(&mut rng, 0.3);
+            let reached = goal(taken);
+            let row = |reward: f32| StepRow {
+                t: 0,
+                reward,
+                d_image: 0.0,
+                d_hand: 0.0,
+                dof: [0.0; N_DOF],
+                cube: [0.0; 3],
+                delta: [0.0; N_DOF],
+                value: 0.0,
+            };
+            let r1 = -(taken.clamp(-1.0, 1.0) - 0.8).abs() * 0.01;
+            let traj = Trajectory {
+                rows: vec![row(-0.01), row(r1)],
+                inputs: vec![x[0], x[1], x[0], x[1]],
+                mean_actions: vec![m, 0.0],
+                taken_actions: vec![taken, 0.0],
+            };
+            let status = if reached { EpisodeStatus::Goal } else { EpisodeStatus::TimeLimit };
+            let ep = Episode { actions: 1, status, ret: -0.01 + r1 + if reached { 0.0 } else { -10.0 }, r_max: r1 };
+            eps.push((ep, traj));
+        }
+        let fin: Vec<Finished> = eps
+            .iter()
+            .map(|(e, t)| Finished { cell: 0, start: cfg.rl_start, episode: e, trajectory: t, sigma: (0.3, 0.0) })
+            .collect();
+        update_learner(&mut learner, &cfg, &u, &demo, &fin, n, 1000 + n as u64);
+        assert!(learner.stopped.is_none(), "{:?}", learner.stopped);
+    }
+    let m = mean(&learner, &mut scratch);
+    (before, rate(m, &mut eval_rng), m)
+}
+
+#[test]
+fn the_update_learns_from_goal_episodes_and_a_flipped_update_does_not() {
+    let (before, after, m) = bandit(1.0);
+    assert!(before < 0.15, "the SL policy rarely reaches the goal: {before}");
+    assert!(after >= before + 0.4, "learning must raise the noisy actor's goal rate by 0.4: {before} -> {after} (action {m})");
+    assert!((m - 0.8).abs() < 0.2, "the noise-free action moves to the goal: {m}");
+    let (b2, a2, m2) = bandit(-1.0);
+    assert!(a2 <= b2 + 0.05, "imitating the opposite of the successes must not help: {b2} -> {a2} (action {m2})");
+}
+
+fn setup() -> (Scene, viewteach::model::Model, Vec<viewteach::demo::Demo>) {
+    let mut scene = Scene::load("scenes/push.toml").unwrap();
+    scene.learning.sl_epochs = 300;
+    scene.learning.t_max = 90;
+    let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+    let b = demo.to_bytes().unwrap();
+    let m = train_supervised(&scene, &[("push.demo".into(), demo.clone(), bytes_hash(&b))], 1, |_, _| {}).unwrap().model;
+    (scene, m, vec![demo])
+}
+
+fn small(scene: &Scene, blind: bool) -> SilConfig {
+    let mut c = SilConfig::for_scene(scene, CubeStart { x: 0.0, y: 0.01, yaw: 0.0 }, 2, 5);
+    c.episodes = 8;
+    c.per_round = 4;
+    c.components = Components { views: false, ..Components::ALL };
+    c.blind_true_state = blind;
+    c
+}
+
+/// Everything the learner decides (ends, kept episodes, curriculum, targets) is view-based:
+/// the same run with the cube's true pose replaced by NaN in every recorded step gives the
+/// same weights, bit for bit, and the same logs.
+#[test]
+fn the_learner_never_reads_the_cubes_true_pose() {
+    let (scene, m, demos) = setup();
+    let stop = AtomicBool::new(false);
+    let mut seeing = SilRun::new(&m, small(&scene, false));
+    run_sil(&scene, &m, &demos, &mut seeing, &stop, 1.0, |_| {}).unwrap();
+    let mut blind = SilRun::new(&m, small(&scene, true));
+    run_sil(&scene, &m, &demos, &mut blind, &stop, 1.0, |_| {}).unwrap();
+    for (a, b) in seeing.learners.iter().zip(&blind.learners) {
+        assert!(a.stopped.is_none() && b.stopped.is_none(), "{:?} {:?}", a.stopped, b.stopped);
+        assert_eq!(a.policy.net, b.policy.net, "weights differ when the true pose is hidden");
+        let no_wall = |l: &[viewteach::rl::EpisodeLog]| l.iter().map(|e| viewteach::rl::EpisodeLog { wall: 0.0, ..*e }).collect::<Vec<_>>();
+        assert_eq!(no_wall(&a.log), no_wall(&b.log));
+        assert_eq!(a.tries, b.tries);
+    }
+    // The runs did something: two rounds of four episodes per learner, from several starts.
+    assert_eq!(seeing.learners[0].log.len(), 8);
+    let distinct: std::collections::HashSet<(u32, u32)> =
+        seeing.learners[0].starts.iter().map(|s| (s.x.to_bits(), s.y.to_bits())).collect();
+    assert!(distinct.len() >= 4, "slot 0 from the RL start, the others over the region: {distinct:?}");
+    assert!(seeing.learners[0].starts.iter().step_by(4).all(|s| (s.x, s.y) == (0.0, 0.01)));
+    assert_ne!(seeing.learners[0].policy.net, m.policy.net, "the learner was updated");
+}
