@@ -431,8 +431,8 @@ pub struct RlArgs {
     pub checkpoint_every: usize,
     /// Which learner.
     pub algo: Algo,
-    /// For [`Algo::Vsil`]: which of its changes are on.
-    pub components: crate::sil::Components,
+    /// For [`Algo::Vsil`]: which of its changes are on (None: the scene's choice).
+    pub components: Option<crate::sil::Components>,
     /// For [`Algo::Vsil`]: episodes per learner per update.
     pub per_round: usize,
 }
@@ -592,7 +592,7 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
     check_start_clear(scene, start, "--start")?;
     let mut cfg = SilConfig::for_scene(scene, start, a.learners.max(1), a.seed);
     cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
-    cfg.components = a.components;
+    cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
     cfg.per_round = a.per_round.max(1);
     cfg.schedule = a.schedule;
     let slots = cfg.learners * cfg.per_round;

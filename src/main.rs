@@ -184,9 +184,9 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = AlgoArg::Paper)]
         algo: AlgoArg,
         /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views
-        /// (or all, none) — for ablations.
-        #[arg(long, default_value = "all")]
-        components: String,
+        /// (or all, none) — for ablations. Default: the scene's `learning.vsil_components`.
+        #[arg(long)]
+        components: Option<String>,
         /// vsil only: episodes per learner per update.
         #[arg(long, default_value_t = 8)]
         per_round: usize,
@@ -244,6 +244,26 @@ enum Cmd {
         algo: AlgosArg,
         /// Report folder.
         #[arg(long, default_value = "report")]
+        out: PathBuf,
+    },
+    /// Ablation of the RL learner: the paper's algorithm, each change of `--algo vsil` alone,
+    /// and all of them, same SL model, seeds and budget; every learner scored on the scene's
+    /// evaluation grid → DIR/ablation.md.
+    Ablate {
+        /// Scene file.
+        #[arg(default_value = "scenes/push.toml")]
+        scene: PathBuf,
+        /// Learners per variant.
+        #[arg(long, default_value_t = 4)]
+        learners: usize,
+        /// Episodes per learner (default: Table I's N_max).
+        #[arg(long)]
+        episodes: Option<usize>,
+        /// Run seed.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
+        /// Output folder.
+        #[arg(long)]
         out: PathBuf,
     },
     /// Physics soak: thousands of episodes of random actions; counts non-finite states,
@@ -505,7 +525,7 @@ fn run(cli: Cli) -> Result<(), String> {
                     AlgoArg::Paper => commands::Algo::Paper,
                     AlgoArg::Vsil => commands::Algo::Vsil,
                 },
-                components: viewteach::sil::Components::parse(&components)?,
+                components: components.as_deref().map(viewteach::sil::Components::parse).transpose()?,
                 per_round,
             };
             commands::rl_cmd(&args, &STOP).map(|_| ())
@@ -518,6 +538,11 @@ fn run(cli: Cli) -> Result<(), String> {
             let scene = load(scene)?;
             init_threads(threads);
             viewteach::eval::distance_plot(&scene, &out)
+        }
+        Cmd::Ablate { scene, learners, episodes, seed, out } => {
+            init_threads(threads);
+            let size = viewteach::reproduce::Size { learners: learners.max(1), episodes, grid: None, algo: viewteach::reproduce::Algos::Both };
+            viewteach::reproduce::ablate(&scene, &out, size, seed, &STOP).map(|_| ())
         }
         Cmd::Reproduce { task, quick, learners, episodes, seed, algo, out } => {
             let algo = match algo {

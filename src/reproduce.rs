@@ -75,6 +75,7 @@ fn rl_and_score(
     size: Size,
     seed: u64,
     algo: commands::Algo,
+    components: crate::sil::Components,
     dir: PathBuf,
     starts: &[CubeStart],
     stop: &AtomicBool,
@@ -95,7 +96,7 @@ fn rl_and_score(
         demos: vec![demo_path.to_path_buf()],
         checkpoint_every: 25,
         algo,
-        components: crate::sil::Components::ALL,
+        components: Some(components),
         per_round: 8,
     };
     let sum = commands::rl_cmd(&args, stop)?;
@@ -197,7 +198,8 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let mut runs = Vec::new();
     for &al in &algos {
         let sub = if algos.len() == 1 { run_dir.clone() } else { dir.join(format!("rl-{}", algo_name(al))) };
-        runs.push(rl_and_score(&scene, scene_path, &sl, &demo_path, rl, size, seed, al, sub, &grid_starts, stop)?);
+        let comps = crate::sil::Components::for_scene(&scene);
+        runs.push(rl_and_score(&scene, scene_path, &sl, &demo_path, rl, size, seed, al, comps, sub, &grid_starts, stop)?);
     }
     // The recommended learner's run is the one the figures show when both ran.
     let main_run = runs.last().expect("at least one algorithm");
@@ -361,4 +363,79 @@ pub fn reproduce(which: Which, quick: bool, size: Size, out: &Path, seed: u64, s
     crate::io::write_atomic(&path, md.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))?;
     println!("wrote {} ({secs:.0} s)", path.display());
     Ok(path)
+}
+
+/// `viewteach ablate`: the paper's algorithm, each change of `--algo vsil` alone on top of the
+/// paper's targets, and all of them, from one SL model with the same seeds and budget; every
+/// learner scored on the scene's evaluation grid by the true state. Writes `out/ablation.md`
+/// (and each run's folder) and returns the table.
+pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool) -> Result<String, String> {
+    use crate::sil::Components;
+    let t0 = std::time::Instant::now();
+    let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
+    let dir = out.to_path_buf();
+    std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
+    let start = crate::app::scene_start(&scene);
+    let demo_path = dir.join("demo.demo");
+    let demo = crate::teach::scripted_demos(&scene, &[start]).remove(0);
+    demo.save(&demo_path).map_err(|e| e.to_string())?;
+    let sl = dir.join("sl.model");
+    let m = commands::train(&scene, &[demo_path.clone()], &sl, seed)?;
+    let rl = scene.demo.rl_start.unwrap_or([start.x + 0.03, start.y]);
+    let starts = crate::eval::Grid::default_for(&scene).starts(&scene);
+    let sl_reports = crate::eval::evaluate(&scene, &m, &starts, "SL");
+    let sl_count = sl_reports.iter().filter(|e| e.success).count();
+    let none = Components { curriculum: false, self_imitation: false, actor_critic: true, views: false };
+    let variants: Vec<(String, commands::Algo, Components)> = vec![
+        ("paper (eqs. 4–16)".into(), commands::Algo::Paper, Components::ALL),
+        ("+ starts over the region (curriculum)".into(), commands::Algo::Vsil, Components { curriculum: true, ..none }),
+        ("+ self-imitation of view-based goals".into(), commands::Algo::Vsil, Components { self_imitation: true, ..none }),
+        ("+ PCA refitted on exploration views".into(), commands::Algo::Vsil, Components { views: true, ..none }),
+        ("all (`--algo vsil`)".into(), commands::Algo::Vsil, Components::ALL),
+        ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
+    ];
+    let n_max = size.episodes.unwrap_or(scene.learning.n_max);
+    let mut md = format!(
+        "# Ablation: {}\n\n{} learners × {n_max} episodes each, seeds {seed}..{}, from the RL start ({:.3}, {:.3}); every learner scored by the true state on the scene's {}-pose evaluation grid. SL (one demonstration) succeeds from {sl_count} of them.\n\n| variant | components | p (after N_max) | grid successes per learner: min / median / max | learners ≥ 3 × SL | mean return from the RL start, first → last 25 | wall time |\n|---|---|---:|---|---:|---|---:|\n",
+        scene.meta.name,
+        size.learners,
+        seed + size.learners as u64 - 1,
+        rl[0],
+        rl[1],
+        starts.len()
+    );
+    let mut seen = Vec::new();
+    for (i, (label, algo, comps)) in variants.iter().enumerate() {
+        if seen.contains(&(*algo, *comps)) {
+            continue;
+        }
+        seen.push((*algo, *comps));
+        let t = std::time::Instant::now();
+        let sub = dir.join(format!("{i}-{}", if *algo == commands::Algo::Paper { "paper".to_string() } else { comps.name().replace(',', "-") }));
+        let r = rl_and_score(&scene, scene_path, &sl, &demo_path, rl, size, seed, *algo, *comps, sub, &starts, stop)?;
+        let mut c: Vec<usize> = r.counts.iter().map(|c| c.0).collect();
+        c.sort();
+        let json = std::fs::read_to_string(r.dir.join("summary.json")).unwrap_or_default();
+        let num = |k: &str| json.split(&format!("\"{k}\":")).nth(1).and_then(|t| t.split([',', '}']).next()).and_then(|v| v.parse::<f32>().ok()).unwrap_or(f32::NAN);
+        let _ = writeln!(
+            md,
+            "| {label} | {} | {:.2} | {} / {} / {} | {} of {} | {:.2} → {:.2} | {:.0} s |",
+            if *algo == commands::Algo::Paper { "–".to_string() } else { comps.name() },
+            r.sum.p,
+            c[0],
+            c[c.len() / 2],
+            c[c.len() - 1],
+            c.iter().filter(|&&x| x >= 3 * sl_count.max(1)).count(),
+            c.len(),
+            num("return_first_25"),
+            num("return_last_25"),
+            t.elapsed().as_secs_f64()
+        );
+        crate::io::write_atomic(&dir.join("ablation.md"), md.as_bytes()).map_err(|e| e.to_string())?;
+    }
+    let _ = writeln!(md, "\nWall time {:.0} s on {} thread(s); git commit {}.", t0.elapsed().as_secs_f64(), rayon::current_num_threads(), run_cmd(&["git", "rev-parse", "--short", "HEAD"]));
+    crate::io::write_atomic(&dir.join("ablation.md"), md.as_bytes()).map_err(|e| e.to_string())?;
+    println!("{md}");
+    let _ = m;
+    Ok(md)
 }

@@ -152,6 +152,10 @@ pub struct LearningConfig {
     /// keeps the one it was trained with.
     #[serde(default)]
     pub pca_precision: vt_pca::Precision,
+    /// Which changes `rl --algo vsil` and `reproduce` use by default for this scene: a comma
+    /// list of `curriculum`, `sil`, `ac`, `views` (optional; default all). Not in the paper.
+    #[serde(default)]
+    pub vsil_components: Option<String>,
 }
 
 fn default_lr() -> f32 {
@@ -344,6 +348,11 @@ impl Scene {
         }
         if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
             return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
+        }
+        if let Some(c) = &l.vsil_components {
+            if let Err(e) = crate::sil::Components::parse(c) {
+                return bad("learning.vsil_components", e.replace("--components: ", ""));
+            }
         }
         if !(0.0..=1.0).contains(&l.td_lambda) {
             return bad("learning.td_lambda", format!("must be in [0, 1], got {}", l.td_lambda));

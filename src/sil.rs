@@ -81,6 +81,11 @@ impl Components {
     /// Every change on.
     pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true };
 
+    /// The scene's choice (`[learning] vsil_components`), else all.
+    pub fn for_scene(scene: &Scene) -> Components {
+        scene.learning.vsil_components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
+    }
+
     /// Parses a comma list of `curriculum`, `sil`, `ac`, `views` (or `all`, `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
         let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false };
