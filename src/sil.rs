@@ -14,11 +14,14 @@
 //!    the hand executed, critic target the discounted return to go (eqs. 2–3 on its rewards).
 //!    The learner keeps the newest `keep_per_cell` such episodes per start cell, so what
 //!    exploration found is not lost by the next update, and one cell cannot crowd out the others.
-//! 3. **Views** (`views`): the PCA of eq. (1) is refitted on the demonstration images plus the
-//!    frames of noisy SL episodes from starts over the region, and the network is retrained by
-//!    BPM on the demonstrations in that basis before RL ([`refit_on_views`]). One straight
-//!    demonstration gives a basis with no mode for what it never shows (for pushing: the cube's
-//!    y offset), so the state cannot tell y = +1 cm from −1 cm.
+//! 3. **Views** (`views`): before RL, the PCA basis of eq. (1) is extended by components
+//!    fitted on the residuals of frames of noisy SL episodes from starts over the region, and
+//!    the network gets zero weights on them ([`refit_on_views`]): the SL policy is unchanged,
+//!    bit for bit, and RL can learn to use what the demonstration never showed. One straight
+//!    demonstration gives a basis with no mode for it (for pushing: the cube's y offset), so the
+//!    state cannot tell y = +1 cm from −1 cm. (Refitting the whole basis on demonstration and
+//!    views instead was measured and rejected: with pick-and-place's 10 components the views'
+//!    variation took them over and the SL policy failed from all 45 grid starts.)
 //!
 //! The paper's targets (eqs. 4, 5, 11, with the scene's TD(λ)) are still computed for every
 //! episode (`actor_critic`) and trained on together with the demonstrations' signals.
@@ -43,11 +46,11 @@ use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, ste
 use vt_learning::targets::demo_values;
 use vt_learning::{Episode, EpisodeStatus, TargetParams, Trajectory, episode_targets};
 use vt_physics::CubeStart;
-use vt_policy::{Agent, Mlp, Policies, Policy, TrainSet, Trainer};
+use vt_policy::{Agent, Policies, Policy, TrainSet, Trainer};
 
 use crate::demo::Demo;
 use crate::eval::Grid;
-use crate::learn::{build_agent_app, streams, teaching_signals};
+use crate::learn::{build_agent_app, teaching_signals};
 use crate::model::Model;
 use crate::rl::{EpisodeLog, LOSS_LIMIT, Timing};
 use crate::scene::{Scene, SecondAxis};
@@ -562,10 +565,11 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
     }
 }
 
-/// Change 3 ([`Components::views`]): a copy of `model` whose PCA (eq. 1) is fitted on the
-/// demonstration images plus frames of `episodes` noisy SL episodes from starts drawn over
-/// `region` (every `stride`-th frame), and whose network is retrained by BPM on the
-/// demonstrations' teaching signals (eqs. 2–3) in that basis, from the model's seed. The
+/// Change 3 ([`Components::views`]): a copy of `model` whose PCA basis (eq. 1) is extended by
+/// the top principal axes of what it cannot represent in the frames of `episodes` noisy SL
+/// episodes from starts drawn over `region` (every `stride`-th frame; [`vt_pca::extend`]):
+/// max(N_PC − k, ⌈k/2⌉) more components for a basis of k. The network gets zero weights on
+/// them ([`vt_policy::Mlp::with_inputs_inserted`]), so the policy acts exactly as before. The
 /// episodes explore as the paper's first RL episode does (σ_normal, σ_e = C). Only images are
 /// used: the starts place the cube, the frames are what the camera saw.
 pub fn refit_on_views(
@@ -614,33 +618,21 @@ pub fn refit_on_views(
         tick += 1;
     }
     let n = images.len() / np;
-    progress(&format!("views: PCA of {n} images"));
-    let fit = vt_pca::fit(&images, n, np, l.n_pc).map_err(|e| e.to_string())?;
+    // Half as many components again as the demonstrations gave, or up to N_PC when more.
+    let k0 = model.pca.n_pc;
+    let extra = l.n_pc.saturating_sub(k0).max(k0.div_ceil(2));
+    progress(&format!("views: {extra} more components from the residuals of {n} images"));
+    let fit = vt_pca::extend(&model.pca, &images, n, extra).map_err(|e| e.to_string())?;
     let mut pca = fit.model;
     pca.set_precision(l.pca_precision)?;
-    let mut init = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::INIT));
-    let net = Mlp::new(pca.n_pc + a, l.n_hidden, a + 1, &mut init);
-    let mut policy = Policy { net, score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(), ..model.policy.clone() };
-    let set = teaching_signals(scene, &pca, &policy, demos);
-    let mut trainer = Trainer::new(&policy.net);
-    let mut srng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::SL_SHUFFLE));
-    progress("views: BPM on the demonstrations");
-    let mut curve = Vec::with_capacity(l.sl_epochs);
-    for _ in 0..l.sl_epochs {
-        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
-        curve.push(c.first().copied().unwrap_or(f32::NAN));
-        if crate::app::stop_requested() {
-            return Err("interrupted while refitting on views".into());
-        }
-    }
-    if !policy.net.is_finite() {
-        return Err("training on the refitted views diverged".into());
-    }
+    let k1 = pca.n_pc - k0;
+    // The SL network, with zero weights on the new components: the same policy, bit for bit.
+    let policy = Policy { net: model.policy.net.with_inputs_inserted(k0, k1), ..model.policy.clone() };
+    let episodes = starts.len();
     Ok(Model {
         pca,
         policy,
-        loss_curve: curve,
-        stage: format!("supervised on a PCA refitted with {episodes} exploring episodes' views ({n} images)"),
+        stage: format!("{}; PCA extended by {k1} components from {episodes} exploring episodes' views ({n} images)", model.stage),
         ..model.clone()
     })
 }

@@ -161,7 +161,21 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
             *d = p as f64 / 255.0 - m;
         }
     });
-    let xm = MatRef::from_row_major_slice(&x, n, n_pixel);
+    let (basis, eigenvalues, rank) = principal_axes(&x, n, n_pixel, n_pc)?;
+    let k = eigenvalues.len();
+    let warning =
+        (k < n_pc).then(|| format!("N_PC = {n_pc} requested, but {n} centred images have rank {rank}: using {k} principal components"));
+    let mean32: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
+    let mut model = PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k], int8: None };
+    model.offset = model.compute_offset();
+    Ok(Fit { model, warning })
+}
+
+/// The top `n_pc` principal axes of the centred rows `x` (`n × n_pixel`, f64) by the Gram
+/// matrix's eigen-decomposition (eq. 1): the axes `[n_pixel × k]` row-major (f32, each sign
+/// fixed so its largest-magnitude pixel is positive), their variances, and the rank of `x`.
+fn principal_axes(x: &[f64], n: usize, n_pixel: usize, n_pc: usize) -> Result<(Vec<f32>, Vec<f32>, usize), PcaError> {
+    let xm = MatRef::from_row_major_slice(x, n, n_pixel);
     // Gram matrix G = X Xᵀ (n × n).
     let mut g = faer::Mat::<f64>::zeros(n, n);
     matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::Seq);
@@ -176,8 +190,6 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     let order: Vec<usize> = (0..n).rev().filter(|&i| s[i] > lam_max * 1e-9).collect();
     let rank = order.len().min(n - 1);
     let k = n_pc.min(rank);
-    let warning =
-        (k < n_pc).then(|| format!("N_PC = {n_pc} requested, but {n} centred images have rank {rank}: using {k} principal components"));
     // u_i = Xᵀ v_i / sqrt(λ_i), laid out [P × k] row-major.
     let mut v = faer::Mat::<f64>::zeros(n, k);
     for (c, &i) in order.iter().take(k).enumerate() {
@@ -206,9 +218,47 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     }
     let basis: Vec<f32> = basis64.iter().map(|&b| b as f32).collect();
     let eigenvalues: Vec<f32> = order.iter().take(k).map(|&i| (s[i] / (n - 1) as f64) as f32).collect();
-    let mean32: Vec<f32> = mean.iter().map(|&m| m as f32).collect();
-    let mut model = PcaModel { n_pixel, n_pc: k, mean: mean32, basis, eigenvalues, offset: vec![0.0; k], int8: None };
+    Ok((basis, eigenvalues, rank))
+}
+
+/// Eq. (1)'s basis of `base` extended by up to `extra` components fitted on what `base` cannot
+/// represent in `n` more images: each image is centred by `base`'s I_avg, its projection onto
+/// `base`'s components is removed, and the top principal axes of these residuals are appended
+/// (orthogonal to `base`'s by construction). `base`'s mean, components and eigenvalues are kept
+/// as they were, so the factor scores of the original components do not change.
+pub fn extend(base: &PcaModel, images: &[u8], n: usize, extra: usize) -> Result<Fit, PcaError> {
+    let p = base.n_pixel;
+    assert_eq!(images.len(), n * p, "images buffer");
+    if n < 2 {
+        return Err(PcaError::TooFewImages(n));
+    }
+    faer::set_global_parallelism(Par::Seq);
+    let k0 = base.n_pc;
+    let mut x = vec![0f64; n * p];
+    x.par_chunks_mut(p).zip(images.par_chunks_exact(p)).for_each(|(row, img)| {
+        for ((d, &px), m) in row.iter_mut().zip(img).zip(&base.mean) {
+            *d = px as f64 / 255.0 - *m as f64;
+        }
+    });
+    // Residuals X − (X U) Uᵀ, two products.
+    let u64: Vec<f64> = base.basis.iter().map(|&b| b as f64).collect();
+    let um = MatRef::from_row_major_slice(&u64, p, k0);
+    let mut w = faer::Mat::<f64>::zeros(n, k0);
+    matmul(w.as_mut(), Accum::Replace, MatRef::from_row_major_slice(&x, n, p), um, 1.0, Par::Seq);
+    matmul(MatMut::from_row_major_slice_mut(&mut x, n, p), Accum::Add, w.as_ref(), um.transpose(), -1.0, Par::Seq);
+    let (more, lam, _) = principal_axes(&x, n, p, extra)?;
+    let k1 = lam.len();
+    let k = k0 + k1;
+    let mut basis = vec![0f32; p * k];
+    for q in 0..p {
+        basis[q * k..q * k + k0].copy_from_slice(&base.basis[q * k0..(q + 1) * k0]);
+        basis[q * k + k0..(q + 1) * k].copy_from_slice(&more[q * k1..(q + 1) * k1]);
+    }
+    let mut eigenvalues = base.eigenvalues.clone();
+    eigenvalues.extend_from_slice(&lam);
+    let mut model = PcaModel { n_pixel: p, n_pc: k, mean: base.mean.clone(), basis, eigenvalues, offset: vec![0.0; k], int8: None };
     model.offset = model.compute_offset();
+    let warning = (k1 < extra).then(|| format!("{extra} extra components requested, the residuals gave {k1}"));
     Ok(Fit { model, warning })
 }
 

@@ -88,6 +88,22 @@ impl Mlp {
         [&self.w1, &self.b1, &self.w2, &self.b2].iter().all(|v| v.iter().all(|x| x.is_finite()))
     }
 
+    /// The same network with `count` new inputs inserted before input `at`, their weights
+    /// zero: every output is unchanged, bit for bit, whatever the new inputs hold (each hidden
+    /// unit's sum gains only exact zeros), and training can then grow their weights.
+    pub fn with_inputs_inserted(&self, at: usize, count: usize) -> Mlp {
+        assert!(at <= self.n_in, "insert position");
+        let n_in = self.n_in + count;
+        let mut w1 = Vec::with_capacity(self.n_hidden * n_in);
+        for h in 0..self.n_hidden {
+            let row = &self.w1[h * self.n_in..(h + 1) * self.n_in];
+            w1.extend_from_slice(&row[..at]);
+            w1.extend(std::iter::repeat_n(0.0, count));
+            w1.extend_from_slice(&row[at..]);
+        }
+        Mlp { n_in, w1, ..self.clone() }
+    }
+
     /// Forward pass: fills `s.hidden` and `s.out` from input `x`.
     pub fn forward(&self, x: &[f32], s: &mut Scratch) {
         assert_eq!(x.len(), self.n_in, "input size");
@@ -241,6 +257,21 @@ mod tests {
     use super::*;
     use rand::SeedableRng;
     use rand::rngs::Xoshiro256PlusPlus;
+
+    #[test]
+    fn inserted_inputs_with_zero_weights_change_nothing() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(5);
+        let net = Mlp::new(4, 6, 2, &mut rng);
+        let wide = net.with_inputs_inserted(2, 3);
+        assert_eq!((wide.n_in, wide.w1.len()), (7, 42));
+        let (mut s, mut sw) = (Scratch::new(&net), Scratch::new(&wide));
+        net.forward(&[0.3, -0.2, 0.9, 0.1], &mut s);
+        wide.forward(&[0.3, -0.2, 5.0, -7.0, 1e3, 0.9, 0.1], &mut sw);
+        assert_eq!(s.out, sw.out, "bit for bit, whatever the new inputs hold");
+        assert_eq!(&wide.w1[..2], &net.w1[..2]);
+        assert_eq!(&wide.w1[2..5], &[0.0; 3]);
+        assert_eq!(&wide.w1[5..7], &net.w1[2..4]);
+    }
 
     #[test]
     fn gradients_match_finite_differences() {
