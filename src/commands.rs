@@ -743,19 +743,7 @@ pub fn eval_cmd(
         panels.push(("after RL".into(), b));
     }
     let secs = t0.elapsed().as_secs_f64();
-    let base = crate::app::scene_start(&scene);
-    let second = |s: CubeStart| if g.axis == crate::scene::SecondAxis::Y { s.y } else { s.yaw };
-    let mut marks = vec![(base.x, second(base), "demonstration start", [30u8, 60, 220])];
-    if let Some([x, y]) = rl_start {
-        let s = CubeStart { x, y, yaw: base.yaw };
-        marks.push((s.x, second(s), "RL start", [150, 40, 170]));
-    }
-    let note = format!(
-        "goal: cube centre at ({:.1}, {:.1}) cm, tolerance {:.1} cm",
-        scene.goal.position[0] * 100.0,
-        scene.goal.position[1] * 100.0,
-        scene.goal.tolerance * 100.0
-    );
+    let (marks, note) = map_marks(&scene, &g, rl_start);
     let refs: Vec<(&str, &[crate::learn::EpisodeReport])> = panels.iter().map(|(t, r)| (t.as_str(), r.as_slice())).collect();
     let counts = success_map(&out.join("success-map.png"), &g, &refs, &marks, &note)?;
     for ((t, r), c) in panels.iter().zip(&counts) {
@@ -769,4 +757,52 @@ pub fn eval_cmd(
         out.join("success-map.png").display()
     );
     Ok(counts)
+}
+
+/// The rings (demonstration start, and the RL start when given) and the goal note of a success
+/// map, as `viewteach eval` draws them.
+pub fn map_marks(scene: &Scene, g: &crate::eval::Grid, rl_start: Option<[f32; 2]>) -> (Vec<(f32, f32, &'static str, [u8; 3])>, String) {
+    let base = crate::app::scene_start(scene);
+    let second = |s: CubeStart| if g.axis == crate::scene::SecondAxis::Y { s.y } else { s.yaw };
+    let mut marks = vec![(base.x, second(base), "demonstration start", [30u8, 60, 220])];
+    if let Some([x, y]) = rl_start {
+        let s = CubeStart { x, y, yaw: base.yaw };
+        marks.push((s.x, second(s), "RL start", [150, 40, 170]));
+    }
+    let note = format!(
+        "goal: cube centre at ({:.1}, {:.1}) cm, tolerance {:.1} cm",
+        scene.goal.position[0] * 100.0,
+        scene.goal.position[1] * 100.0,
+        scene.goal.tolerance * 100.0
+    );
+    (marks, note)
+}
+
+/// One model over a grid, as `viewteach eval` without `--compare` runs it: the reports by start
+/// (row-major, x fastest) and, when `out` is given, `out/eval.csv` and `out/success-map.png`.
+/// For callers that want the outcomes as data (the Python package).
+pub fn eval_grid(
+    m: &Model,
+    scene: &Scene,
+    g: &crate::eval::Grid,
+    rl_start: Option<[f32; 2]>,
+    out: Option<&Path>,
+) -> Result<(Vec<CubeStart>, Vec<EpisodeReport>), String> {
+    let starts = g.starts(scene);
+    crate::limits::check(
+        &format!("evaluating {} poses", starts.len()),
+        crate::limits::world_bytes(scene, starts.len().min(crate::eval::CHUNK), false) + 256 * starts.len() as u64,
+        "use a coarser grid",
+    )?;
+    let r = crate::eval::evaluate(scene, m, &starts, "model");
+    if r.len() < starts.len() {
+        return Err(format!("interrupted after {} of {} poses: nothing written", r.len(), starts.len()));
+    }
+    if let Some(out) = out {
+        std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+        crate::eval::write_csv(&out.join("eval.csv"), &starts, &r)?;
+        let (marks, note) = map_marks(scene, g, rl_start);
+        crate::eval::success_map(&out.join("success-map.png"), g, &[(m.stage.as_str(), r.as_slice())], &marks, &note)?;
+    }
+    Ok((starts, r))
 }

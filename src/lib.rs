@@ -9,6 +9,7 @@ pub mod app;
 pub mod bench;
 pub mod commands;
 pub mod demo;
+pub mod env;
 pub mod eval;
 pub mod io;
 pub mod learn;
