@@ -8,11 +8,12 @@
 //! ([`vt_physics::reset_world`]), and keeps per-slot counters (actions taken, episodes begun).
 //! Must not touch: agents, learning, the RL driver (`rl.rs`), which have their own worlds.
 //!
-//! Timing matches the engine's agent worlds ([`crate::learn::build_agent_app`]): an episode's
-//! first observation is the frame after one tick with a zero action (as `play` and the
-//! teaching recorder see it), so replaying a demonstration's actions reproduces its frames bit
-//! for bit. Each later step applies Δx = clamp(a, −1, 1) · increment to the active DOFs (the
-//! actor's units, `Policy::to_full`), ticks once, and scores the new frame.
+//! Timing: an episode's first observation is its view at the start pose, before any physics
+//! step (as the RL driver's `reset_round` renders it). Each step applies
+//! Δx = clamp(a, −1, 1) · increment to the active DOFs (the actor's units, `Policy::to_full`),
+//! ticks once (physics, render) and scores the new frame. The engine's own episodes (`play`,
+//! the teaching recorder) first tick once with a zero action, so replaying a demonstration's
+//! actions after one zero-action step reproduces its frames bit for bit.
 //!
 //! Autoreset (Gymnasium `AutoresetMode.NEXT_STEP`): a step that ends an episode returns its
 //! last observation; the *next* step ignores that slot's action, starts a new episode (a new
@@ -148,6 +149,10 @@ pub struct VecEnv {
     pending_reset: Vec<bool>,
     current_start: Vec<CubeStart>,
     deltas: Vec<[f32; N_DOF]>,
+    /// Scratch: the slots reset in this step.
+    resets: Vec<bool>,
+    /// Every slot (all true).
+    all: Vec<bool>,
 }
 
 /// Why an environment cannot be built or stepped.
@@ -200,6 +205,8 @@ impl VecEnv {
             pending_reset: vec![true; n],
             current_start: first,
             deltas: vec![[0.0; N_DOF]; n],
+            resets: vec![false; n],
+            all: vec![true; n],
         })
     }
 
@@ -266,9 +273,9 @@ impl VecEnv {
             self.episode.fill(0);
         }
         let slots: Vec<bool> = (0..self.n).map(|k| mask.is_none_or(|m| m[k])).collect();
-        self.deltas.fill([0.0; N_DOF]);
         self.begin_episodes(&slots);
-        self.tick(obs, out, &slots);
+        vt_camera::render_slots(self.app.world_mut(), &slots);
+        self.score(obs, out, &slots, &slots);
         Ok(())
     }
 
@@ -287,7 +294,9 @@ impl VecEnv {
             )));
         }
         self.check_obs(obs)?;
-        let resets = self.pending_reset.clone();
+        // Scratch sized once (no allocation per step).
+        let mut resets = std::mem::take(&mut self.resets);
+        resets.copy_from_slice(&self.pending_reset);
         for k in 0..self.n {
             let mut d = [0.0; N_DOF];
             if !resets[k] {
@@ -297,10 +306,15 @@ impl VecEnv {
             }
             self.deltas[k] = d;
         }
+        self.tick();
         if resets.iter().any(|r| *r) {
+            // The tick stepped these worlds with a zero action; they start afresh now.
             self.begin_episodes(&resets);
+            vt_camera::render_slots(self.app.world_mut(), &resets);
         }
-        self.tick(obs, out, &resets);
+        let all = std::mem::take(&mut self.all);
+        self.score(obs, out, &all, &resets);
+        (self.resets, self.all) = (resets, all);
         Ok(())
     }
 
@@ -378,29 +392,35 @@ impl VecEnv {
         }
     }
 
-    /// Applies `self.deltas`, runs one tick and scores every slot; `reset[k]` marks slots whose
-    /// episode began this tick (reward 0, no end, t = 0).
-    fn tick(&mut self, obs: &mut [u8], out: &mut EnvOutput, reset: &[bool]) {
+    /// Applies `self.deltas` and runs one tick (physics, render).
+    fn tick(&mut self) {
         let world = self.app.world_mut();
-        {
-            let mut q = world.query_filtered::<(&Slot, &mut HandCommand), With<Hand>>();
-            for (slot, mut cmd) in q.iter_mut(world) {
-                cmd.delta = self.deltas[slot.index()];
-            }
+        let mut q = world.query_filtered::<(&Slot, &mut HandCommand), With<Hand>>();
+        for (slot, mut cmd) in q.iter_mut(world) {
+            cmd.delta = self.deltas[slot.index()];
         }
         self.app.update();
+    }
+
+    /// Copies every frame into `obs` and scores the slots of `touched`; `reset[k]` marks slots
+    /// whose episode began now (reward 0, no end, t = 0). Untouched slots keep their outputs.
+    fn score(&mut self, obs: &mut [u8], out: &mut EnvOutput, touched: &[bool], reset: &[bool]) {
         let world = self.app.world_mut();
         {
             let mut q = world.query_filtered::<(&Slot, &HandState, &PhysicsHealth), With<Hand>>();
             for (s, h, health) in q.iter(world) {
-                out.dof[s.index()] = h.dof;
-                out.aborted[s.index()] = health.fault.is_some();
+                if touched[s.index()] {
+                    out.dof[s.index()] = h.dof;
+                    out.aborted[s.index()] = health.fault.is_some();
+                }
             }
             let mut q = world.query_filtered::<(&Slot, &CubeState), With<Cube>>();
             for (s, c) in q.iter(world) {
                 let p = c.pose;
-                out.cube[s.index()] =
-                    [p.translation.x, p.translation.y, p.translation.z, p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w];
+                if touched[s.index()] {
+                    out.cube[s.index()] =
+                        [p.translation.x, p.translation.y, p.translation.z, p.rotation.x, p.rotation.y, p.rotation.z, p.rotation.w];
+                }
             }
         }
         let frames = world.resource::<FrameBatch>();
@@ -410,9 +430,16 @@ impl VecEnv {
         {
             use rayon::prelude::*;
             let goal = &self.goal.image;
-            out.d_image.par_iter_mut().zip(frames.pixels.par_chunks(np)).for_each(|(d, img)| *d = image_distance(img, goal));
+            out.d_image.par_iter_mut().zip(frames.pixels.par_chunks(np)).zip(touched.par_iter()).for_each(|((d, img), t)| {
+                if *t {
+                    *d = image_distance(img, goal)
+                }
+            });
         }
         for k in 0..self.n {
+            if !touched[k] {
+                continue;
+            }
             let dof = out.dof[k];
             out.d_hand[k] = hand_distance([dof[0], dof[1], dof[2]], self.goal.hand);
             let r = reward(l.alpha_i, l.alpha_h, out.d_image[k], out.d_hand[k]);

@@ -290,3 +290,22 @@ pub fn render_views(
         c.render += t0.elapsed().as_secs_f64();
     }
 }
+
+/// Re-renders only the views of the slots marked in `slots` (the others keep their frames):
+/// for a driver that restarts some episodes between ticks (`viewteach::env`). The pixels are
+/// those [`render_views`] would draw for the same poses.
+pub fn render_slots(world: &mut World, slots: &[bool]) {
+    world.resource_scope(|world, mut frames: Mut<FrameBatch>| {
+        let cam = world.resource::<CameraModel>().intrinsics;
+        let shapes = world.resource::<SceneShapes>();
+        let poses = world.resource::<PoseBatch>();
+        let layer = world.get_resource::<StaticLayer>();
+        let n = frames.frame_len();
+        frames.pixels.par_chunks_mut(n).enumerate().filter(|(slot, _)| slots.get(*slot).copied().unwrap_or(false)).for_each(
+            |(slot, image)| match layer {
+                Some(layer) => render_frame_over(&cam, layer, shapes, poses.row(slot), image),
+                None => render_frame(&cam, shapes, poses.row(slot), image),
+            },
+        );
+    });
+}
