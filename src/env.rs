@@ -17,7 +17,7 @@
 //!
 //! Autoreset (Gymnasium `AutoresetMode.NEXT_STEP`): a step that ends an episode returns its
 //! last observation; the *next* step ignores that slot's action, starts a new episode (a new
-//! start pose, a zero-action tick) and returns its first observation with reward 0 and
+//! start pose, its view before any physics step) and returns its first observation with reward 0 and
 //! neither flag set.
 //!
 //! Randomness: only the cube's start, when starts are drawn ([`Starts::Region`]): episode `n`
@@ -259,15 +259,14 @@ impl VecEnv {
     }
 
     /// Starts new episodes in the slots of `mask` (every slot when `None`) and writes their
-    /// first observations into `obs` (`B × H × W`, every slot) and their facts into `out`.
+    /// facts into `out`; their first observations are then in [`Self::frames`].
     /// `seed` restarts the start-draw streams of every slot (episode counters back to 0).
-    pub fn reset(&mut self, seed: Option<u64>, mask: Option<&[bool]>, obs: &mut [u8], out: &mut EnvOutput) -> Result<(), EnvError> {
+    pub fn reset(&mut self, seed: Option<u64>, mask: Option<&[bool]>, out: &mut EnvOutput) -> Result<(), EnvError> {
         if let Some(m) = mask
             && m.len() != self.n
         {
             return Err(EnvError(format!("reset_mask has {} entries, expected num_envs = {}", m.len(), self.n)));
         }
-        self.check_obs(obs)?;
         if let Some(s) = seed {
             self.seed = s;
             self.episode.fill(0);
@@ -275,15 +274,16 @@ impl VecEnv {
         let slots: Vec<bool> = (0..self.n).map(|k| mask.is_none_or(|m| m[k])).collect();
         self.begin_episodes(&slots);
         vt_camera::render_slots(self.app.world_mut(), &slots);
-        self.score(obs, out, &slots, &slots);
+        self.score(out, &slots, &slots);
         Ok(())
     }
 
     /// One control step: `actions` is `B × A` in key presses of the active DOFs (clamped to
     /// ±1 as the actor's are; non-finite entries leave that DOF's target unchanged, as the
     /// physics plugin does). Slots whose episode ended at the previous step are reset instead
-    /// (module docs). Writes every slot's observation into `obs` and its facts into `out`.
-    pub fn step(&mut self, actions: &[f32], obs: &mut [u8], out: &mut EnvOutput) -> Result<(), EnvError> {
+    /// (module docs). Writes every slot's facts into `out`; the observations are then in
+    /// [`Self::frames`].
+    pub fn step(&mut self, actions: &[f32], out: &mut EnvOutput) -> Result<(), EnvError> {
         let a = self.active.len();
         if actions.len() != self.n * a {
             return Err(EnvError(format!(
@@ -293,7 +293,6 @@ impl VecEnv {
                 self.n * a
             )));
         }
-        self.check_obs(obs)?;
         // Scratch sized once (no allocation per step).
         let mut resets = std::mem::take(&mut self.resets);
         resets.copy_from_slice(&self.pending_reset);
@@ -313,17 +312,15 @@ impl VecEnv {
             vt_camera::render_slots(self.app.world_mut(), &resets);
         }
         let all = std::mem::take(&mut self.all);
-        self.score(obs, out, &all, &resets);
+        self.score(out, &all, &resets);
         (self.resets, self.all) = (resets, all);
         Ok(())
     }
 
-    fn check_obs(&self, obs: &[u8]) -> Result<(), EnvError> {
-        let (h, w) = self.image_size();
-        if obs.len() != self.n * h * w {
-            return Err(EnvError(format!("observation buffer holds {} bytes, expected {} × {h} × {w}", obs.len(), self.n)));
-        }
-        Ok(())
+    /// Every slot's current image, `B × H × W` row-major (slot-major, top row first): the
+    /// observations of the last [`Self::reset`] or [`Self::step`], until the next one.
+    pub fn frames(&self) -> &[u8] {
+        &self.app.world().resource::<FrameBatch>().pixels
     }
 
     /// The start of slot `k`'s next episode (advances its draw stream).
@@ -331,8 +328,7 @@ impl VecEnv {
         let s = match &self.starts {
             Starts::Fixed(v) => v[k],
             Starts::Region => {
-                let mut rng =
-                    Xoshiro256PlusPlus::seed_from_u64(derive_seed(derive_seed(self.seed, k as u64), self.episode[k]));
+                let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(derive_seed(self.seed, k as u64), self.episode[k]));
                 let d = &self.scene.demo;
                 let yaw0 = self.scene.physics.cube.yaw;
                 let mut u = |r: [f32; 2]| r[0] + (r[1] - r[0]) * rng.random::<f32>();
@@ -402,9 +398,9 @@ impl VecEnv {
         self.app.update();
     }
 
-    /// Copies every frame into `obs` and scores the slots of `touched`; `reset[k]` marks slots
+    /// Scores the slots of `touched`; `reset[k]` marks slots
     /// whose episode began now (reward 0, no end, t = 0). Untouched slots keep their outputs.
-    fn score(&mut self, obs: &mut [u8], out: &mut EnvOutput, touched: &[bool], reset: &[bool]) {
+    fn score(&mut self, out: &mut EnvOutput, touched: &[bool], reset: &[bool]) {
         let world = self.app.world_mut();
         {
             let mut q = world.query_filtered::<(&Slot, &HandState, &PhysicsHealth), With<Hand>>();
@@ -424,7 +420,6 @@ impl VecEnv {
             }
         }
         let frames = world.resource::<FrameBatch>();
-        obs.copy_from_slice(&frames.pixels);
         let l = &self.scene.learning;
         let np = frames.frame_len();
         {

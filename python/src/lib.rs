@@ -463,8 +463,13 @@ struct PyVecEnv {
     hw: (usize, usize),
 }
 
-type StepResult<'py> =
-    (Bound<'py, PyArrayDyn<u8>>, Bound<'py, PyArrayDyn<f32>>, Bound<'py, PyArrayDyn<bool>>, Bound<'py, PyArrayDyn<bool>>, Bound<'py, PyDict>);
+type StepResult<'py> = (
+    Bound<'py, PyArrayDyn<u8>>,
+    Bound<'py, PyArrayDyn<f32>>,
+    Bound<'py, PyArrayDyn<bool>>,
+    Bound<'py, PyArrayDyn<bool>>,
+    Bound<'py, PyDict>,
+);
 
 impl PyVecEnv {
     fn info<'py>(&self, py: Python<'py>, o: &EnvOutput) -> PyResult<Bound<'py, PyDict>> {
@@ -487,8 +492,13 @@ impl PyVecEnv {
         Ok(d)
     }
 
-    fn obs_buffer(&self) -> Vec<u8> {
-        vec![0u8; self.n * self.hw.0 * self.hw.1]
+    /// The environment's frames copied into a fresh buffer that numpy then owns (one copy, no
+    /// zero-fill: the returned array stays valid whatever the next step does).
+    fn frames_copy(env: &VecEnv) -> Vec<u8> {
+        let f = env.frames();
+        let mut v = Vec::with_capacity(f.len());
+        v.extend_from_slice(f);
+        v
     }
 
     fn obs<'py>(&self, py: Python<'py>, v: Vec<u8>) -> PyResult<Bound<'py, PyArrayDyn<u8>>> {
@@ -560,17 +570,17 @@ impl PyVecEnv {
             (None, true) => Some(Starts::Region),
             (None, false) => None,
         };
-        let mut obs = self.obs_buffer();
-        py.detach(|| {
-            let mut env = self.env.lock().expect("environment lock");
-            let mut out = self.out.lock().expect("output lock");
-            if let Some(r) = rule {
-                env.set_starts(r)?;
-            }
-            let (env, out): (&mut VecEnv, &mut EnvOutput) = (&mut env, &mut out);
-            self.pool.install(|| env.reset(seed, mask.as_deref(), &mut obs, out))
-        })
-        .map_err(err)?;
+        let obs = py
+            .detach(|| {
+                let mut env = self.env.lock().expect("environment lock");
+                let mut out = self.out.lock().expect("output lock");
+                if let Some(r) = rule {
+                    env.set_starts(r)?;
+                }
+                let (env, out): (&mut VecEnv, &mut EnvOutput) = (&mut env, &mut out);
+                self.pool.install(|| env.reset(seed, mask.as_deref(), out).map(|_| Self::frames_copy(env)))
+            })
+            .map_err(err)?;
         let out = self.out.lock().expect("output lock");
         Ok((self.obs(py, obs)?, self.info(py, &out)?))
     }
@@ -586,14 +596,14 @@ impl PyVecEnv {
             )));
         }
         let acts = actions.to_vec().map_err(err)?;
-        let mut obs = self.obs_buffer();
-        py.detach(|| {
-            let mut env = self.env.lock().expect("environment lock");
-            let mut out = self.out.lock().expect("output lock");
-            let (env, out): (&mut VecEnv, &mut EnvOutput) = (&mut env, &mut out);
-            self.pool.install(|| env.step(&acts, &mut obs, out))
-        })
-        .map_err(err)?;
+        let obs = py
+            .detach(|| {
+                let mut env = self.env.lock().expect("environment lock");
+                let mut out = self.out.lock().expect("output lock");
+                let (env, out): (&mut VecEnv, &mut EnvOutput) = (&mut env, &mut out);
+                self.pool.install(|| env.step(&acts, out).map(|_| Self::frames_copy(env)))
+            })
+            .map_err(err)?;
         let out = self.out.lock().expect("output lock");
         let n = self.n;
         Ok((
