@@ -451,6 +451,62 @@ fn evaluate<'py>(
     Ok(d)
 }
 
+/// `viewteach rl`: view-based actor-critic RL from a supervised model file (the CLI's command:
+/// checkpoints, logs and models in `out`). Ctrl-C in Python does not reach the engine while
+/// it runs; the run stops at N_max (or at the first success with `until_success`).
+#[pyfunction]
+#[pyo3(signature = (model, out, *, scene=None, start=None, episodes=None, learners=16, seed=1, schedule="normalised",
+                    until_success=false, resume=false, demos=None, checkpoint_every=50, threads=None))]
+#[allow(clippy::too_many_arguments)]
+fn rl<'py>(
+    py: Python<'py>,
+    model: PathBuf,
+    out: PathBuf,
+    scene: Option<PathBuf>,
+    start: Option<[f32; 2]>,
+    episodes: Option<usize>,
+    learners: usize,
+    seed: u64,
+    schedule: &str,
+    until_success: bool,
+    resume: bool,
+    demos: Option<Vec<PathBuf>>,
+    checkpoint_every: usize,
+    threads: Option<usize>,
+) -> PyResult<Bound<'py, PyDict>> {
+    let schedule = match schedule {
+        "normalised" => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
+        "printed" => vt_learning::explore::EpisodeNoiseSchedule::Printed,
+        other => return Err(PyValueError::new_err(format!("schedule: `{other}` is not `normalised` or `printed`"))),
+    };
+    let args = viewteach::commands::RlArgs {
+        model,
+        scene,
+        start,
+        episodes,
+        learners,
+        seed,
+        schedule,
+        until_success,
+        resume,
+        out,
+        demos: demos.unwrap_or_default(),
+        checkpoint_every,
+    };
+    let pool = pool(threads)?;
+    let stop = std::sync::atomic::AtomicBool::new(false);
+    let s = py.detach(|| pool.install(|| viewteach::commands::rl_cmd(&args, &stop))).map_err(err)?;
+    let d = PyDict::new(py);
+    d.set_item("p", s.p)?;
+    d.set_item("t_run", s.t_run)?;
+    d.set_item("wall", s.wall)?;
+    d.set_item("episodes_run", s.episodes_run)?;
+    d.set_item("success_from_rl_start", s.learners.iter().map(|l| l.0).collect::<Vec<_>>())?;
+    d.set_item("success_from_demo_start", s.learners.iter().map(|l| l.1).collect::<Vec<_>>())?;
+    d.set_item("stopped", s.learners.iter().map(|l| l.2.clone()).collect::<Vec<_>>())?;
+    Ok(d)
+}
+
 /// The native batched environment behind `viewteach.VectorEnv` (see its docs).
 #[pyclass(name = "_VecEnv", module = "viewteach")]
 struct PyVecEnv {
@@ -659,5 +715,6 @@ fn _viewteach(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(train, m)?)?;
     m.add_function(wrap_pyfunction!(play, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
+    m.add_function(wrap_pyfunction!(rl, m)?)?;
     Ok(())
 }

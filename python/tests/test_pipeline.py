@@ -68,3 +68,10 @@ def test_scene_mismatch_is_refused(trained):
     _, demo_path, _, _ = trained
     with pytest.raises(ValueError, match="recorded with active DOFs"):
         viewteach.train("pick_place", [str(demo_path)], epochs=1)
+
+
+def test_rl_runs_the_cli_command(trained, tmp_path):
+    _, _, model_path, _ = trained
+    s = viewteach.rl(str(model_path), str(tmp_path / "run"), episodes=2, learners=2, threads=2)
+    assert len(s["success_from_rl_start"]) == 2 and s["episodes_run"] == 2 and 0.0 <= s["p"] <= 1.0
+    assert any((tmp_path / "run").iterdir())

@@ -30,6 +30,7 @@ from ._viewteach import (
     check_scene,
     evaluate,
     play,
+    rl,
     scripted_demo,
     train,
 )
@@ -44,6 +45,7 @@ __all__ = [
     "check_scene",
     "evaluate",
     "play",
+    "rl",
     "scripted_demo",
     "train",
     "ENV_IDS",

@@ -101,3 +101,20 @@ def evaluate(
     out: str | None = None,
     threads: int | None = None,
 ) -> dict[str, Any]: ...
+
+def rl(
+    model: str,
+    out: str,
+    *,
+    scene: str | None = None,
+    start: tuple[float, float] | None = None,
+    episodes: int | None = None,
+    learners: int = 16,
+    seed: int = 1,
+    schedule: str = "normalised",
+    until_success: bool = False,
+    resume: bool = False,
+    demos: list[str] | None = None,
+    checkpoint_every: int = 50,
+    threads: int | None = None,
+) -> dict[str, Any]: ...
