@@ -136,3 +136,31 @@ def test_gymnasium_make_vec():
     envs = gym.make_vec("viewteach/Push-v0", num_envs=2, vectorization_mode="vector_entry_point", seed=3)
     obs, _ = envs.reset(seed=3)
     assert obs.shape == (2, 256, 256)
+
+
+def test_the_gil_is_released_while_stepping():
+    import threading
+    import time
+
+    env = viewteach.VectorEnv("push", 32, seed=0, threads=1)
+    env.reset()
+    stamps, stop = [], threading.Event()
+
+    def spin():
+        while not stop.is_set():
+            stamps.append(time.perf_counter())
+
+    th = threading.Thread(target=spin)
+    th.start()
+    try:
+        windows = []
+        for _ in range(5):
+            t0 = time.perf_counter()
+            env._env.step(np.zeros((32, 3), np.float32))  # the native call alone
+            windows.append((t0, time.perf_counter()))
+    finally:
+        stop.set()
+        th.join()
+    # Held, the GIL would stop the other thread for the whole native call; released, it runs.
+    inside = sum(1 for t in stamps for a, b in windows if a < t < b)
+    assert inside > 0, f"no other Python thread ran during {len(windows)} native steps"
