@@ -153,6 +153,8 @@ pub struct VecEnv {
     resets: Vec<bool>,
     /// Every slot (all true).
     all: Vec<bool>,
+    /// The PCA of [`Self::with_scores`], its scratch and the factor scores `B × N_PC`.
+    pca: Option<(vt_pca::PcaModel, vt_pca::Scratch, Vec<f32>)>,
 }
 
 /// Why an environment cannot be built or stepped.
@@ -207,7 +209,38 @@ impl VecEnv {
             deltas: vec![[0.0; N_DOF]; n],
             resets: vec![false; n],
             all: vec![true; n],
+            pca: None,
         })
+    }
+
+    /// Also projects every observation onto `pca` (eq. 1, with the model's precision, as the
+    /// agents' `Project` stage does) after each reset and step: the factor scores are then in
+    /// [`Self::scores`].
+    pub fn with_scores(mut self, pca: vt_pca::PcaModel) -> Result<VecEnv, EnvError> {
+        if pca.n_pixel != self.scene.camera.pixels() {
+            return Err(EnvError(format!("the PCA model has {} pixels, the scene's images {}", pca.n_pixel, self.scene.camera.pixels())));
+        }
+        let scratch = pca.scratch(self.n);
+        let scores = vec![0.0; self.n * pca.n_pc];
+        self.pca = Some((pca, scratch, scores));
+        Ok(self)
+    }
+
+    /// The factor scores `B × N_PC` of the current observations (with [`Self::with_scores`]).
+    pub fn scores(&self) -> Option<&[f32]> {
+        self.pca.as_ref().map(|p| p.2.as_slice())
+    }
+
+    /// N_PC of [`Self::with_scores`]'s model.
+    pub fn n_pc(&self) -> Option<usize> {
+        self.pca.as_ref().map(|p| p.0.n_pc)
+    }
+
+    fn project(&mut self) {
+        if let Some((pca, scratch, scores)) = &mut self.pca {
+            let frames = &self.app.world().resource::<FrameBatch>().pixels;
+            pca.project_frames_u8(frames, self.n, scores, scratch, rayon::current_num_threads() >= 2);
+        }
     }
 
     /// Number of episodes B.
@@ -275,6 +308,7 @@ impl VecEnv {
         self.begin_episodes(&slots);
         vt_camera::render_slots(self.app.world_mut(), &slots);
         self.score(out, &slots, &slots);
+        self.project();
         Ok(())
     }
 
@@ -313,6 +347,7 @@ impl VecEnv {
         }
         let all = std::mem::take(&mut self.all);
         self.score(out, &all, &resets);
+        self.project();
         (self.resets, self.all) = (resets, all);
         Ok(())
     }

@@ -519,8 +519,10 @@ struct PyVecEnv {
     hw: (usize, usize),
 }
 
+type Scores<'py> = Option<Bound<'py, PyArrayDyn<f32>>>;
 type StepResult<'py> = (
     Bound<'py, PyArrayDyn<u8>>,
+    Scores<'py>,
     Bound<'py, PyArrayDyn<f32>>,
     Bound<'py, PyArrayDyn<bool>>,
     Bound<'py, PyArrayDyn<bool>>,
@@ -550,11 +552,19 @@ impl PyVecEnv {
 
     /// The environment's frames copied into a fresh buffer that numpy then owns (one copy, no
     /// zero-fill: the returned array stays valid whatever the next step does).
-    fn frames_copy(env: &VecEnv) -> Vec<u8> {
+    fn frames_copy(env: &VecEnv) -> (Vec<u8>, Option<Vec<f32>>) {
         let f = env.frames();
         let mut v = Vec::with_capacity(f.len());
         v.extend_from_slice(f);
-        v
+        (v, env.scores().map(<[f32]>::to_vec))
+    }
+
+    fn scores<'py>(&self, py: Python<'py>, s: Option<Vec<f32>>) -> PyResult<Scores<'py>> {
+        s.map(|v| {
+            let k = v.len() / self.n;
+            array(py, v, &[self.n, k])
+        })
+        .transpose()
     }
 
     fn obs<'py>(&self, py: Python<'py>, v: Vec<u8>) -> PyResult<Bound<'py, PyArrayDyn<u8>>> {
@@ -565,7 +575,7 @@ impl PyVecEnv {
 #[pymethods]
 impl PyVecEnv {
     #[new]
-    #[pyo3(signature = (scene, num_envs, *, starts=None, seed=None, threads=None, model=None, demo=None))]
+    #[pyo3(signature = (scene, num_envs, *, starts=None, seed=None, threads=None, model=None, demo=None, scores=false))]
     #[allow(clippy::too_many_arguments)]
     fn new(
         py: Python<'_>,
@@ -576,6 +586,7 @@ impl PyVecEnv {
         threads: Option<usize>,
         model: Option<Bound<'_, PyAny>>,
         demo: Option<Bound<'_, PyAny>>,
+        scores: bool,
     ) -> PyResult<Self> {
         let scene_v = load_scene(scene)?;
         let starts = match starts {
@@ -583,12 +594,15 @@ impl PyVecEnv {
             Some(v) => Starts::Fixed(starts_from(v, num_envs)?),
         };
         let pool = pool(threads)?;
+        let model = model.map(|m| model_and_scene(&m, Some(scene)).map(|(m, _)| m)).transpose()?;
+        let pca = match (&model, scores) {
+            (Some(m), true) => Some(m.pca.clone()),
+            (None, true) => return Err(PyValueError::new_err("PCA scores need a model (model=...)")),
+            (_, false) => None,
+        };
         let goal = match (model, demo) {
             (Some(_), Some(_)) => return Err(PyValueError::new_err("give a model or a demo for the goal, not both")),
-            (Some(m), None) => {
-                let (m, _) = model_and_scene(&m, Some(scene))?;
-                Goal::from_model(&m)
-            }
+            (Some(m), None) => Goal::from_model(&m),
             (None, Some(d)) => {
                 let d = match d.cast::<PyDemo>() {
                     Ok(d) => d.get().demo.clone(),
@@ -605,7 +619,17 @@ impl PyVecEnv {
         let seed = seed.unwrap_or_else(|| {
             std::time::SystemTime::now().duration_since(std::time::UNIX_EPOCH).map(|d| d.as_nanos() as u64).unwrap_or(0)
         });
-        let env = py.detach(|| pool.install(|| VecEnv::new(&scene_v, num_envs, goal, starts, seed))).map_err(err)?;
+        let env = py
+            .detach(|| {
+                pool.install(|| {
+                    let e = VecEnv::new(&scene_v, num_envs, goal, starts, seed)?;
+                    match pca {
+                        Some(p) => e.with_scores(p),
+                        None => Ok(e),
+                    }
+                })
+            })
+            .map_err(err)?;
         let (a, hw) = (env.active().len(), env.image_size());
         Ok(PyVecEnv { env: Mutex::new(env), out: Mutex::new(EnvOutput::new(num_envs)), pool, n: num_envs, a, hw })
     }
@@ -620,13 +644,13 @@ impl PyVecEnv {
         mask: Option<Vec<bool>>,
         starts: Option<Vec<f32>>,
         region: bool,
-    ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, Bound<'py, PyDict>)> {
+    ) -> PyResult<(Bound<'py, PyArrayDyn<u8>>, Scores<'py>, Bound<'py, PyDict>)> {
         let rule = match (starts, region) {
             (Some(v), _) => Some(Starts::Fixed(starts_from(v, self.n)?)),
             (None, true) => Some(Starts::Region),
             (None, false) => None,
         };
-        let obs = py
+        let (obs, scores) = py
             .detach(|| {
                 let mut env = self.env.lock().expect("environment lock");
                 let mut out = self.out.lock().expect("output lock");
@@ -638,7 +662,7 @@ impl PyVecEnv {
             })
             .map_err(err)?;
         let out = self.out.lock().expect("output lock");
-        Ok((self.obs(py, obs)?, self.info(py, &out)?))
+        Ok((self.obs(py, obs)?, self.scores(py, scores)?, self.info(py, &out)?))
     }
 
     /// One step of every episode: `actions` float32 `[B, A]` in key presses.
@@ -652,7 +676,7 @@ impl PyVecEnv {
             )));
         }
         let acts = actions.to_vec().map_err(err)?;
-        let obs = py
+        let (obs, scores) = py
             .detach(|| {
                 let mut env = self.env.lock().expect("environment lock");
                 let mut out = self.out.lock().expect("output lock");
@@ -664,6 +688,7 @@ impl PyVecEnv {
         let n = self.n;
         Ok((
             self.obs(py, obs)?,
+            self.scores(py, scores)?,
             array(py, out.reward.clone(), &[n])?,
             array(py, out.terminated.clone(), &[n])?,
             array(py, out.truncated.clone(), &[n])?,
@@ -696,6 +721,7 @@ impl PyVecEnv {
         d.set_item("task", env.scene().meta.task.name())?;
         d.set_item("control_dt", env.scene().physics.control_dt())?;
         d.set_item("threads", self.pool.current_num_threads())?;
+        d.set_item("n_pc", env.n_pc())?;
         let g = env.goal();
         d.set_item("goal_image", array(py, g.image.clone(), &[self.hw.0, self.hw.1])?)?;
         d.set_item("hand_goal", g.hand.to_vec())?;

@@ -75,3 +75,22 @@ def test_rl_runs_the_cli_command(trained, tmp_path):
     s = viewteach.rl(str(model_path), str(tmp_path / "run"), episodes=2, learners=2, threads=2)
     assert len(s["success_from_rl_start"]) == 2 and s["episodes_run"] == 2 and 0.0 <= s["p"] <= 1.0
     assert any((tmp_path / "run").iterdir())
+
+
+def test_pca_scores_observation(trained):
+    _, _, model_path, m = trained
+    env = viewteach.VectorEnv("push", 3, model=str(model_path), observation="image+scores", seed=0)
+    obs, _ = env.reset(seed=0)
+    k = m.pca_basis.shape[1]
+    assert obs["image"].shape == (3, 256, 256) and obs["scores"].shape == (3, k) and obs["scores"].dtype == np.float32
+    assert obs in env.observation_space
+    # Eq. 1 by numpy (f32 reference; the model projects in int8 by default, so compare loosely).
+    ref = (obs["image"].reshape(3, -1).astype(np.float32) / 255.0 - m.pca_mean) @ m.pca_basis
+    assert np.allclose(obs["scores"], ref, rtol=0.05, atol=0.05 * np.abs(ref).max())
+    only = viewteach.VectorEnv("push", 2, model=m, observation="scores", seed=0)
+    s, _ = only.reset()
+    assert s.shape == (2, k)
+    s2, *_ = only.step(np.zeros((2, 3), np.float32))
+    assert s2.shape == (2, k)
+    with pytest.raises(ValueError, match="need a model"):
+        viewteach.VectorEnv("push", 1, observation="scores")

@@ -78,6 +78,8 @@ class VectorEnv(gym.vector.VectorEnv):
       observation of its next episode, with reward 0 and both flags False.
     - Observations: the camera images, ``uint8 [num_envs, H, W]`` (256 x 256 in the bundled
       scenes); a fresh array each step (moved from Rust to numpy without a further copy).
+      With ``model`` and ``observation="scores"`` the PCA factor scores of eq. (1),
+      ``float32 [num_envs, N_PC]``, instead; ``"image+scores"``: a dict of both.
     - Actions: ``float32 [num_envs, A]`` in key presses of the scene's A active DOFs (push:
       x, y, theta; pick-and-place: x, z, alpha); 1.0 moves a DOF's PD target by one key press
       (the scene's ``hand.increment``); values beyond +-1 are clamped as the engine's actor is.
@@ -114,11 +116,16 @@ class VectorEnv(gym.vector.VectorEnv):
         threads: int | None = None,
         model: Any = None,
         demo: Any = None,
+        observation: str = "image",
     ):
         if int(num_envs) < 1:
             raise ValueError("num_envs must be at least 1")
+        if observation not in ("image", "scores", "image+scores"):
+            raise ValueError(f"observation: `{observation}` is not image, scores or image+scores")
+        self.observation = observation
         self._env = _VecEnv(
-            str(scene), int(num_envs), starts=_starts_arg(starts), seed=seed, threads=threads, model=model, demo=demo
+            str(scene), int(num_envs), starts=_starts_arg(starts), seed=seed, threads=threads, model=model, demo=demo,
+            scores=observation != "image",
         )
         spec = self._env.spec
         self.num_envs = int(num_envs)
@@ -134,9 +141,13 @@ class VectorEnv(gym.vector.VectorEnv):
         self.hand_goal = np.asarray(spec["hand_goal"], dtype=np.float32)
         h, w = self._env.image_size
         a = len(self.active_dofs)
-        self.single_observation_space = gym.spaces.Box(0, 255, (h, w), np.uint8)
+        image = gym.spaces.Box(0, 255, (h, w), np.uint8)
+        scores = gym.spaces.Box(-np.inf, np.inf, (spec["n_pc"] or 0,), np.float32)
+        self.single_observation_space = {
+            "image": image, "scores": scores, "image+scores": gym.spaces.Dict({"image": image, "scores": scores})
+        }[observation]
         self.single_action_space = gym.spaces.Box(-1.0, 1.0, (a,), np.float32)
-        self.observation_space = gym.spaces.Box(0, 255, (self.num_envs, h, w), np.uint8)
+        self.observation_space = gym.vector.utils.batch_space(self.single_observation_space, self.num_envs)
         self.action_space = gym.spaces.Box(-1.0, 1.0, (self.num_envs, a), np.float32)
         if seed is not None:
             self._np_random, self._np_random_seed = gym.utils.seeding.np_random(seed)
@@ -160,7 +171,15 @@ class VectorEnv(gym.vector.VectorEnv):
             if m.shape != (self.num_envs,) or m.dtype != np.bool_:
                 raise ValueError(f"options['reset_mask'] must be a bool array of shape ({self.num_envs},)")
             kwargs["mask"] = m.tolist()
-        return self._env.reset(seed=seed, **kwargs)
+        obs, scores, info = self._env.reset(seed=seed, **kwargs)
+        return self._compose(obs, scores), info
+
+    def _compose(self, obs, scores):
+        if self.observation == "image":
+            return obs
+        if self.observation == "scores":
+            return scores
+        return {"image": obs, "scores": scores}
 
     def step(self, actions):
         a = np.asarray(actions, dtype=np.float32)
@@ -168,7 +187,8 @@ class VectorEnv(gym.vector.VectorEnv):
             raise ValueError(
                 f"actions have shape {a.shape}, expected (num_envs, active DOFs) = {self.action_space.shape}"
             )
-        return self._env.step(np.ascontiguousarray(a))
+        obs, scores, reward, terminated, truncated, info = self._env.step(np.ascontiguousarray(a))
+        return self._compose(obs, scores), reward, terminated, truncated, info
 
     def close_extras(self, **kwargs):
         self._env = None

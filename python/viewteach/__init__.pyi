@@ -10,8 +10,9 @@ ENV_IDS: dict[str, str]
 
 StartArg = Sequence[float] | Sequence[Sequence[float]] | NDArray[np.float32] | None
 
-class VectorEnv(gym.vector.VectorEnv[NDArray[np.uint8], NDArray[np.float32], NDArray[np.float32]]):
+class VectorEnv(gym.vector.VectorEnv[Any, NDArray[np.float32], NDArray[np.float32]]):
     num_envs: int
+    observation: str
     scene: str
     task: str
     active_dofs: list[str]
@@ -22,9 +23,9 @@ class VectorEnv(gym.vector.VectorEnv[NDArray[np.uint8], NDArray[np.float32], NDA
     threads: int
     goal_image: NDArray[np.uint8]
     hand_goal: NDArray[np.float32]
-    single_observation_space: gym.spaces.Box
+    single_observation_space: gym.spaces.Space[Any]
     single_action_space: gym.spaces.Box
-    observation_space: gym.spaces.Box
+    observation_space: gym.spaces.Space[Any]
     action_space: gym.spaces.Box
     def __init__(
         self,
@@ -36,13 +37,14 @@ class VectorEnv(gym.vector.VectorEnv[NDArray[np.uint8], NDArray[np.float32], NDA
         threads: int | None = None,
         model: Model | str | None = None,
         demo: Demo | str | None = None,
+        observation: str = "image",
     ) -> None: ...
     def reset(
         self, *, seed: int | None = None, options: dict[str, Any] | None = None
-    ) -> tuple[NDArray[np.uint8], dict[str, NDArray[Any]]]: ...
+    ) -> tuple[Any, dict[str, NDArray[Any]]]: ...
     def step(
         self, actions: NDArray[np.float32]
-    ) -> tuple[NDArray[np.uint8], NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_], dict[str, NDArray[Any]]]: ...
+    ) -> tuple[Any, NDArray[np.float32], NDArray[np.bool_], NDArray[np.bool_], dict[str, NDArray[Any]]]: ...
 
 class ViewteachEnv(gym.Env[NDArray[np.uint8], NDArray[np.float32]]):
     observation_space: gym.spaces.Box
