@@ -10,6 +10,10 @@ The adapter below converts: when a slot's episode ends it resets that slot at on
 downsampled (every 4th pixel by default) and given a channel axis so that SB3's CnnPolicy
 (NatureCNN) runs at a useful speed on 2 cores. This is a demonstration of the plumbing, not a
 tuned agent: the paper's method (PCA + a small actor-critic) is `viewteach.train` / `viewteach.rl`.
+
+Run here (stable-baselines3 2.9.2, torch from PyPI, 2 shared cores, other jobs running):
+`--envs 8 --timesteps 2048 --threads 2` finished 4 PPO iterations in 75 s (27 env-steps/s,
+dominated by the CNN on CPU; the environment alone steps far faster, see benchmark.py).
 """
 
 import argparse
