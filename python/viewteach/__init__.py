@@ -100,8 +100,10 @@ class VectorEnv(gym.vector.VectorEnv):
       identical for a seed whatever ``threads``. ``reset(options={"starts": ...})`` replaces
       the starts (``{"starts": None}`` returns to drawing them); ``options={"reset_mask": m}``
       resets only the sub-environments of the boolean array ``m``.
-    - ``threads``: the engine's worker threads for this environment (default: all cores). The
-      GIL is released while the engine steps.
+    - ``seed``: the start streams' seed (``None``: taken from the clock; ``reset(seed=)``
+      restarts them). Nothing else in the environment is random.
+    - ``threads``: the engine's worker threads for this environment (default: all cores), in a
+      pool of its own; results do not depend on it. The GIL is released while the engine steps.
     """
 
     metadata = {"autoreset_mode": AutoresetMode.NEXT_STEP, "render_modes": []}
@@ -200,6 +202,8 @@ class ViewteachEnv(gym.Env):
     :class:`VectorEnv` for a single sub-environment (info values are scalars and arrays of
     one episode). ``reset(options={"start": (x, y, yaw)})`` sets the cube start (``None``:
     drawn from the scene's ``[demo]`` region); ``render()`` returns the camera image as RGB.
+    ``threads`` defaults to 1 (one episode has little to spread; run many of these, or one
+    :class:`VectorEnv`, to use more cores).
     """
 
     metadata = {"render_modes": ["rgb_array"], "render_fps": 30}
