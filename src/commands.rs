@@ -16,7 +16,7 @@ use crate::scene::Scene;
 pub fn load_demos(scene: &Scene, paths: &[PathBuf]) -> Result<Vec<(String, Demo, String)>, String> {
     let mut v = Vec::new();
     for p in paths {
-        let bytes = std::fs::read(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
+        let bytes = crate::io::read_safetensors(p).map_err(|e| format!("{}: {e}", p.display()))?;
         let d = Demo::from_bytes(&bytes).map_err(|m| format!("{}: {m}", p.display()))?;
         d.check_matches(scene, p).map_err(|e| e.to_string())?;
         v.push((p.display().to_string(), d, bytes_hash(&bytes)));
@@ -224,12 +224,12 @@ pub fn play_cmd(
     let mut start = crate::app::scene_start(&scene);
     if let Some([x, y]) = cube {
         start = CubeStart { x, y, yaw: start.yaw };
-        check_start_clear(&scene, start, "--cube")?;
+        check_start(&scene, start, "--cube")?;
     }
     let (reports, frames) = play(&scene, &m, &[start]);
     let r = &reports[0];
     println!("{}", report_line(start, r));
-    let csv_path = csv.map(Path::to_path_buf).unwrap_or_else(|| model_path.with_extension("play.csv"));
+    let csv_path = csv.map(Path::to_path_buf).unwrap_or_else(|| default_play_csv(model_path));
     write_steps_csv(&csv_path, &scene, r)?;
     println!("wrote {}", csv_path.display());
     let n = scene.camera.pixels();
@@ -251,6 +251,37 @@ pub fn play_cmd(
         println!("wrote {}", s.display());
     }
     Ok(r.success)
+}
+
+/// The default `play --csv`: the model's file name with extension `.play.csv`, in the current
+/// folder (not beside the model, which may lie in a checkout or a folder of the user's).
+pub fn default_play_csv(model: &Path) -> PathBuf {
+    PathBuf::from(model.file_name().unwrap_or(model.as_os_str())).with_extension("play.csv")
+}
+
+/// The one rule for a cube start typed on the command line (`render`, `demo`, `teach`, `play
+/// --cube`, `rl --start`, `eval --grid`): finite, on the table (the cube's footprint at any yaw,
+/// a circle of half its diagonal, inside the table top) and clear of the hand at its initial
+/// pose ([`check_start_clear`]). The error names `option`.
+pub fn check_start(scene: &Scene, start: CubeStart, option: &str) -> Result<(), String> {
+    if !(start.x.is_finite() && start.y.is_finite() && start.yaw.is_finite()) {
+        return Err(format!("{option} {},{}: not a finite position", start.x, start.y));
+    }
+    let t = &scene.physics.table;
+    let r = scene.physics.cube.size * std::f32::consts::FRAC_1_SQRT_2;
+    let (hx, hy) = (t.size[0] / 2.0 - r, t.size[1] / 2.0 - r);
+    if start.x.abs() > hx || start.y.abs() > hy {
+        return Err(format!(
+            "{option} {},{}: the cube would not lie on the table: its centre must be within ±{hx:.3} m in x and ±{hy:.3} m in y (table {} × {} m centred at 0, cube {} m) in {}",
+            start.x,
+            start.y,
+            t.size[0],
+            t.size[1],
+            scene.physics.cube.size,
+            scene.path.display()
+        ));
+    }
+    check_start_clear(scene, start, option)
 }
 
 /// Refuses a cube start that overlaps the hand at its initial pose (see
@@ -480,7 +511,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     } else {
         let base = crate::app::scene_start(&scene);
         let start = a.start.map(|[x, y]| CubeStart { x, y, yaw: base.yaw }).unwrap_or(base);
-        check_start_clear(&scene, start, "--start")?;
+        check_start(&scene, start, "--start")?;
         let cfg = RlConfig {
             episodes: a.episodes.unwrap_or(scene.learning.n_max),
             learners: a.learners.max(1),

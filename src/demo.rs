@@ -307,7 +307,7 @@ impl Demo {
 
     /// Reads and checks a demo file.
     pub fn load(path: &Path) -> Result<Demo, DemoError> {
-        let bytes = std::fs::read(path).map_err(|e| DemoError { file: path.to_path_buf(), message: format!("cannot read: {e}") })?;
+        let bytes = crate::io::read_safetensors(path).map_err(|message| DemoError { file: path.to_path_buf(), message })?;
         Demo::from_bytes(&bytes).map_err(|m| DemoError { file: path.to_path_buf(), message: m })
     }
 

@@ -136,3 +136,209 @@ pub fn serialize_sorted(
     }
     out
 }
+
+/// Opens `path` for reading only if it is a regular file (following symlinks), and returns it
+/// with its length. A FIFO, a device, a socket or a folder is refused by its kind before it is
+/// opened (opening a FIFO would block; reading `/dev/zero` never ends); the open itself is
+/// non-blocking and the opened file is checked again, so a path swapped in between is refused
+/// too. Errors start with "cannot read:" and do not name the file (callers do).
+pub fn open_regular(path: &Path) -> Result<(std::fs::File, u64), String> {
+    use std::os::unix::fs::{FileTypeExt, OpenOptionsExt};
+    let kind = |t: std::fs::FileType| -> Option<&'static str> {
+        if t.is_file() {
+            None
+        } else if t.is_dir() {
+            Some("a folder")
+        } else if t.is_fifo() {
+            Some("a FIFO (named pipe)")
+        } else if t.is_char_device() {
+            Some("a character device")
+        } else if t.is_block_device() {
+            Some("a block device")
+        } else if t.is_socket() {
+            Some("a socket")
+        } else {
+            Some("not a regular file")
+        }
+    };
+    let refuse = |k: &str| format!("cannot read: it is {k}, not a regular file; only regular files are read");
+    let md = std::fs::metadata(path).map_err(|e| format!("cannot read: {e}"))?;
+    if let Some(k) = kind(md.file_type()) {
+        return Err(refuse(k));
+    }
+    let f = std::fs::OpenOptions::new()
+        .read(true)
+        .custom_flags(libc::O_NONBLOCK)
+        .open(path)
+        .map_err(|e| format!("cannot read: {e}"))?;
+    let md = f.metadata().map_err(|e| format!("cannot read: {e}"))?;
+    if let Some(k) = kind(md.file_type()) {
+        return Err(refuse(k));
+    }
+    Ok((f, md.len()))
+}
+
+/// Reads a regular file of at most `max` bytes whole ([`open_regular`]); `what` names the
+/// kind of file in the refusal ("a scene file").
+pub fn read_bounded(path: &Path, max: u64, what: &str) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let (f, len) = open_regular(path)?;
+    if len > max {
+        return Err(format!("cannot read: the file is {len} bytes, more than {what} can be ({max} bytes at most)"));
+    }
+    let mut buf = Vec::with_capacity(len as usize);
+    // One byte more than allowed, so a file that grew after the check is still refused.
+    f.take(max + 1).read_to_end(&mut buf).map_err(|e| format!("cannot read: {e}"))?;
+    if buf.len() as u64 > max {
+        return Err(format!("cannot read: the file grew past {max} bytes while being read"));
+    }
+    Ok(buf)
+}
+
+/// Largest safetensors header read, bytes (the `safetensors` crate's own limit).
+pub const MAX_HEADER_BYTES: u64 = 100_000_000;
+
+/// Reads a safetensors file (demo, model, RL checkpoint) with every size checked before the
+/// body is read: the file must be regular ([`open_regular`]); the 8-byte header length must fit
+/// the file and [`MAX_HEADER_BYTES`]; the header is read and parsed alone, and the bytes its
+/// tensors declare (shape × dtype size, overflow-checked) must be exactly what the file holds
+/// after it; and the file (plus the copy that parsing it makes) must fit in the memory
+/// [`crate::limits::check`] allows. Only then is the body read, so `/dev/zero`, a FIFO, a huge
+/// mistaken file, a file truncated after its header and a header declaring a 100 GB tensor are
+/// all refused with a message and no large allocation. Returns the whole file's bytes, for
+/// `SafeTensors::deserialize` and the format's own checks. Messages of a malformed file end in
+/// "truncated or corrupt?", like the parsers' own.
+pub fn read_safetensors(path: &Path) -> Result<Vec<u8>, String> {
+    use std::io::Read;
+    let bad = |m: String| format!("not a readable safetensors file ({m}); truncated or corrupt?");
+    let (mut f, len) = open_regular(path)?;
+    if len < 8 {
+        return Err(bad(format!("the file holds {len} bytes, fewer than the 8 of a header length")));
+    }
+    let mut n8 = [0u8; 8];
+    f.read_exact(&mut n8).map_err(|e| format!("cannot read: {e}"))?;
+    let n = u64::from_le_bytes(n8);
+    if n > MAX_HEADER_BYTES || n > len - 8 {
+        return Err(bad(format!(
+            "the header length field says {n} bytes, but the file holds {} after it (and at most {MAX_HEADER_BYTES} are read)",
+            len - 8
+        )));
+    }
+    let mut header = vec![0u8; n as usize];
+    f.read_exact(&mut header).map_err(|e| format!("cannot read: {e}"))?;
+    let meta: safetensors::tensor::Metadata = serde_json::from_slice(&header).map_err(|e| bad(format!("bad header: {e}")))?;
+    let body = len - 8 - n;
+    let mut declared: u64 = 0;
+    let mut largest: Option<(String, u64)> = None;
+    for (name, info) in meta.tensors() {
+        let bytes = info
+            .shape
+            .iter()
+            .try_fold(info.dtype.bitsize() as u64, |acc, &d| acc.checked_mul(d as u64))
+            .map(|bits| bits.div_ceil(8))
+            .ok_or_else(|| bad(format!("tensor `{name}` declares a shape {:?} of more than 2^64 bytes", info.shape)))?;
+        declared = declared.checked_add(bytes).ok_or_else(|| bad("the tensors declare more than 2^64 bytes".into()))?;
+        if largest.as_ref().is_none_or(|l| bytes > l.1) {
+            largest = Some((name.clone(), bytes));
+        }
+    }
+    if declared != body {
+        let biggest = largest.map(|(n, b)| format!(", the largest `{n}` {}", crate::limits::human(b))).unwrap_or_default();
+        return Err(bad(format!(
+            "its header declares {declared} bytes of tensors{biggest}, but the file holds {body} bytes after the header"
+        )));
+    }
+    crate::limits::check(
+        &format!("reading this {} file", crate::limits::human(len)),
+        len.saturating_mul(3),
+        "is it the file you meant?",
+    )
+    .map_err(|e| format!("cannot read: {e}"))?;
+    let mut buf = Vec::with_capacity(len as usize);
+    buf.extend_from_slice(&n8);
+    buf.extend_from_slice(&header);
+    drop(header);
+    f.take(body).read_to_end(&mut buf).map_err(|e| format!("cannot read: {e}"))?;
+    if buf.len() as u64 != len {
+        return Err(bad(format!("the file changed while being read: {} bytes read of {len}", buf.len())));
+    }
+    Ok(buf)
+}
+
+/// What an existing file holds, judged from its first bytes, so that a command does not write
+/// one kind of file over another (a model over a demonstration) without `--force`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum FileKind {
+    /// A viewteach demonstration (`viewteach-demo` safetensors).
+    Demo,
+    /// A viewteach model.
+    Model,
+    /// An RL checkpoint.
+    Checkpoint,
+    /// A scene file (TOML with a `[scene]` table).
+    Scene,
+    /// A PNG image.
+    Png,
+    /// A GIF image.
+    Gif,
+    /// Comma-separated text.
+    Csv,
+    /// Anything else.
+    Other,
+}
+
+impl FileKind {
+    /// Name in messages.
+    pub fn name(self) -> &'static str {
+        match self {
+            FileKind::Demo => "demonstration",
+            FileKind::Model => "model",
+            FileKind::Checkpoint => "RL checkpoint",
+            FileKind::Scene => "scene file",
+            FileKind::Png => "PNG image",
+            FileKind::Gif => "GIF image",
+            FileKind::Csv => "CSV file",
+            FileKind::Other => "file of another kind",
+        }
+    }
+}
+
+/// The kind of the regular file at `path` from its first 64 kB, or `None` when there is
+/// nothing to lose (no such file, or an empty one).
+pub fn sniff(path: &Path) -> Option<FileKind> {
+    use std::io::Read;
+    let (f, len) = open_regular(path).ok()?;
+    if len == 0 {
+        return None;
+    }
+    let mut head = Vec::new();
+    f.take(64 * 1024).read_to_end(&mut head).ok()?;
+    let has = |pat: &[u8]| head.windows(pat.len()).any(|w| w == pat);
+    Some(if head.starts_with(b"\x89PNG") {
+        FileKind::Png
+    } else if head.starts_with(b"GIF8") {
+        FileKind::Gif
+    } else if has(b"\"format\":\"viewteach-demo\"") {
+        FileKind::Demo
+    } else if has(b"\"format\":\"viewteach-model\"") {
+        FileKind::Model
+    } else if has(b"\"format\":\"viewteach-rl-checkpoint\"") {
+        FileKind::Checkpoint
+    } else if std::str::from_utf8(&head).is_ok_and(|t| t.lines().any(|l| l.trim() == "[scene]")) {
+        FileKind::Scene
+    } else if std::str::from_utf8(&head).is_ok_and(|t| t.lines().next().is_some_and(|l| l.contains(',') && !l.contains('\0'))) {
+        FileKind::Csv
+    } else {
+        FileKind::Other
+    })
+}
+
+/// Whether two paths name the same existing file: the same (device, inode) after following
+/// symlinks, so a symlink or a hard link to a file counts as that file.
+pub fn same_file(a: &Path, b: &Path) -> bool {
+    use std::os::unix::fs::MetadataExt;
+    match (std::fs::metadata(a), std::fs::metadata(b)) {
+        (Ok(x), Ok(y)) => x.dev() == y.dev() && x.ino() == y.ino(),
+        _ => false,
+    }
+}

@@ -23,6 +23,13 @@ pub mod teach;
 pub mod text;
 pub mod window;
 
+/// The git commit this build was made from (`git rev-parse HEAD` at build time, `unknown`
+/// outside a checkout); `viewteach --version` and the report manifest print it.
+pub const GIT_COMMIT: &str = env!("VIEWTEACH_GIT_COMMIT");
+
+/// `viewteach --version`: the crate version and [`GIT_COMMIT`].
+pub const VERSION: &str = concat!(env!("CARGO_PKG_VERSION"), " (git commit ", env!("VIEWTEACH_GIT_COMMIT"), ")");
+
 pub use vt_camera as camera;
 pub use vt_core as core;
 pub use vt_physics as physics;

@@ -13,12 +13,16 @@ use vt_core::N_DOF;
 use vt_physics::CubeStart;
 
 #[derive(Parser)]
-#[command(name = "viewteach", version, about = "Teach a virtual robot hand by keyboard, then improve it by view-based RL")]
+#[command(name = "viewteach", version = viewteach::VERSION, about = "Teach a virtual robot hand by keyboard, then improve it by view-based RL")]
 struct Cli {
     /// Worker threads for every parallel part: the one rayon pool, whose worker 0 is the thread
     /// running the ECS schedule (default: all cores). Results do not depend on it.
     #[arg(long, global = true)]
     threads: Option<usize>,
+    /// Write over existing files of another kind and into folders holding other files (never
+    /// over an input of the same command).
+    #[arg(long, global = true)]
+    force: bool,
     #[command(subcommand)]
     cmd: Cmd,
 }
@@ -38,6 +42,13 @@ enum Cmd {
         /// Output PNG.
         #[arg(long, default_value = "view.png")]
         out: PathBuf,
+    },
+    /// List the scenes built into the binary (usable by name anywhere a scene is asked for);
+    /// with --write, write editable copies of them into a folder.
+    Scenes {
+        /// Folder to write `push.toml`, `pick_place.toml` into (existing files need --force).
+        #[arg(long)]
+        write: Option<PathBuf>,
     },
     /// Validate scene files: print what is wrong, or a one-line summary per file.
     Check {
@@ -67,7 +78,7 @@ enum Cmd {
         #[arg(long)]
         strip: Option<PathBuf>,
         /// Frames in the filmstrip.
-        #[arg(long, default_value_t = 6)]
+        #[arg(long, default_value_t = 6, value_parser = parse_count)]
         frames: usize,
     },
     /// Re-run a demo's actions from its initial state; report whether it reproduces bit for bit.
@@ -85,8 +96,8 @@ enum Cmd {
         /// Output demo file (written when you press Enter).
         #[arg(long)]
         out: PathBuf,
-        /// Window scale factor.
-        #[arg(long, default_value_t = 2)]
+        /// Window scale factor (1-4).
+        #[arg(long, default_value_t = 2, value_parser = clap::builder::RangedU64ValueParser::<usize>::new().range(1..=4))]
         scale: usize,
     },
     /// Supervised learning from demonstrations: PCA, critic targets (eqs. 2–3), BPM training.
@@ -139,8 +150,8 @@ enum Cmd {
         /// true-state success begins).
         #[arg(long, value_enum, default_value_t = commands::CalibrateMethod::Tolerance)]
         method: commands::CalibrateMethod,
-        /// Fraction by which the threshold is lowered (negative: stricter, between it and 0).
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
+        /// Fraction by which the threshold is lowered (negative: stricter, between it and 0), in [-1, 1].
+        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_margin)]
         margin: f32,
         /// Write the value into the scene file.
         #[arg(long)]
@@ -156,10 +167,10 @@ enum Cmd {
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         start: Option<[f32; 2]>,
         /// Episodes per learner (default: the scene's n_max).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_count)]
         episodes: Option<usize>,
         /// Independent learners K.
-        #[arg(long, default_value_t = 16)]
+        #[arg(long, default_value_t = 16, value_parser = parse_count)]
         learners: usize,
         /// Run seed: learner k uses seed + k.
         #[arg(long, default_value_t = 1)]
@@ -177,7 +188,7 @@ enum Cmd {
         #[arg(long, num_args = 1..)]
         demos: Vec<PathBuf>,
         /// Checkpoint every this many episodes.
-        #[arg(long, default_value_t = 50)]
+        #[arg(long, default_value_t = 50, value_parser = parse_count)]
         checkpoint_every: usize,
         /// Run folder.
         #[arg(long)]
@@ -219,10 +230,10 @@ enum Cmd {
         #[arg(long)]
         quick: bool,
         /// Learners (default: 16, quick: 4).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_count)]
         learners: Option<usize>,
         /// Episodes per learner (default: Table I's N_max, quick: 60).
-        #[arg(long)]
+        #[arg(long, value_parser = parse_count)]
         episodes: Option<usize>,
         /// Run seed.
         #[arg(long, default_value_t = 1)]
@@ -239,10 +250,10 @@ enum Cmd {
         /// Scene file (default: the bundled pushing scene).
         scene: Option<PathBuf>,
         /// Batch sizes (episodes in one world), comma separated.
-        #[arg(long, default_value = "1,8,64,256", value_delimiter = ',')]
+        #[arg(long, default_value = "1,8,64,256", value_delimiter = ',', value_parser = parse_count)]
         episodes: Vec<usize>,
-        /// Seconds per measurement.
-        #[arg(long, default_value_t = 2.0)]
+        /// Seconds per measurement (above 0, at most 3600).
+        #[arg(long, default_value_t = 2.0, value_parser = parse_seconds)]
         seconds: f64,
         /// Stages to time (default: all): physics, render, physics-render, pca, pca-f32, actor,
         /// full. Others print as "NaN".
@@ -257,10 +268,10 @@ struct SoakArgs {
     /// Scene files (default: both bundled scenes).
     scenes: Vec<PathBuf>,
     /// Episodes per scene.
-    #[arg(long, default_value_t = 10_000)]
+    #[arg(long, default_value_t = 10_000, value_parser = parse_count)]
     episodes: usize,
     /// Random actions per episode.
-    #[arg(long, default_value_t = 60)]
+    #[arg(long, default_value_t = 60, value_parser = parse_count)]
     steps: usize,
     /// Seed of the per-episode RNGs.
     #[arg(long, default_value_t = 1)]
@@ -289,7 +300,31 @@ enum TaskArg {
 
 fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
     let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(format!("{x} is not a finite number"));
+    }
     v.try_into().map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
+}
+
+/// A count of at least 1 (`--episodes`, `--learners`, …).
+fn parse_count(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("`{s}`: {e}")),
+    }
+}
+
+/// Seconds of a measurement: finite, above 0, at most an hour.
+fn parse_seconds(s: &str) -> Result<f64, String> {
+    let v: f64 = s.trim().parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if v.is_finite() && v > 0.0 && v <= 3600.0 { Ok(v) } else { Err(format!("{v}: must be above 0 and at most 3600 seconds")) }
+}
+
+/// A fraction in [-1, 1] (`--margin`).
+fn parse_margin(s: &str) -> Result<f32, String> {
+    let v: f32 = s.trim().parse().map_err(|e| format!("`{s}`: {e}"))?;
+    if (-1.0..=1.0).contains(&v) { Ok(v) } else { Err(format!("{v}: must be a fraction in [-1, 1]")) }
 }
 
 /// The scene's cube start, or `cube` = x,y with the scene's yaw.
@@ -308,6 +343,7 @@ fn run(cli: Cli) -> Result<(), String> {
         return Err("--threads: must be at least 1".into());
     }
     match cli.cmd {
+        Cmd::Scenes { write } => guard::scenes(write.as_deref(), cli.force),
         Cmd::Render { scene, cube, hand, out } => {
             let mut scene = load(scene)?;
             if let Some(h) = hand {
@@ -418,7 +454,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let scene = load(scene)?;
             let start = start_at(&scene, cube);
             init_threads(threads);
-            window::teach(&scene, start, &out, scale)
+            window::teach(&scene, start, &guard::unused_name(&out), scale)
         }
         Cmd::Train { scene, demos, out, seed } => {
             let scene = load(scene)?;
@@ -432,6 +468,7 @@ fn run(cli: Cli) -> Result<(), String> {
         }
         Cmd::Calibrate { scene, demos, method, margin, write } => commands::calibrate(&scene, &demos, method, margin, write).map(|_| ()),
         Cmd::Rl { model, scene, start, episodes, learners, seed, schedule, until_success, resume, demos, checkpoint_every, out } => {
+            guard::mark_out_dir(&out, guard::OutDir::Rl)?;
             init_threads(threads);
             let schedule = match schedule {
                 ScheduleArg::Normalised => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
@@ -454,6 +491,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::rl_cmd(&args, &STOP).map(|_| ())
         }
         Cmd::Eval { model, scene, grid, compare, rl_start, out } => {
+            guard::mark_out_dir(&out, guard::OutDir::Eval)?;
             init_threads(threads);
             commands::eval_cmd(&model, scene.as_deref(), grid.as_deref(), compare.as_deref(), rl_start, &out).map(|_| ())
         }
@@ -463,6 +501,7 @@ fn run(cli: Cli) -> Result<(), String> {
             viewteach::eval::distance_plot(&scene, &out)
         }
         Cmd::Reproduce { task, quick, learners, episodes, seed, out } => {
+            guard::mark_out_dir(&out, guard::OutDir::Reproduce)?;
             init_threads(threads);
             let which = match task {
                 TaskArg::Push => viewteach::reproduce::Which::Push,
@@ -479,7 +518,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Soak(a) => {
             let t = init_threads(threads);
             let scenes = if a.scenes.is_empty() {
-                vec![PathBuf::from("scenes/push.toml"), PathBuf::from("scenes/pick_place.toml")]
+                viewteach::scene::BUNDLED.iter().map(|b| PathBuf::from(format!("scenes/{}", b.file))).collect()
             } else {
                 a.scenes
             };
@@ -599,6 +638,8 @@ fn run(cli: Cli) -> Result<(), String> {
 
 use viewteach::app::STOP;
 
+mod guard;
+
 fn main() -> ExitCode {
     // Ctrl-C / SIGTERM: long commands finish their current unit of work, save, and stop.
     let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
@@ -612,7 +653,14 @@ fn main() -> ExitCode {
         }
         default_hook(info);
     }));
-    match run(Cli::parse()) {
+    let cli = Cli::parse();
+    // Every argument is checked before any work starts: exit 2 (as for clap's own usage
+    // errors) names the flag or file.
+    if let Err(f) = guard::check(&cli) {
+        eprintln!("error: {}", f.msg);
+        return ExitCode::from(f.code);
+    }
+    match run(cli) {
         Ok(()) => ExitCode::SUCCESS,
         Err(e) => {
             eprintln!("error: {e}");

@@ -136,7 +136,7 @@ impl Model {
 
     /// Reads and checks a model file.
     pub fn load(path: &Path) -> Result<Model, ModelError> {
-        let b = std::fs::read(path).map_err(|e| ModelError { file: path.to_path_buf(), message: format!("cannot read: {e}") })?;
+        let b = crate::io::read_safetensors(path).map_err(|message| ModelError { file: path.to_path_buf(), message })?;
         Model::from_bytes(&b).map_err(|m| ModelError { file: path.to_path_buf(), message: m })
     }
 

@@ -246,9 +246,9 @@ pub fn reproduce(which: Which, quick: bool, size: Size, out: &Path, seed: u64, s
         .and_then(|c| c.lines().find(|l| l.starts_with("model name")).map(|l| l.split(':').nth(1).unwrap_or("").trim().to_string()))
         .unwrap_or_default();
     let _ = writeln!(md, "## Manifest\n\n- seed {seed}; learners use seed … seed+K−1");
-    let _ = writeln!(md, "- git commit {}", run_cmd(&["git", "rev-parse", "HEAD"]));
+    let _ = writeln!(md, "- git commit {}", crate::GIT_COMMIT);
     for s in &scenes {
-        let text = std::fs::read_to_string(s).unwrap_or_default();
+        let text = Scene::load(s).map(|s| s.text).unwrap_or_default();
         let _ = writeln!(md, "- {s}: hash {}", crate::demo::text_hash(&text));
     }
     let _ = writeln!(md, "- machine: {cpu}, {} thread(s)", rayon::current_num_threads());

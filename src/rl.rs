@@ -407,7 +407,7 @@ pub fn save_checkpoint(run: &Run, dir: &Path) -> Result<(), String> {
 pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
     let p = checkpoint_path(dir);
     let err = |m: String| format!("{}: {m}", p.display());
-    let bytes = std::fs::read(&p).map_err(|e| err(format!("cannot read: {e}")))?;
+    let bytes = crate::io::read_safetensors(&p).map_err(err)?;
     let st = SafeTensors::deserialize(&bytes).map_err(|e| err(format!("not a readable checkpoint ({e})")))?;
     let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| err(e.to_string()))?;
     let meta = header.metadata().clone().ok_or_else(|| err("no metadata".into()))?;

@@ -232,19 +232,91 @@ impl fmt::Display for SceneError {
 
 impl std::error::Error for SceneError {}
 
-/// The bundled default scene (pushing).
+/// The default scene argument: the checkout's pushing scene, or the bundled `push` where that
+/// path does not exist (an installed binary run from another folder).
 pub const DEFAULT_SCENE: &str = "scenes/push.toml";
 
+/// Largest scene file read, bytes: the bundled ones are under 10 kB, so anything bigger is a
+/// mistaken argument (a demo, an image, a device), refused before it is read.
+pub const MAX_SCENE_BYTES: u64 = 1 << 20;
+
+/// A scene built into the binary (`include_str!`), so that an installed `viewteach` runs from
+/// any folder.
+#[derive(Debug, Clone, Copy)]
+pub struct BundledScene {
+    /// Name given on the command line (`push`), also the scene's `[scene] name`.
+    pub name: &'static str,
+    /// File name in the checkout's `scenes/` and of the copy `viewteach scenes --write` makes.
+    pub file: &'static str,
+    /// One-line description for `viewteach scenes`.
+    pub about: &'static str,
+    /// The file's text.
+    pub text: &'static str,
+}
+
+/// Every bundled scene.
+pub const BUNDLED: &[BundledScene] = &[
+    BundledScene {
+        name: "push",
+        file: "push.toml",
+        about: "pushing (paper §VII-A): the hand moves in x, y and yaw and pushes a 5 cm cube to the goal",
+        text: include_str!("../scenes/push.toml"),
+    },
+    BundledScene {
+        name: "pick_place",
+        file: "pick_place.toml",
+        about: "pick-and-place (paper §VII-B): the hand moves in x, z and bends its fingers to carry the cube to the goal",
+        text: include_str!("../scenes/pick_place.toml"),
+    },
+];
+
+/// Where a scene argument is read from.
+#[derive(Debug, Clone, Copy)]
+pub enum SceneSource {
+    /// The file at the path given.
+    File,
+    /// A bundled scene: the argument is its name (`push`), `bundled:NAME`, or the checkout path
+    /// `scenes/NAME.toml` where no such file exists.
+    Bundled(&'static BundledScene),
+}
+
+/// The bundled scene an argument names, if any, ignoring whether a file of that name exists:
+/// `NAME`, `bundled:NAME` or `scenes/FILE`.
+pub fn bundled_named(arg: &Path) -> Option<&'static BundledScene> {
+    let s = arg.to_str()?;
+    let s = s.strip_prefix("bundled:").unwrap_or(s);
+    BUNDLED.iter().find(|b| s == b.name || s.strip_prefix("scenes/") == Some(b.file))
+}
+
+/// Where `arg` is read from: a path that exists wins over a bundled name (`bundled:NAME` is
+/// always the bundled scene).
+pub fn resolve(arg: &Path) -> SceneSource {
+    let explicit = arg.to_str().is_some_and(|s| s.starts_with("bundled:"));
+    match bundled_named(arg) {
+        Some(b) if explicit || std::fs::symlink_metadata(arg).is_err() => SceneSource::Bundled(b),
+        _ => SceneSource::File,
+    }
+}
+
 impl Scene {
-    /// Reads and validates a scene file.
+    /// Reads and validates a scene: the file at `path`, or the bundled scene it names when no
+    /// such file exists ([`resolve`]). Files are read only when they are regular and at most
+    /// [`MAX_SCENE_BYTES`] long.
     pub fn load(path: impl AsRef<Path>) -> Result<Scene, SceneError> {
         let path = path.as_ref();
-        let text = std::fs::read_to_string(path).map_err(|e| SceneError {
-            file: path.to_path_buf(),
-            line: None,
-            key: None,
-            message: format!("cannot read: {e}"),
+        if let SceneSource::Bundled(b) = resolve(path) {
+            return Scene::parse(Path::new(&format!("bundled:{}", b.name)), b.text);
+        }
+        let err = |message: String| SceneError { file: path.to_path_buf(), line: None, key: None, message };
+        let bytes = crate::io::read_bounded(path, MAX_SCENE_BYTES, "a scene file").map_err(|e| {
+            let names: Vec<&str> = BUNDLED.iter().map(|b| b.name).collect();
+            if std::fs::symlink_metadata(path).is_err() {
+                err(format!("{e} (and not a bundled scene: {}; `viewteach scenes` lists them)", names.join(", ")))
+            } else {
+                err(e)
+            }
         })?;
+        let text = String::from_utf8(bytes).map_err(|_| err("cannot read: not UTF-8 text (a scene file is TOML)".into()))?;
         Scene::parse(path, &text)
     }
 
