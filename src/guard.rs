@@ -305,7 +305,11 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             }
         }
         Cmd::Rl { model, scene, start: st, resume, demos, out, .. } => {
-            let (_, s) = commands::model_and_scene(model, scene.as_deref())?;
+            let (m, s) = commands::model_and_scene(model, scene.as_deref())?;
+            // The demonstrations are read here too, so that a bad one is refused before the run
+            // folder is made.
+            let paths: Vec<PathBuf> = if demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { demos.clone() };
+            commands::load_demos(&s, &paths).map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?;
             if !resume {
                 start(&s, *st, "--start")?;
             }
@@ -336,6 +340,9 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             let mut inputs = vec![("MODEL", model.clone())];
             inputs.extend(scene.as_ref().and_then(|p| scene_file(Some(p))).map(|p| ("SCENE", p)));
             inputs.extend(compare.iter().map(|c| ("--compare", c.clone())));
+            if let Some(c) = compare {
+                commands::model_and_scene(c, Some(&s.path)).or_else(|_| commands::model_and_scene(c, None))?;
+            }
             out_dir(out, OutDir::Eval, &inputs, force)?;
         }
         Cmd::DistancePlot { scene, out } => {
