@@ -14,6 +14,9 @@ use viewteach::scene::{BUNDLED, DEFAULT_SCENE, Scene, SceneSource, bundled_named
 
 use super::{Cli, Cmd, start_at};
 
+/// No notes on stderr (set by the fuzz entry).
+pub static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
+
 /// A refusal: the exit code (2: an argument; 1: a file could not be used) and the message.
 pub struct Fail {
     /// Process exit code.
@@ -45,7 +48,9 @@ fn scene_file(arg: Option<&Path>) -> Option<PathBuf> {
 /// bundled scene's name exists and is used instead of it.
 fn load_scene(arg: Option<&Path>) -> Result<Scene, Fail> {
     let p = arg.map(Path::to_path_buf).unwrap_or_else(|| PathBuf::from(DEFAULT_SCENE));
+    let quiet = QUIET.load(std::sync::atomic::Ordering::Relaxed);
     match (resolve(&p), bundled_named(&p)) {
+        _ if quiet => {}
         (SceneSource::Bundled(b), _) if arg.is_some() || p.to_str() != Some(DEFAULT_SCENE) => {
             eprintln!("note: {}: no such file here, so the bundled scene `{}` is used", p.display(), b.name)
         }

@@ -640,6 +640,16 @@ use viewteach::app::STOP;
 
 mod guard;
 
+/// Parses `args` (program name first) and runs every check of [`guard::check`], without doing
+/// the work and without writing anything: the entry of the fuzz target
+/// `fuzz/fuzz_targets/cli.rs`, which includes this file as a module.
+#[allow(dead_code)]
+pub fn parse_and_check(args: &[String]) -> Result<(), String> {
+    guard::QUIET.store(true, std::sync::atomic::Ordering::Relaxed);
+    let cli = Cli::try_parse_from(args).map_err(|e| e.to_string())?;
+    guard::check(&cli).map_err(|f| f.msg)
+}
+
 fn main() -> ExitCode {
     // Ctrl-C / SIGTERM: long commands finish their current unit of work, save, and stop.
     let _ = ctrlc::set_handler(|| STOP.store(true, std::sync::atomic::Ordering::SeqCst));
