@@ -156,14 +156,18 @@ fn out_dir(dir: &Path, kind: OutDir, inputs: &[(&str, PathBuf)], force: bool) ->
             return Err(usage(format!("--out {}: exists and is not a folder", dir.display())));
         }
         let marker = viewteach::io::read_bounded(&dir.join(MARKER), 64, "a marker").ok();
-        let ours = marker.is_some_and(|m| m.trim_ascii() == kind.name().as_bytes())
-            || (kind == OutDir::Rl && dir.join("checkpoint.safetensors").is_file());
         let mut others: Vec<String> = std::fs::read_dir(dir)
             .map_err(|e| usage(format!("--out {}: {e}", dir.display())))?
             .filter_map(|e| e.ok())
             .map(|e| e.file_name().to_string_lossy().into_owned())
             .filter(|n| n != MARKER)
             .collect();
+        // Its own folder: the marker, an RL checkpoint, or (rl, eval: folders `reproduce` made,
+        // which carry no marker) nothing but the files the command itself writes there. Not for
+        // `reproduce`, whose README.md is too common a name to claim.
+        let ours = marker.is_some_and(|m| m.trim_ascii() == kind.name().as_bytes())
+            || (kind == OutDir::Rl && dir.join("checkpoint.safetensors").is_file())
+            || (kind != OutDir::Reproduce && others.iter().all(|n| kind.writes(n)));
         if !others.is_empty() && !ours && !force {
             others.sort();
             let n = others.len();

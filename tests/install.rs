@@ -7,10 +7,11 @@ use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
-/// The checkout's `git status --porcelain` (untracked files included), or `None` without git.
+/// The checkout's `git status --porcelain` with untracked and ignored files (so a `view.png` or
+/// `report/` written there, which `.gitignore` hides, shows too), or `None` without git.
 fn checkout_status() -> Option<String> {
     let o = Command::new("git")
-        .args(["status", "--porcelain", "--untracked-files=all"])
+        .args(["status", "--porcelain", "--untracked-files=all", "--ignored=matching"])
         .current_dir(env!("CARGO_MANIFEST_DIR"))
         .output()
         .ok()?;
