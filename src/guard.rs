@@ -333,17 +333,12 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
                 )));
             }
         }
-        Cmd::Eval { model, scene, grid, compare, rl_start, out } => {
+        Cmd::Eval { model, scene, grid, compare, out, .. } => {
             let (_, s) = commands::model_and_scene(model, scene.as_deref())?;
             if let Some(g) = grid {
                 let g = viewteach::eval::Grid::parse(g, s.demo.second_axis()).map_err(usage)?;
                 for st in g.starts(&s) {
                     commands::check_start(&s, st, "--grid").map_err(usage)?;
-                }
-            }
-            if let Some([x, y]) = rl_start {
-                if !(x.is_finite() && y.is_finite()) {
-                    return Err(usage("--rl-start: not finite".into()));
                 }
             }
             let mut inputs = vec![("MODEL", model.clone())];
