@@ -7,7 +7,7 @@ use indicatif::{ProgressBar, ProgressStyle};
 use vt_physics::CubeStart;
 
 use crate::demo::Demo;
-use crate::learn::{EpisodeReport, demo_rewards, play, train_supervised};
+use crate::learn::{EpisodeLimits, EpisodeReport, play, train_supervised};
 use crate::model::{Model, bytes_hash};
 use crate::plot::{Series, image_grid, line_plot, save_rgb};
 use crate::scene::Scene;
@@ -145,10 +145,39 @@ pub fn inspect(path: &Path) -> Result<(), String> {
         m.loss_curve.len(),
         m.loss_curve.last().copied().unwrap_or(f32::NAN)
     );
+    let scene = m.scene(path).map_err(|e| e.to_string())?;
+    println!("{}", limits_line_in(&scene, &m, "its embedded scene"));
     for (p, h) in &m.demos {
         println!("  demo {p} ({h})");
     }
     Ok(())
+}
+
+/// Where a model's r_goal and t_max come from in `scene` (for `inspect`, `play`, `eval`).
+pub fn limits_line(scene: &Scene, m: &Model) -> String {
+    limits_line_in(scene, m, &format!("scene {}", scene.path.display()))
+}
+
+/// [`limits_line`] naming the scene `label`.
+pub fn limits_line_in(scene: &Scene, m: &Model, label: &str) -> String {
+    let lim = EpisodeLimits::resolve(scene, m);
+    let own = match m.r_goal {
+        Some(g) => format!("model's own {:.5}", g.r_goal),
+        None => "the model file carries none (older file)".into(),
+    };
+    let need = match m.demo_t_max {
+        Some(d) => format!("demonstrations need {d}"),
+        None => "the model file does not say what its demonstrations need (older file)".into(),
+    };
+    format!(
+        "  episode limits in {label}: r_goal {:.5} from {} ({own}; scene r_goal {:.5}); t_max {} from {} ({need}; scene t_max {})",
+        lim.r_goal,
+        lim.r_goal_from.describe(),
+        scene.learning.r_goal,
+        lim.t_max,
+        lim.t_max_from.describe(),
+        scene.learning.t_max
+    )
 }
 
 /// One line per episode for `play`.
@@ -226,6 +255,10 @@ pub fn play_cmd(
         start = CubeStart { x, y, yaw: start.yaw };
         check_start_clear(&scene, start, "--cube")?;
     }
+    println!("{}", limits_line(&scene, &m).trim_start());
+    if let Some(w) = EpisodeLimits::resolve(&scene, &m).warning(&m) {
+        eprintln!("warning: {w}");
+    }
     let (reports, frames) = play(&scene, &m, &[start]);
     let r = &reports[0];
     println!("{}", report_line(start, r));
@@ -268,95 +301,25 @@ pub fn check_start_clear(scene: &Scene, start: CubeStart, option: &str) -> Resul
     }
 }
 
-/// r_goal calibrated from a demonstration: the reward (eq. 14) at the first record from which
-/// the task's true-state success holds for the rest of the demonstration (pushing: the cube
-/// within the goal tolerance; pick-and-place: also resting on the table with the hand open), so
-/// the view-based goal condition means "the demonstration's success was reached", lowered by
-/// `margin` (a fraction) so that a policy slightly less exact than the demonstration counts.
-pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
-    let rewards = demo_rewards(scene, d);
-    let ok = |t: usize| {
-        let c = d.cube_at(t);
-        crate::learn::true_success(scene, [c.x, c.y, c.z], d.dof_at(t)).0
-    };
-    let mut first = d.len() - 1;
-    for t in (0..d.len()).rev() {
-        if ok(t) {
-            first = t;
-        } else {
-            break;
-        }
-    }
-    rewards[first].0 * (1.0 + margin)
-}
-
-/// Reward (eq. 14) of the demonstration's final scene, re-rendered with the hand at its final
-/// pose x_G and the cube moved by `offset` (metres, world frame) from where the demonstration
-/// left it, against the demonstration's last view I_G.
-pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32 {
-    use vt_physics::world::{CUBE_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
-    let last = d.len() - 1;
-    let xg = d.dof_at(last);
-    let c = d.cube_at(last);
-    let q = &d.cube[last * 7 + 3..last * 7 + 7];
-    let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, xg);
-    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
-    write_poses(&ep, &mut poses);
-    poses[CUBE_SHAPE] = vt_core::Pose { translation: c + offset, rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize() };
-    let mut image = vec![0u8; scene.camera.pixels()];
-    vt_camera::render_frame(&scene.camera.intrinsics(), &scene_shapes(&scene.physics), &poses, &mut image);
-    let di = vt_learning::reward::image_distance(&image, d.frame(last));
-    let l = &scene.learning;
-    // The hand is at x_G, so D_H = 0.
-    vt_learning::reward::reward(l.alpha_i, l.alpha_h, di, 0.0)
-}
-
-/// r_goal from the goal tolerance (`viewteach calibrate --method tolerance`, the default): the
-/// highest reward (eq. 14) among the demonstration's final scene with the cube moved by
-/// `goal.tolerance` along +x, −x, +y and −y (and, for pick-and-place, lifted by it), the hand
-/// at x_G. That is the cube's least visible direction: with r ≥ r_goal the view cannot show a
-/// cube a tolerance away from where the demonstration left it, so the view-based goal implies
-/// the true-state one for a hand where the demonstration ended (any other hand pose only lowers
-/// the reward). Why this and not the demonstration's own reward: under our oblique camera a
-/// cube 1 cm off in y changes D_I less than 1 cm in x (README, Fig. 5), and the reward at the
-/// demonstration's first successful record (the `first-success` method) let a 3 cm y offset
-/// count as a goal.
-pub fn tolerance_r_goal(scene: &Scene, d: &Demo) -> f32 {
-    tolerance_rewards(scene, d).iter().map(|r| r.1).fold(f32::MIN, f32::max)
-}
-
-/// The rewards [`tolerance_r_goal`] takes the highest of: the cube moved by the goal tolerance
-/// along each direction, with the direction's name.
-pub fn tolerance_rewards(scene: &Scene, d: &Demo) -> Vec<(&'static str, f32)> {
-    let tol = scene.goal.tolerance;
-    let mut dirs = vec![("+x", glam::Vec3::X), ("-x", -glam::Vec3::X), ("+y", glam::Vec3::Y), ("-y", -glam::Vec3::Y)];
-    if scene.meta.task == vt_core::Task::PickPlace {
-        dirs.push(("+z", glam::Vec3::Z));
-    }
-    dirs.into_iter().map(|(name, v)| (name, displaced_goal_reward(scene, d, v * tol))).collect()
-}
-
-/// How `viewteach calibrate` derives r_goal.
-#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
-pub enum CalibrateMethod {
-    /// [`tolerance_r_goal`]: the cube moved by the goal tolerance in its least visible direction.
-    Tolerance,
-    /// [`calibrated_r_goal`]: the demonstration's reward where its true-state success begins.
-    FirstSuccess,
-}
+pub use crate::calibrate::{calibrated_r_goal, displaced_goal_reward, tolerance_r_goal, tolerance_rewards};
+/// How `viewteach calibrate` derives r_goal (the scene's `[learning] r_goal_method`).
+pub use crate::scene::RGoalMethod as CalibrateMethod;
 
 /// `viewteach calibrate`: prints r_goal from the demos and, with `write`, stores it in the
 /// scene file (atomically, editing only the `r_goal` line).
-pub fn calibrate(scene_path: &Path, demos: &[PathBuf], method: CalibrateMethod, margin: f32, write: bool) -> Result<f32, String> {
+pub fn calibrate(
+    scene_path: &Path,
+    demos: &[PathBuf],
+    method: Option<CalibrateMethod>,
+    margin: Option<f32>,
+    write: bool,
+) -> Result<f32, String> {
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
     let demos = load_demos(&scene, demos)?;
-    let vals: Vec<f32> = demos
-        .iter()
-        .map(|(_, d, _)| match method {
-            CalibrateMethod::Tolerance => tolerance_r_goal(&scene, d) * (1.0 + margin),
-            CalibrateMethod::FirstSuccess => calibrated_r_goal(&scene, d, margin),
-        })
-        .collect();
+    let (m0, g0) = scene.learning.r_goal_calibration(scene.meta.task);
+    let method = method.unwrap_or(m0);
+    let margin = margin.unwrap_or(if method == m0 { g0 } else { method.default_margin() });
+    let vals: Vec<f32> = demos.iter().map(|(_, d, _)| crate::calibrate::r_goal_of(&scene, d, method, margin)).collect();
     let r = vals.iter().copied().fold(f32::MAX, f32::min);
     if let (CalibrateMethod::Tolerance, Some((_, d, _))) = (method, demos.first()) {
         let moved: Vec<String> = tolerance_rewards(&scene, d).iter().map(|(n, r)| format!("{n} {r:.5}")).collect();
@@ -460,6 +423,8 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         }
         None => m.scene(&a.model).map_err(|e| e.to_string())?,
     };
+    // The RL loop reads r_goal (eqs. 15–16) and t_max from the scene: give it the model's.
+    let scene = EpisodeLimits::resolve(&scene, &m).apply(&scene);
     let demo_paths: Vec<PathBuf> =
         if a.demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { a.demos.clone() };
     let demos: Vec<Demo> = load_demos(&scene, &demo_paths)
@@ -697,6 +662,7 @@ pub fn eval_cmd(
 ) -> Result<Vec<usize>, String> {
     use crate::eval::{Grid, evaluate, success_map, write_csv};
     let (m, scene) = model_and_scene(model, scene)?;
+    println!("{}", limits_line(&scene, &m).trim_start());
     let g = match grid {
         Some(s) => Grid::parse(s, scene.demo.second_axis())?,
         None => Grid::default_for(&scene),

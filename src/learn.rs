@@ -142,21 +142,136 @@ pub fn train_supervised(
         seed,
         loss_curve: curve,
         stage: "supervised".into(),
+        r_goal: None,
+        demo_t_max: Some(demo_t_max(&plain)),
     };
+    let mut model = model;
+    model.r_goal = Some(model_r_goal(scene, &model, &plain));
     Ok(Trained { model, pca_warning: fit.warning })
 }
 
-/// The reward model of a trained model in `scene`.
+/// The time limit a model's demonstrations need: ⌈[`T_MAX_PER_DEMO_STEP`] × the longest
+/// demonstration's actions⌉ (a demonstration of T records took T − 1 actions to its goal).
+///
+/// Why derive it rather than refuse: a model trained on a demonstration longer than the
+/// scene's t_max is a contradiction (its own playback cannot finish, and every RL episode from
+/// that start ends at t_max with r_fail), but the demonstration is what the person meant, and
+/// the scene's t_max is a default chosen for the bundled ~80-step demonstrations. So the
+/// episode limit is max(scene t_max, this), stated by `inspect` and `play`.
+pub fn demo_t_max(demos: &[Demo]) -> usize {
+    let longest = demos.iter().map(|d| d.len().saturating_sub(1)).max().unwrap_or(0);
+    (T_MAX_PER_DEMO_STEP * longest as f64).ceil() as usize
+}
+
+/// Playback steps allowed per demonstrated step (see [`demo_t_max`]). 1.3: a playback that is
+/// 30 % slower than its teacher (network outputs below a full key press, a correction) still
+/// fits, and the bundled scenes keep t_max = 120 for their bundled demonstrations (pushing 78
+/// actions → 102, pick-and-place 90 → 117), so their measured results stay valid.
+pub const T_MAX_PER_DEMO_STEP: f64 = 1.3;
+
+/// Where one of a run's episode limits came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub enum LimitSource {
+    /// The scene's `[learning] r_goal_override` / `t_max_override`.
+    SceneOverride,
+    /// Calibrated from the model's demonstrations at training (r_goal, with its method).
+    Model(crate::scene::RGoalMethod, f32),
+    /// The model's demonstrations need more than the scene's t_max.
+    Demonstrations,
+    /// The scene's `r_goal` / `t_max` (a model file without its own r_goal, or demonstrations
+    /// short enough for the scene's t_max).
+    Scene,
+}
+
+impl LimitSource {
+    /// A phrase for `inspect` and `play`.
+    pub fn describe(&self) -> String {
+        match self {
+            LimitSource::SceneOverride => "the scene's override".into(),
+            LimitSource::Model(m, g) => format!("the model, calibrated from its demonstrations ({}, margin {g})", m.name()),
+            LimitSource::Demonstrations => format!("the model's demonstrations ({T_MAX_PER_DEMO_STEP} × the longest)"),
+            LimitSource::Scene => "the scene".into(),
+        }
+    }
+}
+
+/// The view-based goal threshold and the time limit of a model's episodes in a scene, and
+/// where each came from.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeLimits {
+    /// r_goal of §VI-B.
+    pub r_goal: f32,
+    /// Its source.
+    pub r_goal_from: LimitSource,
+    /// t_max of §VI-B (actions).
+    pub t_max: usize,
+    /// Its source.
+    pub t_max_from: LimitSource,
+}
+
+impl EpisodeLimits {
+    /// r_goal: the scene's `r_goal_override`, else the model's own, else the scene's `r_goal`
+    /// (older model files). t_max: the scene's `t_max_override`, else max(scene `t_max`, the
+    /// model's [`demo_t_max`]).
+    pub fn resolve(scene: &Scene, model: &Model) -> EpisodeLimits {
+        let l = &scene.learning;
+        let (r_goal, r_goal_from) = match (l.r_goal_override, model.r_goal) {
+            (Some(r), _) => (r, LimitSource::SceneOverride),
+            (None, Some(g)) => (g.r_goal, LimitSource::Model(g.method, g.margin)),
+            (None, None) => (l.r_goal, LimitSource::Scene),
+        };
+        let (t_max, t_max_from) = match (l.t_max_override, model.demo_t_max) {
+            (Some(t), _) => (t, LimitSource::SceneOverride),
+            (None, Some(d)) if d > l.t_max => (d, LimitSource::Demonstrations),
+            _ => (l.t_max, LimitSource::Scene),
+        };
+        EpisodeLimits { r_goal, r_goal_from, t_max, t_max_from }
+    }
+
+    /// A warning when the limit is shorter than the model's demonstrations need.
+    pub fn warning(&self, model: &Model) -> Option<String> {
+        match model.demo_t_max {
+            Some(d) if self.t_max < d => Some(format!(
+                "t_max {} (from {}) is below the {d} steps the model's demonstrations need ({T_MAX_PER_DEMO_STEP} × the longest): playback may end at the time limit",
+                self.t_max,
+                self.t_max_from.describe()
+            )),
+            _ => None,
+        }
+    }
+
+    /// The scene with these limits written into `[learning] r_goal` and `t_max`, for code that
+    /// reads them from the scene (the RL loop's eqs. 15–16 compare r_max with r_goal).
+    pub fn apply(&self, scene: &Scene) -> Scene {
+        let mut s = scene.clone();
+        s.learning.r_goal = self.r_goal;
+        s.learning.t_max = self.t_max;
+        s
+    }
+}
+
+/// r_goal of a model from its own demonstrations, by the scene's calibration method
+/// ([`crate::scene::LearningConfig::r_goal_calibration`]): the lowest of the demonstrations'
+/// (so that each demonstration's own end counts as the goal).
+pub fn model_r_goal(scene: &Scene, _model: &Model, demos: &[Demo]) -> crate::model::GoalCalibration {
+    let (method, margin) = scene.learning.r_goal_calibration(scene.meta.task);
+    let r = demos.iter().map(|d| crate::calibrate::r_goal_of(scene, d, method, margin)).fold(f32::MAX, f32::min);
+    crate::model::GoalCalibration { r_goal: r, method, margin }
+}
+
+/// The reward model of a trained model in `scene`: I_G and x_G of eqs. (12)–(14) from the
+/// model, α_I, α_H, r_fail from the scene, r_goal and t_max by [`EpisodeLimits::resolve`].
 pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
     let l = &scene.learning;
+    let lim = EpisodeLimits::resolve(scene, model);
     RewardModel {
         goal_image: model.goal_image.clone(),
         hand_goal: model.hand_goal,
         alpha_i: l.alpha_i,
         alpha_h: l.alpha_h,
-        r_goal: l.r_goal,
+        r_goal: lim.r_goal,
         r_fail: l.r_fail,
-        t_max: l.t_max,
+        t_max: lim.t_max,
     }
 }
 
@@ -170,7 +285,7 @@ pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, star
         .add_plugins(LearningPlugin { reward: reward_model(scene, model) });
     app.insert_resource(Policies(policies));
     let world = app.world_mut();
-    let t_max = scene.learning.t_max;
+    let t_max = EpisodeLimits::resolve(scene, model).t_max;
     for (k, &net) in nets.iter().enumerate() {
         let pol = world.resource::<Policies>();
         let agent = Agent::new(pol, net);

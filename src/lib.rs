@@ -7,6 +7,7 @@
 
 pub mod app;
 pub mod bench;
+pub mod calibrate;
 pub mod commands;
 pub mod demo;
 pub mod eval;

@@ -137,11 +137,14 @@ enum Cmd {
         /// How r_goal is derived: `tolerance` (the cube moved by the goal tolerance in its least
         /// visible direction, hand at x_G) or `first-success` (the demo's reward where its
         /// true-state success begins).
-        #[arg(long, value_enum, default_value_t = commands::CalibrateMethod::Tolerance)]
-        method: commands::CalibrateMethod,
-        /// Fraction by which the threshold is lowered (negative: stricter, between it and 0).
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true)]
-        margin: f32,
+        /// (default: the scene's `[learning] r_goal_method`, by task: pushing tolerance,
+        /// pick-and-place first-success).
+        #[arg(long, value_enum)]
+        method: Option<commands::CalibrateMethod>,
+        /// Fraction by which the threshold is lowered (negative: stricter, between it and 0;
+        /// default: the scene's `r_goal_margin`, by method: tolerance 0, first-success −0.6).
+        #[arg(long, allow_hyphen_values = true)]
+        margin: Option<f32>,
         /// Write the value into the scene file.
         #[arg(long)]
         write: bool,

@@ -56,6 +56,24 @@ pub struct Model {
     pub loss_curve: Vec<f32>,
     /// Free-form provenance (e.g. "supervised", "rl learner 3 episode 1000").
     pub stage: String,
+    /// r_goal calibrated from this model's demonstrations at training (metadata `r_goal`,
+    /// `r_goal_method`, `r_goal_margin`). `None` for files written before models carried one:
+    /// they fall back to the scene's `r_goal` ([`crate::learn::EpisodeLimits`]).
+    pub r_goal: Option<GoalCalibration>,
+    /// The time limit the demonstrations need, ⌈1.3 × longest demonstration⌉ actions
+    /// ([`crate::learn::demo_t_max`]; metadata `demo_t_max`). `None` for older files.
+    pub demo_t_max: Option<usize>,
+}
+
+/// An r_goal and how it was calibrated.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct GoalCalibration {
+    /// The threshold.
+    pub r_goal: f32,
+    /// The method.
+    pub method: crate::scene::RGoalMethod,
+    /// The margin (fraction).
+    pub margin: f32,
 }
 
 /// What is wrong with a model file, naming it.
@@ -124,6 +142,14 @@ impl Model {
         m.insert("seed".into(), self.seed.to_string());
         m.insert("stage".into(), self.stage.clone());
         m.insert("pca_precision".into(), self.pca.precision().as_str().into());
+        if let Some(g) = &self.r_goal {
+            m.insert("r_goal".into(), g.r_goal.to_string());
+            m.insert("r_goal_method".into(), g.method.name().into());
+            m.insert("r_goal_margin".into(), g.margin.to_string());
+        }
+        if let Some(t) = self.demo_t_max {
+            m.insert("demo_t_max".into(), t.to_string());
+        }
         Ok(crate::io::serialize_sorted(views, m))
     }
 
@@ -242,6 +268,31 @@ impl Model {
                 (p.to_string(), h.to_string())
             })
             .collect();
+        // Files written before models carried their own r_goal and time limit have neither
+        // field: they run with the scene's (README, "The view-based goal belongs to the model").
+        let r_goal = match meta.get("r_goal") {
+            None => None,
+            Some(_) => {
+                let r = num("r_goal")?;
+                let margin = num("r_goal_margin")?;
+                let m = get("r_goal_method")?;
+                let method = crate::scene::RGoalMethod::parse(&m)
+                    .ok_or_else(|| format!("metadata `r_goal_method` is `{m}`, expected `tolerance` or `first_success`"))?;
+                if !(r.is_finite() && r <= 0.0) {
+                    return Err(format!("metadata `r_goal` is {r}: must be a finite number ≤ 0"));
+                }
+                Some(GoalCalibration { r_goal: r, method, margin })
+            }
+        };
+        let demo_t_max = match meta.get("demo_t_max") {
+            None => None,
+            Some(v) => Some(
+                v.parse::<usize>()
+                    .ok()
+                    .filter(|t| *t > 0)
+                    .ok_or_else(|| format!("metadata `demo_t_max` is `{v}`, expected a positive integer"))?,
+            ),
+        };
         Ok(Model {
             pca,
             policy: Policy { net, active, increment, score_scale, value_scale },
@@ -255,6 +306,8 @@ impl Model {
             seed: get("seed")?.parse().map_err(|_| "metadata `seed` is not an integer".to_string())?,
             loss_curve: floats("loss_curve", &ls, lb)?,
             stage: get("stage").unwrap_or_default(),
+            r_goal,
+            demo_t_max,
         })
     }
 
@@ -265,8 +318,8 @@ impl Model {
     }
 
     /// Checks that the model can run in `scene`: same active DOFs, image size, and the same
-    /// scene apart from `[learning]` (whose values — r_goal, Table I — the run then takes from
-    /// `scene`).
+    /// scene apart from `[learning]` (whose Table I values the run then takes from `scene`; r_goal
+    /// and t_max as [`crate::learn::EpisodeLimits::resolve`] says).
     pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), ModelError> {
         match crate::demo::scene_mismatch(
             "trained with",

@@ -117,12 +117,34 @@ pub struct LearningConfig {
     pub sigma_goal: f32,
     /// C_i of eq. 16.
     pub c: f32,
-    /// r_goal: reward threshold of the goal condition (§VI-B).
+    /// r_goal: reward threshold of the goal condition (§VI-B). Since models carry their own
+    /// r_goal (calibrated from their demonstrations at training, see [`RGoalMethod`]), this is
+    /// the fallback for model files written before that, and what `viewteach calibrate --write`
+    /// edits. To force a value on every model run in this scene, use `r_goal_override`.
     pub r_goal: f32,
+    /// How `train` calibrates the model's r_goal from its demonstrations. Default by task:
+    /// pushing `tolerance`, pick-and-place `first_success` (the methods the bundled scenes'
+    /// `r_goal` values were calibrated with; README, "The view-based goal belongs to the model").
+    #[serde(default)]
+    pub r_goal_method: Option<RGoalMethod>,
+    /// Fraction by which the calibrated r_goal is lowered (negative: stricter, toward 0).
+    /// Default by method: tolerance 0, first_success −0.6 (pick-and-place; README).
+    #[serde(default)]
+    pub r_goal_margin: Option<f32>,
+    /// When set, every model run in this scene uses this r_goal instead of its own
+    /// (`viewteach inspect` and `play` say which applies). Optional.
+    #[serde(default)]
+    pub r_goal_override: Option<f32>,
     /// r_fail: penalty added when t_max is reached (§VI-B).
     pub r_fail: f32,
-    /// t_max: steps per episode before failure.
+    /// t_max: steps per episode before failure. A model's episodes run for
+    /// max(t_max, its demonstrations' limit) steps, the latter ⌈1.3 × longest demonstration⌉
+    /// ([`crate::learn::demo_t_max`]): a playback must have time to do what it was shown.
     pub t_max: usize,
+    /// When set, episodes of every model in this scene take exactly this many steps at most,
+    /// even below what its demonstrations needed (`play` then warns). Optional.
+    #[serde(default)]
+    pub t_max_override: Option<usize>,
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
     pub learning_rate: f32,
@@ -152,6 +174,63 @@ pub struct LearningConfig {
     /// keeps the one it was trained with.
     #[serde(default)]
     pub pca_precision: vt_pca::Precision,
+}
+
+/// How r_goal is calibrated from demonstrations (`[learning] r_goal_method`; also
+/// `viewteach calibrate --method`).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, clap::ValueEnum)]
+#[serde(rename_all = "snake_case")]
+pub enum RGoalMethod {
+    /// [`crate::calibrate::tolerance_r_goal`]: the demonstration's final scene with the cube
+    /// moved by the goal tolerance in its least visible direction, hand at x_G.
+    Tolerance,
+    /// [`crate::calibrate::first_success_r_goal`]: the demonstration's reward where its
+    /// true-state success begins.
+    FirstSuccess,
+}
+
+impl RGoalMethod {
+    /// The method a task uses when the scene names none: pushing `tolerance` (the cube's least
+    /// visible direction bounds what the view can tell apart), pick-and-place `first_success`
+    /// with margin −0.6 (its view cannot tell a cube held 4 cm above the goal from one placed
+    /// there at the demonstration's own success reward; −50 % fired in the air, −65 % never
+    /// fired; the tolerance method's −0.00087 was never tried in RL; README).
+    pub fn default_for(task: Task) -> RGoalMethod {
+        match task {
+            Task::Push => RGoalMethod::Tolerance,
+            Task::PickPlace => RGoalMethod::FirstSuccess,
+        }
+    }
+
+    /// The margin used when the scene names none: 0 for `tolerance`, −0.6 for `first_success`
+    /// (the value `scenes/pick_place.toml`'s r_goal −0.00513 was calibrated with).
+    pub fn default_margin(self) -> f32 {
+        match self {
+            RGoalMethod::Tolerance => 0.0,
+            RGoalMethod::FirstSuccess => -0.6,
+        }
+    }
+
+    /// Name as written in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            RGoalMethod::Tolerance => "tolerance",
+            RGoalMethod::FirstSuccess => "first_success",
+        }
+    }
+
+    /// Parses [`RGoalMethod::name`].
+    pub fn parse(s: &str) -> Option<RGoalMethod> {
+        [RGoalMethod::Tolerance, RGoalMethod::FirstSuccess].into_iter().find(|m| m.name() == s)
+    }
+}
+
+impl LearningConfig {
+    /// The calibration `train` uses for this scene's task: (method, margin).
+    pub fn r_goal_calibration(&self, task: Task) -> (RGoalMethod, f32) {
+        let m = self.r_goal_method.unwrap_or_else(|| RGoalMethod::default_for(task));
+        (m, self.r_goal_margin.unwrap_or_else(|| m.default_margin()))
+    }
 }
 
 fn default_lr() -> f32 {
@@ -356,6 +435,19 @@ impl Scene {
         }
         if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
             return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
+        }
+        if let Some(r) = l.r_goal_override {
+            if !(r.is_finite() && r <= 0.0) {
+                return bad("learning.r_goal_override", format!("must be a finite number ≤ 0 (rewards of eq. 14 are ≤ 0), got {r}"));
+            }
+        }
+        if let Some(m) = l.r_goal_margin {
+            if !(m.is_finite() && m > -1.0 && m < 10.0) {
+                return bad("learning.r_goal_margin", format!("must be in (−1, 10), got {m}"));
+            }
+        }
+        if l.t_max_override == Some(0) {
+            return bad("learning.t_max_override", "must be at least 1".into());
         }
         Ok(())
     }

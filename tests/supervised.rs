@@ -144,3 +144,59 @@ fn int8_projection_costs_little_accuracy_against_f32() {
         assert!(worst_action < 0.1, "{name}: an action moved by {worst_action} key presses");
     }
 }
+
+#[test]
+fn a_model_carries_its_own_r_goal_equal_to_the_bundled_scenes_for_their_bundled_demos() {
+    use viewteach::learn::{EpisodeLimits, LimitSource};
+    // The scenes' r_goal values were calibrated from these demonstrations (push: tolerance;
+    // pick-and-place: first-success, margin −0.6): a model trained on them must carry the same.
+    for name in ["push", "pick_place"] {
+        let (scene, demo, model) = trained(name);
+        let g = model.r_goal.expect("a new model carries r_goal");
+        println!("{name}: model r_goal {} ({:?}, margin {}), scene {}", g.r_goal, g.method, g.margin, scene.learning.r_goal);
+        assert!((g.r_goal - scene.learning.r_goal).abs() < 1e-5, "{name}: {} vs scene {}", g.r_goal, scene.learning.r_goal);
+        // The bundled demonstrations fit the scene's t_max with the 1.3 × margin: unchanged.
+        let lim = EpisodeLimits::resolve(&scene, &model);
+        assert_eq!((lim.t_max, lim.t_max_from), (scene.learning.t_max, LimitSource::Scene), "{name}: {} records", demo.len());
+        assert!(matches!(lim.r_goal_from, LimitSource::Model(..)));
+        // The scene may override either.
+        let mut s = scene.clone();
+        s.learning.r_goal_override = Some(-0.5);
+        s.learning.t_max_override = Some(7);
+        let o = EpisodeLimits::resolve(&s, &model);
+        assert_eq!((o.r_goal, o.r_goal_from, o.t_max, o.t_max_from), (-0.5, LimitSource::SceneOverride, 7, LimitSource::SceneOverride));
+        assert!(o.warning(&model).is_some(), "an override below the demonstrations' need warns");
+        // A model file from before models carried r_goal and t_max still loads and falls back
+        // to the scene's values.
+        let mut old = model.clone();
+        old.r_goal = None;
+        old.demo_t_max = None;
+        let back = Model::from_bytes(&old.to_bytes().unwrap()).unwrap();
+        assert_eq!(back.r_goal, None);
+        let f = EpisodeLimits::resolve(&scene, &back);
+        assert_eq!((f.r_goal, f.r_goal_from, f.t_max), (scene.learning.r_goal, LimitSource::Scene, scene.learning.t_max));
+    }
+}
+
+#[test]
+fn a_demonstration_longer_than_t_max_raises_the_models_time_limit() {
+    use viewteach::learn::{EpisodeLimits, LimitSource, T_MAX_PER_DEMO_STEP};
+    use vt_physics::CubeStart;
+    // From y = 2 cm the scripted pushing demonstration pushes sideways first and takes longer
+    // than the scene's t_max of 120 actions.
+    let scene = Scene::load("scenes/push.toml").unwrap();
+    let start = CubeStart { x: 0.0, y: 0.02, yaw: 0.0 };
+    let demo = scripted_demos(&scene, &[start]).remove(0);
+    assert!(demo.len() - 1 > scene.learning.t_max, "{} records", demo.len());
+    let bytes = demo.to_bytes().unwrap();
+    let model = train_supervised(&scene, &[("long.demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
+    let need = (T_MAX_PER_DEMO_STEP * (demo.len() - 1) as f64).ceil() as usize;
+    assert_eq!(model.demo_t_max, Some(need));
+    let lim = EpisodeLimits::resolve(&scene, &model);
+    assert_eq!((lim.t_max, lim.t_max_from), (need, LimitSource::Demonstrations));
+    assert!(lim.warning(&model).is_none());
+    // Playback runs to the model's limit, not the scene's.
+    let (r, _) = play(&scene, &model, &[start]);
+    assert!(r[0].reached_goal() || r[0].steps == need, "{:?} after {} steps", r[0].status, r[0].steps);
+    assert!(r[0].reached_goal() || r[0].steps > scene.learning.t_max);
+}

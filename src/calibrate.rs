@@ -1,0 +1,91 @@
+//! Calibration of r_goal (the goal condition r_t ≥ r_goal of §VI-B) for our renderer from
+//! demonstrations, by the two methods of [`RGoalMethod`]. Used by `viewteach calibrate` and by
+//! `train`, which stores the result in the model (README, "The view-based goal belongs to the
+//! model").
+
+use vt_physics::CubeStart;
+
+use crate::demo::Demo;
+use crate::learn::demo_rewards;
+use crate::scene::{RGoalMethod, Scene};
+
+/// r_goal of one demonstration by `method`, lowered by `margin` (a fraction: r × (1 + margin)).
+pub fn r_goal_of(scene: &Scene, d: &Demo, method: RGoalMethod, margin: f32) -> f32 {
+    match method {
+        RGoalMethod::Tolerance => tolerance_r_goal(scene, d) * (1.0 + margin),
+        RGoalMethod::FirstSuccess => calibrated_r_goal(scene, d, margin),
+    }
+}
+
+/// Same as [`calibrated_r_goal`] (the `first_success` method).
+pub fn first_success_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
+    calibrated_r_goal(scene, d, margin)
+}
+
+/// r_goal calibrated from a demonstration: the reward (eq. 14) at the first record from which
+/// the task's true-state success holds for the rest of the demonstration (pushing: the cube
+/// within the goal tolerance; pick-and-place: also resting on the table with the hand open), so
+/// the view-based goal condition means "the demonstration's success was reached", lowered by
+/// `margin` (a fraction) so that a policy slightly less exact than the demonstration counts.
+pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
+    let rewards = demo_rewards(scene, d);
+    let ok = |t: usize| {
+        let c = d.cube_at(t);
+        crate::learn::true_success(scene, [c.x, c.y, c.z], d.dof_at(t)).0
+    };
+    let mut first = d.len() - 1;
+    for t in (0..d.len()).rev() {
+        if ok(t) {
+            first = t;
+        } else {
+            break;
+        }
+    }
+    rewards[first].0 * (1.0 + margin)
+}
+
+/// Reward (eq. 14) of the demonstration's final scene, re-rendered with the hand at its final
+/// pose x_G and the cube moved by `offset` (metres, world frame) from where the demonstration
+/// left it, against the demonstration's last view I_G.
+pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32 {
+    use vt_physics::world::{CUBE_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
+    let last = d.len() - 1;
+    let xg = d.dof_at(last);
+    let c = d.cube_at(last);
+    let q = &d.cube[last * 7 + 3..last * 7 + 7];
+    let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, xg);
+    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
+    write_poses(&ep, &mut poses);
+    poses[CUBE_SHAPE] = vt_core::Pose { translation: c + offset, rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize() };
+    let mut image = vec![0u8; scene.camera.pixels()];
+    vt_camera::render_frame(&scene.camera.intrinsics(), &scene_shapes(&scene.physics), &poses, &mut image);
+    let di = vt_learning::reward::image_distance(&image, d.frame(last));
+    let l = &scene.learning;
+    // The hand is at x_G, so D_H = 0.
+    vt_learning::reward::reward(l.alpha_i, l.alpha_h, di, 0.0)
+}
+
+/// r_goal from the goal tolerance (`viewteach calibrate --method tolerance`, the default): the
+/// highest reward (eq. 14) among the demonstration's final scene with the cube moved by
+/// `goal.tolerance` along +x, −x, +y and −y (and, for pick-and-place, lifted by it), the hand
+/// at x_G. That is the cube's least visible direction: with r ≥ r_goal the view cannot show a
+/// cube a tolerance away from where the demonstration left it, so the view-based goal implies
+/// the true-state one for a hand where the demonstration ended (any other hand pose only lowers
+/// the reward). Why this and not the demonstration's own reward: under our oblique camera a
+/// cube 1 cm off in y changes D_I less than 1 cm in x (README, Fig. 5), and the reward at the
+/// demonstration's first successful record (the `first-success` method) let a 3 cm y offset
+/// count as a goal.
+pub fn tolerance_r_goal(scene: &Scene, d: &Demo) -> f32 {
+    tolerance_rewards(scene, d).iter().map(|r| r.1).fold(f32::MIN, f32::max)
+}
+
+/// The rewards [`tolerance_r_goal`] takes the highest of: the cube moved by the goal tolerance
+/// along each direction, with the direction's name.
+pub fn tolerance_rewards(scene: &Scene, d: &Demo) -> Vec<(&'static str, f32)> {
+    let tol = scene.goal.tolerance;
+    let mut dirs = vec![("+x", glam::Vec3::X), ("-x", -glam::Vec3::X), ("+y", glam::Vec3::Y), ("-y", -glam::Vec3::Y)];
+    if scene.meta.task == vt_core::Task::PickPlace {
+        dirs.push(("+z", glam::Vec3::Z));
+    }
+    dirs.into_iter().map(|(name, v)| (name, displaced_goal_reward(scene, d, v * tol))).collect()
+}
