@@ -34,13 +34,18 @@ pub enum Maker {
     Person,
     /// The scripted demonstrator.
     Script,
+    /// The scripted demonstrator's keys pressed the way a person does (`viewteach demo --style
+    /// human`), with its seed (metadata `made_by = "script-human"`, `human_seed`).
+    ScriptHuman(u64),
 }
 
 impl Maker {
-    fn name(self) -> &'static str {
+    /// The `made_by` metadata value.
+    pub fn name(self) -> &'static str {
         match self {
             Maker::Person => "person",
             Maker::Script => "script",
+            Maker::ScriptHuman(_) => "script-human",
         }
     }
 }
@@ -292,6 +297,9 @@ impl Demo {
         meta.insert("active".to_string(), self.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(","));
         meta.insert("control_dt".to_string(), format!("{}", self.control_dt));
         meta.insert("made_by".to_string(), self.maker.name().to_string());
+        if let Maker::ScriptHuman(seed) = self.maker {
+            meta.insert("human_seed".to_string(), seed.to_string());
+        }
         let cs = self.cube_start;
         meta.insert("cube_start".to_string(), format!("{},{},{}", cs.x, cs.y, cs.yaw));
         meta.insert("hand_initial".to_string(), self.hand_initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","));
@@ -322,8 +330,11 @@ impl Demo {
         let maker = match get("made_by")?.as_str() {
             "person" => Maker::Person,
             "script" => Maker::Script,
+            "script-human" => Maker::ScriptHuman(
+                get("human_seed")?.parse().map_err(|_| "metadata `human_seed` is not an unsigned integer".to_string())?,
+            ),
             other => {
-                return Err(format!("metadata `made_by` is `{other}`, expected person or script"));
+                return Err(format!("metadata `made_by` is `{other}`, expected person, script or script-human"));
             }
         };
         let cs = parse_list(&get("cube_start")?).filter(|v| v.len() == 3).ok_or("metadata `cube_start` is not x,y,yaw")?;

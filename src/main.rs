@@ -55,6 +55,14 @@ enum Cmd {
         /// Output demo file.
         #[arg(long)]
         out: PathBuf,
+        /// `script` (keys pressed as soon as wanted, held steadily) or `human` (the same keys
+        /// pressed the way a person does: idle frames at start and end, reaction delays, bursts
+        /// and pauses, overshoot and correction; seeded by --seed).
+        #[arg(long, value_enum, default_value_t = DemoStyle::Script)]
+        style: DemoStyle,
+        /// Seed of the human-style demonstrator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
     /// Summarize a demo file; optionally write an animated GIF and a filmstrip PNG.
     Show {
@@ -270,6 +278,15 @@ struct SoakArgs {
     seed: u64,
 }
 
+/// Demonstrator of `viewteach demo` (`--style`).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum DemoStyle {
+    /// The scripted demonstrator.
+    Script,
+    /// The scripted demonstrator's keys pressed the way a person does.
+    Human,
+}
+
 /// Reading of eq. 16 (`--schedule`).
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum ScheduleArg {
@@ -348,12 +365,16 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             if bad > 0 { Err(format!("{bad} scene file(s) failed")) } else { Ok(()) }
         }
-        Cmd::Demo { scene, cube, out } => {
+        Cmd::Demo { scene, cube, out, style, seed } => {
             let scene = load(scene)?;
             let start = start_at(&scene, cube);
+            commands::check_start_clear(&scene, start, "--cube")?;
             init_threads(threads);
             let t0 = std::time::Instant::now();
-            let demo = teach::scripted_demos(&scene, &[start]).remove(0);
+            let demo = match style {
+                DemoStyle::Script => teach::scripted_demos(&scene, &[start]).remove(0),
+                DemoStyle::Human => teach::human_demos(&scene, &[start], &[seed]).remove(0),
+            };
             let secs = t0.elapsed().as_secs_f64();
             demo.save(&out).map_err(|e| e.to_string())?;
             let o = teach::demo_outcome(&scene, &demo);

@@ -7,7 +7,7 @@ use bevy_ecs::prelude::*;
 use glam::Vec2;
 use vt_core::{N_DOF, Slot, Task};
 use vt_physics::{CubeStart, Hand, HandCommand};
-use vt_teaching::{DemoTrack, Script, ScriptSpec, TeachSpec, Teacher, TeachingPlugin, teach_bundle};
+use vt_teaching::{DemoTrack, Human, HumanTiming, Script, ScriptSpec, TeachSpec, Teacher, TeachingPlugin, teach_bundle};
 
 use crate::app::{build_app, frame, snapshot};
 use crate::demo::{Demo, Maker};
@@ -38,14 +38,41 @@ pub fn teach_spec(scene: &Scene) -> TeachSpec {
 
 /// A world in which each start is taught by the given kind of teacher.
 pub fn build_teach_app(scene: &Scene, starts: &[CubeStart], teacher: Teacher) -> App {
+    build_teach_app_with(scene, starts, |_| teacher)
+}
+
+/// A world in which start k is taught by `teacher(k)`.
+pub fn build_teach_app_with(scene: &Scene, starts: &[CubeStart], teacher: impl Fn(usize) -> Teacher) -> App {
     let mut app = build_app(scene, starts);
     app.add_plugins(TeachingPlugin { spec: teach_spec(scene) });
     let world = app.world_mut();
-    let hands: Vec<Entity> = world.query_filtered::<Entity, With<Hand>>().iter(world).collect();
-    for e in hands {
-        world.entity_mut(e).insert(teach_bundle(teacher));
+    let hands: Vec<(Entity, Slot)> = world.query_filtered::<(Entity, &Slot), With<Hand>>().iter(world).map(|(e, s)| (e, *s)).collect();
+    for (e, slot) in hands {
+        world.entity_mut(e).insert(teach_bundle(teacher(slot.index())));
     }
     app
+}
+
+/// Seed stream of the human-style demonstrator (with [`vt_core::derive_seed`]).
+pub const HUMAN_STREAM: u64 = 0x4855_4d41_4e; // "HUMAN"
+
+/// Runs the human-style demonstrator ([`vt_teaching::human`]) from every start with the given
+/// seeds, in one world; one demo per start, `made_by = "script-human"` with its seed.
+pub fn human_demos(scene: &Scene, starts: &[CubeStart], seeds: &[u64]) -> Vec<Demo> {
+    assert_eq!(starts.len(), seeds.len());
+    let task = scene.meta.task;
+    let mut app = build_teach_app_with(scene, starts, |k| {
+        Teacher::Human(Human::new(Script::new(task), HumanTiming::default(), vt_core::derive_seed(seeds[k], HUMAN_STREAM)))
+    });
+    while !all_finished(&mut app) {
+        app.update();
+    }
+    take_tracks(&mut app)
+        .iter()
+        .zip(starts)
+        .zip(seeds)
+        .map(|((t, s), seed)| Demo::from_track(scene, t, Maker::ScriptHuman(*seed), *s))
+        .collect()
 }
 
 /// The tracks of every episode, by slot.

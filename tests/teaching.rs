@@ -137,3 +137,42 @@ fn replace_once(bytes: &[u8], from: &[u8], to: &[u8]) -> Vec<u8> {
     v[i..i + to.len()].copy_from_slice(to);
     v
 }
+
+#[test]
+fn human_style_demos_hesitate_like_a_person_yet_succeed_and_are_seeded() {
+    use viewteach::demo::Maker;
+    use viewteach::teach::human_demos;
+    for name in ["push", "pick_place"] {
+        let scene = Scene::load(format!("scenes/{name}.toml")).unwrap();
+        // The corners and centre of the demo region, each with its own seed.
+        let all = scene.demo.grid(3, 3, scene.physics.cube.yaw);
+        let starts: Vec<CubeStart> = [0, 2, 4, 6, 8].iter().map(|&i| all[i]).collect();
+        let seeds: Vec<u64> = (1..=starts.len() as u64).collect();
+        let demos = human_demos(&scene, &starts, &seeds);
+        let scripted = scripted_demos(&scene, &starts);
+        for ((d, s), (seed, sd)) in demos.iter().zip(&starts).zip(seeds.iter().zip(&scripted)) {
+            let o = demo_outcome(&scene, d);
+            assert!(o.success, "{name} seed {seed} from ({:.3}, {:.3}, yaw {:.2}): {o:?}", s.x, s.y, s.yaw);
+            assert_eq!(d.maker, Maker::ScriptHuman(*seed));
+            let idle = |t: usize| d.action_full(t).iter().all(|a| *a == 0.0);
+            // Idle frames at the start and at the end, pauses in between, and more records
+            // than the steady script needs.
+            assert!((0..5).all(idle), "{name} seed {seed}: no idle start");
+            assert!((d.len() - 6..d.len()).all(idle), "{name} seed {seed}: no idle end");
+            let first = (0..d.len()).position(|t| !idle(t)).unwrap();
+            let last = (0..d.len()).rposition(|t| !idle(t)).unwrap();
+            let pauses = (first..last).filter(|&t| idle(t)).count();
+            assert!(pauses >= 3, "{name} seed {seed}: {pauses} idle frames between the first and last press");
+            assert!(d.len() > sd.len(), "{name} seed {seed}: {} records vs the script's {}", d.len(), sd.len());
+            println!("{name} seed {seed}: {} records (script {}), {pauses} pause frames, final distance {:.4}", d.len(), sd.len(), o.final_distance);
+        }
+        // Seeded: the same seed gives the same demonstration, another seed another one, and the
+        // file round-trips with its maker and seed.
+        assert_eq!(human_demos(&scene, &starts[..1], &[1]).remove(0), demos[0]);
+        assert_ne!(human_demos(&scene, &starts[..1], &[99]).remove(0).actions, demos[0].actions);
+        let p = tmp(&format!("{name}-human.demo"));
+        demos[0].save(&p).unwrap();
+        assert_eq!(Demo::load(&p).unwrap(), demos[0]);
+        assert!(replay(&scene, &demos[0]).identical());
+    }
+}

@@ -8,6 +8,7 @@
 //! reads it in [`SimSet::Learn`], after the frame of this tick was rendered, so record `t` is
 //! (I_t, Δx_t applied next tick). The window itself (minifb) is I/O and lives in the CLI.
 
+pub mod human;
 pub mod script;
 
 use bevy_app::{App, Plugin, Update};
@@ -16,6 +17,7 @@ use vt_camera::FrameBatch;
 use vt_core::{N_DOF, SimSet, Slot};
 use vt_physics::{CubeState, Hand, HandCommand, HandState, PhysicsModel};
 
+pub use human::{Human, HumanTiming};
 pub use script::{Phase, Script, ScriptSpec, ScriptView};
 
 /// Static facts every teacher needs.
@@ -36,6 +38,8 @@ pub enum Teacher {
     Keyboard,
     /// The scripted demonstrator.
     Script(Script),
+    /// The scripted demonstrator's keys pressed the way a person does ([`human`]).
+    Human(Human),
 }
 
 /// Keys a person holds this step, per DOF (−1, 0, +1), and whether Enter ended the demo.
@@ -143,6 +147,14 @@ pub fn drive_teachers(
                 let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_by_slot[slot.index()].translation };
                 let k = s.keys(&spec.script, &view);
                 if s.phase == Phase::Done {
+                    done.0 = true;
+                }
+                k
+            }
+            Teacher::Human(h) => {
+                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_by_slot[slot.index()].translation };
+                let k = h.keys(&spec.script, &view);
+                if h.done {
                     done.0 = true;
                 }
                 k
