@@ -139,8 +139,9 @@ pub fn inspect(path: &Path) -> Result<(), String> {
         m.policy.score_scale, m.policy.increment, m.policy.value_scale
     );
     println!(
-        "  goal: x_G = {:?}; seed {}; {} training epochs, final loss {:.5}",
+        "  goal: x_G = {:?}; playback {}; seed {}; {} training epochs, final loss {:.5}",
         m.hand_goal,
+        m.playback.name(),
         m.seed,
         m.loss_curve.len(),
         m.loss_curve.last().copied().unwrap_or(f32::NAN)
@@ -425,6 +426,9 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     };
     // The RL loop reads r_goal (eqs. 15–16) and t_max from the scene: give it the model's.
     let scene = EpisodeLimits::resolve(&scene, &m).apply(&scene);
+    // RL's actor changes by small steps (eq. 11) that key rounding would hide: its episodes,
+    // checks and learner models run continuous, as before.
+    let m = Model { playback: vt_policy::ActionOutput::Continuous, ..m };
     let demo_paths: Vec<PathBuf> =
         if a.demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { a.demos.clone() };
     let demos: Vec<Demo> = load_demos(&scene, &demo_paths)

@@ -60,18 +60,52 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         let rewards: Vec<f32> = demo_rewards(scene, d).iter().map(|r| r.0).collect();
         let mut values = vec![0f32; d.len()];
         demo_values(&rewards, scene.learning.gamma, &mut values);
-        let mut prev = [0f32; N_DOF];
+        let actions = actor_targets(d);
         for t in 0..d.len() {
             pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
+            let prev = if t > 0 { d.action_full(t - 1) } else { [0f32; N_DOF] };
             policy.input(&w, &prev, &mut x);
-            let act = d.action_full(t);
-            policy.to_norm(&act, &mut tgt[..a]);
+            policy.to_norm(&actions[t], &mut tgt[..a]);
             tgt[a] = values[t] / policy.value_scale;
             set.push(&x, &tgt);
-            prev = act;
         }
     }
     set
+}
+
+/// The actor's teaching signal a_t for every record of a demonstration (§V): the recorded Δx_t,
+/// except on a hesitation, where it is the next key press the demonstrator made.
+///
+/// A hesitation is an idle record (no key pressed) that follows another idle record (or opens
+/// the demonstration) before its last key press: a person waiting before starting, pausing
+/// between bursts, or taking time to choose the next key. While the hand stands still those
+/// records show the same image with the same previous action a_{t−1} = 0, first with the
+/// target "do nothing" and then, at the press that ends the pause, "press": the network input
+/// s_t = [w_t, a_{t−1}] cannot tell them apart, it learns a fraction of a key press there, and a
+/// playback that stops where the person paused stays stopped. Measured (README, "SL playback
+/// reproduces its demonstration"): with the recorded targets none of 3 human-style pushing
+/// demonstrations played back to the goal; with the hesitations dropped from the teaching
+/// signals pushing succeeded, but pick-and-place playbacks then stalled after opening the hand
+/// (the images of the fingers opening had no target left); with them relabelled all succeed.
+///
+/// Kept as recorded: the first idle record after a press (previous action ≠ 0, target 0: how a
+/// demonstrator says "stop here"), and the final idle run (the goal, held still). A steadily
+/// scripted demonstration has no hesitation except where the script waits for the hand to
+/// settle. The critic targets (eqs. 2–3) are not changed.
+pub fn actor_targets(d: &Demo) -> Vec<[f32; N_DOF]> {
+    let idle = |t: usize| d.action_full(t).iter().all(|v| *v == 0.0);
+    let mut out: Vec<[f32; N_DOF]> = (0..d.len()).map(|t| d.action_full(t)).collect();
+    let mut next = None;
+    for t in (0..d.len()).rev() {
+        if !idle(t) {
+            next = Some(out[t]);
+        } else if let Some(n) = next {
+            if t == 0 || idle(t - 1) {
+                out[t] = n;
+            }
+        }
+    }
+    out
 }
 
 /// A supervised model and what happened while fitting it.
@@ -144,6 +178,7 @@ pub fn train_supervised(
         stage: "supervised".into(),
         r_goal: None,
         demo_t_max: Some(demo_t_max(&plain)),
+        playback: scene.learning.playback.output(),
     };
     let mut model = model;
     model.r_goal = Some(model_r_goal(scene, &model, &plain));
@@ -284,6 +319,7 @@ pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, star
         .add_plugins(PolicyPlugin)
         .add_plugins(LearningPlugin { reward: reward_model(scene, model) });
     app.insert_resource(Policies(policies));
+    app.insert_resource(model.playback);
     let world = app.world_mut();
     let t_max = EpisodeLimits::resolve(scene, model).t_max;
     for (k, &net) in nets.iter().enumerate() {

@@ -63,6 +63,10 @@ pub struct Model {
     /// The time limit the demonstrations need, ⌈1.3 × longest demonstration⌉ actions
     /// ([`crate::learn::demo_t_max`]; metadata `demo_t_max`). `None` for older files.
     pub demo_t_max: Option<usize>,
+    /// How noise-free playback turns the actor's output into Δx (metadata `playback`): `keys`
+    /// for supervised models (`[learning] playback`, default keys), `continuous` for RL
+    /// learners and for files written before the field existed (they were measured that way).
+    pub playback: vt_policy::ActionOutput,
 }
 
 /// An r_goal and how it was calibrated.
@@ -147,6 +151,7 @@ impl Model {
             m.insert("r_goal_method".into(), g.method.name().into());
             m.insert("r_goal_margin".into(), g.margin.to_string());
         }
+        m.insert("playback".into(), self.playback.name().into());
         if let Some(t) = self.demo_t_max {
             m.insert("demo_t_max".into(), t.to_string());
         }
@@ -293,6 +298,11 @@ impl Model {
                     .ok_or_else(|| format!("metadata `demo_t_max` is `{v}`, expected a positive integer"))?,
             ),
         };
+        let playback = match meta.get("playback") {
+            None => vt_policy::ActionOutput::Continuous,
+            Some(v) => vt_policy::ActionOutput::parse(v)
+                .ok_or_else(|| format!("metadata `playback` is `{v}`, expected `keys` or `continuous`"))?,
+        };
         Ok(Model {
             pca,
             policy: Policy { net, active, increment, score_scale, value_scale },
@@ -308,6 +318,7 @@ impl Model {
             stage: get("stage").unwrap_or_default(),
             r_goal,
             demo_t_max,
+            playback,
         })
     }
 

@@ -145,6 +145,13 @@ pub struct LearningConfig {
     /// even below what its demonstrations needed (`play` then warns). Optional.
     #[serde(default)]
     pub t_max_override: Option<usize>,
+    /// How a supervised model's noise-free playback turns its actor output into Δx: `keys`
+    /// (the default: rounded to the key presses −1, 0, +1 a demonstrator makes, so a playback
+    /// repeats its demonstration wherever the network is within half a key press of it) or
+    /// `continuous` (the output as it is, as before; README, "SL playback reproduces its
+    /// demonstration"). Stored in the model by `train`; RL always runs continuous.
+    #[serde(default)]
+    pub playback: Playback,
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
     pub learning_rate: f32,
@@ -174,6 +181,27 @@ pub struct LearningConfig {
     /// keeps the one it was trained with.
     #[serde(default)]
     pub pca_precision: vt_pca::Precision,
+}
+
+/// `[learning] playback`: see [`LearningConfig::playback`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Playback {
+    /// Rounded to key presses.
+    #[default]
+    Keys,
+    /// As the network outputs it.
+    Continuous,
+}
+
+impl Playback {
+    /// The policy plugin's setting.
+    pub fn output(self) -> vt_policy::ActionOutput {
+        match self {
+            Playback::Keys => vt_policy::ActionOutput::Keys,
+            Playback::Continuous => vt_policy::ActionOutput::Continuous,
+        }
+    }
 }
 
 /// How r_goal is calibrated from demonstrations (`[learning] r_goal_method`; also

@@ -98,6 +98,38 @@ pub struct Agent {
     /// Whether the agent acts this tick (false once its episode has ended).
     pub active: bool,
     scratch: Scratch,
+    /// The action rounded to key states ([`ActionOutput::Keys`]), reused across ticks.
+    keys: Vec<f32>,
+}
+
+/// How a noise-free agent turns the actor's output a(s_t) into the hand's Δx (a world-wide
+/// resource; absent means `Continuous`). Exploring agents are unaffected: their Δx is written
+/// by the exploration system from a(s_t) plus noise (eq. 6).
+#[derive(Resource, Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum ActionOutput {
+    /// Δx = a(s_t) × increment, clamped to ±1 increment: the network's output as it is.
+    #[default]
+    Continuous,
+    /// Δx = round(a(s_t)) × increment: the key presses −1, 0, +1 a demonstrator can make.
+    /// A supervised playback then repeats its demonstration exactly wherever the network's
+    /// output is within half a key press of the demonstrated one (README, "SL playback
+    /// reproduces its demonstration").
+    Keys,
+}
+
+impl ActionOutput {
+    /// Name as stored in model files.
+    pub fn name(self) -> &'static str {
+        match self {
+            ActionOutput::Continuous => "continuous",
+            ActionOutput::Keys => "keys",
+        }
+    }
+
+    /// Parses [`ActionOutput::name`].
+    pub fn parse(s: &str) -> Option<ActionOutput> {
+        [ActionOutput::Continuous, ActionOutput::Keys].into_iter().find(|o| o.name() == s)
+    }
 }
 
 impl Agent {
@@ -112,6 +144,7 @@ impl Agent {
             input: vec![0.0; p.net.n_in],
             active: true,
             scratch: Scratch::new(&p.net),
+            keys: vec![0.0; p.n_act()],
         }
     }
 
@@ -138,11 +171,13 @@ impl Plugin for PolicyPlugin {
 /// [`Policies`]; writes [`Agent`], [`HandCommand`]. After [`SimSet::Reward`].
 pub fn act_policies(
     policies: Res<Policies>,
+    output: Option<Res<ActionOutput>>,
     scores: Res<ScoreBatch>,
     mut agents: Query<(&Slot, &mut Agent)>,
     mut hands: Query<(&Slot, &mut HandCommand), With<Hand>>,
     mut by_slot: Local<Vec<Option<[f32; N_DOF]>>>,
 ) {
+    let output = output.map(|o| *o).unwrap_or_default();
     by_slot.clear();
     for (slot, mut agent) in &mut agents {
         if by_slot.len() <= slot.index() {
@@ -159,7 +194,16 @@ pub fn act_policies(
         let a = p.n_act();
         agent.action.copy_from_slice(&agent.scratch.out[..a]);
         agent.value = agent.scratch.out[a] * p.value_scale;
-        by_slot[slot.index()] = Some(p.to_delta(&agent.action));
+        by_slot[slot.index()] = Some(match output {
+            ActionOutput::Continuous => p.to_delta(&agent.action),
+            ActionOutput::Keys => {
+                // Each output rounded to the nearest key state −1, 0, +1 (to_delta clamps).
+                for (k, v) in agent.keys.iter_mut().zip(&agent.action) {
+                    *k = v.round();
+                }
+                p.to_delta(&agent.keys)
+            }
+        });
     }
     for (slot, mut cmd) in &mut hands {
         if let Some(Some(d)) = by_slot.get(slot.index()) {
