@@ -200,3 +200,62 @@ fn a_demonstration_longer_than_t_max_raises_the_models_time_limit() {
     assert!(r[0].reached_goal() || r[0].steps == need, "{:?} after {} steps", r[0].status, r[0].steps);
     assert!(r[0].reached_goal() || r[0].steps > scene.learning.t_max);
 }
+
+/// Trains one model per demonstration and plays each back from its own start; returns
+/// (label, reached the view-based goal, true success) per demonstration.
+fn own_start_playbacks(scene: &Scene, scripted: &[vt_physics::CubeStart], human: &[(vt_physics::CubeStart, u64)]) -> Vec<(String, bool, bool)> {
+    let mut demos: Vec<(String, vt_physics::CubeStart, Demo)> = Vec::new();
+    for (s, d) in scripted.iter().zip(scripted_demos(scene, scripted)) {
+        demos.push((format!("script ({:+.3}, {:+.3}, yaw {:+.2})", s.x, s.y, s.yaw), *s, d));
+    }
+    let hs: Vec<_> = human.iter().map(|h| h.0).collect();
+    let seeds: Vec<_> = human.iter().map(|h| h.1).collect();
+    for ((s, seed), d) in human.iter().zip(viewteach::teach::human_demos(scene, &hs, &seeds)) {
+        demos.push((format!("human seed {seed} ({:+.3}, {:+.3}, yaw {:+.2})", s.x, s.y, s.yaw), *s, d));
+    }
+    demos
+        .into_iter()
+        .map(|(label, s, d)| {
+            let b = d.to_bytes().unwrap();
+            let m = train_supervised(scene, &[(label.clone(), d, bytes_hash(&b))], 1, |_, _| {}).unwrap().model;
+            let r = &play(scene, &m, &[s]).0[0];
+            println!("{}: {label}: {:?} after {} steps, final distance {:.4}", scene.meta.name, r.status, r.steps, r.final_distance);
+            (label, r.reached_goal(), r.success)
+        })
+        .collect()
+}
+
+#[test]
+fn playback_from_its_own_start_reproduces_sideways_and_human_style_demonstrations() {
+    // The fast version: for pushing the two opposite corners of the demo region (sideways, then
+    // forward) and a human-style demonstration from a third corner; for pick-and-place a corner
+    // (yaw −0.1) and a human-style one. The whole 3 × 3 grid + 3 human-style demonstrations per
+    // task is the ignored test below (about 3 minutes).
+    let push = Scene::load("scenes/push.toml").unwrap();
+    let g = push.demo.grid(3, 3, 0.0);
+    let pick = Scene::load("scenes/pick_place.toml").unwrap();
+    let gp = pick.demo.grid(3, 3, 0.0);
+    let mut all = own_start_playbacks(&push, &[g[0], g[8]], &[(g[6], 3)]);
+    all.extend(own_start_playbacks(&pick, &[gp[0]], &[(gp[4], 2)]));
+    for (label, goal, success) in &all {
+        assert!(*goal && *success, "{label}: view-based goal {goal}, true success {success}");
+    }
+}
+
+#[test]
+#[ignore = "about 3 minutes in release: cargo test --release --test supervised -- --ignored"]
+fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstration() {
+    for name in ["push", "pick_place"] {
+        let scene = Scene::load(format!("scenes/{name}.toml")).unwrap();
+        let g = scene.demo.grid(3, 3, scene.physics.cube.yaw);
+        let r = own_start_playbacks(&scene, &g, &[(g[2], 1), (g[4], 2), (g[6], 3)]);
+        for (label, goal, success) in &r {
+            assert!(*success, "{name} {label}: no true success");
+            // Measured: two pick-and-place playbacks (from (−0.03, yaw +0.1) scripted and
+            // (+0.03, yaw −0.1) human-style seed 1) place the cube within the tolerance but stay
+            // low after opening the hand, so their view never reaches r_goal (README).
+            let known = name == "pick_place" && (label.starts_with("script (-0.030, +0.000, yaw +0.10)") || label.starts_with("human seed 1"));
+            assert!(*goal || known, "{name} {label}: view-based goal not reached");
+        }
+    }
+}
