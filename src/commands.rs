@@ -12,10 +12,58 @@ use crate::model::{Model, bytes_hash};
 use crate::plot::{Series, image_grid, line_plot, save_rgb};
 use crate::scene::Scene;
 
+/// Demonstration files from command-line paths: a file as it is, a folder as every `*.demo`
+/// file in it sorted by name (`train --demos demos/push/`).
+pub fn expand_demo_paths(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
+    let mut out = Vec::new();
+    for p in paths {
+        if p.is_dir() {
+            let mut v: Vec<PathBuf> = std::fs::read_dir(p)
+                .map_err(|e| format!("{}: cannot read the folder: {e}", p.display()))?
+                .filter_map(|e| e.ok().map(|e| e.path()))
+                .filter(|f| f.is_file() && f.extension().is_some_and(|x| x == "demo"))
+                .collect();
+            if v.is_empty() {
+                return Err(format!("{}: the folder holds no *.demo files", p.display()));
+            }
+            v.sort();
+            out.extend(v);
+        } else {
+            out.push(p.clone());
+        }
+    }
+    Ok(out)
+}
+
+/// Where `teach --out` / `demo --out` writes: a file path as it is; a folder (an existing
+/// one, or a path ending in `/`) gets the next numbered file `SCENE-NN.demo` after the highest
+/// number already there (push-01.demo, push-02.demo, …), so an existing demonstration is never
+/// overwritten. Creates the folder.
+pub fn demo_out_path(out: &Path, scene_name: &str) -> Result<PathBuf, String> {
+    let is_dir = out.is_dir() || out.as_os_str().to_string_lossy().ends_with('/');
+    if !is_dir {
+        return Ok(out.to_path_buf());
+    }
+    std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create the folder: {e}", out.display()))?;
+    let prefix = format!("{scene_name}-");
+    let mut highest = 0u32;
+    for e in std::fs::read_dir(out).map_err(|e| format!("{}: cannot read the folder: {e}", out.display()))?.flatten() {
+        let name = e.file_name().to_string_lossy().to_string();
+        if let Some(n) = name.strip_prefix(&prefix).and_then(|r| r.strip_suffix(".demo")).and_then(|n| n.parse::<u32>().ok()) {
+            highest = highest.max(n);
+        }
+    }
+    let p = out.join(format!("{prefix}{:02}.demo", highest + 1));
+    if p.exists() {
+        return Err(format!("{}: exists; not overwriting it", p.display()));
+    }
+    Ok(p)
+}
+
 /// Loads demos and checks each against the scene.
 pub fn load_demos(scene: &Scene, paths: &[PathBuf]) -> Result<Vec<(String, Demo, String)>, String> {
     let mut v = Vec::new();
-    for p in paths {
+    for p in &expand_demo_paths(paths)? {
         let bytes = std::fs::read(p).map_err(|e| format!("{}: cannot read: {e}", p.display()))?;
         let d = Demo::from_bytes(&bytes).map_err(|m| format!("{}: {m}", p.display()))?;
         d.check_matches(scene, p).map_err(|e| e.to_string())?;
@@ -238,6 +286,7 @@ pub fn play_cmd(
     model_path: &Path,
     scene: Option<&Path>,
     cube: Option<[f32; 2]>,
+    yaw: Option<f32>,
     gif: Option<&Path>,
     strip: Option<&Path>,
     csv: Option<&Path>,
@@ -255,6 +304,9 @@ pub fn play_cmd(
     if let Some([x, y]) = cube {
         start = CubeStart { x, y, yaw: start.yaw };
         check_start_clear(&scene, start, "--cube")?;
+    }
+    if let Some(y) = yaw {
+        start.yaw = y;
     }
     println!("{}", limits_line(&scene, &m).trim_start());
     if let Some(w) = EpisodeLimits::resolve(&scene, &m).warning(&m) {

@@ -52,7 +52,10 @@ enum Cmd {
         /// Cube start x,y in metres (default: the scene's).
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         cube: Option<[f32; 2]>,
-        /// Output demo file.
+        /// Cube start yaw in radians (default: the scene's).
+        #[arg(long, allow_hyphen_values = true)]
+        yaw: Option<f32>,
+        /// Output demo file, or a folder (ending in `/`): the next numbered SCENE-NN.demo in it.
         #[arg(long)]
         out: PathBuf,
         /// `script` (keys pressed as soon as wanted, held steadily) or `human` (the same keys
@@ -90,7 +93,8 @@ enum Cmd {
         /// Cube start x,y in metres (default: the scene's).
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         cube: Option<[f32; 2]>,
-        /// Output demo file (written when you press Enter).
+        /// Output demo file (written when you press Enter), or a folder (ending in `/`): the next
+        /// numbered SCENE-NN.demo in it, never overwriting one.
         #[arg(long)]
         out: PathBuf,
         /// Window scale factor.
@@ -101,7 +105,7 @@ enum Cmd {
     Train {
         /// Scene file (default: the bundled pushing scene).
         scene: Option<PathBuf>,
-        /// Demonstration files.
+        /// Demonstration files, or folders (every *.demo file in them, sorted by name).
         #[arg(long, num_args = 1.., required = true)]
         demos: Vec<PathBuf>,
         /// Output model file.
@@ -125,6 +129,9 @@ enum Cmd {
         /// Cube start x,y in metres (default: the scene's).
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         cube: Option<[f32; 2]>,
+        /// Cube start yaw in radians (default: the scene's).
+        #[arg(long, allow_hyphen_values = true)]
+        yaw: Option<f32>,
         /// Animated GIF of the episode.
         #[arg(long)]
         gif: Option<PathBuf>,
@@ -365,9 +372,12 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             if bad > 0 { Err(format!("{bad} scene file(s) failed")) } else { Ok(()) }
         }
-        Cmd::Demo { scene, cube, out, style, seed } => {
+        Cmd::Demo { scene, cube, yaw, out, style, seed } => {
             let scene = load(scene)?;
-            let start = start_at(&scene, cube);
+            let mut start = start_at(&scene, cube);
+            if let Some(y) = yaw {
+                start.yaw = y;
+            }
             commands::check_start_clear(&scene, start, "--cube")?;
             init_threads(threads);
             let t0 = std::time::Instant::now();
@@ -376,6 +386,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 DemoStyle::Human => teach::human_demos(&scene, &[start], &[seed]).remove(0),
             };
             let secs = t0.elapsed().as_secs_f64();
+            let out = commands::demo_out_path(&out, &scene.meta.name)?;
             demo.save(&out).map_err(|e| e.to_string())?;
             let o = teach::demo_outcome(&scene, &demo);
             println!(
@@ -442,6 +453,7 @@ fn run(cli: Cli) -> Result<(), String> {
             let scene = load(scene)?;
             let start = start_at(&scene, cube);
             init_threads(threads);
+            let out = commands::demo_out_path(&out, &scene.meta.name)?;
             window::teach(&scene, start, &out, scale)
         }
         Cmd::Train { scene, demos, out, seed } => {
@@ -450,9 +462,9 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::train(&scene, &demos, &out, seed).map(|_| ())
         }
         Cmd::Inspect { model } => commands::inspect(&model),
-        Cmd::Play { model, scene, cube, gif, strip, csv } => {
+        Cmd::Play { model, scene, cube, yaw, gif, strip, csv } => {
             init_threads(threads);
-            commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
+            commands::play_cmd(&model, scene.as_deref(), cube, yaw, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
         Cmd::Calibrate { scene, demos, method, margin, write } => commands::calibrate(&scene, &demos, method, margin, write).map(|_| ()),
         Cmd::Rl { model, scene, start, episodes, learners, seed, schedule, until_success, resume, demos, checkpoint_every, out } => {
