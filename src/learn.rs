@@ -89,12 +89,19 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
 /// (the images of the fingers opening had no target left); with them relabelled all succeed.
 ///
 /// Kept as recorded: the first idle record after a press (previous action ≠ 0, target 0: how a
-/// demonstrator says "stop here"), and the final idle run (the goal, held still). A steadily
-/// scripted demonstration has no hesitation except where the script waits for the hand to
-/// settle. The critic targets (eqs. 2–3) are not changed.
+/// demonstrator says "stop here"), the final idle run (the goal, held still), and every record
+/// of a scripted demonstration ([`crate::demo::Maker::Script`]), whose idle records are waits for
+/// the hand to settle, not hesitations. The critic targets (eqs. 2–3) are not changed.
 pub fn actor_targets(d: &Demo) -> Vec<[f32; N_DOF]> {
     let idle = |t: usize| d.action_full(t).iter().all(|v| *v == 0.0);
     let mut out: Vec<[f32; N_DOF]> = (0..d.len()).map(|t| d.action_full(t)).collect();
+    if d.maker == crate::demo::Maker::Script {
+        // The scripted demonstrator never hesitates: its idle records wait for the hand to
+        // settle (the PD lags its target) and the images change meanwhile. Kept as recorded,
+        // so that the bundled scripted demonstrations train exactly the networks whose RL
+        // results the README reports.
+        return out;
+    }
     let mut next = None;
     for t in (0..d.len()).rev() {
         if !idle(t) {
