@@ -247,7 +247,8 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             start(&s, *cube, "--cube")?;
             output("--out", out, FileKind::Png, &scene_in(scene), force)?;
         }
-        Cmd::Demo { scene, cube, out } => {
+        Cmd::Demo { scene, cube, out, yaw, .. } => {
+            let _ = yaw; // checked by the command itself
             let s = load_scene(scene.as_deref())?;
             start(&s, *cube, "--cube")?;
             output("--out", out, FileKind::Demo, &scene_in(scene), force)?;
@@ -282,7 +283,8 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             }
             distinct(&outs.iter().map(|(f, p)| (*f, p.as_path())).collect::<Vec<_>>())?;
         }
-        Cmd::Play { model, scene, cube, gif, strip, csv } => {
+        Cmd::Play { model, scene, cube, gif, strip, csv, yaw } => {
+            let _ = yaw; // checked by the command itself
             let (_, s) = commands::model_and_scene(model, scene.as_deref())?;
             start(&s, *cube, "--cube")?;
             let mut inputs = vec![("MODEL", model.clone())];

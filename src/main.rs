@@ -63,9 +63,20 @@ enum Cmd {
         /// Cube start x,y in metres (default: the scene's).
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         cube: Option<[f32; 2]>,
-        /// Output demo file.
+        /// Cube start yaw in radians (default: the scene's).
+        #[arg(long, allow_hyphen_values = true)]
+        yaw: Option<f32>,
+        /// Output demo file, or a folder (ending in `/`): the next numbered SCENE-NN.demo in it.
         #[arg(long)]
         out: PathBuf,
+        /// `script` (keys pressed as soon as wanted, held steadily) or `human` (the same keys
+        /// pressed the way a person does: idle frames at start and end, reaction delays, bursts
+        /// and pauses, overshoot and correction; seeded by --seed).
+        #[arg(long, value_enum, default_value_t = DemoStyle::Script)]
+        style: DemoStyle,
+        /// Seed of the human-style demonstrator.
+        #[arg(long, default_value_t = 1)]
+        seed: u64,
     },
     /// Summarize a demo file; optionally write an animated GIF and a filmstrip PNG.
     Show {
@@ -93,7 +104,8 @@ enum Cmd {
         /// Cube start x,y in metres (default: the scene's).
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         cube: Option<[f32; 2]>,
-        /// Output demo file (written when you press Enter).
+        /// Output demo file (written when you press Enter), or a folder (ending in `/`): the next
+        /// numbered SCENE-NN.demo in it, never overwriting one.
         #[arg(long)]
         out: PathBuf,
         /// Window scale factor (1-4).
@@ -104,7 +116,7 @@ enum Cmd {
     Train {
         /// Scene file (default: the bundled pushing scene).
         scene: Option<PathBuf>,
-        /// Demonstration files.
+        /// Demonstration files, or folders (every *.demo file in them, sorted by name).
         #[arg(long, num_args = 1.., required = true)]
         demos: Vec<PathBuf>,
         /// Output model file.
@@ -128,6 +140,9 @@ enum Cmd {
         /// Cube start x,y in metres (default: the scene's).
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         cube: Option<[f32; 2]>,
+        /// Cube start yaw in radians (default: the scene's).
+        #[arg(long, allow_hyphen_values = true)]
+        yaw: Option<f32>,
         /// Animated GIF of the episode.
         #[arg(long)]
         gif: Option<PathBuf>,
@@ -148,11 +163,14 @@ enum Cmd {
         /// How r_goal is derived: `tolerance` (the cube moved by the goal tolerance in its least
         /// visible direction, hand at x_G) or `first-success` (the demo's reward where its
         /// true-state success begins).
-        #[arg(long, value_enum, default_value_t = commands::CalibrateMethod::Tolerance)]
-        method: commands::CalibrateMethod,
-        /// Fraction by which the threshold is lowered (negative: stricter, between it and 0), in [-1, 1].
-        #[arg(long, default_value_t = 0.0, allow_hyphen_values = true, value_parser = parse_margin)]
-        margin: f32,
+        /// (default: the scene's `[learning] r_goal_method`, by task: pushing tolerance,
+        /// pick-and-place first-success).
+        #[arg(long, value_enum)]
+        method: Option<commands::CalibrateMethod>,
+        /// Fraction by which the threshold is lowered (negative: stricter, between it and 0;
+        /// default: the scene's `r_goal_margin`, by method: tolerance 0, first-success −0.6).
+        #[arg(long, allow_hyphen_values = true, value_parser = parse_margin)]
+        margin: Option<f32>,
         /// Write the value into the scene file.
         #[arg(long)]
         write: bool,
@@ -333,6 +351,15 @@ enum AlgoArg {
     Vsil,
 }
 
+/// Demonstrator of `viewteach demo` (`--style`).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum DemoStyle {
+    /// The scripted demonstrator.
+    Script,
+    /// The scripted demonstrator's keys pressed the way a person does.
+    Human,
+}
+
 /// Reading of eq. 16 (`--schedule`).
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum ScheduleArg {
@@ -436,13 +463,21 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             if bad > 0 { Err(format!("{bad} scene file(s) failed")) } else { Ok(()) }
         }
-        Cmd::Demo { scene, cube, out } => {
+        Cmd::Demo { scene, cube, yaw, out, style, seed } => {
             let scene = load(scene)?;
-            let start = start_at(&scene, cube);
+            let mut start = start_at(&scene, cube);
+            if let Some(y) = yaw {
+                start.yaw = y;
+            }
+            commands::check_start_clear(&scene, start, "--cube")?;
             init_threads(threads);
             let t0 = std::time::Instant::now();
-            let demo = teach::scripted_demos(&scene, &[start]).remove(0);
+            let demo = match style {
+                DemoStyle::Script => teach::scripted_demos(&scene, &[start]).remove(0),
+                DemoStyle::Human => teach::human_demos(&scene, &[start], &[seed]).remove(0),
+            };
             let secs = t0.elapsed().as_secs_f64();
+            let out = commands::demo_out_path(&out, &scene.meta.name)?;
             demo.save(&out).map_err(|e| e.to_string())?;
             let o = teach::demo_outcome(&scene, &demo);
             println!(
@@ -509,7 +544,8 @@ fn run(cli: Cli) -> Result<(), String> {
             let scene = load(scene)?;
             let start = start_at(&scene, cube);
             init_threads(threads);
-            window::teach(&scene, start, &guard::unused_name(&out), scale)
+            let out = guard::unused_name(&commands::demo_out_path(&out, &scene.meta.name)?);
+            window::teach(&scene, start, &out, scale)
         }
         Cmd::Train { scene, demos, out, seed } => {
             let scene = load(scene)?;
@@ -517,9 +553,9 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::train(&scene, &demos, &out, seed).map(|_| ())
         }
         Cmd::Inspect { model } => commands::inspect(&model),
-        Cmd::Play { model, scene, cube, gif, strip, csv } => {
+        Cmd::Play { model, scene, cube, yaw, gif, strip, csv } => {
             init_threads(threads);
-            commands::play_cmd(&model, scene.as_deref(), cube, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
+            commands::play_cmd(&model, scene.as_deref(), cube, yaw, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
         Cmd::Calibrate { scene, demos, method, margin, write } => commands::calibrate(&scene, &demos, method, margin, write).map(|_| ()),
         Cmd::Rl {

@@ -144,3 +144,122 @@ fn int8_projection_costs_little_accuracy_against_f32() {
         assert!(worst_action < 0.1, "{name}: an action moved by {worst_action} key presses");
     }
 }
+
+#[test]
+fn a_model_carries_its_own_r_goal_equal_to_the_bundled_scenes_for_their_bundled_demos() {
+    use viewteach::learn::{EpisodeLimits, LimitSource};
+    // The scenes' r_goal values were calibrated from these demonstrations (push: tolerance;
+    // pick-and-place: first-success, margin −0.6): a model trained on them must carry the same.
+    for name in ["push", "pick_place"] {
+        let (scene, demo, model) = trained(name);
+        let g = model.r_goal.expect("a new model carries r_goal");
+        println!("{name}: model r_goal {} ({:?}, margin {}), scene {}", g.r_goal, g.method, g.margin, scene.learning.r_goal);
+        assert!((g.r_goal - scene.learning.r_goal).abs() < 1e-5, "{name}: {} vs scene {}", g.r_goal, scene.learning.r_goal);
+        // The bundled demonstrations fit the scene's t_max with the 1.3 × margin: unchanged.
+        let lim = EpisodeLimits::resolve(&scene, &model);
+        assert_eq!((lim.t_max, lim.t_max_from), (scene.learning.t_max, LimitSource::Scene), "{name}: {} records", demo.len());
+        assert!(matches!(lim.r_goal_from, LimitSource::Model(..)));
+        // The scene may override either.
+        let mut s = scene.clone();
+        s.learning.r_goal_override = Some(-0.5);
+        s.learning.t_max_override = Some(7);
+        let o = EpisodeLimits::resolve(&s, &model);
+        assert_eq!((o.r_goal, o.r_goal_from, o.t_max, o.t_max_from), (-0.5, LimitSource::SceneOverride, 7, LimitSource::SceneOverride));
+        assert!(o.warning(&model).is_some(), "an override below the demonstrations' need warns");
+        // A model file from before models carried r_goal and t_max still loads and falls back
+        // to the scene's values.
+        let mut old = model.clone();
+        old.r_goal = None;
+        old.demo_t_max = None;
+        let back = Model::from_bytes(&old.to_bytes().unwrap()).unwrap();
+        assert_eq!(back.r_goal, None);
+        let f = EpisodeLimits::resolve(&scene, &back);
+        assert_eq!((f.r_goal, f.r_goal_from, f.t_max), (scene.learning.r_goal, LimitSource::Scene, scene.learning.t_max));
+    }
+}
+
+#[test]
+fn a_demonstration_longer_than_t_max_raises_the_models_time_limit() {
+    use viewteach::learn::{EpisodeLimits, LimitSource, T_MAX_PER_DEMO_STEP};
+    use vt_physics::CubeStart;
+    // From y = 2 cm the scripted pushing demonstration pushes sideways first and takes longer
+    // than the scene's t_max of 120 actions.
+    let scene = Scene::load("scenes/push.toml").unwrap();
+    let start = CubeStart { x: 0.0, y: 0.02, yaw: 0.0 };
+    let demo = scripted_demos(&scene, &[start]).remove(0);
+    assert!(demo.len() - 1 > scene.learning.t_max, "{} records", demo.len());
+    let bytes = demo.to_bytes().unwrap();
+    let model = train_supervised(&scene, &[("long.demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
+    let need = (T_MAX_PER_DEMO_STEP * (demo.len() - 1) as f64).ceil() as usize;
+    assert_eq!(model.demo_t_max, Some(need));
+    let lim = EpisodeLimits::resolve(&scene, &model);
+    assert_eq!((lim.t_max, lim.t_max_from), (need, LimitSource::Demonstrations));
+    assert!(lim.warning(&model).is_none());
+    // Playback runs to the model's limit, not the scene's.
+    let (r, _) = play(&scene, &model, &[start]);
+    assert!(r[0].reached_goal() || r[0].steps == need, "{:?} after {} steps", r[0].status, r[0].steps);
+    assert!(r[0].reached_goal() || r[0].steps > scene.learning.t_max);
+}
+
+/// Trains one model per demonstration and plays each back from its own start; returns
+/// (label, reached the view-based goal, true success) per demonstration.
+fn own_start_playbacks(scene: &Scene, scripted: &[vt_physics::CubeStart], human: &[(vt_physics::CubeStart, u64)]) -> Vec<(String, bool, bool)> {
+    let mut demos: Vec<(String, vt_physics::CubeStart, Demo)> = Vec::new();
+    for (s, d) in scripted.iter().zip(scripted_demos(scene, scripted)) {
+        demos.push((format!("script ({:+.3}, {:+.3}, yaw {:+.2})", s.x, s.y, s.yaw), *s, d));
+    }
+    let hs: Vec<_> = human.iter().map(|h| h.0).collect();
+    let seeds: Vec<_> = human.iter().map(|h| h.1).collect();
+    for ((s, seed), d) in human.iter().zip(viewteach::teach::human_demos(scene, &hs, &seeds)) {
+        demos.push((format!("human seed {seed} ({:+.3}, {:+.3}, yaw {:+.2})", s.x, s.y, s.yaw), *s, d));
+    }
+    demos
+        .into_iter()
+        .map(|(label, s, d)| {
+            let b = d.to_bytes().unwrap();
+            let m = train_supervised(scene, &[(label.clone(), d, bytes_hash(&b))], 1, |_, _| {}).unwrap().model;
+            let r = &play(scene, &m, &[s]).0[0];
+            println!("{}: {label}: {:?} after {} steps, final distance {:.4}", scene.meta.name, r.status, r.steps, r.final_distance);
+            (label, r.reached_goal(), r.success)
+        })
+        .collect()
+}
+
+#[test]
+fn playback_from_its_own_start_reproduces_sideways_and_human_style_demonstrations() {
+    // The fast version: for pushing the two opposite corners of the demo region (sideways, then
+    // forward) and a human-style demonstration from a third corner; for pick-and-place a corner
+    // (+3 cm, yaw −0.1) and a human-style one. The whole 3 × 3 grid + 3 human-style demonstrations per
+    // task is the ignored test below (about 3 minutes).
+    let push = Scene::load("scenes/push.toml").unwrap();
+    let g = push.demo.grid(3, 3, 0.0);
+    let pick = Scene::load("scenes/pick_place.toml").unwrap();
+    let gp = pick.demo.grid(3, 3, 0.0);
+    let mut all = own_start_playbacks(&push, &[g[0], g[8]], &[(g[6], 3)]);
+    all.extend(own_start_playbacks(&pick, &[gp[2]], &[(gp[4], 2)]));
+    for (label, goal, success) in &all {
+        assert!(*goal && *success, "{label}: view-based goal {goal}, true success {success}");
+    }
+}
+
+#[test]
+#[ignore = "about 3 minutes in release: cargo test --release --test supervised -- --ignored"]
+fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstration() {
+    for name in ["push", "pick_place"] {
+        let scene = Scene::load(format!("scenes/{name}.toml")).unwrap();
+        let g = scene.demo.grid(3, 3, scene.physics.cube.yaw);
+        let r = own_start_playbacks(&scene, &g, &[(g[2], 1), (g[4], 2), (g[6], 3)]);
+        for (label, goal, success) in &r {
+            assert!(*success, "{name} {label}: no true success");
+            // Measured: four pick-and-place playbacks (scripted from (−3 cm, yaw ±0.1) and
+            // (0, yaw +0.1), human-style seed 1 from (+3 cm, yaw −0.1)) place the cube within the
+            // tolerance but end with the hand low at t_max, so their view never reaches r_goal
+            // (README, "SL playback reproduces its demonstration").
+            let known = name == "pick_place"
+                && ["script (-0.030, +0.000, yaw -0.10)", "script (-0.030, +0.000, yaw +0.10)", "script (+0.000, +0.000, yaw +0.10)", "human seed 1"]
+                    .iter()
+                    .any(|k| label.starts_with(k));
+            assert!(*goal || known, "{name} {label}: view-based goal not reached");
+        }
+    }
+}
