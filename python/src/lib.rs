@@ -451,12 +451,14 @@ fn evaluate<'py>(
     Ok(d)
 }
 
-/// `viewteach rl`: view-based actor-critic RL from a supervised model file (the CLI's command:
+/// `viewteach rl`: RL from a supervised model file, `algo="paper"` (eqs. 4–16) or `"vsil"`
+/// (view-based self-imitation over a distribution of starts) (the CLI's command:
 /// checkpoints, logs and models in `out`). Ctrl-C in Python does not reach the engine while
 /// it runs; the run stops at N_max (or at the first success with `until_success`).
 #[pyfunction]
 #[pyo3(signature = (model, out, *, scene=None, start=None, episodes=None, learners=16, seed=1, schedule="normalised",
-                    until_success=false, resume=false, demos=None, checkpoint_every=50, threads=None))]
+                    until_success=false, resume=false, demos=None, checkpoint_every=50, threads=None,
+                    algo="paper", components=None, per_round=8))]
 #[allow(clippy::too_many_arguments)]
 fn rl<'py>(
     py: Python<'py>,
@@ -473,7 +475,16 @@ fn rl<'py>(
     demos: Option<Vec<PathBuf>>,
     checkpoint_every: usize,
     threads: Option<usize>,
+    algo: &str,
+    components: Option<&str>,
+    per_round: usize,
 ) -> PyResult<Bound<'py, PyDict>> {
+    let algo = match algo {
+        "paper" => viewteach::commands::Algo::Paper,
+        "vsil" => viewteach::commands::Algo::Vsil,
+        other => return Err(PyValueError::new_err(format!("algo: `{other}` is not `paper` or `vsil`"))),
+    };
+    let components = components.map(viewteach::sil::Components::parse).transpose().map_err(PyValueError::new_err)?;
     let schedule = match schedule {
         "normalised" => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
         "printed" => vt_learning::explore::EpisodeNoiseSchedule::Printed,
@@ -492,6 +503,9 @@ fn rl<'py>(
         out,
         demos: demos.unwrap_or_default(),
         checkpoint_every,
+        algo,
+        components,
+        per_round,
     };
     let pool = pool(threads)?;
     let stop = std::sync::atomic::AtomicBool::new(false);
@@ -504,6 +518,7 @@ fn rl<'py>(
     d.set_item("success_from_rl_start", s.learners.iter().map(|l| l.0).collect::<Vec<_>>())?;
     d.set_item("success_from_demo_start", s.learners.iter().map(|l| l.1).collect::<Vec<_>>())?;
     d.set_item("stopped", s.learners.iter().map(|l| l.2.clone()).collect::<Vec<_>>())?;
+    d.set_item("view_based_goal_from_rl_start", s.view_goal.clone())?;
     Ok(d)
 }
 

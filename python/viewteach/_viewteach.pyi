@@ -120,4 +120,7 @@ def rl(
     demos: list[str] | None = None,
     checkpoint_every: int = 50,
     threads: int | None = None,
+    algo: str = "paper",
+    components: str | None = None,
+    per_round: int = 8,
 ) -> dict[str, Any]: ...
