@@ -157,11 +157,12 @@ fn demo_output_is_either_absent_or_complete_whenever_the_signal_lands() {
 }
 
 #[test]
+/// (The paper's learner checkpoints; `--algo vsil` has no checkpoint yet and reruns from the start.)
 fn reproduce_interrupted_during_rl_continues_when_run_again() {
     let out = tmp("reproduce");
     let cmd = || {
         let mut c = bin();
-        c.args(["reproduce", "--task", "push", "--quick", "--episodes", "30", "--learners", "2", "--out"]).arg(&out);
+        c.args(["reproduce", "--task", "push", "--quick", "--episodes", "30", "--learners", "2", "--algo", "paper", "--out"]).arg(&out);
         c
     };
     let child = cmd().spawn().unwrap();
