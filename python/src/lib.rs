@@ -133,13 +133,10 @@ impl PyDemo {
     fn control_dt(&self) -> f32 {
         self.demo.control_dt
     }
-    /// `person` or `script`.
+    /// `person`, `script` or `script-human` (the file's `made_by`).
     #[getter]
     fn maker(&self) -> &'static str {
-        match self.demo.maker {
-            viewteach::demo::Maker::Person => "person",
-            viewteach::demo::Maker::Script => "script",
-        }
+        self.demo.maker.name()
     }
     fn __repr__(&self) -> String {
         format!("Demo(scene={:?}, records={}, maker={:?})", self.demo.scene_name, self.demo.len(), self.maker())
