@@ -249,25 +249,10 @@ pub fn run_rl_until(
     let k = run.learners.len();
     let starts = vec![run.config.start; k];
     let nets: Vec<usize> = (0..k).collect();
-    let mut app = build_agent_app(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &starts, &nets);
-    app.insert_resource(StageClock::default());
-    {
-        let world = app.world_mut();
-        let agents: Vec<Entity> = world.query_filtered::<Entity, With<Agent>>().iter(world).collect();
-        for e in agents {
-            world.entity_mut(e).insert(Exploration::start(0.0, 0.0, 0, Xoshiro256PlusPlus::seed_from_u64(0)));
-        }
-    }
+    let mut app = learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &starts, &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();
-    let params = TargetParams {
-        gamma: l.gamma,
-        beta: l.beta,
-        rho: l.rho,
-        r_fail: l.r_fail,
-        value_scale: model.policy.value_scale,
-        lambda: l.td_lambda,
-    };
+    let params = target_params(scene, model);
     while run.done < until {
         if stop.load(Ordering::SeqCst) {
             save_checkpoint(run, dir)?;
@@ -354,6 +339,25 @@ pub fn run_rl_until(
     }
     save_checkpoint(run, dir)?;
     Ok(RunEnd::Finished)
+}
+
+/// An agent world for learners: `build_agent_app` with a stage clock and an [`Exploration`] on
+/// every agent (set anew at each episode's reset). Shared by both RL learners.
+pub(crate) fn learner_world(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
+    let mut app = build_agent_app(scene, model, policies, starts, nets);
+    app.insert_resource(StageClock::default());
+    let world = app.world_mut();
+    let agents: Vec<Entity> = world.query_filtered::<Entity, With<Agent>>().iter(world).collect();
+    for e in agents {
+        world.entity_mut(e).insert(Exploration::start(0.0, 0.0, 0, Xoshiro256PlusPlus::seed_from_u64(0)));
+    }
+    app
+}
+
+/// Table I's parameters of the targets (eqs. 4, 5, 11) for `model` in `scene`.
+pub(crate) fn target_params(scene: &Scene, model: &Model) -> TargetParams {
+    let l = &scene.learning;
+    TargetParams { gamma: l.gamma, beta: l.beta, rho: l.rho, r_fail: l.r_fail, value_scale: model.policy.value_scale, lambda: l.td_lambda }
 }
 
 /// Whether a learner's final policy succeeds by the true state from the RL start and from the

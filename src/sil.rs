@@ -46,7 +46,7 @@ use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, ste
 use vt_learning::targets::demo_values;
 use vt_learning::{Episode, EpisodeStatus, TargetParams, Trajectory, episode_targets};
 use vt_physics::CubeStart;
-use vt_policy::{Agent, Policies, Policy, TrainSet, Trainer};
+use vt_policy::{Policies, Policy, TrainSet, Trainer};
 
 use crate::demo::Demo;
 use crate::eval::Grid;
@@ -371,25 +371,11 @@ pub fn run_sil(
     let total = run.total_rounds();
     let slots = k * e;
     let nets: Vec<usize> = (0..slots).map(|s| s / e).collect();
-    let mut app = build_agent_app(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; slots], &nets);
-    app.insert_resource(StageClock::default());
-    {
-        let world = app.world_mut();
-        let agents: Vec<Entity> = world.query_filtered::<Entity, With<Agent>>().iter(world).collect();
-        for ent in agents {
-            world.entity_mut(ent).insert(Exploration::start(0.0, 0.0, 0, Xoshiro256PlusPlus::seed_from_u64(0)));
-        }
-    }
+    let mut app =
+        crate::rl::learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; slots], &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();
-    let params = TargetParams {
-        gamma: l.gamma,
-        beta: l.beta,
-        rho: l.rho,
-        r_fail: l.r_fail,
-        value_scale: model.policy.value_scale,
-        lambda: l.td_lambda,
-    };
+    let params = crate::rl::target_params(scene, model);
     while run.rounds < total {
         if stop.load(Ordering::SeqCst) {
             return Ok(false);
