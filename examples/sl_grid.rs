@@ -28,7 +28,10 @@ fn main() -> Result<(), String> {
     for ((s, d), seed) in human_starts.iter().zip(human_demos(&scene, &human_starts, &[1, 2, 3])).zip([1, 2, 3]) {
         demos.push((format!("human {seed}"), *s, d));
     }
-    println!("| demo | start x, {} | records | final loss | off by > ½ key | aliased | playback | steps / t_max | view goal | true success | final distance | r_max / r_goal |", if scene.demo.second_axis() == viewteach::scene::SecondAxis::Y { "y" } else { "yaw" });
+    println!(
+        "| demo | start x, {} | records | final loss | off by > ½ key | aliased | playback | steps / t_max | view goal | true success | final distance | r_max / r_goal |",
+        if scene.demo.second_axis() == viewteach::scene::SecondAxis::Y { "y" } else { "yaw" }
+    );
     println!("|---|---|---:|---:|---:|---:|---|---:|---|---|---:|---:|");
     let (mut goals, mut succ) = (0, 0);
     for (kind, s, d) in &demos {
@@ -47,9 +50,9 @@ fn main() -> Result<(), String> {
             if (0..na).any(|j| (sc.out[j] - t[j]).abs() > 0.5) {
                 off += 1;
             }
-            if (0..r).any(|q| {
-                set.inputs[q * set.n_in..(q + 1) * set.n_in] == *x && set.targets[q * set.n_out..q * set.n_out + na] != t[..na]
-            }) {
+            if (0..r)
+                .any(|q| set.inputs[q * set.n_in..(q + 1) * set.n_in] == *x && set.targets[q * set.n_out..q * set.n_out + na] != t[..na])
+            {
                 aliased += 1;
             }
         }
@@ -62,7 +65,14 @@ fn main() -> Result<(), String> {
                 let dl = d.len() - 1;
                 eprintln!(
                     "  {kind} ({:+.3}, {:+.3}): playback ends hand {:?} cube {:?}; demo ends hand {:?} cube {:?}; D_I {:.5} D_H {:.4}",
-                    s.x, s.y.max(s.yaw), last.dof, last.cube, d.dof_at(dl), d.cube_at(dl), last.d_image, last.d_hand
+                    s.x,
+                    s.y.max(s.yaw),
+                    last.dof,
+                    last.cube,
+                    d.dof_at(dl),
+                    d.cube_at(dl),
+                    last.d_image,
+                    last.d_hand
                 );
             }
         }

@@ -30,11 +30,8 @@ fn main() -> Result<(), String> {
     let grid = Grid::default_for(&scene);
     let gstarts = grid.starts(&scene);
     let t0 = std::time::Instant::now();
-    let model = if comps.views {
-        refit_on_views(&scene, &model, std::slice::from_ref(&demo), &grid, 64, 3, |m| eprintln!("{m}"))?
-    } else {
-        model
-    };
+    let model =
+        if comps.views { refit_on_views(&scene, &model, std::slice::from_ref(&demo), &grid, 64, 3, |m| eprintln!("{m}"))? } else { model };
     let count = |m: &Model| {
         let r = evaluate(&scene, m, &gstarts, "grid");
         (r.iter().filter(|e| e.success).count(), r.iter().filter(|e| e.reached_goal()).count())
@@ -45,8 +42,12 @@ fn main() -> Result<(), String> {
     cfg.episodes = episodes;
     cfg.components = comps;
     cfg.per_round = per_round;
-    if let Some(v) = a.get(9) { cfg.sil_rows = v.parse().unwrap(); }
-    if let Some(v) = a.get(10) { cfg.epochs = v.parse().unwrap(); }
+    if let Some(v) = a.get(9) {
+        cfg.sil_rows = v.parse().unwrap();
+    }
+    if let Some(v) = a.get(10) {
+        cfg.epochs = v.parse().unwrap();
+    }
     let mut run = SilRun::new(&model, cfg);
     let stop = AtomicBool::new(false);
     let t1 = std::time::Instant::now();
@@ -85,7 +86,17 @@ fn main() -> Result<(), String> {
     counts.sort();
     println!(
         "components {} per_round {} episodes {} seed {}: SL {} -> median {} (min {}, max {}); train {:.0}s (pca {:.0} bpm {:.0})",
-        comps.name(), per_round, episodes, seed, sl.0, counts[counts.len() / 2], counts[0], counts[counts.len() - 1], train_s, run.timing.pca, run.timing.bpm
+        comps.name(),
+        per_round,
+        episodes,
+        seed,
+        sl.0,
+        counts[counts.len() / 2],
+        counts[0],
+        counts[counts.len() - 1],
+        train_s,
+        run.timing.pca,
+        run.timing.bpm
     );
     Ok(())
 }

@@ -616,7 +616,11 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     let notes = format!(
         "The paper's view-based actor-critic (eqs. 4–16), eq. 16 {:?}{}.",
         run.config.schedule,
-        if a.until_success { "; `--until-success`: paused at the first learner whose noise-free actor reached the view-based goal from the RL start" } else { "" }
+        if a.until_success {
+            "; `--until-success`: paused at the first learner whose noise-free actor reached the view-based goal from the RL start"
+        } else {
+            ""
+        }
     );
     let facts = crate::run_report::RunFacts {
         algo: "paper".into(),
@@ -698,7 +702,11 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
     let finished = run_sil(scene, &start_model, demos, &mut run, stop, 1.0, show)?;
     bar.finish();
     if !finished {
-        println!("interrupted after {} of {total} rounds: nothing written to {} (earlier files are untouched)", run.rounds, a.out.display());
+        println!(
+            "interrupted after {} of {total} rounds: nothing written to {} (earlier files are untouched)",
+            run.rounds,
+            a.out.display()
+        );
         return Err("interrupted".into());
     }
     let results: Vec<crate::run_report::LearnerResult> = run
@@ -721,7 +729,11 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
         cfg.keep_per_cell,
         cfg.sil_rows,
         cfg.epochs,
-        if cfg.components.views { format!("PCA refitted on the views of {} noisy SL episodes before RL ({views_s:.1} s, not in T).", crate::sil::VIEW_EPISODES) } else { String::new() }
+        if cfg.components.views {
+            format!("PCA refitted on the views of {} noisy SL episodes before RL ({views_s:.1} s, not in T).", crate::sil::VIEW_EPISODES)
+        } else {
+            String::new()
+        }
     );
     let facts = crate::run_report::RunFacts {
         algo: format!("vsil:{}", cfg.components.name()),

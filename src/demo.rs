@@ -330,9 +330,9 @@ impl Demo {
         let maker = match get("made_by")?.as_str() {
             "person" => Maker::Person,
             "script" => Maker::Script,
-            "script-human" => Maker::ScriptHuman(
-                get("human_seed")?.parse().map_err(|_| "metadata `human_seed` is not an unsigned integer".to_string())?,
-            ),
+            "script-human" => {
+                Maker::ScriptHuman(get("human_seed")?.parse().map_err(|_| "metadata `human_seed` is not an unsigned integer".to_string())?)
+            }
             other => {
                 return Err(format!("metadata `made_by` is `{other}`, expected person, script or script-human"));
             }

@@ -55,11 +55,9 @@ fn load_scene(arg: Option<&Path>) -> Result<Scene, Fail> {
             eprintln!("note: {}: no such file here, so the bundled scene `{}` is used", p.display(), b.name)
         }
         (SceneSource::Bundled(b), _) => eprintln!("note: no {DEFAULT_SCENE} here: using the bundled scene `{}`", b.name),
-        (SceneSource::File, Some(b)) => eprintln!(
-            "note: `{}` is a file here and is used; the bundled scene of that name is `bundled:{}`",
-            p.display(),
-            b.name
-        ),
+        (SceneSource::File, Some(b)) => {
+            eprintln!("note: `{}` is a file here and is used; the bundled scene of that name is `bundled:{}`", p.display(), b.name)
+        }
         _ => {}
     }
     Scene::load(&p).map_err(|e| Fail::from(e.to_string()))
@@ -132,9 +130,8 @@ impl OutDir {
 
     /// Whether the command writes a file of this name directly in the folder.
     fn writes(self, name: &str) -> bool {
-        let learner = |ext: &str| {
-            name.strip_prefix("learner-").and_then(|r| r.strip_suffix(ext)).is_some_and(|n| n.parse::<usize>().is_ok())
-        };
+        let learner =
+            |ext: &str| name.strip_prefix("learner-").and_then(|r| r.strip_suffix(ext)).is_some_and(|n| n.parse::<usize>().is_ok());
         match self {
             OutDir::Rl => {
                 learner(".model")
@@ -215,10 +212,8 @@ pub fn unused_name(out: &Path) -> PathBuf {
     }
     let stem = out.file_stem().map(|s| s.to_string_lossy().into_owned()).unwrap_or_default();
     let ext = out.extension().map(|e| format!(".{}", e.to_string_lossy())).unwrap_or_default();
-    let p = (1..)
-        .map(|i| out.with_file_name(format!("{stem}-{i}{ext}")))
-        .find(|p| std::fs::symlink_metadata(p).is_err())
-        .expect("a free name");
+    let p =
+        (1..).map(|i| out.with_file_name(format!("{stem}-{i}{ext}"))).find(|p| std::fs::symlink_metadata(p).is_err()).expect("a free name");
     eprintln!("note: {} exists; this demonstration will be saved as {}", out.display(), p.display());
     p
 }
@@ -239,7 +234,8 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
         Some(t) if t > 1024 => return Err(usage(format!("--threads {t}: at most 1024"))),
         _ => {}
     }
-    let scene_in = |arg: &Option<PathBuf>| -> Vec<(&'static str, PathBuf)> { scene_file(arg.as_deref()).map(|p| ("SCENE", p)).into_iter().collect() };
+    let scene_in =
+        |arg: &Option<PathBuf>| -> Vec<(&'static str, PathBuf)> { scene_file(arg.as_deref()).map(|p| ("SCENE", p)).into_iter().collect() };
     match &cli.cmd {
         Cmd::Scenes { .. } | Cmd::Check { .. } | Cmd::Replay { .. } | Cmd::Inspect { .. } | Cmd::Soak(_) | Cmd::Bench { .. } => {}
         Cmd::Render { scene, cube, out, .. } => {
@@ -319,7 +315,8 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             let (m, s) = commands::model_and_scene(model, scene.as_deref())?;
             // The demonstrations are read here too, so that a bad one is refused before the run
             // folder is made.
-            let paths: Vec<PathBuf> = if demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { demos.clone() };
+            let paths: Vec<PathBuf> =
+                if demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { demos.clone() };
             commands::load_demos(&s, &paths).map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?;
             if !resume {
                 start(&s, *st, "--start")?;
@@ -329,10 +326,7 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             inputs.extend(demos.iter().map(|d| ("--demos", d.clone())));
             out_dir(out, OutDir::Rl, &inputs, force)?;
             if *resume && !viewteach::rl::checkpoint_path(out).is_file() {
-                return Err(usage(format!(
-                    "--resume: {} holds no checkpoint to continue",
-                    viewteach::rl::checkpoint_path(out).display()
-                )));
+                return Err(usage(format!("--resume: {} holds no checkpoint to continue", viewteach::rl::checkpoint_path(out).display())));
             }
         }
         Cmd::Eval { model, scene, grid, compare, out, .. } => {

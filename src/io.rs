@@ -166,11 +166,7 @@ pub fn open_regular(path: &Path) -> Result<(std::fs::File, u64), String> {
     if let Some(k) = kind(md.file_type()) {
         return Err(refuse(k));
     }
-    let f = std::fs::OpenOptions::new()
-        .read(true)
-        .custom_flags(libc::O_NONBLOCK)
-        .open(path)
-        .map_err(|e| format!("cannot read: {e}"))?;
+    let f = std::fs::OpenOptions::new().read(true).custom_flags(libc::O_NONBLOCK).open(path).map_err(|e| format!("cannot read: {e}"))?;
     let md = f.metadata().map_err(|e| format!("cannot read: {e}"))?;
     if let Some(k) = kind(md.file_type()) {
         return Err(refuse(k));
@@ -248,12 +244,8 @@ pub fn read_safetensors(path: &Path) -> Result<Vec<u8>, String> {
             "its header declares {declared} bytes of tensors{biggest}, but the file holds {body} bytes after the header"
         )));
     }
-    crate::limits::check(
-        &format!("reading this {} file", crate::limits::human(len)),
-        len.saturating_mul(3),
-        "is it the file you meant?",
-    )
-    .map_err(|e| format!("cannot read: {e}"))?;
+    crate::limits::check(&format!("reading this {} file", crate::limits::human(len)), len.saturating_mul(3), "is it the file you meant?")
+        .map_err(|e| format!("cannot read: {e}"))?;
     let mut buf = Vec::with_capacity(len as usize);
     buf.extend_from_slice(&n8);
     buf.extend_from_slice(&header);

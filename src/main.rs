@@ -616,7 +616,8 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Ablate { scene, learners, episodes, seed, out } => {
             guard::mark_out_dir(&out, guard::OutDir::Reproduce)?;
             init_threads(threads);
-            let size = viewteach::reproduce::Size { learners: learners.max(1), episodes, grid: None, algo: viewteach::reproduce::Algos::Both };
+            let size =
+                viewteach::reproduce::Size { learners: learners.max(1), episodes, grid: None, algo: viewteach::reproduce::Algos::Both };
             viewteach::reproduce::ablate(&scene, &out, size, seed, &STOP).map(|_| ())
         }
         Cmd::Reproduce { task, quick, learners, episodes, seed, algo, out } => {

@@ -300,8 +300,9 @@ impl Model {
         };
         let playback = match meta.get("playback") {
             None => vt_policy::ActionOutput::Continuous,
-            Some(v) => vt_policy::ActionOutput::parse(v)
-                .ok_or_else(|| format!("metadata `playback` is `{v}`, expected `keys` or `continuous`"))?,
+            Some(v) => {
+                vt_policy::ActionOutput::parse(v).ok_or_else(|| format!("metadata `playback` is `{v}`, expected `keys` or `continuous`"))?
+            }
         };
         Ok(Model {
             pca,

@@ -113,7 +113,6 @@ fn rl_and_score(
     Ok(Scored { algo, dir, sum, counts, shown })
 }
 
-
 fn run_cmd(args: &[&str]) -> String {
     std::process::Command::new(args[0])
         .args(&args[1..])
@@ -242,9 +241,11 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
     let _ = writeln!(md, "| supervised training | {sl_time}, {} components | – |", m.pca.n_pc);
     let n_max = size.episodes.unwrap_or(l.n_max);
-    let _ = writeln!(md, "| RL success rate p ({} learners × {n_max} episodes, judged after N_max) | {:.2} | ≈ 0.25 |", size.learners, sum.p);
+    let _ =
+        writeln!(md, "| RL success rate p ({} learners × {n_max} episodes, judged after N_max) | {:.2} | ≈ 0.25 |", size.learners, sum.p);
     let exp = if sum.p > 0.0 { format!("{:.0} s", sum.t_run / sum.p) } else { "∞ (no run succeeded)".into() };
-    let _ = writeln!(md, "| expected time to success, eq. (17): T / p, T the wall time of one learner's N_max episodes | {exp} | 28,000 s |\n");
+    let _ =
+        writeln!(md, "| expected time to success, eq. (17): T / p, T the wall time of one learner's N_max episodes | {exp} | 28,000 s |\n");
     let _ = writeln!(
         md,
         "Per algorithm, same SL model, seeds and budget; grid counts by the true state over {} starts (SL: {} by the true state):\n\n| algorithm | p | learners succeeding | grid successes per learner: min / median / max | shown learner (view-based choice) | mean return from the RL start, first → last 25 episodes | T per run |\n|---|---:|---:|---|---|---|---:|",
@@ -256,7 +257,13 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         c.sort();
         let ok = r.sum.learners.iter().filter(|l| l.0 && l.1).count();
         let json = std::fs::read_to_string(r.dir.join("summary.json")).unwrap_or_default();
-        let num = |k: &str| json.split(&format!("\"{k}\":")).nth(1).and_then(|t| t.split([',', '}']).next()).and_then(|v| v.parse::<f32>().ok()).unwrap_or(f32::NAN);
+        let num = |k: &str| {
+            json.split(&format!("\"{k}\":"))
+                .nth(1)
+                .and_then(|t| t.split([',', '}']).next())
+                .and_then(|v| v.parse::<f32>().ok())
+                .unwrap_or(f32::NAN)
+        };
         let _ = writeln!(
             md,
             "| {} | {:.2} | {ok} / {} | {} / {} / {} | {} ({} true, {} view-based) | {:.2} → {:.2} | {:.0} s |",
@@ -411,12 +418,19 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         }
         seen.push((*algo, *comps));
         let t = std::time::Instant::now();
-        let sub = dir.join(format!("{i}-{}", if *algo == commands::Algo::Paper { "paper".to_string() } else { comps.name().replace(',', "-") }));
+        let sub =
+            dir.join(format!("{i}-{}", if *algo == commands::Algo::Paper { "paper".to_string() } else { comps.name().replace(',', "-") }));
         let r = rl_and_score(&scene, scene_path, &sl, &demo_path, rl, size, seed, *algo, *comps, sub, &starts, stop)?;
         let mut c: Vec<usize> = r.counts.iter().map(|c| c.0).collect();
         c.sort();
         let json = std::fs::read_to_string(r.dir.join("summary.json")).unwrap_or_default();
-        let num = |k: &str| json.split(&format!("\"{k}\":")).nth(1).and_then(|t| t.split([',', '}']).next()).and_then(|v| v.parse::<f32>().ok()).unwrap_or(f32::NAN);
+        let num = |k: &str| {
+            json.split(&format!("\"{k}\":"))
+                .nth(1)
+                .and_then(|t| t.split([',', '}']).next())
+                .and_then(|v| v.parse::<f32>().ok())
+                .unwrap_or(f32::NAN)
+        };
         let _ = writeln!(
             md,
             "| {label} | {} | {:.2} | {} / {} / {} | {} of {} | {:.2} → {:.2} | {:.0} s |",
@@ -433,7 +447,13 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         );
         crate::io::write_atomic(&dir.join("ablation.md"), md.as_bytes()).map_err(|e| e.to_string())?;
     }
-    let _ = writeln!(md, "\nWall time {:.0} s on {} thread(s); git commit {}.", t0.elapsed().as_secs_f64(), rayon::current_num_threads(), run_cmd(&["git", "rev-parse", "--short", "HEAD"]));
+    let _ = writeln!(
+        md,
+        "\nWall time {:.0} s on {} thread(s); git commit {}.",
+        t0.elapsed().as_secs_f64(),
+        rayon::current_num_threads(),
+        run_cmd(&["git", "rev-parse", "--short", "HEAD"])
+    );
     crate::io::write_atomic(&dir.join("ablation.md"), md.as_bytes()).map_err(|e| e.to_string())?;
     println!("{md}");
     let _ = m;

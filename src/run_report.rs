@@ -115,19 +115,19 @@ pub fn learning_curve(scene: &Scene, learners: &[LearnerResult], start: CubeStar
     let logs: Vec<Vec<(usize, f32)>> = learners
         .iter()
         .map(|l| {
-            l.log
-                .iter()
-                .enumerate()
-                .filter(|(i, _)| l.starts.is_none_or(|s| s[*i] == start))
-                .map(|(_, e)| (e.episode, e.ret))
-                .collect()
+            l.log.iter().enumerate().filter(|(i, _)| l.starts.is_none_or(|s| s[*i] == start)).map(|(_, e)| (e.episode, e.ret)).collect()
         })
         .collect();
     let [mean, q25, q75] = curve_bands(&logs, 25);
     let series = vec![
         Series { label: "25–75 % of learners".into(), points: q25, color: [170, 190, 230], width: 1 },
         Series { label: String::new(), points: q75, color: [170, 190, 230], width: 1 },
-        Series { label: format!("mean of {} learners, 25-episode moving average", learners.len()), points: mean.clone(), color: [200, 40, 40], width: 2 },
+        Series {
+            label: format!("mean of {} learners, 25-episode moving average", learners.len()),
+            points: mean.clone(),
+            color: [200, 40, 40],
+            width: 2,
+        },
     ];
     let img = line_plot(
         &series,
@@ -216,7 +216,10 @@ pub fn write_run(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerRe
         let _ = writeln!(md, "| {i} | {} | {} | {} | {goal} | {dist} | {} |", l.0, l.1, l.0 && l.1, l.2.clone().unwrap_or_default());
     }
     let eq17 = if !full {
-        format!("not given: the run stopped after {} of its {} episodes, so p is not the success rate of N_max-episode runs", f.episodes, f.n_max)
+        format!(
+            "not given: the run stopped after {} of its {} episodes, so p is not the success rate of N_max-episode runs",
+            f.episodes, f.n_max
+        )
     } else if expected.is_finite() {
         format!("T / p = {expected:.1} s (paper: 28,000 s)")
     } else {

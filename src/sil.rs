@@ -425,13 +425,7 @@ pub fn run_sil(
             }
             let mine: Vec<Finished> = eps[i * e..i * e + live]
                 .iter()
-                .map(|(s, ep, traj)| Finished {
-                    cell: cells[*s],
-                    start: starts[*s],
-                    episode: ep,
-                    trajectory: traj,
-                    sigma: sig[*s],
-                })
+                .map(|(s, ep, traj)| Finished { cell: cells[*s], start: starts[*s], episode: ep, trajectory: traj, sigma: sig[*s] })
                 .collect();
             let seed = derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + n as u64);
             update_learner(learner, &cfg, &hyper, &demo_set, &mine, n, seed);
@@ -570,8 +564,7 @@ pub fn refit_on_views(
     let cfg = SilConfig { region: *region, per_round: 1, ..SilConfig::for_scene(scene, crate::app::scene_start(scene), 1, model.seed) };
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, VIEWS));
     let base = crate::app::scene_start(scene);
-    let starts: Vec<CubeStart> =
-        (0..episodes).map(|i| cfg.sample_in(i % cfg.cells(), base, &mut rng)).collect();
+    let starts: Vec<CubeStart> = (0..episodes).map(|i| cfg.sample_in(i % cfg.cells(), base, &mut rng)).collect();
     let mut app = build_agent_app(scene, model, vec![model.policy.clone()], &starts, &vec![0; episodes]);
     let l = &scene.learning;
     let a = model.policy.n_act();

@@ -107,12 +107,17 @@ fn bad_arguments_are_refused_naming_the_flag_or_file_and_nothing_is_touched() {
     let inside = (-40..=40)
         .flat_map(|i| (-40..=40).map(move |j| (i as f32 * 0.005, j as f32 * 0.005)))
         .find(|&(x, y)| {
-            viewteach::physics::world::start_overlaps_hand(&scene.physics, viewteach::physics::CubeStart { x, y, yaw: s0.yaw })
-                .is_some()
+            viewteach::physics::world::start_overlaps_hand(&scene.physics, viewteach::physics::CubeStart { x, y, yaw: s0.yaw }).is_some()
         })
         .expect("a start inside the hand");
     let inside = format!("{},{}", inside.0, inside.1);
-    let grid_inside = format!("--grid={}:{}:1,{}:{}:1", inside.split(',').next().unwrap(), inside.split(',').next().unwrap(), inside.split(',').nth(1).unwrap(), inside.split(',').nth(1).unwrap());
+    let grid_inside = format!(
+        "--grid={}:{}:1,{}:{}:1",
+        inside.split(',').next().unwrap(),
+        inside.split(',').next().unwrap(),
+        inside.split(',').nth(1).unwrap(),
+        inside.split(',').nth(1).unwrap()
+    );
     let i = inside.as_str();
     let g = grid_inside.as_str();
 

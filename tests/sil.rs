@@ -4,8 +4,8 @@
 
 use std::sync::atomic::AtomicBool;
 
-use rand::rngs::Xoshiro256PlusPlus;
 use rand::SeedableRng;
+use rand::rngs::Xoshiro256PlusPlus;
 use viewteach::app::scene_start;
 use viewteach::eval::Grid;
 use viewteach::learn::train_supervised;
@@ -95,10 +95,8 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
             let ep = Episode { actions: 1, status, ret: -0.01 + r1 + if reached { 0.0 } else { -10.0 }, r_max: r1 };
             eps.push((ep, traj));
         }
-        let fin: Vec<Finished> = eps
-            .iter()
-            .map(|(e, t)| Finished { cell: 0, start: cfg.rl_start, episode: e, trajectory: t, sigma: (0.3, 0.0) })
-            .collect();
+        let fin: Vec<Finished> =
+            eps.iter().map(|(e, t)| Finished { cell: 0, start: cfg.rl_start, episode: e, trajectory: t, sigma: (0.3, 0.0) }).collect();
         update_learner(&mut learner, &cfg, &u, &demo, &fin, n, 1000 + n as u64);
         assert!(learner.stopped.is_none(), "{:?}", learner.stopped);
     }

@@ -203,7 +203,11 @@ fn a_demonstration_longer_than_t_max_raises_the_models_time_limit() {
 
 /// Trains one model per demonstration and plays each back from its own start; returns
 /// (label, reached the view-based goal, true success) per demonstration.
-fn own_start_playbacks(scene: &Scene, scripted: &[vt_physics::CubeStart], human: &[(vt_physics::CubeStart, u64)]) -> Vec<(String, bool, bool)> {
+fn own_start_playbacks(
+    scene: &Scene,
+    scripted: &[vt_physics::CubeStart],
+    human: &[(vt_physics::CubeStart, u64)],
+) -> Vec<(String, bool, bool)> {
     let mut demos: Vec<(String, vt_physics::CubeStart, Demo)> = Vec::new();
     for (s, d) in scripted.iter().zip(scripted_demos(scene, scripted)) {
         demos.push((format!("script ({:+.3}, {:+.3}, yaw {:+.2})", s.x, s.y, s.yaw), *s, d));
@@ -256,9 +260,14 @@ fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstrati
             // tolerance but end with the hand low at t_max, so their view never reaches r_goal
             // (README, "SL playback reproduces its demonstration").
             let known = name == "pick_place"
-                && ["script (-0.030, +0.000, yaw -0.10)", "script (-0.030, +0.000, yaw +0.10)", "script (+0.000, +0.000, yaw +0.10)", "human seed 1"]
-                    .iter()
-                    .any(|k| label.starts_with(k));
+                && [
+                    "script (-0.030, +0.000, yaw -0.10)",
+                    "script (-0.030, +0.000, yaw +0.10)",
+                    "script (+0.000, +0.000, yaw +0.10)",
+                    "human seed 1",
+                ]
+                .iter()
+                .any(|k| label.starts_with(k));
             assert!(*goal || known, "{name} {label}: view-based goal not reached");
         }
     }

@@ -164,7 +164,12 @@ fn human_style_demos_hesitate_like_a_person_yet_succeed_and_are_seeded() {
             let pauses = (first..last).filter(|&t| idle(t)).count();
             assert!(pauses >= 3, "{name} seed {seed}: {pauses} idle frames between the first and last press");
             assert!(d.len() > sd.len(), "{name} seed {seed}: {} records vs the script's {}", d.len(), sd.len());
-            println!("{name} seed {seed}: {} records (script {}), {pauses} pause frames, final distance {:.4}", d.len(), sd.len(), o.final_distance);
+            println!(
+                "{name} seed {seed}: {} records (script {}), {pauses} pause frames, final distance {:.4}",
+                d.len(),
+                sd.len(),
+                o.final_distance
+            );
         }
         // Seeded: the same seed gives the same demonstration, another seed another one, and the
         // file round-trips with its maker and seed.

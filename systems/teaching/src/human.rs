@@ -97,7 +97,8 @@ impl Human {
     /// A person driving `script`'s keys, with every random draw from `seed` (derive it from a
     /// run seed with `vt_core::derive_seed`).
     pub fn new(script: Script, timing: HumanTiming, seed: u64) -> Human {
-        let mut h = Human { script, timing, rng: seed, mode: Mode::Ready, pressed: [0; N_DOF], end_idle: None, started: false, done: false };
+        let mut h =
+            Human { script, timing, rng: seed, mode: Mode::Ready, pressed: [0; N_DOF], end_idle: None, started: false, done: false };
         let n = h.draw(timing.start_idle);
         h.mode = Mode::Idle(n);
         h
