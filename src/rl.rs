@@ -109,6 +109,17 @@ pub struct Run {
     pub timing: Timing,
 }
 
+impl Timing {
+    /// Adds one round: its PCA and BPM seconds, and its wall time (the rest is simulation,
+    /// rendering and everything else).
+    pub fn add_round(&mut self, pca: f64, bpm: f64, wall: f64) {
+        self.pca += pca;
+        self.bpm += bpm;
+        self.sim_and_rest += wall - pca - bpm;
+        self.total += wall;
+    }
+}
+
 fn learner_seed(cfg: &RlConfig, k: usize) -> u64 {
     cfg.seed.wrapping_add(k as u64)
 }
@@ -324,10 +335,7 @@ pub fn run_rl_until(
                 last.wall = wall as f32;
             }
         }
-        run.timing.pca += pca;
-        run.timing.bpm += bpm;
-        run.timing.sim_and_rest += wall - pca - bpm;
-        run.timing.total += wall;
+        run.timing.add_round(pca, bpm, wall);
         run.done += 1;
         progress(run);
         if run.config.checkpoint_every > 0 && run.done % run.config.checkpoint_every == 0 {

@@ -437,10 +437,7 @@ pub fn run_sil(
                 le.wall = wall as f32;
             }
         }
-        run.timing.pca += pca;
-        run.timing.bpm += bpm;
-        run.timing.sim_and_rest += wall - pca - bpm;
-        run.timing.total += wall;
+        run.timing.add_round(pca, bpm, wall);
         run.rounds += 1;
         progress(run);
     }
