@@ -662,7 +662,7 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
     let t0 = std::time::Instant::now();
     let start_model = if cfg.components.views {
         let spin = ProgressBar::new_spinner();
-        let vm = refit_on_views(scene, m, demos, &cfg.region, crate::sil::VIEW_EPISODES, crate::sil::VIEW_STRIDE, |msg| {
+        let vm = refit_on_views(scene, m, demos, &cfg.region, crate::sil::VIEW_EPISODES, crate::sil::VIEW_STRIDE, cfg.views, |msg| {
             spin.set_message(msg.to_string());
             spin.tick();
         })?;
@@ -670,10 +670,15 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
         let p = a.out.join("sl-views.model");
         vm.save(&p).map_err(|e| e.to_string())?;
         println!(
-            "views: PCA refitted on the demonstrations and {} noisy SL episodes ({} components); SL retrained: {}",
+            "views ({}): {} noisy SL episodes' frames; PCA of {} → {} components; {}",
+            cfg.views.name(),
             crate::sil::VIEW_EPISODES,
+            m.pca.n_pc,
             vm.pca.n_pc,
-            p.display()
+            match cfg.views {
+                crate::sil::ViewsMode::Extend => format!("zero weights on the new ones, SL unchanged: {}", p.display()),
+                crate::sil::ViewsMode::Refit => format!("SL retrained in the new basis: {}", p.display()),
+            }
         );
         vm
     } else {

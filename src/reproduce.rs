@@ -55,6 +55,10 @@ struct Scored {
     /// The learner shown "after RL": the most view-based goals on the grid (ties: the lowest
     /// index). A view-based choice: the true state only scores it.
     shown: usize,
+    /// The policy RL started from, scored on the same starts as the learners (true, view-based):
+    /// the SL network acting continuously, in the views basis when `views` was on. It differs
+    /// from the SL map ("before"), which plays the SL model as trained (key playback).
+    start: (usize, usize),
 }
 
 fn algo_name(a: commands::Algo) -> &'static str {
@@ -110,7 +114,15 @@ fn rl_and_score(
         counts.push((r.iter().filter(|e| e.success).count(), r.iter().filter(|e| e.reached_goal()).count()));
     }
     let shown = (0..counts.len()).max_by_key(|&i| (counts[i].1, std::cmp::Reverse(i))).unwrap_or(0);
-    Ok(Scored { algo, dir, sum, counts, shown })
+    let views = dir.join("sl-views.model");
+    let (sm, _) = commands::model_and_scene(if views.exists() { &views } else { sl }, Some(scene_path))?;
+    let sm = crate::model::Model { playback: vt_policy::ActionOutput::Continuous, ..sm };
+    let r = crate::eval::evaluate(scene, &sm, starts, &format!("{} start policy", algo_name(algo)));
+    if r.len() < starts.len() {
+        return Err("interrupted while scoring the starting policy".into());
+    }
+    let start = (r.iter().filter(|e| e.success).count(), r.iter().filter(|e| e.reached_goal()).count());
+    Ok(Scored { algo, dir, sum, counts, shown, start })
 }
 
 fn run_cmd(args: &[&str]) -> String {
@@ -248,7 +260,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         writeln!(md, "| expected time to success, eq. (17): T / p, T the wall time of one learner's N_max episodes | {exp} | 28,000 s |\n");
     let _ = writeln!(
         md,
-        "Per algorithm, same SL model, seeds and budget; grid counts by the true state over {} starts (SL: {} by the true state):\n\n| algorithm | p | learners succeeding | grid successes per learner: min / median / max | shown learner (view-based choice) | mean return from the RL start, first → last 25 episodes | T per run |\n|---|---:|---:|---|---|---|---:|",
+        "Per algorithm, same SL model, seeds and budget; grid counts by the true state over {} starts (SL as trained, key playback: {}; \"RL's start\" is the policy RL began from: the SL network acting continuously, in the views basis where vsil's `views` is on):\n\n| algorithm | p | learners succeeding | RL's start on the grid | grid successes per learner: min / median / max | shown learner (view-based choice) | mean return from the RL start, first → last 25 episodes | T per run |\n|---|---:|---:|---:|---|---|---|---:|",
         grid_starts.len(),
         counts[0]
     );
@@ -266,10 +278,11 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         };
         let _ = writeln!(
             md,
-            "| {} | {:.2} | {ok} / {} | {} / {} / {} | {} ({} true, {} view-based) | {:.2} → {:.2} | {:.0} s |",
+            "| {} | {:.2} | {ok} / {} | {} | {} / {} / {} | {} ({} true, {} view-based) | {:.2} → {:.2} | {:.0} s |",
             algo_name(r.algo),
             r.sum.p,
             r.sum.learners.len(),
+            r.start.0,
             c[0],
             c[c.len() / 2],
             c[c.len() - 1],
@@ -392,7 +405,7 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
     let starts = crate::eval::Grid::default_for(&scene).starts(&scene);
     let sl_reports = crate::eval::evaluate(&scene, &m, &starts, "SL");
     let sl_count = sl_reports.iter().filter(|e| e.success).count();
-    let none = Components { curriculum: false, self_imitation: false, actor_critic: true, views: false };
+    let none = Components { curriculum: false, self_imitation: false, actor_critic: true, views: false, best: false };
     let variants: Vec<(String, commands::Algo, Components)> = vec![
         ("paper (eqs. 4–16)".into(), commands::Algo::Paper, Components::ALL),
         ("+ starts over the region (curriculum)".into(), commands::Algo::Vsil, Components { curriculum: true, ..none }),
@@ -403,7 +416,7 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
     ];
     let n_max = size.episodes.unwrap_or(scene.learning.n_max);
     let mut md = format!(
-        "# Ablation: {}\n\n{} learners × {n_max} episodes each, seeds {seed}..{}, from the RL start ({:.3}, {:.3}); every learner scored by the true state on the scene's {}-pose evaluation grid. SL (one demonstration) succeeds from {sl_count} of them.\n\n| variant | components | p (after N_max) | grid successes per learner: min / median / max | learners ≥ 3 × SL | mean return from the RL start, first → last 25 | wall time |\n|---|---|---:|---|---:|---|---:|\n",
+        "# Ablation: {}\n\n{} learners × {n_max} episodes each, seeds {seed}..{}, from the RL start ({:.3}, {:.3}); every learner scored by the true state on the scene's {}-pose evaluation grid. SL (one demonstration, as trained: key playback) succeeds from {sl_count} of them; \"RL's start\" is the policy each variant began from (the SL network acting continuously, in the views basis where `views` is on).\n\n| variant | components | p (after N_max) | RL's start on the grid | grid successes per learner: min / median / max | learners ≥ 3 × SL | mean return from the RL start, first → last 25 | wall time |\n|---|---|---:|---:|---|---:|---|---:|\n",
         scene.meta.name,
         size.learners,
         seed + size.learners as u64 - 1,
@@ -433,9 +446,10 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         };
         let _ = writeln!(
             md,
-            "| {label} | {} | {:.2} | {} / {} / {} | {} of {} | {:.2} → {:.2} | {:.0} s |",
+            "| {label} | {} | {:.2} | {} | {} / {} / {} | {} of {} | {:.2} → {:.2} | {:.0} s |",
             if *algo == commands::Algo::Paper { "–".to_string() } else { comps.name() },
             r.sum.p,
+            r.start.0,
             c[0],
             c[c.len() / 2],
             c[c.len() - 1],

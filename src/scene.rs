@@ -185,6 +185,11 @@ pub struct LearningConfig {
     /// list of `curriculum`, `sil`, `ac`, `views` (optional; default all). Not in the paper.
     #[serde(default)]
     pub vsil_components: Option<String>,
+    /// How `vsil`'s views enter the state: `extend` (the demonstration's basis plus components
+    /// of the views' residuals, zero weights on them) or `refit` (a new basis on demonstrations
+    /// and views, SL retrained in it); see `sil::ViewsMode`. Optional; default `extend`.
+    #[serde(default)]
+    pub vsil_views: Option<String>,
 }
 
 /// `[learning] playback`: see [`LearningConfig::playback`].
@@ -531,6 +536,11 @@ impl Scene {
         if let Some(c) = &l.vsil_components {
             if let Err(e) = crate::sil::Components::parse(c) {
                 return bad("learning.vsil_components", e.replace("--components: ", ""));
+            }
+        }
+        if let Some(v) = &l.vsil_views {
+            if let Err(e) = crate::sil::ViewsMode::parse(v) {
+                return bad("learning.vsil_views", e);
             }
         }
         if !(0.0..=1.0).contains(&l.td_lambda) {

@@ -78,20 +78,24 @@ pub struct Components {
     /// The PCA refitted on exploration views before RL (applied to the model by the caller,
     /// [`refit_on_views`]; recorded here for the report).
     pub views: bool,
+    /// Keep, per start cell that has no goal episode yet, the episode that came closest to the
+    /// goal by the view-based reward (highest r_max), up to its closest step, as a teaching
+    /// signal like a goal episode: a hill climb on r toward cells no episode has reached yet.
+    pub best: bool,
 }
 
 impl Components {
     /// Every change on.
-    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true };
+    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, best: false };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
         scene.learning.vsil_components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
     }
 
-    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views` (or `all`, `none`).
+    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `best` (or `all`, `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
-        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false };
+        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, best: false };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
                 "all" => c = Components::ALL,
@@ -100,7 +104,8 @@ impl Components {
                 "sil" => c.self_imitation = true,
                 "ac" => c.actor_critic = true,
                 "views" => c.views = true,
-                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, all, none")),
+                "best" => c.best = true,
+                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, best, all, none")),
             }
         }
         Ok(c)
@@ -121,7 +126,66 @@ impl Components {
         if self.views {
             v.push("views");
         }
+        if self.best {
+            v.push("best");
+        }
         if v.is_empty() { "none".into() } else { v.join(",") }
+    }
+}
+
+/// The curriculum's prior for a cell's view-based goal rate p (weight p(1 − p) + 0.02).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Prior {
+    /// Laplace: p = (g + 1) / (t + 2) from the cell's own g goals in t tries; an untried cell
+    /// has p = ½ wherever it is.
+    Uniform,
+    /// p = (g + 2m) / (t + 2) with m = ½ · the best rate among the cell's 8 neighbours (an
+    /// untried neighbour counts ½): a cell next to what the learner can do is worth trying,
+    /// one surrounded by failures is not, so exploration goes outward from the region instead
+    /// of being spread over cells no episode can reach yet.
+    Neighbours,
+}
+
+impl Prior {
+    /// Parses `uniform` or `neighbours`.
+    pub fn parse(s: &str) -> Result<Prior, String> {
+        match s {
+            "uniform" => Ok(Prior::Uniform),
+            "neighbours" | "neighbors" => Ok(Prior::Neighbours),
+            o => Err(format!("prior: `{o}` is not one of uniform, neighbours")),
+        }
+    }
+}
+
+/// How change 3 ([`Components::views`]) puts the views into the state ([`refit_on_views`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum ViewsMode {
+    /// Keep the demonstration's basis and append components of the views' residuals; the
+    /// network gets zero weights on them, so the SL policy is unchanged bit for bit.
+    Extend,
+    /// Fit a new basis of N_PC components on the demonstrations' and the views' images together
+    /// and retrain the SL network on the demonstrations in it (eqs. 1–3 again). The y modes are
+    /// then among the network's inputs from the start, but the SL policy changes and with few
+    /// components (pick-and-place's 10) the views' variation can take over the basis.
+    Refit,
+}
+
+impl ViewsMode {
+    /// Parses `extend` or `refit`.
+    pub fn parse(s: &str) -> Result<ViewsMode, String> {
+        match s {
+            "extend" => Ok(ViewsMode::Extend),
+            "refit" => Ok(ViewsMode::Refit),
+            o => Err(format!("`{o}` is not one of extend, refit")),
+        }
+    }
+
+    /// The word [`ViewsMode::parse`] reads.
+    pub fn name(&self) -> &'static str {
+        match self {
+            ViewsMode::Extend => "extend",
+            ViewsMode::Refit => "refit",
+        }
     }
 }
 
@@ -150,6 +214,16 @@ pub struct SilConfig {
     pub epochs: usize,
     /// How eq. (16) is read.
     pub schedule: EpisodeNoiseSchedule,
+    /// σ_e floor of the slots that start over the region (not slot 0, which explores by eqs.
+    /// 15–16 as printed): R_e, the episode's constant action offset (eqs. 9–10), is drawn with
+    /// σ_e = max(eq. 16's σ_e, this) while the cell's previous episode missed the goal. Eq. 16
+    /// decays σ_e to 0 over N_max, so late in a run nothing could reach a cell farther from the
+    /// policy's region than the noise of one episode; 0 keeps eq. 16 alone.
+    pub region_sigma_e: f32,
+    /// How the curriculum rates a cell it has not tried often ([`Prior`]).
+    pub prior: Prior,
+    /// How the views enter the state when [`Components::views`] is on.
+    pub views: ViewsMode,
     /// Overwrite the cube's true pose in every recorded step with NaN before the learner sees
     /// the episodes: the same weights come out (tests/sil.rs), which shows that no learning
     /// decision reads it.
@@ -173,6 +247,9 @@ impl SilConfig {
             sil_rows: 600,
             epochs: 2,
             schedule: EpisodeNoiseSchedule::Normalised,
+            region_sigma_e: 0.0,
+            prior: Prior::Uniform,
+            views: scene.learning.vsil_views.as_deref().and_then(|v| ViewsMode::parse(v).ok()).unwrap_or(ViewsMode::Extend),
             blind_true_state: false,
         }
     }
@@ -239,6 +316,8 @@ pub struct SilLearner {
     /// Why it was stopped, if it was.
     pub stopped: Option<String>,
     kept: Vec<VecDeque<Kept>>,
+    /// Per cell without a goal episode: the closest episode so far (its r_max and signals).
+    best: Vec<Option<(f32, Kept)>>,
 }
 
 impl SilLearner {
@@ -253,6 +332,7 @@ impl SilLearner {
             r_max_prev: vec![f32::NEG_INFINITY; cells],
             stopped: None,
             kept: vec![VecDeque::new(); cells],
+            best: vec![None; cells],
         }
     }
 
@@ -298,14 +378,7 @@ impl SilRun {
 /// (Laplace-smoothed: an untried cell has p = ½, the largest weight).
 fn pick_starts(cfg: &SilConfig, learner: &SilLearner, k: usize, n: usize) -> Vec<CubeStart> {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add(k as u64), STARTS + n as u64));
-    let weights: Vec<f64> = learner
-        .tries
-        .iter()
-        .map(|&(t, g)| {
-            let p = (g as f64 + 1.0) / (t as f64 + 2.0);
-            p * (1.0 - p) + 0.02
-        })
-        .collect();
+    let weights = cell_weights(cfg, &learner.tries);
     let total: f64 = weights.iter().sum();
     (0..cfg.per_round)
         .map(|j| {
@@ -326,17 +399,55 @@ fn pick_starts(cfg: &SilConfig, learner: &SilLearner, k: usize, n: usize) -> Vec
         .collect()
 }
 
+/// The curriculum's weight p(1 − p) + 0.02 of every cell from its (tries, goals) and
+/// `cfg.prior`.
+pub fn cell_weights(cfg: &SilConfig, tries: &[(u32, u32)]) -> Vec<f64> {
+    let (nx, ns) = (cfg.region.x.2.max(1), cfg.region.s.2.max(1));
+    let rate = |c: usize| {
+        let (t, g) = tries[c];
+        if t == 0 { 0.5 } else { g as f64 / t as f64 }
+    };
+    (0..tries.len())
+        .map(|c| {
+            let (t, g) = (tries[c].0 as f64, tries[c].1 as f64);
+            let p = match cfg.prior {
+                Prior::Uniform => (g + 1.0) / (t + 2.0),
+                Prior::Neighbours => {
+                    let (i, j) = ((c % nx) as i64, (c / nx) as i64);
+                    let mut best = 0f64;
+                    for dj in -1..=1i64 {
+                        for di in -1..=1i64 {
+                            let (a, b) = (i + di, j + dj);
+                            if (di, dj) != (0, 0) && a >= 0 && b >= 0 && a < nx as i64 && b < ns as i64 {
+                                best = best.max(rate((b * nx as i64 + a) as usize));
+                            }
+                        }
+                    }
+                    (g + best) / (t + 2.0)
+                }
+            };
+            p * (1.0 - p) + 0.02
+        })
+        .collect()
+}
+
 /// The teaching signals of a goal episode (§V applied to the learner's own success): for every
 /// step at which it acted, input s_t, actor target the executed action a'_t (clamped to the
 /// actuator's ±1), critic target V(s_t) by eqs. (2)–(3) on the episode's rewards, V = 0 at the
 /// goal. `sign` = −1 turns it into the opposite of imitation (a broken variant for the tests).
 fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32) -> TrainSet {
-    let n = traj.rows.len();
+    signals_upto(traj, traj.rows.len(), gamma, value_scale, n_in, a, sign)
+}
+
+/// [`goal_signals`] of the first `n` rows only (row n − 1 is the observation the episode is
+/// cut at, treated as its goal).
+fn signals_upto(traj: &Trajectory, n: usize, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32) -> TrainSet {
+    let n = n.min(traj.rows.len());
     let mut set = TrainSet::new(n_in, a + 1);
     if n < 2 {
         return set;
     }
-    let rewards: Vec<f32> = traj.rows.iter().map(|r| r.reward).collect();
+    let rewards: Vec<f32> = traj.rows[..n].iter().map(|r| r.reward).collect();
     let mut values = vec![0f32; n];
     demo_values(&rewards, gamma, &mut values);
     let mut tgt = vec![0f32; a + 1];
@@ -397,7 +508,10 @@ pub fn run_sil(
             let prev = lr.r_max_prev[cells[s]];
             let ep_index = (n * e + s % e) as u64;
             let sigma = step_sigma(prev, l.r_goal, l.sigma_normal, l.sigma_goal);
-            let sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
+            let mut sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
+            if s % e != 0 && prev < l.r_goal {
+                sigma_e = sigma_e.max(cfg.region_sigma_e);
+            }
             sig[s] = (sigma, sigma_e);
             let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add((s / e) as u64), EXPLORE + ep_index));
             Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period))
@@ -503,6 +617,17 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             while kept.len() > cfg.keep_per_cell.max(1) {
                 kept.pop_front();
             }
+            learner.best[c] = None;
+        }
+        if cfg.components.best && !goal && learner.kept[c].is_empty() && !matches!(ep.status, EpisodeStatus::Aborted(_)) {
+            // The closest step by r (image and hand DOFs only), and the rows that led to it.
+            let peak = traj.rows.iter().enumerate().max_by(|x, y| x.1.reward.total_cmp(&y.1.reward)).map(|(i, _)| i);
+            if let Some(p) = peak.filter(|&p| p >= 1) {
+                let r = traj.rows[p].reward;
+                if learner.best[c].as_ref().is_none_or(|(b, _)| r > *b) {
+                    learner.best[c] = Some((r, Kept { set: signals_upto(traj, p + 1, u.gamma, u.params.value_scale, n_in, a, u.sign) }));
+                }
+            }
         }
         learner.log.push(EpisodeLog {
             episode: n * cfg.per_round.max(1) + j,
@@ -526,8 +651,13 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
     }
     set.extend(demo_set);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let rows: Vec<(&TrainSet, usize)> =
-        learner.kept.iter().flat_map(|q| q.iter()).flat_map(|k| (0..k.set.len()).map(move |r| (&k.set, r))).collect();
+    let rows: Vec<(&TrainSet, usize)> = learner
+        .kept
+        .iter()
+        .flat_map(|q| q.iter())
+        .chain(learner.best.iter().flatten().map(|(_, k)| k))
+        .flat_map(|k| (0..k.set.len()).map(move |r| (&k.set, r)))
+        .collect();
     if !rows.is_empty() {
         for _ in 0..cfg.sil_rows.min(rows.len()) {
             let (ks, r) = rows[rng.random_range(0..rows.len())];
@@ -556,6 +686,7 @@ pub fn refit_on_views(
     region: &Grid,
     episodes: usize,
     stride: usize,
+    mode: ViewsMode,
     mut progress: impl FnMut(&str),
 ) -> Result<Model, String> {
     let cfg = SilConfig { region: *region, per_round: 1, ..SilConfig::for_scene(scene, crate::app::scene_start(scene), 1, model.seed) };
@@ -594,6 +725,9 @@ pub fn refit_on_views(
         tick += 1;
     }
     let n = images.len() / np;
+    if mode == ViewsMode::Refit {
+        return refit_whole(scene, model, demos, &images, n, starts.len(), &mut progress);
+    }
     // Half as many components again as the demonstrations gave, or up to N_PC when more.
     let k0 = model.pca.n_pc;
     let extra = l.n_pc.saturating_sub(k0).max(k0.div_ceil(2));
@@ -609,6 +743,51 @@ pub fn refit_on_views(
         pca,
         policy,
         stage: format!("{}; PCA extended by {k1} components from {episodes} exploring episodes' views ({n} images)", model.stage),
+        ..model.clone()
+    })
+}
+
+/// [`ViewsMode::Refit`]: eq. (1) on all `n` images, then the SL network trained anew on the
+/// demonstrations in that basis (eqs. 2–3, the scene's SL epochs and the model's seed streams).
+fn refit_whole(
+    scene: &Scene,
+    model: &Model,
+    demos: &[Demo],
+    images: &[u8],
+    n: usize,
+    episodes: usize,
+    progress: &mut impl FnMut(&str),
+) -> Result<Model, String> {
+    use crate::learn::streams;
+    let l = &scene.learning;
+    let a = model.policy.n_act();
+    progress(&format!("views: PCA of {n} images (demonstrations and views), {} components", l.n_pc));
+    let fit = vt_pca::fit(images, n, scene.camera.pixels(), l.n_pc).map_err(|e| e.to_string())?;
+    let mut pca = fit.model;
+    pca.set_precision(l.pca_precision)?;
+    let mut init = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::INIT));
+    let net = vt_policy::Mlp::new(pca.n_pc + a, l.n_hidden, a + 1, &mut init);
+    let mut policy = Policy { net, score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(), ..model.policy.clone() };
+    let set = teaching_signals(scene, &pca, &policy, demos);
+    let mut trainer = Trainer::new(&policy.net);
+    let mut srng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::SL_SHUFFLE));
+    progress("views: BPM on the demonstrations in the refitted basis");
+    let mut curve = Vec::with_capacity(l.sl_epochs);
+    for _ in 0..l.sl_epochs {
+        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
+        curve.push(c.first().copied().unwrap_or(f32::NAN));
+        if crate::app::stop_requested() {
+            return Err("interrupted while retraining on the refitted basis".into());
+        }
+    }
+    if !policy.net.is_finite() {
+        return Err("SL training on the refitted basis diverged".into());
+    }
+    Ok(Model {
+        pca,
+        policy,
+        loss_curve: curve,
+        stage: format!("supervised on a PCA refitted with {episodes} exploring episodes' views ({n} images)"),
         ..model.clone()
     })
 }
