@@ -5,7 +5,7 @@
 //!
 //! ```sh
 //! cargo run --release --example vsil -- MODEL SCENE DEMO [learners=4] [episodes=1000] [components=all] \
-//!     [per_round=8] [seed=1] [rows=600] [epochs=2] [keep=2] [sigma_e=0] [prior=uniform|neighbours] [views=extend|refit]
+//!     [per_round=8] [seed=1] [rows=600] [epochs=2] [keep=2] [prior=uniform|neighbours] [views=extend|refit]
 //! ```
 use std::sync::atomic::AtomicBool;
 use viewteach::demo::Demo;
@@ -38,7 +38,6 @@ fn main() -> Result<(), String> {
     cfg.sil_rows = num("rows", &cfg.sil_rows.to_string())? as usize;
     cfg.epochs = num("epochs", &cfg.epochs.to_string())? as usize;
     cfg.keep_per_cell = num("keep", &cfg.keep_per_cell.to_string())? as usize;
-    cfg.region_sigma_e = num("sigma_e", &cfg.region_sigma_e.to_string())? as f32;
     if let Some(p) = opts.get("prior") {
         cfg.prior = Prior::parse(p)?;
     }

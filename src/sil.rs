@@ -78,24 +78,20 @@ pub struct Components {
     /// The PCA refitted on exploration views before RL (applied to the model by the caller,
     /// [`refit_on_views`]; recorded here for the report).
     pub views: bool,
-    /// Keep, per start cell that has no goal episode yet, the episode that came closest to the
-    /// goal by the view-based reward (highest r_max), up to its closest step, as a teaching
-    /// signal like a goal episode: a hill climb on r toward cells no episode has reached yet.
-    pub best: bool,
 }
 
 impl Components {
     /// Every change on.
-    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, best: false };
+    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
         scene.learning.vsil_components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
     }
 
-    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `best` (or `all`, `none`).
+    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views` (or `all`, `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
-        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, best: false };
+        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
                 "all" => c = Components::ALL,
@@ -104,8 +100,7 @@ impl Components {
                 "sil" => c.self_imitation = true,
                 "ac" => c.actor_critic = true,
                 "views" => c.views = true,
-                "best" => c.best = true,
-                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, best, all, none")),
+                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, all, none")),
             }
         }
         Ok(c)
@@ -126,9 +121,7 @@ impl Components {
         if self.views {
             v.push("views");
         }
-        if self.best {
-            v.push("best");
-        }
+
         if v.is_empty() { "none".into() } else { v.join(",") }
     }
 }
@@ -214,12 +207,6 @@ pub struct SilConfig {
     pub epochs: usize,
     /// How eq. (16) is read.
     pub schedule: EpisodeNoiseSchedule,
-    /// σ_e floor of the slots that start over the region (not slot 0, which explores by eqs.
-    /// 15–16 as printed): R_e, the episode's constant action offset (eqs. 9–10), is drawn with
-    /// σ_e = max(eq. 16's σ_e, this) while the cell's previous episode missed the goal. Eq. 16
-    /// decays σ_e to 0 over N_max, so late in a run nothing could reach a cell farther from the
-    /// policy's region than the noise of one episode; 0 keeps eq. 16 alone.
-    pub region_sigma_e: f32,
     /// How the curriculum rates a cell it has not tried often ([`Prior`]).
     pub prior: Prior,
     /// How the views enter the state when [`Components::views`] is on.
@@ -247,7 +234,6 @@ impl SilConfig {
             sil_rows: 600,
             epochs: 2,
             schedule: EpisodeNoiseSchedule::Normalised,
-            region_sigma_e: 0.0,
             prior: Prior::Uniform,
             views: scene.learning.vsil_views.as_deref().and_then(|v| ViewsMode::parse(v).ok()).unwrap_or(ViewsMode::Extend),
             blind_true_state: false,
@@ -316,8 +302,6 @@ pub struct SilLearner {
     /// Why it was stopped, if it was.
     pub stopped: Option<String>,
     kept: Vec<VecDeque<Kept>>,
-    /// Per cell without a goal episode: the closest episode so far (its r_max and signals).
-    best: Vec<Option<(f32, Kept)>>,
 }
 
 impl SilLearner {
@@ -332,7 +316,6 @@ impl SilLearner {
             r_max_prev: vec![f32::NEG_INFINITY; cells],
             stopped: None,
             kept: vec![VecDeque::new(); cells],
-            best: vec![None; cells],
         }
     }
 
@@ -436,18 +419,12 @@ pub fn cell_weights(cfg: &SilConfig, tries: &[(u32, u32)]) -> Vec<f64> {
 /// actuator's ±1), critic target V(s_t) by eqs. (2)–(3) on the episode's rewards, V = 0 at the
 /// goal. `sign` = −1 turns it into the opposite of imitation (a broken variant for the tests).
 fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32) -> TrainSet {
-    signals_upto(traj, traj.rows.len(), gamma, value_scale, n_in, a, sign)
-}
-
-/// [`goal_signals`] of the first `n` rows only (row n − 1 is the observation the episode is
-/// cut at, treated as its goal).
-fn signals_upto(traj: &Trajectory, n: usize, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32) -> TrainSet {
-    let n = n.min(traj.rows.len());
+    let n = traj.rows.len();
     let mut set = TrainSet::new(n_in, a + 1);
     if n < 2 {
         return set;
     }
-    let rewards: Vec<f32> = traj.rows[..n].iter().map(|r| r.reward).collect();
+    let rewards: Vec<f32> = traj.rows.iter().map(|r| r.reward).collect();
     let mut values = vec![0f32; n];
     demo_values(&rewards, gamma, &mut values);
     let mut tgt = vec![0f32; a + 1];
@@ -508,10 +485,7 @@ pub fn run_sil(
             let prev = lr.r_max_prev[cells[s]];
             let ep_index = (n * e + s % e) as u64;
             let sigma = step_sigma(prev, l.r_goal, l.sigma_normal, l.sigma_goal);
-            let mut sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
-            if s % e != 0 && prev < l.r_goal {
-                sigma_e = sigma_e.max(cfg.region_sigma_e);
-            }
+            let sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
             sig[s] = (sigma, sigma_e);
             let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add((s / e) as u64), EXPLORE + ep_index));
             Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period))
@@ -617,17 +591,6 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             while kept.len() > cfg.keep_per_cell.max(1) {
                 kept.pop_front();
             }
-            learner.best[c] = None;
-        }
-        if cfg.components.best && !goal && learner.kept[c].is_empty() && !matches!(ep.status, EpisodeStatus::Aborted(_)) {
-            // The closest step by r (image and hand DOFs only), and the rows that led to it.
-            let peak = traj.rows.iter().enumerate().max_by(|x, y| x.1.reward.total_cmp(&y.1.reward)).map(|(i, _)| i);
-            if let Some(p) = peak.filter(|&p| p >= 1) {
-                let r = traj.rows[p].reward;
-                if learner.best[c].as_ref().is_none_or(|(b, _)| r > *b) {
-                    learner.best[c] = Some((r, Kept { set: signals_upto(traj, p + 1, u.gamma, u.params.value_scale, n_in, a, u.sign) }));
-                }
-            }
         }
         learner.log.push(EpisodeLog {
             episode: n * cfg.per_round.max(1) + j,
@@ -651,13 +614,8 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
     }
     set.extend(demo_set);
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let rows: Vec<(&TrainSet, usize)> = learner
-        .kept
-        .iter()
-        .flat_map(|q| q.iter())
-        .chain(learner.best.iter().flatten().map(|(_, k)| k))
-        .flat_map(|k| (0..k.set.len()).map(move |r| (&k.set, r)))
-        .collect();
+    let rows: Vec<(&TrainSet, usize)> =
+        learner.kept.iter().flat_map(|q| q.iter()).flat_map(|k| (0..k.set.len()).map(move |r| (&k.set, r))).collect();
     if !rows.is_empty() {
         for _ in 0..cfg.sil_rows.min(rows.len()) {
             let (ks, r) = rows[rng.random_range(0..rows.len())];

@@ -50,7 +50,6 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
         sil_rows: 200,
         epochs: 2,
         schedule: EpisodeNoiseSchedule::Normalised,
-        region_sigma_e: 0.0,
         prior: viewteach::sil::Prior::Uniform,
         views: viewteach::sil::ViewsMode::Extend,
         blind_true_state: false,
