@@ -721,7 +721,7 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
         .collect();
     let g = cfg.region;
     let notes = format!(
-        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}",
+        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}",
         cfg.components.name(),
         cfg.per_round,
         g.x.0,
@@ -731,11 +731,21 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
         g.s.1,
         g.x.2,
         g.s.2,
+        cfg.prior,
         cfg.keep_per_cell,
         cfg.sil_rows,
         cfg.epochs,
         if cfg.components.views {
-            format!("PCA refitted on the views of {} noisy SL episodes before RL ({views_s:.1} s, not in T).", crate::sil::VIEW_EPISODES)
+            format!(
+                "Views ({}): the frames of {} noisy SL episodes put into the PCA before RL ({views_s:.1} s, not in T); {}.",
+                cfg.views.name(),
+                crate::sil::VIEW_EPISODES,
+                match cfg.views {
+                    crate::sil::ViewsMode::Extend =>
+                        "the demonstration's basis extended by components of their residuals, zero weights on them (the SL policy unchanged)",
+                    crate::sil::ViewsMode::Refit => "a new basis fitted on demonstration and views, SL retrained in it (`sl-views.model`)",
+                }
+            )
         } else {
             String::new()
         }

@@ -7,21 +7,27 @@
 //!    slot 0 from the RL start and the others from a region of starts (by default the
 //!    evaluation grid's box), sampled cell by cell with weight p(1 − p) + ε, where p is the
 //!    learner's own rate of *view-based* goals (r ≥ r_goal) in that cell: the frontier between
-//!    what it can and cannot do yet. Training from one start moves the success region; training
-//!    over the region widens it.
+//!    what it can and cannot do yet. An untried cell's p leans on its neighbours' rates
+//!    ([`Prior::Neighbours`], the default), so exploration grows outward from what the learner
+//!    can do instead of being spread over cells no episode reaches yet. Training from one start
+//!    moves the success region; training over the region widens it.
 //! 2. **Self-imitation** (`self_imitation`): an exploring episode that reached the view-based
 //!    goal becomes a teaching signal like a demonstration (§V): actor target the action a'_t
 //!    the hand executed, critic target the discounted return to go (eqs. 2–3 on its rewards).
 //!    The learner keeps the newest `keep_per_cell` such episodes per start cell, so what
 //!    exploration found is not lost by the next update, and one cell cannot crowd out the others.
-//! 3. **Views** (`views`): before RL, the PCA basis of eq. (1) is extended by components
-//!    fitted on the residuals of frames of noisy SL episodes from starts over the region, and
-//!    the network gets zero weights on them ([`refit_on_views`]): the SL policy is unchanged,
-//!    bit for bit, and RL can learn to use what the demonstration never showed. One straight
-//!    demonstration gives a basis with no mode for it (for pushing: the cube's y offset), so the
-//!    state cannot tell y = +1 cm from −1 cm. (Refitting the whole basis on demonstration and
-//!    views instead was measured and rejected: with pick-and-place's 10 components the views'
-//!    variation took them over and the SL policy failed from all 45 grid starts.)
+//! 3. **Views** (`views`): before RL, noisy SL episodes from starts over the region are run and
+//!    their frames put into the PCA of eq. (1) ([`refit_on_views`]). One straight demonstration
+//!    gives a basis with no mode for what it never showed (for pushing: the cube's y offset), so
+//!    the state cannot tell y = +1 cm from −1 cm. Two ways, per scene (`[learning] vsil_views`,
+//!    [`ViewsMode`]): `extend` keeps the demonstration's basis, appends components of the views'
+//!    residuals and gives the network zero weights on them (the SL policy unchanged, bit for
+//!    bit; pick-and-place, whose 10 components the views would take over); `refit` fits a new
+//!    basis on demonstration and views together and retrains SL in it (pushing: the SL policy
+//!    then succeeds from 21 of 81 grid poses instead of 9, before any RL).
+//!
+//! Measured and rejected (docs/experiments.md): a σ_e floor for the region's slots, imitating
+//! each cell's closest non-goal episode, looser r_goal, whitened factor scores.
 //!
 //! The paper's targets (eqs. 4, 5, 11, with the scene's TD(λ)) are still computed for every
 //! episode (`actor_critic`) and trained on together with the demonstrations' signals.
@@ -234,7 +240,7 @@ impl SilConfig {
             sil_rows: 600,
             epochs: 2,
             schedule: EpisodeNoiseSchedule::Normalised,
-            prior: Prior::Uniform,
+            prior: Prior::Neighbours,
             views: scene.learning.vsil_views.as_deref().and_then(|v| ViewsMode::parse(v).ok()).unwrap_or(ViewsMode::Extend),
             blind_true_state: false,
         }
