@@ -482,6 +482,40 @@ pub struct RlArgs {
     pub components: Option<crate::sil::Components>,
     /// For [`Algo::Vsil`]: episodes per learner per update.
     pub per_round: usize,
+    /// Run only this shard's learners of the `learners` ([`crate::shard::Shard::learners`]).
+    pub shard: Option<crate::shard::Shard>,
+}
+
+impl RlArgs {
+    /// The learners this command runs: all of them, or its shard's block.
+    pub fn learner_range(&self) -> Result<std::ops::Range<usize>, String> {
+        let k = self.learners.max(1);
+        match self.shard {
+            None => Ok(0..k),
+            Some(s) => {
+                let r = s.learners(k);
+                if r.is_empty() {
+                    return Err(format!("--shard {s}: {} shards of {k} learners leave this one none; use at most {k} shards", s.count));
+                }
+                if self.until_success {
+                    return Err(format!(
+                        "--shard {s} with --until-success: each shard would pause on its own learners; run the shards to N_max"
+                    ));
+                }
+                Ok(r)
+            }
+        }
+    }
+
+    /// Before a shard starts afresh: removes its folder's `summary.json`, the mark of a
+    /// finished part, so that a shard stopped midway is never merged.
+    fn unmark_part(&self) -> Result<(), String> {
+        let p = self.out.join("summary.json");
+        if self.shard.is_some() && !self.resume && p.exists() {
+            std::fs::remove_file(&p).map_err(|e| format!("{}: {e}", p.display()))?;
+        }
+        Ok(())
+    }
 }
 
 /// The RL algorithm of `viewteach rl --algo`.
@@ -520,27 +554,44 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         .into_iter()
         .map(|d| d.1)
         .collect();
+    let range = a.learner_range()?;
+    a.unmark_part()?;
     if a.algo == Algo::Vsil {
-        return vsil_cmd(a, &m, &scene, &demos, stop);
+        return vsil_cmd(a, range, &m, &scene, &demos, stop);
     }
     // K learners: one world of K episodes, and per learner its network, trainer and targets.
     let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 64 * 1024;
     crate::limits::check(
-        &format!("{} learners", a.learners),
-        crate::limits::world_bytes(&scene, a.learners, true) + a.learners as u64 * per_learner,
+        &format!("{} learners", range.len()),
+        crate::limits::world_bytes(&scene, range.len(), true) + range.len() as u64 * per_learner,
         "use fewer --learners",
     )?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let mut run = if a.resume {
-        load_checkpoint(&m, &a.out)?
+        let run = load_checkpoint(&m, &a.out)?;
+        let c = &run.config;
+        if a.shard.is_some() && (c.seed != a.seed + range.start as u64 || c.learners != range.len()) {
+            return Err(format!(
+                "--resume --shard {}: the checkpoint in {} holds {} learners from seed {}, but this shard is learners {}..{} from seed {}: give the --seed, --learners and --shard it was started with",
+                a.shard.expect("checked"),
+                a.out.display(),
+                c.learners,
+                c.seed,
+                range.start,
+                range.end - 1,
+                a.seed + range.start as u64
+            ));
+        }
+        run
     } else {
         let base = crate::app::scene_start(&scene);
         let start = a.start.map(|[x, y]| CubeStart { x, y, yaw: base.yaw }).unwrap_or(base);
         check_start(&scene, start, "--start")?;
         let cfg = RlConfig {
             episodes: a.episodes.unwrap_or(scene.learning.n_max),
-            learners: a.learners.max(1),
-            seed: a.seed,
+            learners: range.len(),
+            // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
+            seed: a.seed + range.start as u64,
             start,
             schedule: a.schedule,
             checkpoint_every: a.checkpoint_every,
@@ -626,17 +677,28 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         algo: "paper".into(),
         episodes: run.done,
         n_max,
-        seed: run.config.seed,
+        seed: run.config.seed - range.start as u64,
+        first_learner: range.start,
+        learners_total: if a.shard.is_some() { a.learners.max(1) } else { run.learners.len() },
+        shard: a.shard,
         start: run.config.start,
         timing: run.timing,
         wall,
         notes: &notes,
+        shard_timings: Vec::new(),
     };
     crate::run_report::write_run(&scene, &m, &a.out, &results, &facts)
 }
 
 /// `viewteach rl --algo vsil`: the view-based self-imitation learner ([`crate::sil`]).
-fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sync::atomic::AtomicBool) -> Result<RlSummary, String> {
+fn vsil_cmd(
+    a: &RlArgs,
+    range: std::ops::Range<usize>,
+    m: &Model,
+    scene: &Scene,
+    demos: &[Demo],
+    stop: &std::sync::atomic::AtomicBool,
+) -> Result<RlSummary, String> {
     use crate::sil::{SilConfig, SilRun, refit_on_views, run_sil};
     if a.resume || a.until_success {
         return Err("--resume and --until-success are options of --algo paper; a vsil run is judged after its N_max episodes".into());
@@ -646,7 +708,8 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
     let [x, y] = a.start.unwrap_or(rl);
     let start = CubeStart { x, y, yaw: base.yaw };
     check_start_clear(scene, start, "--start")?;
-    let mut cfg = SilConfig::for_scene(scene, start, a.learners.max(1), a.seed);
+    // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
+    let mut cfg = SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
     cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
     cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
     cfg.per_round = a.per_round.max(1);
@@ -739,11 +802,15 @@ fn vsil_cmd(a: &RlArgs, m: &Model, scene: &Scene, demos: &[Demo], stop: &std::sy
         algo: format!("vsil:{}", cfg.components.name()),
         episodes: run.episodes_done(),
         n_max: cfg.episodes,
-        seed: cfg.seed,
+        seed: a.seed,
+        first_learner: range.start,
+        learners_total: if a.shard.is_some() { a.learners.max(1) } else { range.len() },
+        shard: a.shard,
         start,
         timing: run.timing,
         wall: t0.elapsed().as_secs_f64(),
         notes: &notes,
+        shard_timings: Vec::new(),
     };
     crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
 }
@@ -769,6 +836,7 @@ pub fn eval_cmd(
     grid: Option<&str>,
     compare: Option<&Path>,
     rl_start: Option<[f32; 2]>,
+    shard: Option<crate::shard::Shard>,
     out: &Path,
 ) -> Result<Vec<usize>, String> {
     use crate::eval::{Grid, evaluate, success_map, write_csv};
@@ -793,6 +861,9 @@ pub fn eval_cmd(
         "use a coarser --grid",
     )?;
     std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
+    if let Some(s) = shard {
+        return eval_shard_cmd(&scene, &m, compare, &g, rl_start, s, out);
+    }
     let t0 = std::time::Instant::now();
     let interrupted = |done: usize| {
         format!(
@@ -821,7 +892,8 @@ pub fn eval_cmd(
     }
     let secs = t0.elapsed().as_secs_f64();
     let (marks, note) = map_marks(&scene, &g, rl_start);
-    let refs: Vec<(&str, &[crate::learn::EpisodeReport])> = panels.iter().map(|(t, r)| (t.as_str(), r.as_slice())).collect();
+    let cells: Vec<Vec<crate::eval::Cell>> = panels.iter().map(|(_, r)| crate::eval::cells(r)).collect();
+    let refs: Vec<(&str, &[crate::eval::Cell])> = panels.iter().zip(&cells).map(|((t, _), c)| (t.as_str(), c.as_slice())).collect();
     let counts = success_map(&out.join("success-map.png"), &g, &refs, &marks, &note)?;
     for ((t, r), c) in panels.iter().zip(&counts) {
         let goal = r.iter().filter(|e| e.reached_goal()).count();
@@ -832,6 +904,39 @@ pub fn eval_cmd(
         poses as f64 / secs,
         rayon::current_num_threads(),
         out.join("success-map.png").display()
+    );
+    Ok(counts)
+}
+
+/// `viewteach eval --shard I/N`: the shard's poses of the model (and of `--compare`'s) into
+/// its part file ([`crate::shard::eval_shard`]); returns the shard's success counts.
+fn eval_shard_cmd(
+    scene: &Scene,
+    m: &Model,
+    compare: Option<&Path>,
+    g: &crate::eval::Grid,
+    rl_start: Option<[f32; 2]>,
+    shard: crate::shard::Shard,
+    out: &Path,
+) -> Result<Vec<usize>, String> {
+    let t0 = std::time::Instant::now();
+    let m2 = match compare {
+        Some(c) => Some(model_and_scene(c, Some(&scene.path)).or_else(|_| model_and_scene(c, None))?.0),
+        None => None,
+    };
+    let mut models = vec![(if m2.is_some() { "before RL" } else { m.stage.as_str() }, m, "eval.csv")];
+    if let Some(m2) = &m2 {
+        models.push(("after RL", m2, "eval-compare.csv"));
+    }
+    let (path, reports) = crate::shard::eval_shard(scene, g, &models, rl_start, shard, out)?;
+    let counts: Vec<usize> = reports.iter().map(|r| r.iter().filter(|e| e.success).count()).collect();
+    let poses: usize = reports.iter().map(Vec::len).sum();
+    println!(
+        "shard {shard}: {poses} poses in {:.1} s ({} thread(s)), {} succeed by the true state; wrote {} (merge the shards with `viewteach merge`)",
+        t0.elapsed().as_secs_f64(),
+        rayon::current_num_threads(),
+        counts.iter().map(|c| c.to_string()).collect::<Vec<_>>().join(" and "),
+        path.display()
     );
     Ok(counts)
 }
@@ -879,7 +984,7 @@ pub fn eval_grid(
         std::fs::create_dir_all(out).map_err(|e| format!("{}: {e}", out.display()))?;
         crate::eval::write_csv(&out.join("eval.csv"), &starts, &r)?;
         let (marks, note) = map_marks(scene, g, rl_start);
-        crate::eval::success_map(&out.join("success-map.png"), g, &[(m.stage.as_str(), r.as_slice())], &marks, &note)?;
+        crate::eval::success_map(&out.join("success-map.png"), g, &[(m.stage.as_str(), &crate::eval::cells(&r))], &marks, &note)?;
     }
     Ok((starts, r))
 }

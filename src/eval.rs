@@ -129,28 +129,51 @@ pub fn evaluate(scene: &Scene, model: &Model, starts: &[CubeStart], label: &str)
     out
 }
 
+/// The header of `eval.csv`.
+pub const CSV_HEADER: &str = "x,y,yaw,view_goal_reached,true_success,end,steps,final_distance,return";
+
+/// One pose's line of `eval.csv` (without the newline).
+pub fn csv_line(st: &CubeStart, r: &EpisodeReport) -> String {
+    format!(
+        "{},{},{},{},{},{},{},{},{}",
+        st.x,
+        st.y,
+        st.yaw,
+        r.reached_goal(),
+        r.success,
+        r.status.name(),
+        r.steps,
+        r.final_distance,
+        r.ret
+    )
+}
+
 /// Writes the evaluation CSV.
 pub fn write_csv(path: &Path, starts: &[CubeStart], reports: &[EpisodeReport]) -> Result<(), String> {
-    let mut s = String::from("x,y,yaw,view_goal_reached,true_success,end,steps,final_distance,return\n");
+    let mut s = format!("{CSV_HEADER}\n");
     for (st, r) in starts.iter().zip(reports) {
-        s.push_str(&format!(
-            "{},{},{},{},{},{},{},{},{}\n",
-            st.x,
-            st.y,
-            st.yaw,
-            r.reached_goal(),
-            r.success,
-            r.status.name(),
-            r.steps,
-            r.final_distance,
-            r.ret
-        ));
+        s.push_str(&csv_line(st, r));
+        s.push('\n');
     }
     crate::io::write_atomic(path, s.as_bytes()).map_err(|e| format!("{}: {e}", path.display()))
 }
 
+/// What a success map shows of one pose.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Cell {
+    /// Success by the true state.
+    pub success: bool,
+    /// The view-based goal was reached.
+    pub view_goal: bool,
+}
+
+/// The map cells of `reports`.
+pub fn cells(reports: &[EpisodeReport]) -> Vec<Cell> {
+    reports.iter().map(|r| Cell { success: r.success, view_goal: r.reached_goal() }).collect()
+}
+
 /// Draws one success map panel at `ox` in `img`; returns the count of true successes.
-fn panel(img: &mut RgbImage, ox: u32, grid: &Grid, reports: &[EpisodeReport], title: &str, marks: &[(f32, f32, &str, [u8; 3])]) -> usize {
+fn panel(img: &mut RgbImage, ox: u32, grid: &Grid, reports: &[Cell], title: &str, marks: &[(f32, f32, &str, [u8; 3])]) -> usize {
     let (nx, ns) = (grid.x.2, grid.s.2);
     let cell = (360 / nx.max(ns)).clamp(8, 60) as u32;
     let (l, t) = (ox + 70, 50u32);
@@ -161,7 +184,7 @@ fn panel(img: &mut RgbImage, ox: u32, grid: &Grid, reports: &[EpisodeReport], ti
             let r = &reports[j * nx + i];
             let c = if r.success {
                 [60, 170, 80]
-            } else if r.reached_goal() {
+            } else if r.view_goal {
                 [240, 170, 60]
             } else {
                 [210, 70, 60]
@@ -243,7 +266,7 @@ fn panel(img: &mut RgbImage, ox: u32, grid: &Grid, reports: &[EpisodeReport], ti
 pub fn success_map(
     path: &Path,
     grid: &Grid,
-    panels: &[(&str, &[EpisodeReport])],
+    panels: &[(&str, &[Cell])],
     marks: &[(f32, f32, &str, [u8; 3])],
     goal_note: &str,
 ) -> Result<Vec<usize>, String> {

@@ -138,7 +138,9 @@ impl OutDir {
                     || learner(".csv")
                     || ["checkpoint.safetensors", "learning-curve.png", "timing.md", "summary.md", "summary.json"].contains(&name)
             }
-            OutDir::Eval => ["eval.csv", "eval-compare.csv", "success-map.png"].contains(&name),
+            OutDir::Eval => {
+                ["eval.csv", "eval-compare.csv", "success-map.png"].contains(&name) || viewteach::shard::is_eval_part_name(name)
+            }
             OutDir::Reproduce => name == "README.md",
         }
     }
@@ -192,6 +194,15 @@ fn out_dir(dir: &Path, kind: OutDir, inputs: &[(&str, PathBuf)], force: bool) ->
         }
     }
     Ok(())
+}
+
+/// The output kind of `viewteach merge PARTS`: eval parts give an eval folder, RL shards an
+/// RL run folder ([`viewteach::shard::find_parts`], whose refusals name the input).
+pub fn merge_kind(parts: &[PathBuf]) -> Result<OutDir, Fail> {
+    match viewteach::shard::find_parts(parts).map_err(usage)? {
+        viewteach::shard::Parts::Eval(_) => Ok(OutDir::Eval),
+        viewteach::shard::Parts::Rl(_) => Ok(OutDir::Rl),
+    }
 }
 
 /// Creates an output folder and marks it as `kind`'s (after [`check`] accepted it).
@@ -328,6 +339,15 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             if *resume && !viewteach::rl::checkpoint_path(out).is_file() {
                 return Err(usage(format!("--resume: {} holds no checkpoint to continue", viewteach::rl::checkpoint_path(out).display())));
             }
+        }
+        Cmd::Merge { parts, out } => {
+            let kind = merge_kind(parts)?;
+            if kind == OutDir::Rl
+                && let Some(p) = parts.iter().find(|p| same_file(p, out))
+            {
+                return Err(usage(format!("--out {}: is the RL shard folder {}; merge into another folder", out.display(), p.display())));
+            }
+            out_dir(out, kind, &[], force)?;
         }
         Cmd::Eval { model, scene, grid, compare, out, .. } => {
             let (_, s) = commands::model_and_scene(model, scene.as_deref())?;

@@ -21,6 +21,7 @@ pub mod reproduce;
 pub mod rl;
 pub mod run_report;
 pub mod scene;
+pub mod shard;
 pub mod sil;
 pub mod soak;
 pub mod teach;

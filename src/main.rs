@@ -219,6 +219,11 @@ enum Cmd {
         /// vsil only: episodes per learner per update.
         #[arg(long, default_value_t = 8)]
         per_round: usize,
+        /// Run only shard I of N (0-based) of the --learners: a contiguous block of learners,
+        /// the same as in the whole run (learner k uses seed + k); combine the shards' folders
+        /// with `viewteach merge`.
+        #[arg(long, value_parser = parse_shard)]
+        shard: Option<viewteach::shard::Shard>,
         /// Run folder.
         #[arg(long)]
         out: PathBuf,
@@ -238,6 +243,20 @@ enum Cmd {
         /// Mark this RL start x,y on the map.
         #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
         rl_start: Option<[f32; 2]>,
+        /// Evaluate only shard I of N (0-based: the poses i ≡ I mod N) and write its part file
+        /// eval-part-I-of-N.json; combine the parts with `viewteach merge`.
+        #[arg(long, value_parser = parse_shard)]
+        shard: Option<viewteach::shard::Shard>,
+        /// Output folder.
+        #[arg(long)]
+        out: PathBuf,
+    },
+    /// Combine the parts of a sharded `eval` or `rl` into what one process would have written:
+    /// eval.csv and success-map.png, or the learners and the run's summary, curve and timing.
+    Merge {
+        /// Folders holding eval part files (or the part files), or the folders of RL shards.
+        #[arg(required = true)]
+        parts: Vec<PathBuf>,
         /// Output folder.
         #[arg(long)]
         out: PathBuf,
@@ -386,6 +405,11 @@ fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
         return Err(format!("{x} is not a finite number"));
     }
     v.try_into().map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
+}
+
+/// `--shard I/N`.
+fn parse_shard(s: &str) -> Result<viewteach::shard::Shard, String> {
+    viewteach::shard::Shard::parse(s)
 }
 
 /// A count of at least 1 (`--episodes`, `--learners`, …).
@@ -573,6 +597,7 @@ fn run(cli: Cli) -> Result<(), String> {
             algo,
             components,
             per_round,
+            shard,
             out,
         } => {
             guard::mark_out_dir(&out, guard::OutDir::Rl)?;
@@ -600,13 +625,20 @@ fn run(cli: Cli) -> Result<(), String> {
                 },
                 components: components.as_deref().map(viewteach::sil::Components::parse).transpose()?,
                 per_round,
+                shard,
             };
             commands::rl_cmd(&args, &STOP).map(|_| ())
         }
-        Cmd::Eval { model, scene, grid, compare, rl_start, out } => {
+        Cmd::Eval { model, scene, grid, compare, rl_start, shard, out } => {
             guard::mark_out_dir(&out, guard::OutDir::Eval)?;
             init_threads(threads);
-            commands::eval_cmd(&model, scene.as_deref(), grid.as_deref(), compare.as_deref(), rl_start, &out).map(|_| ())
+            commands::eval_cmd(&model, scene.as_deref(), grid.as_deref(), compare.as_deref(), rl_start, shard, &out).map(|_| ())
+        }
+        Cmd::Merge { parts, out } => {
+            let kind = guard::merge_kind(&parts).map_err(|f| f.msg)?;
+            guard::mark_out_dir(&out, kind)?;
+            println!("{}", viewteach::shard::merge(&parts, &out)?);
+            Ok(())
         }
         Cmd::DistancePlot { scene, out } => {
             let scene = load(scene)?;

@@ -98,6 +98,7 @@ fn rl_and_score(
         algo,
         components: Some(components),
         per_round: 8,
+        shard: None,
     };
     let sum = commands::rl_cmd(&args, stop)?;
     let mut counts = Vec::new();
@@ -208,7 +209,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let (rl_rl, rl_frames) = crate::learn::play(&scene, &bm, &[rl_start]);
     episode_strip(&scene, &rl_frames[0], &dir.join("rl-from-rl-start.png"))?;
     // 6. Evaluation before and after (the shown learner).
-    let counts = commands::eval_cmd(&sl, Some(scene_path), grid.as_deref(), Some(&best_model), Some(rl), &dir.join("eval"))?;
+    let counts = commands::eval_cmd(&sl, Some(scene_path), grid.as_deref(), Some(&best_model), Some(rl), None, &dir.join("eval"))?;
     let sum = &main_run.sum;
     // Report section.
     let l = &scene.learning;

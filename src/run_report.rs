@@ -12,6 +12,13 @@
 //! K learners run in lock step in one world, so each run's T is the world's wall time. A run
 //! that paused early (`--until-success`, paper algorithm only) reports the time it ran, and its
 //! p is not a per-run success rate of N_max episodes: the summary says so and gives no eq. 17.
+//!
+//! **Shards** (`rl --shard I/N`, [`crate::shard`]): a shard runs learners `first..first + k`
+//! of a run with seeds `seed + first …`, so its learners are those of the whole run; the files
+//! are named by the global learner index. [`write_run`] is [`write_learners`] (per learner,
+//! needs the networks) then [`write_summary`] (the run, needs only logs and judgements), which
+//! `viewteach merge` calls over the learners of every shard. A merged run's T is the mean of
+//! its shards' T (each shard's learners share that shard's world and clock).
 
 use std::fmt::Write as _;
 use std::path::Path;
@@ -44,8 +51,14 @@ pub struct RunFacts<'a> {
     pub episodes: usize,
     /// N_max the run was set up for.
     pub n_max: usize,
-    /// Run seed.
+    /// Run seed (learner k, counted over the whole run, uses seed + k).
     pub seed: u64,
+    /// Global index of the first learner written here (0 unless a shard of a run).
+    pub first_learner: usize,
+    /// Learners of the whole run (more than those written here for a shard).
+    pub learners_total: usize,
+    /// The shard this is (`I/N`), or None.
+    pub shard: Option<crate::shard::Shard>,
     /// The RL start.
     pub start: CubeStart,
     /// Stage times per run.
@@ -54,6 +67,31 @@ pub struct RunFacts<'a> {
     pub wall: f64,
     /// Extra Markdown lines (the algorithm's settings).
     pub notes: &'a str,
+    /// For a merged run: each shard's name and stage times (written under the mean).
+    pub shard_timings: Vec<(String, Timing)>,
+}
+
+/// How one learner's run was judged (see the module docs): from its final network, by the
+/// true state, once; [`write_summary`] only reports it.
+#[derive(Debug, Clone, PartialEq)]
+pub struct Judged {
+    /// Success by the true state from the RL start.
+    pub from_rl: bool,
+    /// Success by the true state from the demonstration start.
+    pub from_demo: bool,
+    /// From the RL start: (view-based goal reached, final cube-to-goal distance m); None for a
+    /// stopped learner (not checked).
+    pub rl_check: Option<(bool, f32)>,
+    /// Why it stopped, if it did.
+    pub stopped: Option<String>,
+}
+
+/// A learner's episodes as the run-level report reads them.
+pub struct LearnerLog<'a> {
+    /// Its episodes.
+    pub log: &'a [EpisodeLog],
+    /// The start of each episode (None: all from the RL start).
+    pub starts: Option<&'a [CubeStart]>,
 }
 
 /// A summary of a finished run.
@@ -111,7 +149,7 @@ fn curve_bands(logs: &[Vec<(usize, f32)>], window: usize) -> [Vec<(f32, f32)>; 3
 /// the RL start (all of them for the paper's algorithm; slot 0 of each round for vsil, whose
 /// other episodes start elsewhere and are not comparable), smoothed over 25 of them; the mean
 /// over learners with the 25–75 % band. Returns (mean of the first and of the last window).
-pub fn learning_curve(scene: &Scene, learners: &[LearnerResult], start: CubeStart, path: &Path) -> Result<(f32, f32), String> {
+pub fn learning_curve(scene: &Scene, learners: &[LearnerLog], start: CubeStart, path: &Path) -> Result<(f32, f32), String> {
     let logs: Vec<Vec<(usize, f32)>> = learners
         .iter()
         .map(|l| {
@@ -154,66 +192,112 @@ pub fn learning_curve(scene: &Scene, learners: &[LearnerResult], start: CubeStar
 /// Writes every output of a finished run into `out` and returns its summary. `model` is the
 /// model the learners started from (its PCA is theirs).
 pub fn write_run(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerResult], f: &RunFacts) -> Result<RlSummary, String> {
-    let k = learners.len();
+    let judged = write_learners(scene, model, out, learners, f)?;
+    let logs: Vec<LearnerLog> = learners.iter().map(|l| LearnerLog { log: l.log, starts: l.starts }).collect();
+    write_summary(scene, out, &logs, &judged, f)
+}
+
+/// The header of `learner-K.csv`.
+pub const LEARNER_CSV_HEADER: &str = "episode,start_x,start_y,start_yaw,return,steps,end,r_max,sigma,sigma_e,wall_s";
+
+/// The names of [`EpisodeLog::end`] in `learner-K.csv`.
+pub const END_NAMES: [&str; 3] = ["goal", "time_limit", "aborted"];
+
+/// Per learner: judges its network ([`Judged`]) and writes `learner-K.model` and
+/// `learner-K.csv`, K its global index (`f.first_learner` + its place in `learners`).
+pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerResult], f: &RunFacts) -> Result<Vec<Judged>, String> {
     let mut judged = Vec::new();
-    let mut from_rl: Vec<Option<(bool, f32)>> = Vec::new();
     for (i, l) in learners.iter().enumerate() {
-        let (rl_ok, demo_ok) = if l.stopped.is_none() {
+        let g = f.first_learner + i;
+        judged.push(if l.stopped.is_none() {
             let r = crate::rl::run_check(scene, model, l.policy, f.start);
-            from_rl.push(Some((r[0].reached_goal(), r[0].final_distance)));
-            (r[0].success, r[1].success)
+            Judged {
+                from_rl: r[0].success,
+                from_demo: r[1].success,
+                rl_check: Some((r[0].reached_goal(), r[0].final_distance)),
+                stopped: None,
+            }
         } else {
-            from_rl.push(None);
-            (false, false)
-        };
-        judged.push((rl_ok, demo_ok, l.stopped.clone()));
+            Judged { from_rl: false, from_demo: false, rl_check: None, stopped: l.stopped.clone() }
+        });
         let mut lm = model.clone();
         lm.policy = l.policy.clone();
-        lm.stage = format!("rl ({}) learner {i} after {} episodes (seed {})", f.algo, f.episodes, f.seed + i as u64);
-        lm.save(&out.join(format!("learner-{i}.model"))).map_err(|e| e.to_string())?;
-        let mut csv = String::from("episode,start_x,start_y,start_yaw,return,steps,end,r_max,sigma,sigma_e,wall_s\n");
+        lm.stage = format!("rl ({}) learner {g} after {} episodes (seed {})", f.algo, f.episodes, f.seed + g as u64);
+        lm.save(&out.join(format!("learner-{g}.model"))).map_err(|e| e.to_string())?;
+        let mut csv = format!("{LEARNER_CSV_HEADER}\n");
         for (j, e) in l.log.iter().enumerate() {
             let s = l.starts.map_or(f.start, |s| s[j]);
-            let end = ["goal", "time_limit", "aborted"][e.end.min(2) as usize];
+            let end = END_NAMES[e.end.min(2) as usize];
             let _ = writeln!(
                 csv,
                 "{},{},{},{},{},{},{end},{},{},{},{}",
                 e.episode, s.x, s.y, s.yaw, e.ret, e.steps, e.r_max, e.sigma, e.sigma_e, e.wall
             );
         }
-        crate::io::write_atomic(&out.join(format!("learner-{i}.csv")), csv.as_bytes()).map_err(|e| e.to_string())?;
+        crate::io::write_atomic(&out.join(format!("learner-{g}.csv")), csv.as_bytes()).map_err(|e| e.to_string())?;
     }
-    let ok: Vec<bool> = judged.iter().map(|l| l.0 && l.1).collect();
+    Ok(judged)
+}
+
+/// The run-level outputs over `learners` (their episodes) and `judged` (how each was judged),
+/// learner i being global learner `f.first_learner + i`: `learning-curve.png`, `timing.md`,
+/// `summary.md` and `summary.json` (which also carries what [`crate::shard::merge`] reads back).
+pub fn write_summary(scene: &Scene, out: &Path, learners: &[LearnerLog], judged: &[Judged], f: &RunFacts) -> Result<RlSummary, String> {
+    let k = learners.len();
+    let first = f.first_learner;
+    let ok: Vec<bool> = judged.iter().map(|l| l.from_rl && l.from_demo).collect();
     let p = ok.iter().filter(|o| **o).count() as f64 / ok.len().max(1) as f64;
     let t_run = f.timing.total;
     let (ret0, ret1) = learning_curve(scene, learners, f.start, &out.join("learning-curve.png"))?;
     let t = f.timing;
-    let tbl = format!(
+    let mut tbl = format!(
         "| stage | seconds per run |\n|---|---:|\n| PCA projection | {:.1} |\n| BPM | {:.1} |\n| dynamics simulation, rendering and the rest | {:.1} |\n| total | {:.1} |\n",
         t.pca, t.bpm, t.sim_and_rest, t.total
     );
+    if !f.shard_timings.is_empty() {
+        let _ = write!(
+            tbl,
+            "\nThe mean over {} shards (each shard's learners share its world and clock); per shard:\n\n| shard | PCA projection | BPM | simulation, rendering and the rest | total |\n|---|---:|---:|---:|---:|\n",
+            f.shard_timings.len()
+        );
+        for (name, s) in &f.shard_timings {
+            let _ = writeln!(tbl, "| {name} | {:.1} | {:.1} | {:.1} | {:.1} |", s.pca, s.bpm, s.sim_and_rest, s.total);
+        }
+    }
     crate::io::write_atomic(&out.join("timing.md"), tbl.as_bytes()).map_err(|e| e.to_string())?;
     let full = f.episodes >= f.n_max;
     let expected = if p > 0.0 && full { t_run / p } else { f64::INFINITY };
+    let shard_note = match f.shard {
+        Some(s) => format!(" This is shard {s} of a run of {} learners (learners {first}..{}).", f.learners_total, first + k - 1),
+        None => String::new(),
+    };
     let mut md = format!(
-        "# RL run: {} ({})\n\n{k} learners × {} episodes (N_max {}) from cube start ({:.3}, {:.3}), seeds {}..{}.\n\n{}\n",
+        "# RL run: {} ({})\n\n{k} learners × {} episodes (N_max {}) from cube start ({:.3}, {:.3}), seeds {}..{}.{shard_note}\n\n{}\n",
         scene.meta.name,
         f.algo,
         f.episodes,
         f.n_max,
         f.start.x,
         f.start.y,
-        f.seed,
-        f.seed + k as u64 - 1,
+        f.seed + first as u64,
+        f.seed + (first + k) as u64 - 1,
         f.notes
     );
     md.push_str("A run succeeds when, after its episodes, the noise-free actor reaches the goal by the true state from the RL start **and** from the demonstration's start (the true state only scores; no choice during the run read it). The view-based goal (r ≥ r_goal) and the final cube-to-goal distance from the RL start are shown beside it.\n\n| learner | from RL start | from demo start | run success | view-based goal from RL start | final distance from RL start | stopped |\n|---|---|---|---|---|---:|---|\n");
-    for (i, (l, fr)) in judged.iter().zip(&from_rl).enumerate() {
-        let (goal, dist) = match fr {
+    for (i, l) in judged.iter().enumerate() {
+        let (goal, dist) = match l.rl_check {
             Some((g, d)) => (g.to_string(), format!("{:.2} cm", d * 100.0)),
             None => ("–".into(), "–".into()),
         };
-        let _ = writeln!(md, "| {i} | {} | {} | {} | {goal} | {dist} | {} |", l.0, l.1, l.0 && l.1, l.2.clone().unwrap_or_default());
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {goal} | {dist} | {} |",
+            first + i,
+            l.from_rl,
+            l.from_demo,
+            l.from_rl && l.from_demo,
+            l.stopped.clone().unwrap_or_default()
+        );
     }
     let eq17 = if !full {
         format!(
@@ -225,16 +309,25 @@ pub fn write_run(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerRe
     } else {
         "∞ (no run succeeded)".into()
     };
+    let clock = if f.shard_timings.is_empty() {
+        format!("the {k} runs share one world and one wall clock: {:.1} s for all of them", f.wall)
+    } else {
+        format!(
+            "the mean over {} shards, each of whose runs share one world and clock; the longest shard took {:.1} s",
+            f.shard_timings.len(),
+            f.wall
+        )
+    };
     let _ = write!(
         md,
-        "\n- success rate p = {p:.3} ({} of {k})\n- wall time per run T = {t_run:.1} s (the {k} runs share one world and one wall clock: {:.1} s for all of them)\n- expected time to success, eq. (17): {eq17}\n- mean cumulative reward from the RL start over learners: first 25 episodes {ret0:.2}, last 25 {ret1:.2}\n\n{tbl}",
+        "\n- success rate p = {p:.3} ({} of {k})\n- wall time per run T = {t_run:.1} s ({clock})\n- expected time to success, eq. (17): {eq17}\n- mean cumulative reward from the RL start over learners: first 25 episodes {ret0:.2}, last 25 {ret1:.2}\n\n{tbl}",
         ok.iter().filter(|o| **o).count(),
-        f.wall
     );
     crate::io::write_atomic(&out.join("summary.md"), md.as_bytes()).map_err(|e| e.to_string())?;
     let list = |v: Vec<String>| v.join(",");
+    let js = |s: &str| serde_json::to_string(s).expect("a string serializes");
     let json = format!(
-        "{{\"scene\":\"{}\",\"algo\":\"{}\",\"learners\":{k},\"episodes\":{},\"n_max\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"return_first_25\":{ret0},\"return_last_25\":{ret1},\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}],\"view_based_goal_from_rl_start\":[{}],\"final_distance_from_rl_start_m\":[{}]}}\n",
+        "{{\"scene\":\"{}\",\"algo\":\"{}\",\"learners\":{k},\"episodes\":{},\"n_max\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"return_first_25\":{ret0},\"return_last_25\":{ret1},\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}],\"view_based_goal_from_rl_start\":[{}],\"final_distance_from_rl_start_m\":[{}],\"first_learner\":{first},\"learners_total\":{},\"shard\":{},\"start\":\"{},{},{}\",\"success_from_rl_start\":[{}],\"success_from_demo_start\":[{}],\"stopped\":[{}],\"notes\":{}}}\n",
         scene.meta.name,
         f.algo,
         f.episodes,
@@ -247,14 +340,23 @@ pub fn write_run(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerRe
         t.sim_and_rest,
         t.total,
         list(ok.iter().map(|o| o.to_string()).collect()),
-        list(from_rl.iter().map(|f| f.map_or("null".into(), |f| f.0.to_string())).collect()),
-        list(from_rl.iter().map(|f| f.filter(|f| f.1.is_finite()).map_or("null".into(), |f| f.1.to_string())).collect())
+        list(judged.iter().map(|j| j.rl_check.map_or("null".into(), |c| c.0.to_string())).collect()),
+        list(judged.iter().map(|j| j.rl_check.filter(|c| c.1.is_finite()).map_or("null".into(), |c| c.1.to_string())).collect()),
+        f.learners_total,
+        f.shard.map_or("null".into(), |s| format!("\"{s}\"")),
+        f.start.x,
+        f.start.y,
+        f.start.yaw,
+        list(judged.iter().map(|j| j.from_rl.to_string()).collect()),
+        list(judged.iter().map(|j| j.from_demo.to_string()).collect()),
+        list(judged.iter().map(|j| j.stopped.as_deref().map_or("null".into(), js)).collect()),
+        js(f.notes),
     );
     crate::io::write_atomic(&out.join("summary.json"), json.as_bytes()).map_err(|e| e.to_string())?;
     println!("{md}");
     Ok(RlSummary {
-        learners: judged,
-        view_goal: from_rl.iter().map(|f| f.is_some_and(|f| f.0)).collect(),
+        learners: judged.iter().map(|j| (j.from_rl, j.from_demo, j.stopped.clone())).collect(),
+        view_goal: judged.iter().map(|j| j.rl_check.is_some_and(|c| c.0)).collect(),
         p,
         t_run,
         wall: f.wall,
