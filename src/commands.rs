@@ -493,10 +493,13 @@ impl RlArgs {
         match self.shard {
             None => Ok(0..k),
             Some(s) => {
-                let r = s.learners(k);
-                if r.is_empty() {
-                    return Err(format!("--shard {s}: {} shards of {k} learners leave this one none; use at most {k} shards", s.count));
+                if s.count > k {
+                    return Err(format!(
+                        "--shard {s}: {} shards of {k} learners would leave some shards none; use at most {k} shards",
+                        s.count
+                    ));
                 }
+                let r = s.learners(k);
                 if self.until_success {
                     return Err(format!(
                         "--shard {s} with --until-success: each shard would pause on its own learners; run the shards to N_max"
