@@ -226,6 +226,11 @@ impl PyModel {
     fn stage(&self) -> &str {
         &self.model.stage
     }
+    /// The demonstration files it was trained on, as given then (RL retrains on them).
+    #[getter]
+    fn demos(&self) -> Vec<String> {
+        self.model.demos.iter().map(|(p, _)| p.clone()).collect()
+    }
     fn __repr__(&self) -> String {
         format!(
             "Model(scene={:?}, stage={:?}, N_PC={}, N_hidden={})",
@@ -415,9 +420,12 @@ fn play<'py>(
 
 /// `viewteach eval` (without `--compare`): the noise-free actor from every start of a grid
 /// (`"X0:X1:NX,S0:S1:NS"`, default the scene's), as arrays in grid order (x fastest); writes
-/// `out/eval.csv` and `out/success-map.png` when `out` is given.
+/// `out/eval.csv` and `out/success-map.png` when `out` is given. With `shard="I/N"` (`eval
+/// --shard`), only that shard's poses (`index`, ascending) and their part file in `out`
+/// (`part`), which `merge` combines.
 #[pyfunction]
-#[pyo3(signature = (model, *, scene=None, grid=None, rl_start=None, out=None, threads=None))]
+#[pyo3(signature = (model, *, scene=None, grid=None, rl_start=None, out=None, threads=None, shard=None))]
+#[allow(clippy::too_many_arguments)]
 fn evaluate<'py>(
     py: Python<'py>,
     model: &Bound<'py, PyAny>,
@@ -426,6 +434,7 @@ fn evaluate<'py>(
     rl_start: Option<[f32; 2]>,
     out: Option<PathBuf>,
     threads: Option<usize>,
+    shard: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let (m, scene) = model_and_scene(model, scene)?;
     let g = match grid {
@@ -433,10 +442,22 @@ fn evaluate<'py>(
         None => viewteach::eval::Grid::default_for(&scene),
     };
     let pool = pool(threads)?;
-    let (starts, reports) =
-        py.detach(|| pool.install(|| viewteach::commands::eval_grid(&m, &scene, &g, rl_start, out.as_deref()))).map_err(err)?;
-    let n = starts.len();
     let d = PyDict::new(py);
+    let (starts, reports) = match shard.map(viewteach::shard::Shard::parse).transpose().map_err(err)? {
+        None => py.detach(|| pool.install(|| viewteach::commands::eval_grid(&m, &scene, &g, rl_start, out.as_deref()))).map_err(err)?,
+        Some(s) => {
+            let out = out.ok_or_else(|| PyValueError::new_err("shard: give out=, the folder of the part file"))?;
+            let models = [(m.stage.as_str(), &m, "eval.csv")];
+            let (part, mut r) =
+                py.detach(|| pool.install(|| viewteach::shard::eval_shard(&scene, &g, &models, rl_start, s, &out))).map_err(err)?;
+            let all = g.starts(&scene);
+            let idx = s.poses(all.len());
+            d.set_item("part", part)?;
+            d.set_item("index", array(py, idx.iter().map(|&i| i as i64).collect(), &[idx.len()])?)?;
+            (idx.iter().map(|&i| all[i]).collect(), r.remove(0))
+        }
+    };
+    let n = starts.len();
     d.set_item("start", array(py, starts.iter().flat_map(|s| [s.x, s.y, s.yaw]).collect(), &[n, 3])?)?;
     d.set_item("shape", (g.s.2, g.x.2))?;
     d.set_item("reached_goal", array(py, reports.iter().map(|r| r.reached_goal()).collect(), &[n])?)?;
@@ -455,7 +476,7 @@ fn evaluate<'py>(
 #[pyfunction]
 #[pyo3(signature = (model, out, *, scene=None, start=None, episodes=None, learners=16, seed=1, schedule="normalised",
                     until_success=false, resume=false, demos=None, checkpoint_every=50, threads=None,
-                    algo="paper", components=None, per_round=8))]
+                    algo="paper", components=None, per_round=8, shard=None))]
 #[allow(clippy::too_many_arguments)]
 fn rl<'py>(
     py: Python<'py>,
@@ -475,6 +496,7 @@ fn rl<'py>(
     algo: &str,
     components: Option<&str>,
     per_round: usize,
+    shard: Option<&str>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let algo = match algo {
         "paper" => viewteach::commands::Algo::Paper,
@@ -503,6 +525,7 @@ fn rl<'py>(
         algo,
         components,
         per_round,
+        shard: shard.map(viewteach::shard::Shard::parse).transpose().map_err(err)?,
     };
     let pool = pool(threads)?;
     let stop = std::sync::atomic::AtomicBool::new(false);
@@ -517,6 +540,14 @@ fn rl<'py>(
     d.set_item("stopped", s.learners.iter().map(|l| l.2.clone()).collect::<Vec<_>>())?;
     d.set_item("view_based_goal_from_rl_start", s.view_goal.clone())?;
     Ok(d)
+}
+
+/// `viewteach merge`: combines the parts of a sharded `evaluate` / `rl` (folders of eval part
+/// files, or RL shard folders) into `out`, as one process would have written it; returns the
+/// CLI's line saying what was merged.
+#[pyfunction]
+fn merge(py: Python<'_>, parts: Vec<PathBuf>, out: PathBuf) -> PyResult<String> {
+    py.detach(|| viewteach::shard::merge(&parts, &out)).map_err(err)
 }
 
 /// The native batched environment behind `viewteach.VectorEnv` (see its docs).
@@ -754,5 +785,6 @@ fn _viewteach(m: &Bound<'_, PyModule>) -> PyResult<()> {
     m.add_function(wrap_pyfunction!(play, m)?)?;
     m.add_function(wrap_pyfunction!(evaluate, m)?)?;
     m.add_function(wrap_pyfunction!(rl, m)?)?;
+    m.add_function(wrap_pyfunction!(merge, m)?)?;
     Ok(())
 }

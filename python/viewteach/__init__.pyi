@@ -126,6 +126,7 @@ def evaluate(
     rl_start: tuple[float, float] | None = None,
     out: str | None = None,
     threads: int | None = None,
+    shard: str | None = None,
 ) -> EvalResult: ...
 
 def rl(
@@ -146,4 +147,6 @@ def rl(
     algo: str = "paper",
     components: str | None = None,
     per_round: int = 8,
+    shard: str | None = None,
 ) -> dict[str, Any]: ...
+def merge(parts: list[str], out: str) -> str: ...

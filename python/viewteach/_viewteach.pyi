@@ -59,6 +59,8 @@ class Model:
     def seed(self) -> int: ...
     @property
     def stage(self) -> str: ...
+    @property
+    def demos(self) -> list[str]: ...
 
 class _VecEnv:
     def __init__(
@@ -103,6 +105,7 @@ def evaluate(
     rl_start: tuple[float, float] | None = None,
     out: str | None = None,
     threads: int | None = None,
+    shard: str | None = None,
 ) -> dict[str, Any]: ...
 
 def rl(
@@ -123,4 +126,6 @@ def rl(
     algo: str = "paper",
     components: str | None = None,
     per_round: int = 8,
+    shard: str | None = None,
 ) -> dict[str, Any]: ...
+def merge(parts: list[str], out: str) -> str: ...
