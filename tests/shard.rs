@@ -156,3 +156,40 @@ fn more_shards_than_learners_is_refused() {
     let e = fails(bin().arg("rl").arg(&m).args(["--learners", "2", "--episodes", "2", "--shard", "2/3", "--out"]).arg(dir.join("r")));
     assert!(e.contains("--shard 2/3") && e.contains("at most 2 shards"), "{e}");
 }
+
+/// scripts/slurm/: each array task's command, then the merge step, run by bash as Slurm would
+/// run them (no Slurm here): the same results as one process.
+#[test]
+fn slurm_array_scripts_give_the_single_process_results() {
+    let dir = tmp("slurm");
+    let m = model(&dir);
+    let exe = PathBuf::from(env!("CARGO_BIN_EXE_viewteach"));
+    let path = format!("{}:{}", exe.parent().unwrap().display(), std::env::var("PATH").unwrap_or_default());
+    let script = |name: &str, job: &str, out: &Path, task: Option<usize>| {
+        let mut c = Command::new("bash");
+        c.arg(format!("scripts/slurm/{name}")).env("PATH", &path).env("JOB", job).env("MODEL", &m).env("OUT", out);
+        c.env("GRID", "-0.06:0.06:4,-0.04:0.04:3").env("LEARNERS", "3").env("RL_ARGS", "--episodes 4 --start 0,0.04");
+        if let Some(i) = task {
+            c.env("SLURM_ARRAY_TASK_ID", i.to_string()).env("SLURM_ARRAY_TASK_COUNT", "3").env("SLURM_CPUS_PER_TASK", "1");
+        }
+        ok(&mut c);
+    };
+    for job in ["eval", "rl"] {
+        let out = dir.join(job);
+        for i in [2, 0, 1] {
+            script("shards.sbatch", job, &out, Some(i));
+        }
+        script("merge.sbatch", job, &out, None);
+    }
+    let single = dir.join("single-eval");
+    ok(bin().arg("eval").arg(&m).args(["--grid=-0.06:0.06:4,-0.04:0.04:3", "--out"]).arg(&single));
+    for f in ["eval.csv", "success-map.png"] {
+        assert!(read(&single.join(f)) == read(&dir.join("eval/merged").join(f)), "{f}");
+    }
+    let single = dir.join("single-rl");
+    rl(&m, &["--episodes", "4"], &[], &single);
+    for k in 0..3 {
+        let name = format!("learner-{k}.model");
+        assert!(read(&single.join(&name)) == read(&dir.join("rl/merged").join(&name)), "{name}");
+    }
+}
