@@ -573,10 +573,11 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     let mut run = if a.resume {
         let run = load_checkpoint(&m, &a.out)?;
         let c = &run.config;
-        if a.shard.is_some() && (c.seed != a.seed + range.start as u64 || c.learners != range.len()) {
+        if let Some(s) = a.shard
+            && (c.seed != a.seed + range.start as u64 || c.learners != range.len())
+        {
             return Err(format!(
-                "--resume --shard {}: the checkpoint in {} holds {} learners from seed {}, but this shard is learners {}..{} from seed {}: give the --seed, --learners and --shard it was started with",
-                a.shard.expect("checked"),
+                "--resume --shard {s}: the checkpoint in {} holds {} learners from seed {}, but this shard is learners {}..{} from seed {}: give the --seed, --learners and --shard it was started with",
                 a.out.display(),
                 c.learners,
                 c.seed,

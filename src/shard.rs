@@ -151,17 +151,29 @@ pub struct EvalPart {
 }
 
 impl EvalPart {
-    /// Every field except the rows, for comparing parts of one evaluation.
-    fn header(&self) -> (String, usize, String, String, Vec<PartMark>, String, Vec<(String, String, String)>) {
-        (
-            self.format.clone(),
-            self.poses,
-            self.grid.clone(),
-            self.axis.clone(),
-            self.marks.clone(),
-            self.note.clone(),
-            self.panels.iter().map(|p| (p.title.clone(), p.csv.clone(), p.model.clone())).collect(),
-        )
+    /// Every field except the shard and the rows, for comparing parts of one evaluation.
+    fn header(&self) -> EvalPart {
+        let panels = self.panels.iter().map(PartPanel::clone_without_rows).collect();
+        EvalPart { shard: String::new(), panels, ..self.clone_without_panels() }
+    }
+
+    fn clone_without_panels(&self) -> EvalPart {
+        EvalPart {
+            format: self.format.clone(),
+            shard: self.shard.clone(),
+            poses: self.poses,
+            grid: self.grid.clone(),
+            axis: self.axis.clone(),
+            marks: self.marks.clone(),
+            note: self.note.clone(),
+            panels: Vec::new(),
+        }
+    }
+}
+
+impl PartPanel {
+    fn clone_without_rows(&self) -> PartPanel {
+        PartPanel { title: self.title.clone(), csv: self.csv.clone(), model: self.model.clone(), rows: Vec::new() }
     }
 }
 
