@@ -411,7 +411,7 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         ("paper (eqs. 4–16)".into(), commands::Algo::Paper, Components::ALL),
         ("+ starts over the region (curriculum)".into(), commands::Algo::Vsil, Components { curriculum: true, ..none }),
         ("+ self-imitation of view-based goals".into(), commands::Algo::Vsil, Components { self_imitation: true, ..none }),
-        ("+ PCA refitted on exploration views".into(), commands::Algo::Vsil, Components { views: true, ..none }),
+        ("+ views in the PCA (the scene's mode: refit or extend)".into(), commands::Algo::Vsil, Components { views: true, ..none }),
         ("all (`--algo vsil`)".into(), commands::Algo::Vsil, Components::ALL),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
