@@ -52,7 +52,8 @@ fn load_scene(arg: Option<&Path>) -> Result<Scene, Fail> {
     match (resolve(&p), bundled_named(&p)) {
         _ if quiet => {}
         (SceneSource::Bundled(b), _) if arg.is_some() || p.to_str() != Some(DEFAULT_SCENE) => {
-            eprintln!("note: {}: no such file here, so the bundled scene `{}` is used", p.display(), b.name)
+            let what = if p.is_dir() { "is a folder here" } else { "no such file here" };
+            eprintln!("note: {}: {what}, so the bundled scene `{}` is used", p.display(), b.name)
         }
         (SceneSource::Bundled(b), _) => eprintln!("note: no {DEFAULT_SCENE} here: using the bundled scene `{}`", b.name),
         (SceneSource::File, Some(b)) => {

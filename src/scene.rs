@@ -405,11 +405,13 @@ pub fn bundled_named(arg: &Path) -> Option<&'static BundledScene> {
 }
 
 /// Where `arg` is read from: a path that exists wins over a bundled name (`bundled:NAME` is
-/// always the bundled scene).
+/// always the bundled scene), except a folder, which can never be a scene: `viewteach ablate
+/// push --out push` run twice finds the folder `push` it wrote and still means the bundled one.
 pub fn resolve(arg: &Path) -> SceneSource {
     let explicit = arg.to_str().is_some_and(|s| s.starts_with("bundled:"));
+    let not_a_file = std::fs::symlink_metadata(arg).map_or(true, |m| m.is_dir());
     match bundled_named(arg) {
-        Some(b) if explicit || std::fs::symlink_metadata(arg).is_err() => SceneSource::Bundled(b),
+        Some(b) if explicit || not_a_file => SceneSource::Bundled(b),
         _ => SceneSource::File,
     }
 }
