@@ -97,7 +97,7 @@ fn the_binary_works_from_a_folder_outside_the_checkout_and_writes_only_there() {
 }
 
 /// A folder named like a bundled scene (an earlier `--out push`) never shadows it: a folder
-/// cannot be a scene, so the bundled one is used and a note says why.
+/// cannot be a scene, so the bundled one is used.
 #[test]
 fn a_folder_named_like_a_bundled_scene_does_not_shadow_it() {
     let dir = std::env::temp_dir().join(format!("vt-shadow-{}", std::process::id()));
@@ -106,7 +106,7 @@ fn a_folder_named_like_a_bundled_scene_does_not_shadow_it() {
     let o = Command::new(env!("CARGO_BIN_EXE_viewteach")).args(["check", "push"]).current_dir(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
     assert!(o.status.success(), "check push with a folder push/ here failed: {err}");
-    assert!(err.contains("is a folder here"), "no note on the folder: {err}");
+    assert!(String::from_utf8_lossy(&o.stdout).contains("Push task"), "not the bundled push: {err}");
     // A regular file of that name still wins (and is refused here: it is no scene).
     std::fs::write(dir.join("pick_place"), "not a scene").unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_viewteach")).args(["check", "pick_place"]).current_dir(&dir).output().unwrap();
