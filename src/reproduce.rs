@@ -467,7 +467,7 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         "\nWall time {:.0} s on {} thread(s); git commit {}.",
         t0.elapsed().as_secs_f64(),
         rayon::current_num_threads(),
-        run_cmd(&["git", "rev-parse", "--short", "HEAD"])
+        crate::GIT_COMMIT
     );
     crate::io::write_atomic(&dir.join("ablation.md"), md.as_bytes()).map_err(|e| e.to_string())?;
     println!("{md}");
