@@ -72,6 +72,59 @@ pub struct HandConfig {
     /// Hand geometry; defaults fit a 5 cm cube.
     #[serde(default)]
     pub geometry: HandGeometry,
+    /// How the hand is simulated: `multibody` (the default) or `kinematic` (README, "Choices").
+    #[serde(default)]
+    pub model: HandModel,
+    /// Contact limits of the kinematic hand (ignored by the multibody hand).
+    #[serde(default)]
+    pub kinematic: KinematicConfig,
+}
+
+/// `[hand] model`: how the hand is simulated.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq, Eq, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum HandModel {
+    /// One rapier multibody (reduced coordinates) with position motors on every joint: the cube
+    /// acts back on the hand (a held cube sags it, pushing is compliant), and the grip force
+    /// comes from the α gains. The default: see README, "Choices", for why.
+    #[default]
+    Multibody,
+    /// Position-based kinematic palm and links whose poses follow the PD response of each DOF,
+    /// integrated outside rapier (`kinematic.rs`), with finger closure stopping at contact. About
+    /// 10× cheaper physics; the cube does not act back on the hand.
+    Kinematic,
+}
+
+impl HandModel {
+    /// Name as written in scene files.
+    pub fn name(self) -> &'static str {
+        match self {
+            HandModel::Multibody => "multibody",
+            HandModel::Kinematic => "kinematic",
+        }
+    }
+}
+
+/// `[hand.kinematic]`: the contact limits that stand in for forces a kinematic hand cannot feel.
+#[derive(Debug, Clone, Copy, Deserialize, PartialEq)]
+#[serde(deny_unknown_fields, default)]
+pub struct KinematicConfig {
+    /// Finger–cube penetration at which a finger stops closing, metres; the grip force is
+    /// rapier's response to it. Default 0.001 (1 mm): with the replica's 0.2 mm (MEASURED.md),
+    /// and with 0.5 mm, the scripted grasp failed from every yawed start of the pick-and-place
+    /// 5 × 5 grid (yaw ±0.05, ±0.1 rad: the fingers stop on the cube's vertical edges before
+    /// they have turned it face-on, and it slips out); 1 mm and 2 mm succeed from all 25.
+    pub grip_depth: f32,
+    /// How far the hand may press the cube into the table at most, metres. Default 0.0003: the
+    /// cube's own resting penetration is about 0.1 mm (rapier's allowed error at a 10 cm length
+    /// unit), so this leaves 0.2 mm for the hand.
+    pub press_depth: f32,
+}
+
+impl Default for KinematicConfig {
+    fn default() -> Self {
+        Self { grip_depth: 0.001, press_depth: 0.0003 }
+    }
 }
 
 /// Sizes of the hand's boxes. Defaults: palm 9 × 4 × 2 cm, finger links 1.8 cm long,
@@ -209,6 +262,11 @@ impl PhysicsConfig {
         positive(g.link_half_width, "hand.geometry.link_half_width")?;
         positive(g.density, "hand.geometry.density")?;
         unit(g.albedo, "hand.geometry.albedo")?;
+        let k = &h.kinematic;
+        positive(k.grip_depth, "hand.kinematic.grip_depth")?;
+        check(k.grip_depth <= 0.005, "hand.kinematic.grip_depth", format!("must be at most 0.005 m, got {}", k.grip_depth))?;
+        positive(k.press_depth, "hand.kinematic.press_depth")?;
+        check(k.press_depth <= 0.005, "hand.kinematic.press_depth", format!("must be at most 0.005 m, got {}", k.press_depth))?;
         let s = &self.sim;
         positive(s.dt, "sim.dt")?;
         check(s.dt <= 0.05, "sim.dt", "must be at most 0.05 s")?;

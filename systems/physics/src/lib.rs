@@ -12,6 +12,7 @@
 //! bevy's task pool beside rayon's (measured slower on 2 cores, MEASURED.md) and allocates tasks.
 
 pub mod config;
+pub mod kinematic;
 pub mod world;
 
 use bevy_app::{App, Plugin, Update};
@@ -19,7 +20,7 @@ use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 use vt_core::{N_DOF, Pose, PoseBatch, SimSet, Slot};
 
-pub use config::{ConfigError, CubeConfig, HandConfig, HandGeometry, PhysicsConfig, SimConfig, TableConfig};
+pub use config::{ConfigError, CubeConfig, HandConfig, HandGeometry, HandModel, KinematicConfig, PhysicsConfig, SimConfig, TableConfig};
 pub use world::{CubeStart, EpisodeWorld, SHAPES_PER_EPISODE};
 
 /// The static physics model shared by every episode (read-only after start-up).

@@ -16,7 +16,8 @@ use glam::{Quat, Vec3};
 use rapier3d::prelude::*;
 use vt_core::{BoxShape, Dof, N_DOF, Pose, SceneShapes};
 
-use crate::config::PhysicsConfig;
+use crate::config::{HandModel, PhysicsConfig};
+use crate::kinematic::{HAND_BOXES, KinematicHand, KinematicParams};
 
 /// Number of boxes an episode renders: table, cube, palm, six finger links.
 pub const SHAPES_PER_EPISODE: usize = 9;
@@ -36,25 +37,37 @@ pub struct CubeStart {
     pub yaw: f32,
 }
 
-/// Rapier handles of the hand's parts.
+/// Rapier handles of the hand's bodies (both hand models).
 #[derive(Debug, Clone, Copy)]
 pub struct HandHandles {
     /// The palm body.
     pub palm: RigidBodyHandle,
-    /// Joint of the palm to its fixed mount (x, y, z, θ).
-    pub palm_joint: MultibodyJointHandle,
     /// Finger link bodies: thumb 0..3 (proximal to distal), index 3..6.
     pub links: [RigidBodyHandle; 6],
-    /// Finger joints in the same order as `links`.
-    pub finger_joints: [MultibodyJointHandle; 6],
+}
+
+/// What moves the hand: rapier's multibody joints, or our own integration of a kinematic hand.
+#[derive(Debug, Clone, Copy)]
+pub enum HandDrive {
+    /// `[hand] model = "multibody"`: the joints whose motors hold the PD targets.
+    Multibody {
+        /// Joint of the palm to its fixed mount (x, y, z, θ).
+        palm_joint: MultibodyJointHandle,
+        /// Finger joints in the order of [`HandHandles::links`].
+        finger_joints: [MultibodyJointHandle; 6],
+    },
+    /// `[hand] model = "kinematic"`: the hand's DOF state, advanced before every rapier step.
+    Kinematic(KinematicHand),
 }
 
 /// One episode's physics: the rapier world and the handles into it.
 pub struct EpisodeWorld {
     /// The rapier world (bodies, colliders, joints, broad and narrow phase, solver scratch).
     pub world: PhysicsWorld,
-    /// The hand.
+    /// The hand's bodies.
     pub hand: HandHandles,
+    /// How the hand is driven.
+    pub drive: HandDrive,
     /// The cube body.
     pub cube: RigidBodyHandle,
     /// The table body.
@@ -104,11 +117,48 @@ pub fn build_episode_world(cfg: &PhysicsConfig, cube: CubeStart, hand0: [f32; N_
     // Cube, resting on the table.
     let c = &cfg.cube;
     let h = c.size / 2.0;
-    let cube_body = RigidBodyBuilder::dynamic().translation(Vec3::new(cube.x, cube.y, h)).rotation(Vec3::new(0.0, 0.0, cube.yaw));
+    // With the kinematic hand the cube never sleeps: a sleeping cube woken by a kinematic contact
+    // fell one step through its table contact (1.7 mm, one step of gravity), measured.
+    let cube_body = RigidBodyBuilder::dynamic()
+        .translation(Vec3::new(cube.x, cube.y, h))
+        .rotation(Vec3::new(0.0, 0.0, cube.yaw))
+        .can_sleep(cfg.hand.model != HandModel::Kinematic);
     let cube_h = w.bodies.insert(cube_body);
     let cube_col = ColliderBuilder::cuboid(h, h, h).mass(c.mass).friction(c.friction);
     w.colliders.insert_with_parent(cube_col, cube_h, &mut w.bodies);
 
+    let mut ep = match cfg.hand.model {
+        HandModel::Multibody => build_multibody_hand(w, cfg, hand0),
+        HandModel::Kinematic => build_kinematic_hand(w, cfg, hand0),
+    };
+    ep.cube = cube_h;
+    ep.table = table;
+    ep
+}
+
+/// Adds the kinematic hand (palm and six links as position-based kinematic bodies at the poses
+/// of `hand0`) to `w`; the cube and table handles are filled in by the caller.
+fn build_kinematic_hand(mut w: PhysicsWorld, cfg: &PhysicsConfig, hand0: [f32; N_DOF]) -> EpisodeWorld {
+    let g = &cfg.hand.geometry;
+    let kh = KinematicHand::new(KinematicParams::new(cfg), hand0);
+    let mut poses = [Pose::IDENTITY; HAND_BOXES];
+    kh.poses(&mut poses);
+    let mut body = |pose: &Pose, half: Vec3| {
+        let rb = RigidBodyBuilder::kinematic_position_based().pose(rapier3d::glamx::Pose3::from_parts(pose.translation, pose.rotation));
+        let h = w.bodies.insert(rb);
+        w.colliders.insert_with_parent(ColliderBuilder::cuboid(half.x, half.y, half.z).friction(g.friction), h, &mut w.bodies);
+        h
+    };
+    let palm = body(&poses[0], Vec3::from(g.palm_half_extents));
+    let link_half = Vec3::new(g.link_half_thickness, g.link_half_width, g.link_length / 2.0);
+    let links: [RigidBodyHandle; 6] = std::array::from_fn(|i| body(&poses[1 + i], link_half));
+    let dummy = RigidBodyHandle::invalid();
+    EpisodeWorld { world: w, hand: HandHandles { palm, links }, drive: HandDrive::Kinematic(kh), cube: dummy, table: dummy, dof0: hand0 }
+}
+
+/// Adds the multibody hand at `hand0` to `w`; the cube and table handles are filled in by the
+/// caller.
+fn build_multibody_hand(mut w: PhysicsWorld, cfg: &PhysicsConfig, hand0: [f32; N_DOF]) -> EpisodeWorld {
     // Hand: fixed mount at the initial palm position (identity rotation).
     let hc = &cfg.hand;
     let g = &hc.geometry;
@@ -164,18 +214,26 @@ pub fn build_episode_world(cfg: &PhysicsConfig, cube: CubeStart, hand0: [f32; N_
             anchor1 = Vec3::new(0.0, 0.0, -half_len);
         }
     }
-    let mut ep = EpisodeWorld { world: w, hand: HandHandles { palm, palm_joint, links, finger_joints }, cube: cube_h, table, dof0: hand0 };
+    let dummy = RigidBodyHandle::invalid();
+    let mut ep = EpisodeWorld {
+        world: w,
+        hand: HandHandles { palm, links },
+        drive: HandDrive::Multibody { palm_joint, finger_joints },
+        cube: dummy,
+        table: dummy,
+        dof0: hand0,
+    };
     // Start with the fingers already at their initial bend.
-    set_initial_bend(&mut ep, hand0[4]);
+    set_initial_bend(&mut ep, palm_joint, hand0[4]);
     ep
 }
 
 /// Puts the finger joints at bend `alpha` instantly (used once, at construction).
-fn set_initial_bend(ep: &mut EpisodeWorld, alpha: f32) {
+fn set_initial_bend(ep: &mut EpisodeWorld, palm_joint: MultibodyJointHandle, alpha: f32) {
     if alpha == 0.0 {
         return;
     }
-    let Some((mb, _)) = ep.world.multibody_joints.get_mut(ep.hand.palm_joint) else {
+    let Some((mb, _)) = ep.world.multibody_joints.get_mut(palm_joint) else {
         return;
     };
     let mut disp = [0.0f32; 16];
@@ -195,8 +253,15 @@ fn set_initial_bend(ep: &mut EpisodeWorld, alpha: f32) {
 
 /// Writes the PD targets of all five DOFs into the hand's motors.
 pub fn set_hand_targets(ep: &mut EpisodeWorld, cfg: &PhysicsConfig, target: &[f32; N_DOF]) {
+    let (palm_joint, finger_joints) = match &mut ep.drive {
+        HandDrive::Multibody { palm_joint, finger_joints } => (*palm_joint, *finger_joints),
+        HandDrive::Kinematic(kh) => {
+            kh.target = *target;
+            return;
+        }
+    };
     let hc = &cfg.hand;
-    if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(ep.hand.palm_joint) {
+    if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(palm_joint) {
         if let Some(link) = mb.link_mut(link_id) {
             let d = &mut link.joint.data;
             for (axis, i) in [(JointAxis::LinX, 0), (JointAxis::LinY, 1), (JointAxis::LinZ, 2), (JointAxis::AngZ, 3)] {
@@ -205,7 +270,7 @@ pub fn set_hand_targets(ep: &mut EpisodeWorld, cfg: &PhysicsConfig, target: &[f3
         }
     }
     for i in 0..6 {
-        if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(ep.hand.finger_joints[i]) {
+        if let Some((mb, link_id)) = ep.world.multibody_joints.get_mut(finger_joints[i]) {
             if let Some(link) = mb.link_mut(link_id) {
                 link.joint.data.set_motor_position(JointAxis::AngX, finger_sign(i) * target[4], hc.stiffness[4], hc.damping[4]);
             }
@@ -224,19 +289,34 @@ pub fn in_rapier_step() -> bool {
     IN_RAPIER.with(|c| c.get())
 }
 
-/// Advances the world by `substeps` physics steps (one control step).
+/// Advances the world by `substeps` physics steps (one control step). A kinematic hand is
+/// advanced first in each (against the cube's pose at the start of the step) and its bodies'
+/// next poses handed to rapier, which moves them during the step.
 pub fn step_episode(ep: &mut EpisodeWorld, substeps: u32) {
-    IN_RAPIER.with(|c| c.set(true));
     for _ in 0..substeps {
+        if let HandDrive::Kinematic(kh) = &mut ep.drive {
+            let cube = pose_of_body(&ep.world.bodies, ep.cube);
+            let mut poses = [Pose::IDENTITY; HAND_BOXES];
+            kh.advance(&cube, &mut poses);
+            let handles = std::iter::once(ep.hand.palm).chain(ep.hand.links);
+            for (h, p) in handles.zip(&poses) {
+                ep.world.bodies[h].set_next_kinematic_position(rapier3d::glamx::Pose3::from_parts(p.translation, p.rotation));
+            }
+        }
+        IN_RAPIER.with(|c| c.set(true));
         ep.world.step();
+        IN_RAPIER.with(|c| c.set(false));
     }
-    IN_RAPIER.with(|c| c.set(false));
 }
 
 /// The hand's measured DOF values `[x, y, z, θ, α]` (α: mean bend of the six finger joints).
 pub fn read_hand_dofs(ep: &EpisodeWorld) -> [f32; N_DOF] {
+    let (palm_joint, finger_joints) = match &ep.drive {
+        HandDrive::Multibody { palm_joint, finger_joints } => (*palm_joint, *finger_joints),
+        HandDrive::Kinematic(kh) => return kh.dofs(),
+    };
     let mut out = ep.dof0;
-    if let Some((mb, link_id)) = ep.world.multibody_joints.get(ep.hand.palm_joint) {
+    if let Some((mb, link_id)) = ep.world.multibody_joints.get(palm_joint) {
         if let Some(link) = mb.link(link_id) {
             let q = link.joint.coords();
             out[0] += q[0];
@@ -247,7 +327,7 @@ pub fn read_hand_dofs(ep: &EpisodeWorld) -> [f32; N_DOF] {
     }
     let mut bend = 0.0;
     for i in 0..6 {
-        if let Some((mb, link_id)) = ep.world.multibody_joints.get(ep.hand.finger_joints[i]) {
+        if let Some((mb, link_id)) = ep.world.multibody_joints.get(finger_joints[i]) {
             if let Some(link) = mb.link(link_id) {
                 bend += finger_sign(i) * link.joint.coords()[3];
             }
@@ -257,9 +337,13 @@ pub fn read_hand_dofs(ep: &EpisodeWorld) -> [f32; N_DOF] {
     out
 }
 
-fn pose_of(ep: &EpisodeWorld, h: RigidBodyHandle) -> Pose {
-    let p = ep.world.bodies[h].position();
+fn pose_of_body(bodies: &RigidBodySet, h: RigidBodyHandle) -> Pose {
+    let p = bodies[h].position();
     Pose { translation: p.translation, rotation: p.rotation }
+}
+
+fn pose_of(ep: &EpisodeWorld, h: RigidBodyHandle) -> Pose {
+    pose_of_body(&ep.world.bodies, h)
 }
 
 /// The cube's pose.
@@ -334,4 +418,62 @@ pub fn start_overlaps_hand(cfg: &PhysicsConfig, start: CubeStart) -> Option<&'st
     (PALM_SHAPE..SHAPES_PER_EPISODE)
         .find(|&i| boxes_overlap(cube_h, &poses[CUBE_SHAPE], shapes.shapes[i].half_extents, &poses[i]))
         .map(|i| NAMES[i])
+}
+
+/// How deep an episode's boxes overlap, metres (0 when clear), from their poses: what the
+/// kinematic hand's contact limits bound and the tests assert for both hand models.
+#[derive(Debug, Clone, Copy, Default, PartialEq)]
+pub struct Penetrations {
+    /// Cube into the table.
+    pub cube_table: f32,
+    /// Cube into the table while a hand box touches the cube (what the hand pressed; a released
+    /// cube's landing is not counted).
+    pub cube_table_pressed: f32,
+    /// Deepest hand box into the cube.
+    pub hand_cube: f32,
+    /// Deepest hand box into the table.
+    pub hand_table: f32,
+    /// Deepest thumb link into an index link.
+    pub finger_finger: f32,
+}
+
+impl Penetrations {
+    /// The element-wise maximum of two records.
+    pub fn max(self, o: Penetrations) -> Penetrations {
+        Penetrations {
+            cube_table: self.cube_table.max(o.cube_table),
+            cube_table_pressed: self.cube_table_pressed.max(o.cube_table_pressed),
+            hand_cube: self.hand_cube.max(o.hand_cube),
+            hand_table: self.hand_table.max(o.hand_table),
+            finger_finger: self.finger_finger.max(o.finger_finger),
+        }
+    }
+}
+
+/// The [`Penetrations`] of `ep` (exact box–box depths, [`crate::kinematic::box_penetration`]).
+pub fn penetrations(ep: &EpisodeWorld, cfg: &PhysicsConfig) -> Penetrations {
+    use crate::kinematic::box_penetration;
+    let mut p = [Pose::IDENTITY; SHAPES_PER_EPISODE];
+    write_poses(ep, &mut p);
+    let g = &cfg.hand.geometry;
+    let t = &cfg.table;
+    let table = Vec3::new(t.size[0] / 2.0, t.size[1] / 2.0, t.thickness / 2.0);
+    let cube = Vec3::splat(cfg.cube.size / 2.0);
+    let link = Vec3::new(g.link_half_thickness, g.link_half_width, g.link_length / 2.0);
+    let half = |i: usize| if i == PALM_SHAPE { Vec3::from(g.palm_half_extents) } else { link };
+    let hand = PALM_SHAPE..SHAPES_PER_EPISODE;
+    let mut out = Penetrations { cube_table: box_penetration(cube, &p[CUBE_SHAPE], table, &p[0]).max(0.0), ..Default::default() };
+    for i in hand {
+        out.hand_cube = out.hand_cube.max(box_penetration(half(i), &p[i], cube, &p[CUBE_SHAPE]));
+        out.hand_table = out.hand_table.max(box_penetration(half(i), &p[i], table, &p[0]));
+    }
+    if out.hand_cube > 0.0 {
+        out.cube_table_pressed = out.cube_table;
+    }
+    for i in 3..6 {
+        for j in 6..9 {
+            out.finger_finger = out.finger_finger.max(box_penetration(link, &p[i], link, &p[j]));
+        }
+    }
+    out
 }

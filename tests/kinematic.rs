@@ -1,0 +1,365 @@
+//! The kinematic hand (`[hand] model = "kinematic"`, issue 16): the physics behaviour of
+//! `tests/physics.rs` for the bundled scenes with the kinematic hand, plus what only the
+//! kinematic hand needs asserted: finger closure stops at contact, the fingers never pass through
+//! the table or each other, the cube is never pushed into the table (penetration bounds), the
+//! scripted demonstrator from every start of the 5 × 5 grid, and bit-identical runs with 1 and 2
+//! threads.
+
+use std::path::Path;
+
+use viewteach::scene::Scene;
+use vt_core::{Dof, N_DOF};
+use vt_physics::world::{Penetrations, build_episode_world, cube_pose, penetrations, read_hand_dofs, set_hand_targets, step_episode};
+use vt_physics::{CubeStart, EpisodeWorld, HandModel, PhysicsConfig};
+
+/// A bundled scene with `model = "kinematic"` written into its `[hand]` table.
+fn kinematic(name: &str) -> Scene {
+    let text = std::fs::read_to_string(format!("scenes/{name}.toml")).unwrap().replace("[hand]\n", "[hand]\nmodel = \"kinematic\"\n");
+    let s = Scene::parse(Path::new(&format!("scenes/{name}.toml")), &text).expect("kinematic scene parses");
+    assert_eq!(s.physics.hand.model, HandModel::Kinematic);
+    s
+}
+
+fn start(cfg: &PhysicsConfig) -> CubeStart {
+    CubeStart { x: cfg.cube.position[0], y: cfg.cube.position[1], yaw: cfg.cube.yaw }
+}
+
+/// Bounds every kinematic run must keep (m): the cube at most 0.5 mm into the table while the
+/// hand touches it (its resting depth is about 0.07 mm), the hand at most 4 mm into the cube
+/// (each finger stops closing at `grip_depth`, 1 mm, against the cube's pose at the start of the
+/// step; the other finger's push then moves the cube: 3.0 mm measured in the grasp, where the
+/// multibody hand's fingers go 20 mm deep), not at all into the table, and the fingers not into
+/// each other.
+fn assert_bounds(what: &str, p: &Penetrations) {
+    println!("{what}: deepest penetrations {p:?}");
+    assert!(p.cube_table_pressed <= 0.0005, "{what}: cube pressed {} m into the table", p.cube_table_pressed);
+    assert!(p.hand_cube <= 0.004, "{what}: hand {} m into the cube", p.hand_cube);
+    assert!(p.hand_table <= 1e-5, "{what}: hand {} m into the table", p.hand_table);
+    assert!(p.finger_finger <= 1e-5, "{what}: fingers {} m into each other", p.finger_finger);
+}
+
+/// Runs control steps with the targets produced by `plan(step)`, calling `each` after each, and
+/// returns the deepest penetrations seen.
+fn drive(
+    ep: &mut EpisodeWorld,
+    cfg: &PhysicsConfig,
+    steps: usize,
+    mut plan: impl FnMut(usize) -> [f32; N_DOF],
+    mut each: impl FnMut(&EpisodeWorld, usize),
+) -> Penetrations {
+    let mut worst = Penetrations::default();
+    for s in 0..steps {
+        let t = plan(s);
+        set_hand_targets(ep, cfg, &t);
+        step_episode(ep, cfg.sim.substeps);
+        worst = worst.max(penetrations(ep, cfg));
+        each(ep, s);
+    }
+    worst
+}
+
+fn steps_for(cfg: &PhysicsConfig, seconds: f32) -> usize {
+    (seconds / cfg.control_dt()).round() as usize
+}
+
+#[test]
+fn pd_reaches_each_dof_target_within_tolerance_and_without_overshoot() {
+    let s = kinematic("pick_place");
+    let cfg = &s.physics;
+    let step_sizes = [0.05, 0.05, 0.05, 0.5, 0.3];
+    for d in Dof::ALL {
+        let i = d.index();
+        let mut ep = build_episode_world(cfg, CubeStart { x: 0.3, y: 0.3, yaw: 0.0 }, cfg.hand.initial);
+        let mut target = cfg.hand.initial;
+        target[i] += step_sizes[i];
+        let t0 = cfg.hand.initial;
+        let mut peak: f32 = 0.0;
+        let mut drift = [0.0f32; N_DOF];
+        let mut last = t0;
+        let worst = drive(
+            &mut ep,
+            cfg,
+            steps_for(cfg, 1.0),
+            |_| target,
+            |ep, _| {
+                let q = read_hand_dofs(ep);
+                peak = peak.max(q[i] - t0[i]);
+                for j in 0..N_DOF {
+                    if j != i {
+                        drift[j] = drift[j].max((q[j] - t0[j]).abs());
+                    }
+                }
+                last = q;
+            },
+        );
+        let tol = if d.is_angle() { 1f32.to_radians() } else { 0.002 };
+        let err = (last[i] - target[i]).abs();
+        let overshoot = (peak - step_sizes[i]) / step_sizes[i];
+        println!("{:>5}: error after 1 s {:.6}, overshoot {:.2}%, drift {:?}", d.name(), err, overshoot * 100.0, drift);
+        assert!(err <= tol, "{}: error {err} after 1 s exceeds {tol}", d.name());
+        assert!(overshoot < 0.2, "{}: overshoot {:.1}%", d.name(), overshoot * 100.0);
+        assert!(drift.iter().all(|&v| v == 0.0), "the DOFs are independent: {drift:?}");
+        assert_bounds(d.name(), &worst);
+    }
+}
+
+#[test]
+fn cube_left_alone_rests_on_the_table() {
+    for name in ["push", "pick_place"] {
+        let s = kinematic(name);
+        let cfg = &s.physics;
+        let mut ep = build_episode_world(cfg, start(cfg), cfg.hand.initial);
+        step_episode(&mut ep, cfg.sim.substeps);
+        let p0 = cube_pose(&ep).translation;
+        let mut max_move: f32 = 0.0;
+        let worst = drive(
+            &mut ep,
+            cfg,
+            steps_for(cfg, 10.0),
+            |_| cfg.hand.initial,
+            |ep, _| max_move = max_move.max(cube_pose(ep).translation.distance(p0)),
+        );
+        println!("{name}: cube moved at most {max_move:.6} m in 10 s");
+        assert!(max_move < 0.001, "{name}: resting cube moved {max_move} m");
+        assert_bounds(name, &worst);
+    }
+}
+
+#[test]
+fn sweeping_the_hand_in_x_pushes_the_cube() {
+    let s = kinematic("push");
+    let cfg = &s.physics;
+    let mut ep = build_episode_world(cfg, start(cfg), cfg.hand.initial);
+    let x0 = cube_pose(&ep).translation.x;
+    let inc = cfg.hand.increment[0];
+    let mut t = cfg.hand.initial;
+    let mut worst = drive(
+        &mut ep,
+        cfg,
+        80,
+        |_| {
+            t[0] = (t[0] + inc).min(cfg.hand.upper[0]);
+            t
+        },
+        |_, _| {},
+    );
+    worst = worst.max(drive(&mut ep, cfg, 30, |_| t, |_, _| {}));
+    let p = cube_pose(&ep).translation;
+    println!("cube pushed from x {x0:.4} to {:.4} (y {:.4}, z {:.4})", p.x, p.y, p.z);
+    assert!(p.x - x0 >= 0.05, "cube moved only {} m", p.x - x0);
+    assert!(p.z > 0.0 && p.z < 0.05, "cube left the table: z = {}", p.z);
+    assert_bounds("push sweep", &worst);
+}
+
+/// The grasp of `tests/physics.rs`: lower, close, raise 8 cm, hold 2 s, open; asserts the lift,
+/// the hold and the release, and returns the deepest penetrations.
+fn grasp(s: &Scene) -> Penetrations {
+    let cfg = &s.physics;
+    let h = &cfg.hand;
+    let mut hand0 = h.initial;
+    hand0[0] = cfg.cube.position[0];
+    let mut ep = build_episode_world(cfg, start(cfg), hand0);
+    let z_rest = cube_pose(&ep).translation.z;
+    let mut t = hand0;
+    let z_grasp = h.lower[2];
+    let mut worst = drive(
+        &mut ep,
+        cfg,
+        40,
+        |_| {
+            t[2] = (t[2] - h.increment[2]).max(z_grasp);
+            t
+        },
+        |_, _| {},
+    );
+    // Close: α's target goes to 0.8, past the bend at which the fingers meet the cube.
+    worst = worst.max(drive(
+        &mut ep,
+        cfg,
+        30,
+        |_| {
+            t[4] = (t[4] + h.increment[4]).min(0.8);
+            t
+        },
+        |_, _| {},
+    ));
+    let q = read_hand_dofs(&ep);
+    println!("closed on the cube: α {:.4} (target {:.2}), depth {:.6}", q[4], t[4], penetrations(&ep, cfg).hand_cube);
+    assert!(q[4] < 0.5, "the fingers stopped at the cube, α = {}", q[4]);
+    let z_up = z_grasp + 0.08;
+    worst = worst.max(drive(
+        &mut ep,
+        cfg,
+        40,
+        |_| {
+            t[2] = (t[2] + h.increment[2]).min(z_up);
+            t
+        },
+        |_, _| {},
+    ));
+    let lifted = cube_pose(&ep).translation.z - z_rest;
+    println!("lifted {lifted:.4} m; hand {:?}", read_hand_dofs(&ep));
+    assert!(lifted >= 0.05, "cube lifted only {lifted} m");
+    let mut min_lift = f32::MAX;
+    worst =
+        worst.max(drive(&mut ep, cfg, steps_for(cfg, 2.0), |_| t, |ep, _| min_lift = min_lift.min(cube_pose(ep).translation.z - z_rest)));
+    println!("held: minimum lift over 2 s {min_lift:.4} m");
+    assert!(min_lift >= 0.05, "cube slipped to {min_lift} m while held");
+    worst = worst.max(drive(
+        &mut ep,
+        cfg,
+        steps_for(cfg, 1.5),
+        |_| {
+            t[4] = 0.0;
+            t
+        },
+        |_, _| {},
+    ));
+    let z_end = cube_pose(&ep).translation.z;
+    println!("released: cube z {z_end:.4} (rest {z_rest:.4})");
+    assert!((z_end - z_rest).abs() < 0.003, "cube did not come back to the table: z = {z_end}");
+    worst
+}
+
+#[test]
+fn closing_the_fingers_and_raising_lifts_holds_and_releases_the_cube() {
+    // For comparison (not a bound of the multibody hand): how deep its fingers squeeze.
+    let mb = grasp(&Scene::load("scenes/pick_place.toml").unwrap());
+    println!("multibody grasp: deepest penetrations {mb:?}");
+    assert_bounds("grasp", &grasp(&kinematic("pick_place")));
+}
+
+#[test]
+fn an_empty_hand_closes_until_the_fingertips_meet_and_no_further() {
+    let s = kinematic("pick_place");
+    let cfg = &s.physics;
+    let mut ep = build_episode_world(cfg, CubeStart { x: 0.3, y: 0.3, yaw: 0.0 }, cfg.hand.initial);
+    let mut t = cfg.hand.initial;
+    t[4] = cfg.hand.upper[4];
+    let worst = drive(&mut ep, cfg, 30, |_| t, |_, _| {});
+    let a = read_hand_dofs(&ep)[4];
+    println!("empty hand closed to α {a:.4}");
+    // The index finger's innermost corner reaches the palm's mid-plane at 0.403 rad.
+    assert!((0.40..0.41).contains(&a), "the fingertips of the default hand meet at 0.403 rad, got {a}");
+    assert_bounds("empty close", &worst);
+}
+
+#[test]
+fn the_hand_pressed_down_onto_the_cube_or_the_table_passes_through_neither() {
+    // Pick-and-place with the z limit at the table: the hand goes down beside the cube, with a
+    // finger over the cube, and onto a bare table, fingers straight and closed.
+    let text = std::fs::read_to_string("scenes/pick_place.toml").unwrap().replace("[hand]\n", "[hand]\nmodel = \"kinematic\"\n");
+    let text = text.replace("lower   = [-0.25, -0.25, 0.066,", "lower   = [-0.25, -0.25, 0.0,");
+    let s = Scene::parse(Path::new("low.toml"), &text).unwrap();
+    let cfg = &s.physics;
+    for (label, x, alpha) in
+        [("finger on the cube", 0.045, 0.0), ("palm over the cube", 0.0, 0.0), ("bare table", 0.2, 0.0), ("bare table, closed", 0.2, 1.0)]
+    {
+        let mut hand0 = cfg.hand.initial;
+        hand0[0] = x;
+        let mut ep = build_episode_world(cfg, start(cfg), hand0);
+        let mut t = hand0;
+        t[2] = 0.0;
+        t[4] = alpha;
+        let worst = drive(&mut ep, cfg, 60, |_| t, |_, _| {});
+        let q = read_hand_dofs(&ep);
+        println!("{label}: hand z {:.4}, cube z {:.4}", q[2], cube_pose(&ep).translation.z);
+        assert_bounds(label, &worst);
+    }
+}
+
+#[test]
+fn kinematic_link_poses_match_the_multibody_chain() {
+    let mb = Scene::load("scenes/pick_place.toml").unwrap();
+    let kin = kinematic("pick_place");
+    let mut hand0 = mb.physics.hand.initial;
+    hand0[3] = 0.4;
+    hand0[4] = 0.25;
+    let far = CubeStart { x: 0.3, y: 0.3, yaw: 0.0 };
+    let (a, b) = (build_episode_world(&mb.physics, far, hand0), build_episode_world(&kin.physics, far, hand0));
+    let mut pa = [vt_core::Pose::IDENTITY; 9];
+    let mut pb = pa;
+    vt_physics::world::write_poses(&a, &mut pa);
+    vt_physics::world::write_poses(&b, &mut pb);
+    for i in 2..9 {
+        let dt = pa[i].translation.distance(pb[i].translation);
+        let dr = 1.0 - pa[i].rotation.dot(pb[i].rotation).abs();
+        assert!(dt < 1e-5 && dr < 1e-6, "box {i}: {:?} vs {:?}", pa[i], pb[i]);
+    }
+}
+
+#[test]
+fn soak_of_random_actions_has_no_nan_no_explosion_and_no_tunnelling() {
+    for name in ["push", "pick_place"] {
+        let scene = kinematic(name);
+        let r = viewteach::soak::soak(&scene, 256, 60, 3, 128, |_| {});
+        println!("{name}: {r:?}");
+        assert_eq!(r.episodes, 256);
+        assert!(r.clean(), "{name}: {:?}, {} non-finite", r.faults, r.non_finite);
+        // End-of-episode states include cubes just dropped from the fingers (a landing, not a
+        // press: the press bound is asserted where the hand touches the cube, above).
+        assert!(r.min_cube_z > 0.024, "{name}: the cube sank to z = {} (half size 0.025)", r.min_cube_z);
+    }
+}
+
+#[test]
+fn scripted_demos_succeed_from_every_start_of_a_5x5_grid_for_both_tasks() {
+    use viewteach::teach::{demo_outcome, scripted_demos};
+    for name in ["push", "pick_place"] {
+        let scene = kinematic(name);
+        let starts = scene.demo.grid(5, 5, scene.physics.cube.yaw);
+        let demos = scripted_demos(&scene, &starts);
+        let mut lens = Vec::new();
+        for (d, s) in demos.iter().zip(&starts) {
+            let o = demo_outcome(&scene, d);
+            assert!(o.success, "{name} from ({:.3}, {:.3}, yaw {:.2}): {o:?} after {} records", s.x, s.y, s.yaw, d.len());
+            lens.push(d.len());
+        }
+        println!("{name}: records per demo {lens:?}");
+        assert!(lens.iter().all(|&l| l < viewteach::teach::MAX_DEMO_STEPS), "{name}: no demo was cut off");
+    }
+}
+
+/// 64 episodes of the bench sweep, physics and render, on a pool of `threads` threads.
+fn run_on(threads: usize, scene: &Scene) -> (Vec<Vec<u8>>, Vec<viewteach::app::EpisodeSnapshot>) {
+    use viewteach::app::{build_app, frame, set_commands, snapshot};
+    use viewteach::bench::{spread_starts, sweep_action};
+    let pool = rayon::ThreadPoolBuilder::new().num_threads(threads).build().unwrap();
+    pool.install(|| {
+        let starts = spread_starts(scene, 64);
+        let mut app = build_app(scene, &starts);
+        for t in 0..90 {
+            set_commands(&mut app, &vec![sweep_action(scene, t); starts.len()]);
+            app.update();
+        }
+        ((0..starts.len()).map(|k| frame(&app, k).to_vec()).collect(), snapshot(&mut app))
+    })
+}
+
+#[test]
+fn reruns_are_bit_identical_with_one_and_two_threads() {
+    for name in ["push", "pick_place"] {
+        let scene = kinematic(name);
+        let a = run_on(1, &scene);
+        let b = run_on(2, &scene);
+        let c = run_on(2, &scene);
+        assert_eq!(a.1, b.1, "{name}: states, 1 vs 2 threads");
+        assert_eq!(a.0, b.0, "{name}: images, 1 vs 2 threads");
+        assert_eq!(b, c, "{name}: rerun");
+    }
+}
+
+#[test]
+fn bad_hand_model_settings_name_the_file_and_key() {
+    let text = std::fs::read_to_string("scenes/push.toml").unwrap();
+    let bad = text.replace("[hand]\n", "[hand]\nmodel = \"rigid\"\n");
+    let e = Scene::parse(Path::new("bad.toml"), &bad).expect_err("unknown model");
+    let msg = e.to_string();
+    println!("{msg}");
+    assert!(msg.contains("bad.toml") && msg.contains("model") && msg.contains("kinematic"), "{msg}");
+    let bad = text.replace("[hand]\n", "[hand]\nmodel = \"kinematic\"\nkinematic = { grip_depth = -0.001 }\n");
+    let e = Scene::parse(Path::new("bad.toml"), &bad).expect_err("negative depth");
+    let msg = e.to_string();
+    println!("{msg}");
+    assert!(msg.contains("bad.toml") && msg.contains("hand.kinematic.grip_depth"), "{msg}");
+}
