@@ -312,6 +312,9 @@ enum Cmd {
         /// full. Others print as "NaN".
         #[arg(long, value_delimiter = ',')]
         stages: Option<Vec<String>>,
+        /// Hand model to time instead of the scene's `[hand] model`: multibody or kinematic.
+        #[arg(long, value_parser = parse_hand_model)]
+        hand: Option<vt_physics::HandModel>,
     },
 }
 
@@ -389,6 +392,11 @@ fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
 }
 
 /// A count of at least 1 (`--episodes`, `--learners`, …).
+/// `multibody` or `kinematic`.
+fn parse_hand_model(s: &str) -> Result<vt_physics::HandModel, String> {
+    vt_physics::HandModel::parse(s.trim()).ok_or_else(|| format!("`{s}`: expected multibody or kinematic"))
+}
+
 fn parse_count(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {
         Ok(0) => Err("must be at least 1".into()),
@@ -681,7 +689,7 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             if bad > 0 { Err(format!("{bad} scene(s) had physics faults")) } else { Ok(()) }
         }
-        Cmd::Bench { scene, episodes, seconds, stages: only } => {
+        Cmd::Bench { scene, episodes, seconds, stages: only, hand } => {
             let only: Option<Vec<Stage>> = match only {
                 None => None,
                 Some(v) => Some(
@@ -694,14 +702,18 @@ fn run(cli: Cli) -> Result<(), String> {
                         .collect::<Result<_, _>>()?,
                 ),
             };
-            let scene = load(scene)?;
+            let mut scene = load(scene)?;
+            if let Some(h) = hand {
+                scene.physics.hand.model = h;
+            }
             let t = init_threads(threads);
             println!(
-                "scene {}: dt {:.5} s × {} substeps = {:.4} s per control step; {} thread(s)",
+                "scene {}: dt {:.5} s × {} substeps = {:.4} s per control step; {} hand; {} thread(s)",
                 scene.meta.name,
                 scene.physics.sim.dt,
                 scene.physics.sim.substeps,
                 scene.physics.control_dt(),
+                scene.physics.hand.model.name(),
                 t
             );
             // Built on first use, after the stages that do not need it.

@@ -103,6 +103,11 @@ impl HandModel {
             HandModel::Kinematic => "kinematic",
         }
     }
+
+    /// Parses [`HandModel::name`].
+    pub fn parse(s: &str) -> Option<HandModel> {
+        [HandModel::Multibody, HandModel::Kinematic].into_iter().find(|m| m.name() == s)
+    }
 }
 
 /// `[hand.kinematic]`: the contact limits that stand in for forces a kinematic hand cannot feel.
