@@ -4,7 +4,9 @@
 //!
 //! The one exception, counted separately and printed: rapier3d 0.36 allocates inside
 //! `PhysicsPipeline::step` (temporary `Vec`s in its substep and solver code, not reachable from
-//! its API); `vt_physics::world::in_rapier_step` marks those calls.
+//! its API) and, for the kinematic hand, when its bodies' next poses are set (rapier's list of
+//! modified bodies, taken by every step); `vt_physics::world::in_rapier_step` marks those calls.
+//! The whole tick is counted for both hand models.
 //!
 //! `unsafe` is allowed here only for the counting `GlobalAlloc`, which must forward to `System`.
 #![allow(unsafe_code)]
@@ -60,7 +62,9 @@ fn steady_state_steps_allocate_nothing() {
     // thread is; see viewteach::app::init_threads).
     assert_eq!(viewteach::app::init_threads(Some(2)), 2);
     the_engine_hot_kernels_allocate_nothing();
-    a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier();
+    for model in [vt_physics::HandModel::Multibody, vt_physics::HandModel::Kinematic] {
+        a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier(model);
+    }
 }
 
 fn the_engine_hot_kernels_allocate_nothing() {
@@ -123,8 +127,9 @@ fn the_engine_hot_kernels_allocate_nothing() {
     assert_eq!(n, 0, "render, PCA projection, reward, actor and exploration allocated {n} times in 100 steps of 64 episodes");
 }
 
-fn a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier() {
+fn a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier(model: vt_physics::HandModel) {
     let mut scene = viewteach::scene::Scene::load("scenes/push.toml").unwrap();
+    scene.physics.hand.model = model;
     scene.learning.sl_epochs = 5;
     let start = viewteach::app::scene_start(&scene);
     let demo = viewteach::teach::scripted_demos(&scene, &[start]).remove(0);
@@ -144,8 +149,9 @@ fn a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier() {
     let r = RAPIER_ALLOCS.load(Ordering::SeqCst) - rapier_before;
     let world_steps = 100 * 64 * scene.physics.sim.substeps as usize;
     println!(
-        "100 ticks × 64 episodes: {n} allocations outside rapier; {r} inside rapier's step ({:.1} per world-step)",
+        "{} hand, 100 ticks × 64 episodes: {n} allocations outside rapier; {r} inside rapier's step ({:.1} per world-step)",
+        model.name(),
         r as f64 / world_steps as f64
     );
-    assert_eq!(n, 0, "a steady-state tick allocated {n} times outside rapier's step in 100 ticks of 64 episodes");
+    assert_eq!(n, 0, "{} hand: a steady-state tick allocated {n} times outside rapier's step in 100 ticks of 64 episodes", model.name());
 }

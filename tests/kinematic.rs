@@ -12,9 +12,10 @@ use vt_core::{Dof, N_DOF};
 use vt_physics::world::{Penetrations, build_episode_world, cube_pose, penetrations, read_hand_dofs, set_hand_targets, step_episode};
 use vt_physics::{CubeStart, EpisodeWorld, HandModel, PhysicsConfig};
 
-/// A bundled scene with `model = "kinematic"` written into its `[hand]` table.
+/// A bundled scene with `model = "kinematic"` written into its `[hand]` table (unless it says so).
 fn kinematic(name: &str) -> Scene {
-    let text = std::fs::read_to_string(format!("scenes/{name}.toml")).unwrap().replace("[hand]\n", "[hand]\nmodel = \"kinematic\"\n");
+    let text = std::fs::read_to_string(format!("scenes/{name}.toml")).unwrap();
+    let text = if text.contains("model = \"kinematic\"") { text } else { text.replace("[hand]\n", "[hand]\nmodel = \"kinematic\"\n") };
     let s = Scene::parse(Path::new(&format!("scenes/{name}.toml")), &text).expect("kinematic scene parses");
     assert_eq!(s.physics.hand.model, HandModel::Kinematic);
     s

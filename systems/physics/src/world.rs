@@ -1,16 +1,22 @@
 //! The physics kernel: one rapier world per episode, built from a [`PhysicsConfig`], driven by
 //! PD targets and stepped by plain functions (no ECS), so it can be tested and benchmarked alone.
+//! Owns the world's layout (table, cube, hand bodies), both hand models' construction, and the
+//! read-outs every other module uses (DOFs, poses, faults, [`Penetrations`]).
 //!
-//! The hand is one rapier **multibody** (reduced coordinates): a fixed mount, the palm on a
-//! generic joint with free LinX, LinY, LinZ and AngZ (x, y, z, θ), and two chains of three
-//! revolute links. Multibody joints were chosen over impulse joints because, with the gains
-//! tried, only the multibody fingers held the cube against gravity (impulse-joint finger motors
-//! on light links lose to the contact impulses); they cost about 2.6× more per step
-//! (`../shared/MEASURED.md`), which the default 4 substeps per control step still afford.
-//!
-//! Every DOF is a position motor (PD), acceleration-based, and the hand is gravity-compensated
-//! (gravity scale 0), so a free hand holds its targets exactly. A closed hand squeezes the cube
-//! because the finger motors keep pushing toward a bend the cube blocks.
+//! The hand model is chosen per scene (`[hand] model`, [`HandModel`]):
+//! - **multibody** (the default): one rapier multibody (reduced coordinates): a fixed mount, the
+//!   palm on a generic joint with free LinX, LinY, LinZ and AngZ (x, y, z, θ), and two chains of
+//!   three revolute links. Multibody joints were chosen over impulse joints because, with the
+//!   gains tried, only the multibody fingers held the cube against gravity (impulse-joint finger
+//!   motors on light links lose to the contact impulses). Every DOF is a position motor (PD),
+//!   acceleration-based, and the hand is gravity-compensated (gravity scale 0), so a free hand
+//!   holds its targets exactly. A closed hand squeezes the cube because the finger motors keep
+//!   pushing toward a bend the cube blocks. rapier rebuilds and LU-factors the dense multibody
+//!   mass matrix in each of its solver substeps: most of the physics cost (issue 16).
+//! - **kinematic**: the same seven boxes as position-based kinematic bodies whose poses
+//!   [`crate::kinematic`] integrates from each DOF's PD response before every rapier step, with
+//!   finger closure stopping at contact; rapier then only simulates the cube (about 8× cheaper
+//!   physics at batch 64 in `viewteach bench`). The cube never sleeps with this hand.
 
 use glam::{Quat, Vec3};
 use rapier3d::prelude::*;
@@ -298,6 +304,9 @@ pub fn step_episode(ep: &mut EpisodeWorld, substeps: u32) {
             let cube = pose_of_body(&ep.world.bodies, ep.cube);
             let mut poses = [Pose::IDENTITY; HAND_BOXES];
             kh.advance(&cube, &mut poses);
+            // Counted as rapier's: `RigidBodySet`'s mutable access records each body in a list
+            // that every step takes away (`mem::take`), so re-filling it allocates (2 per step).
+            IN_RAPIER.with(|c| c.set(true));
             let handles = std::iter::once(ep.hand.palm).chain(ep.hand.links);
             for (h, p) in handles.zip(&poses) {
                 ep.world.bodies[h].set_next_kinematic_position(rapier3d::glamx::Pose3::from_parts(p.translation, p.rotation));
