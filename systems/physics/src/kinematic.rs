@@ -176,13 +176,21 @@ pub fn extent_along(r: Quat, half: Vec3, axis: Vec3) -> f32 {
 }
 
 /// Penetration depth of two oriented boxes (m): the smallest overlap over the 15 separating-axis
-/// candidates, positive when they overlap, ≤ 0 when some axis separates them. For boxes the
+/// candidates, positive when they overlap, ≤ 0 when they are apart (then only its sign means
+/// anything). For boxes the
 /// minimum translation that separates them lies along one of these axes, so a positive value is
 /// the exact depth.
 pub fn box_penetration(ha: Vec3, pa: &Pose, hb: Vec3, pb: &Pose) -> f32 {
+    // Bounding spheres apart: clearly separated, and the 15 axes need not be tried (most calls;
+    // the SAT was 12 % of the kinematic hand's physics in `perf`). The value is ≤ 0 like the
+    // SAT's, not the SAT's own.
+    let d = pb.translation - pa.translation;
+    let reach = ha.length() + hb.length();
+    if d.length_squared() > reach * reach {
+        return reach - d.length();
+    }
     let ax = [pa.rotation * Vec3::X, pa.rotation * Vec3::Y, pa.rotation * Vec3::Z];
     let bx = [pb.rotation * Vec3::X, pb.rotation * Vec3::Y, pb.rotation * Vec3::Z];
-    let d = pb.translation - pa.translation;
     let radius = |axes: &[Vec3; 3], h: Vec3, n: Vec3| h.x * axes[0].dot(n).abs() + h.y * axes[1].dot(n).abs() + h.z * axes[2].dot(n).abs();
     let mut depth = f32::MAX;
     let mut test = |n: Vec3| {
