@@ -90,8 +90,8 @@ pub enum HandModel {
     #[default]
     Multibody,
     /// Position-based kinematic palm and links whose poses follow the PD response of each DOF,
-    /// integrated outside rapier (`kinematic.rs`), with finger closure stopping at contact. About
-    /// 10× cheaper physics; the cube does not act back on the hand.
+    /// integrated outside rapier (`kinematic.rs`), with finger closure stopping at contact. The
+    /// physics stage is 6–14× cheaper (README); the cube does not act back on the hand.
     Kinematic,
 }
 

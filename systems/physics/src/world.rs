@@ -15,8 +15,9 @@
 //!   mass matrix in each of its solver substeps: most of the physics cost (issue 16).
 //! - **kinematic**: the same seven boxes as position-based kinematic bodies whose poses
 //!   [`crate::kinematic`] integrates from each DOF's PD response before every rapier step, with
-//!   finger closure stopping at contact; rapier then only simulates the cube (about 8× cheaper
-//!   physics at batch 64 in `viewteach bench`). The cube never sleeps with this hand.
+//!   finger closure stopping at contact; rapier then only simulates the cube (the physics stage
+//!   6–14× cheaper at batch 64 in `viewteach bench --hand`, README). The cube never sleeps with
+//!   this hand.
 
 use glam::{Quat, Vec3};
 use rapier3d::prelude::*;
