@@ -680,6 +680,15 @@ fn run(cli: Cli) -> Result<(), String> {
                     r.min_cube_z,
                     r.max_cube_z
                 );
+                let d = &r.deepest;
+                println!(
+                    "  deepest after any step, mm: cube into table {:.2} (while the hand touches it {:.2}), hand into cube {:.2}, hand into table {:.2}, finger into finger {:.2}",
+                    d.cube_table * 1e3,
+                    d.cube_table_pressed * 1e3,
+                    d.hand_cube * 1e3,
+                    d.hand_table * 1e3,
+                    d.finger_finger * 1e3
+                );
                 if !r.clean() {
                     bad += 1;
                 }

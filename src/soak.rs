@@ -1,13 +1,14 @@
 //! Physics soak: many episodes of random actions, counting every physics fault (non-finite
 //! state, exploding velocity, the cube below the table top, i.e. tunnelling) and every
-//! non-finite pixel-producing pose. `viewteach soak` runs 10,000 episodes per scene; the test
+//! non-finite pixel-producing pose, and recording the deepest box penetrations after every step. `viewteach soak` runs 10,000 episodes per scene; the test
 //! suite runs a smaller one. Random draws come from a per-episode RNG derived from the seed.
 
 use std::collections::BTreeMap;
 
 use rand::{RngExt, SeedableRng};
 use vt_core::{N_DOF, derive_seed};
-use vt_physics::{CubeStart, PhysicsHealth};
+use vt_physics::world::{Penetrations, penetrations};
+use vt_physics::{CubeStart, PhysicsHealth, PhysicsWorlds};
 
 use crate::app::{build_app, set_commands, snapshot};
 use crate::scene::Scene;
@@ -27,6 +28,9 @@ pub struct SoakReport {
     pub min_cube_z: f32,
     /// Highest cube-centre height seen at the end of any episode, m (lifted by the fingers).
     pub max_cube_z: f32,
+    /// Deepest penetrations seen after any control step of any episode (m), in particular the
+    /// cube pressed into the table while the hand touches it.
+    pub deepest: Penetrations,
 }
 
 impl SoakReport {
@@ -71,6 +75,9 @@ pub fn soak(scene: &Scene, episodes: usize, steps: usize, seed: u64, chunk: usiz
             }
             set_commands(&mut app, &deltas);
             app.update();
+            for ep in &app.world().resource::<PhysicsWorlds>().0 {
+                rep.deepest = rep.deepest.max(penetrations(ep, &scene.physics));
+            }
         }
         let world = app.world_mut();
         let mut q = world.query::<&PhysicsHealth>();

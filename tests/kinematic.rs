@@ -289,6 +289,11 @@ fn kinematic_link_poses_match_the_multibody_chain() {
     }
 }
 
+/// The soak's bound on the cube's depth in the table while the hand touches it (m): 4.3 mm
+/// measured for pick-and-place (7.2 mm before the palm rose out of a wedging contact), 0.11 mm
+/// for pushing.
+const SOAK_PRESSED: f32 = 0.006;
+
 #[test]
 fn soak_of_random_actions_has_no_nan_no_explosion_and_no_tunnelling() {
     for name in ["push", "pick_place"] {
@@ -300,6 +305,12 @@ fn soak_of_random_actions_has_no_nan_no_explosion_and_no_tunnelling() {
         // End-of-episode states include cubes just dropped from the fingers (a landing, not a
         // press: the press bound is asserted where the hand touches the cube, above).
         assert!(r.min_cube_z > 0.024, "{name}: the cube sank to z = {} (half size 0.025)", r.min_cube_z);
+        // Random actions also wedge the cube with a bent finger's slanted face on its top edge
+        // and tip it onto a corner, which the hand's limits catch one step late: the soak's
+        // bound on the pressed depth is looser than the scenarios' (README, "Hand model").
+        let d = &r.deepest;
+        assert!(d.hand_table <= 1e-5 && d.finger_finger <= 1e-5, "{name}: {d:?}");
+        assert!(d.cube_table_pressed <= SOAK_PRESSED, "{name}: cube pressed {} m into the table", d.cube_table_pressed);
     }
 }
 

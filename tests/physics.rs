@@ -219,6 +219,8 @@ fn soak_of_random_actions_has_no_nan_no_explosion_and_no_tunnelling() {
         assert_eq!(r.episodes, 256);
         assert!(r.clean(), "{name}: {:?}, {} non-finite", r.faults, r.non_finite);
         assert!(r.min_cube_z > 0.02, "{name}: the cube sank to z = {} (half size 0.025)", r.min_cube_z);
+        // Printed for comparison with the kinematic hand's bounds (tests/kinematic.rs).
+        println!("{name}: deepest penetrations {:?}", r.deepest);
     }
 }
 

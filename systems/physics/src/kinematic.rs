@@ -30,7 +30,11 @@
 //! - **The cube is never pushed into the table.** While any hand box touches the cube at the
 //!   candidate pose, the palm may descend at most the cube's clearance above the table plus
 //!   `press_depth` (default 0.3 mm) in one step; a kinematic body would otherwise drive the cube
-//!   through the table with unbounded force.
+//!   through the table with unbounded force. Sideways and bending moves can wedge the cube down
+//!   as well (a bent finger's slanted face on its top edge, found by the soak), which no
+//!   candidate-pose test predicts: while the cube is pressed deeper than `press_depth`, a move
+//!   that does not reduce the hand's depth in the cube is refused and the palm rises by that
+//!   depth instead (one step late, so the bound is `press_depth` plus one step's wedging).
 //!
 //! Rejected: enabling rapier's `ActiveCollisionTypes` for kinematic–fixed and kinematic–kinematic
 //! pairs and reading the contacts back (contacts come from the narrow phase at the start of a
@@ -314,6 +318,7 @@ impl KinematicHand {
         let p = self.params;
         // PD response of the palm DOFs (x, y, z, θ), each independent.
         let old = self.palm;
+        let old_bend = self.bend;
         for i in 0..4 {
             (self.palm[i], self.palm_rate[i]) = p.pd[i].advance(self.palm[i], self.palm_rate[i], self.target[i]);
         }
@@ -368,6 +373,27 @@ impl KinematicHand {
             self.palm_rate[2] = self.palm_rate[2].max(0.0);
             for b in out.iter_mut() {
                 b.translation.z -= low;
+            }
+        }
+        // Sideways and bending moves can wedge the cube down too (a bent finger's slanted face
+        // on the cube's top edge): while the cube is pressed deeper than press_depth, a move
+        // that would not reduce the hand's depth in the cube is refused and the hand stays put.
+        let clearance = cube.translation.z - extent_along(cube.rotation, Vec3::splat(p.cube_half), Vec3::Z);
+        if clearance < -p.press_depth {
+            let depth = hand_depth(&p, out, cube);
+            if depth > 0.0 {
+                let mut before = [Pose::IDENTITY; HAND_BOXES];
+                hand_poses(&p, &old, &old_bend, &mut before);
+                if depth >= hand_depth(&p, &before, cube) {
+                    // Stay, and rise by the depth: the solver cannot move a kinematic hand, so a
+                    // hand that only stays keeps pushing the cube down through its slanted contact.
+                    self.palm = old;
+                    self.palm[2] += depth;
+                    self.bend = old_bend;
+                    self.palm_rate = [0.0; 4];
+                    self.bend_rate = [0.0; 2];
+                    hand_poses(&p, &self.palm, &self.bend, out);
+                }
             }
         }
     }
