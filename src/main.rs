@@ -331,6 +331,9 @@ enum Cmd {
         /// full. Others print as "NaN".
         #[arg(long, value_delimiter = ',')]
         stages: Option<Vec<String>>,
+        /// Hand model to time instead of the scene's `[hand] model`: multibody or kinematic.
+        #[arg(long, value_parser = parse_hand_model)]
+        hand: Option<vt_physics::HandModel>,
     },
 }
 
@@ -413,6 +416,11 @@ fn parse_shard(s: &str) -> Result<viewteach::shard::Shard, String> {
 }
 
 /// A count of at least 1 (`--episodes`, `--learners`, …).
+/// `multibody` or `kinematic`.
+fn parse_hand_model(s: &str) -> Result<vt_physics::HandModel, String> {
+    vt_physics::HandModel::parse(s.trim()).ok_or_else(|| format!("`{s}`: expected multibody or kinematic"))
+}
+
 fn parse_count(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {
         Ok(0) => Err("must be at least 1".into()),
@@ -704,6 +712,15 @@ fn run(cli: Cli) -> Result<(), String> {
                     r.min_cube_z,
                     r.max_cube_z
                 );
+                let d = &r.deepest;
+                println!(
+                    "  deepest after any step, mm: cube into table {:.2} (while the hand touches it {:.2}), hand into cube {:.2}, hand into table {:.2}, finger into finger {:.2}",
+                    d.cube_table * 1e3,
+                    d.cube_table_pressed * 1e3,
+                    d.hand_cube * 1e3,
+                    d.hand_table * 1e3,
+                    d.finger_finger * 1e3
+                );
                 if !r.clean() {
                     bad += 1;
                 }
@@ -713,7 +730,7 @@ fn run(cli: Cli) -> Result<(), String> {
             }
             if bad > 0 { Err(format!("{bad} scene(s) had physics faults")) } else { Ok(()) }
         }
-        Cmd::Bench { scene, episodes, seconds, stages: only } => {
+        Cmd::Bench { scene, episodes, seconds, stages: only, hand } => {
             let only: Option<Vec<Stage>> = match only {
                 None => None,
                 Some(v) => Some(
@@ -726,14 +743,18 @@ fn run(cli: Cli) -> Result<(), String> {
                         .collect::<Result<_, _>>()?,
                 ),
             };
-            let scene = load(scene)?;
+            let mut scene = load(scene)?;
+            if let Some(h) = hand {
+                scene.physics.hand.model = h;
+            }
             let t = init_threads(threads);
             println!(
-                "scene {}: dt {:.5} s × {} substeps = {:.4} s per control step; {} thread(s)",
+                "scene {}: dt {:.5} s × {} substeps = {:.4} s per control step; {} hand; {} thread(s)",
                 scene.meta.name,
                 scene.physics.sim.dt,
                 scene.physics.sim.substeps,
                 scene.physics.control_dt(),
+                scene.physics.hand.model.name(),
                 t
             );
             // Built on first use, after the stages that do not need it.
