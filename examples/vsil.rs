@@ -38,6 +38,7 @@ fn main() -> Result<(), String> {
     cfg.sil_rows = num("rows", &cfg.sil_rows.to_string())? as usize;
     cfg.epochs = num("epochs", &cfg.epochs.to_string())? as usize;
     cfg.keep_per_cell = num("keep", &cfg.keep_per_cell.to_string())? as usize;
+    cfg.rl_start_slots = num("rl_slots", &cfg.rl_start_slots.to_string())? as usize;
     if let Some(p) = opts.get("prior") {
         cfg.prior = Prior::parse(p)?;
     }

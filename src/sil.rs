@@ -201,6 +201,8 @@ pub struct SilConfig {
     pub rl_start: CubeStart,
     /// Episodes per learner per update (one world of K × `per_round` episodes per round).
     pub per_round: usize,
+    /// How many of them start from the RL start (at least 1; the others from the region).
+    pub rl_start_slots: usize,
     /// The region of starts and its cells (the curriculum's unit).
     pub region: Grid,
     /// What is on.
@@ -234,6 +236,7 @@ impl SilConfig {
             seed,
             rl_start,
             per_round: 8,
+            rl_start_slots: 1,
             region: Grid::default_for(scene),
             components: Components::ALL,
             keep_per_cell: 2,
@@ -371,7 +374,7 @@ fn pick_starts(cfg: &SilConfig, learner: &SilLearner, k: usize, n: usize) -> Vec
     let total: f64 = weights.iter().sum();
     (0..cfg.per_round)
         .map(|j| {
-            if j == 0 || !cfg.components.curriculum {
+            if j < cfg.rl_start_slots.max(1) || !cfg.components.curriculum {
                 return cfg.rl_start;
             }
             let mut u = rng.random::<f64>() * total;

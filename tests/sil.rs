@@ -44,6 +44,7 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
         seed: 1,
         rl_start: CubeStart { x: 0.0, y: 0.0, yaw: 0.0 },
         per_round: 8,
+        rl_start_slots: 1,
         region,
         components: Components::ALL,
         keep_per_cell: 4,
