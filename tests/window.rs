@@ -34,7 +34,14 @@ fn teaching_window_records_a_demo_from_key_presses() {
         eprintln!("skipping: {msg}");
         return;
     }
-    let display = format!(":{}", 50 + std::process::id() % 400);
+    // A display no server holds: a killed Xvfb leaves its socket and lock file behind, and a
+    // stale socket would make the wait below pass with no server behind it.
+    let free = |n: u32| {
+        !std::path::Path::new(&format!("/tmp/.X11-unix/X{n}")).exists() && !std::path::Path::new(&format!("/tmp/.X{n}-lock")).exists()
+    };
+    let first = 50 + std::process::id() % 400;
+    let n = (first..first + 400).find(|&n| free(n)).expect("a free X display number");
+    let display = format!(":{n}");
     let _x = Kill(
         Command::new("Xvfb")
             .args([display.as_str(), "-screen", "0", "800x700x24", "-nolisten", "tcp"])
@@ -68,7 +75,14 @@ fn teaching_window_records_a_demo_from_key_presses() {
         if let Some(id) = w.lines().next() {
             break id.trim().to_string();
         }
-        assert!(t0.elapsed() < Duration::from_secs(20), "the teaching window did not appear");
+        if let Ok(Some(status)) = teach.0.try_wait() {
+            let mut err = String::new();
+            if let Some(mut e) = teach.0.stderr.take() {
+                let _ = std::io::Read::read_to_string(&mut e, &mut err);
+            }
+            panic!("viewteach teach exited ({status}) before its window appeared on {display}: {err}");
+        }
+        assert!(t0.elapsed() < Duration::from_secs(20), "the teaching window did not appear on {display}");
         std::thread::sleep(Duration::from_millis(100));
     };
     xdotool(&display, &["windowfocus", &wid]);
