@@ -8,8 +8,15 @@
 //! w_i = Σ_p (x_p / 255 − I_avg,p) s_i q_i(p) = (s_i / 255) · Σ_p x_p q_i(p) − s_i · Σ_p I_avg,p q_i(p),
 //!
 //! where the middle sum is an integer computed exactly. Integer addition is associative, so a
-//! frame's scores do not depend on the batch it runs in, the thread count, the tiling, or whether
-//! the AVX-512 VNNI kernel or the portable one ran: every path gives the same bits.
+//! frame's scores do not depend on the batch it runs in, the thread count, the tiling, or which
+//! kernel ran (AVX-512 VNNI, AVX-512 BW or portable): every path gives the same bits.
+//!
+//! The AVX-512 BW kernel (CPUs with AVX-512 but no VNNI, e.g. Skylake-SP Xeons) emulates
+//! `vpdpbusd` exactly: `vpmaddubsw` sums two u8 × i8 products into a *saturating* i16, which
+//! 255 · 127 · 2 would overflow, so each pixel byte is split as x = 2 (x >> 1) + (x & 1) and both
+//! halves go through `vpmaddubsw` (|127 · 127 · 2| and |1 · 127 · 2| fit in i16) and `vpmaddwd`
+//! (by 2 and by 1) into i32. Six instructions instead of one, measured in `viewteach bench
+//! --stages pca` (README, "Speed").
 //!
 //! Packing: quads of 4 consecutive pixels × blocks of 16 components, 64 bytes per (quad, block):
 //! `packed[((q * kb + j) * 16 + l) * 4 + t]` is q_{16j+l}(4q + t). One `vpdpbusd` multiplies a
@@ -112,13 +119,14 @@ impl QuantBasis {
         let full = p / 4;
         let mut done = false;
         #[cfg(target_arch = "x86_64")]
-        if vnni_available() {
+        if kernel() != Kernel::Portable {
+            let bw = kernel() == Kernel::Avx512Bw;
             for q0 in (0..full).step_by(TILE_QUADS) {
                 let q1 = (q0 + TILE_QUADS).min(full);
                 let mut r = 0;
                 while r < rows {
                     let n = (rows - r).min(ROWS);
-                    vnni::rows(self, &frames[r * p..(r + n) * p], &mut acc[r * lanes..(r + n) * lanes], n, q0, q1);
+                    vnni::rows(self, &frames[r * p..(r + n) * p], &mut acc[r * lanes..(r + n) * lanes], n, q0, q1, bw);
                     r += n;
                 }
             }
@@ -169,27 +177,68 @@ fn portable_quads(qb: &QuantBasis, frame: &[u8], acc: &mut [i32], q0: usize, q1:
     }
 }
 
-/// Whether this CPU runs the VNNI kernel (checked once; `VT_PCA_PORTABLE=1` forces the portable
-/// kernel, for tests and comparisons).
-pub fn vnni_available() -> bool {
+/// The kernels of the 8-bit projection; all give the same bits.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum Kernel {
+    /// AVX-512 VNNI (`vpdpbusd`).
+    Vnni,
+    /// AVX-512 BW without VNNI (`vpmaddubsw` + `vpmaddwd` on split pixel bytes).
+    Avx512Bw,
+    /// Plain Rust.
+    Portable,
+}
+
+/// The kernel this CPU runs (checked once). `VT_PCA_KERNEL=portable|avx512bw|vnni` picks a
+/// slower one, for tests and comparisons (a faster one than the CPU has is never used);
+/// `VT_PCA_PORTABLE=1` is the older spelling of `portable`.
+pub fn kernel() -> Kernel {
+    use std::sync::OnceLock;
+    static K: OnceLock<Kernel> = OnceLock::new();
+    *K.get_or_init(|| {
+        let best = best_kernel();
+        let set = |v: Option<std::ffi::OsString>| v.filter(|v| !v.is_empty() && v != "0");
+        let want = match set(std::env::var_os("VT_PCA_KERNEL")).as_deref().and_then(|v| v.to_str()) {
+            Some("portable") => Kernel::Portable,
+            Some("avx512bw") => Kernel::Avx512Bw,
+            _ if set(std::env::var_os("VT_PCA_PORTABLE")).is_some() => Kernel::Portable,
+            _ => best,
+        };
+        // Order by speed: never pick one faster than the CPU supports.
+        let rank = |k: Kernel| match k {
+            Kernel::Vnni => 2,
+            Kernel::Avx512Bw => 1,
+            Kernel::Portable => 0,
+        };
+        if rank(want) <= rank(best) { want } else { best }
+    })
+}
+
+fn best_kernel() -> Kernel {
     #[cfg(target_arch = "x86_64")]
     {
-        use std::sync::OnceLock;
-        static OK: OnceLock<bool> = OnceLock::new();
-        *OK.get_or_init(|| {
-            std::env::var_os("VT_PCA_PORTABLE").is_none_or(|v| v.is_empty() || v == "0")
-                && std::arch::is_x86_feature_detected!("avx512f")
-                && std::arch::is_x86_feature_detected!("avx512bw")
-                && std::arch::is_x86_feature_detected!("avx512vnni")
-        })
+        let bw = std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw");
+        if bw && std::arch::is_x86_feature_detected!("avx512vnni") {
+            return Kernel::Vnni;
+        }
+        if bw {
+            return Kernel::Avx512Bw;
+        }
     }
-    #[cfg(not(target_arch = "x86_64"))]
-    false
+    Kernel::Portable
+}
+
+/// Whether this CPU runs the VNNI kernel.
+pub fn vnni_available() -> bool {
+    kernel() == Kernel::Vnni
 }
 
 /// Name of the kernel [`QuantBasis::project`] uses on this CPU.
 pub fn kernel_name() -> &'static str {
-    if vnni_available() { "u8×i8 AVX-512 VNNI" } else { "u8×i8 portable" }
+    match kernel() {
+        Kernel::Vnni => "u8×i8 AVX-512 VNNI",
+        Kernel::Avx512Bw => "u8×i8 AVX-512 BW (no VNNI on this CPU)",
+        Kernel::Portable => "u8×i8 portable",
+    }
 }
 
 #[cfg(target_arch = "x86_64")]
@@ -202,34 +251,57 @@ mod vnni {
     use std::arch::x86_64::*;
 
     /// Quads `q0..q1` of `n ≤ ROWS` frames, all component blocks, into their accumulators.
-    pub(super) fn rows(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], n: usize, q0: usize, q1: usize) {
+    /// `bw`: the AVX-512 BW kernel instead of VNNI (the caller checked which the CPU has).
+    pub(super) fn rows(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], n: usize, q0: usize, q1: usize, bw: bool) {
         assert!((1..=ROWS).contains(&n) && frames.len() == n * qb.n_pixel && acc.len() == n * qb.lanes());
         assert!(4 * q1 <= qb.n_pixel && q1 <= qb.nq && q0 <= q1);
         let mut j = 0;
         while j < qb.kb {
             let g = (qb.kb - j).min(GROUP);
-            // SAFETY: the CPU has avx512f/bw/vnni (checked by the caller through vnni_available);
+            // SAFETY: the CPU has avx512f/bw, and vnni unless `bw` (checked by the caller through
+            // `kernel()`);
             // every pointer offset the kernel forms is bounded by the asserts above: frame bytes
             // r·P + 4q + 3 < n·P for q < q1 ≤ P/4, weights ((q·kb + j + g')·64 + 63) < nq·kb·64,
             // and accumulator lanes (r·lanes + (j + g')·16 + 15) < n·lanes.
             unsafe {
-                match (n, g) {
-                    (4, 4) => block::<4, 4>(qb, frames, acc, j, q0, q1),
-                    (4, 3) => block::<4, 3>(qb, frames, acc, j, q0, q1),
-                    (4, 2) => block::<4, 2>(qb, frames, acc, j, q0, q1),
-                    (4, 1) => block::<4, 1>(qb, frames, acc, j, q0, q1),
-                    (3, 4) => block::<3, 4>(qb, frames, acc, j, q0, q1),
-                    (3, 3) => block::<3, 3>(qb, frames, acc, j, q0, q1),
-                    (3, 2) => block::<3, 2>(qb, frames, acc, j, q0, q1),
-                    (3, 1) => block::<3, 1>(qb, frames, acc, j, q0, q1),
-                    (2, 4) => block::<2, 4>(qb, frames, acc, j, q0, q1),
-                    (2, 3) => block::<2, 3>(qb, frames, acc, j, q0, q1),
-                    (2, 2) => block::<2, 2>(qb, frames, acc, j, q0, q1),
-                    (2, 1) => block::<2, 1>(qb, frames, acc, j, q0, q1),
-                    (1, 4) => block::<1, 4>(qb, frames, acc, j, q0, q1),
-                    (1, 3) => block::<1, 3>(qb, frames, acc, j, q0, q1),
-                    (1, 2) => block::<1, 2>(qb, frames, acc, j, q0, q1),
-                    _ => block::<1, 1>(qb, frames, acc, j, q0, q1),
+                if bw {
+                    match (n, g) {
+                        (4, 4) => block_bw::<4, 4>(qb, frames, acc, j, q0, q1),
+                        (4, 3) => block_bw::<4, 3>(qb, frames, acc, j, q0, q1),
+                        (4, 2) => block_bw::<4, 2>(qb, frames, acc, j, q0, q1),
+                        (4, 1) => block_bw::<4, 1>(qb, frames, acc, j, q0, q1),
+                        (3, 4) => block_bw::<3, 4>(qb, frames, acc, j, q0, q1),
+                        (3, 3) => block_bw::<3, 3>(qb, frames, acc, j, q0, q1),
+                        (3, 2) => block_bw::<3, 2>(qb, frames, acc, j, q0, q1),
+                        (3, 1) => block_bw::<3, 1>(qb, frames, acc, j, q0, q1),
+                        (2, 4) => block_bw::<2, 4>(qb, frames, acc, j, q0, q1),
+                        (2, 3) => block_bw::<2, 3>(qb, frames, acc, j, q0, q1),
+                        (2, 2) => block_bw::<2, 2>(qb, frames, acc, j, q0, q1),
+                        (2, 1) => block_bw::<2, 1>(qb, frames, acc, j, q0, q1),
+                        (1, 4) => block_bw::<1, 4>(qb, frames, acc, j, q0, q1),
+                        (1, 3) => block_bw::<1, 3>(qb, frames, acc, j, q0, q1),
+                        (1, 2) => block_bw::<1, 2>(qb, frames, acc, j, q0, q1),
+                        _ => block_bw::<1, 1>(qb, frames, acc, j, q0, q1),
+                    }
+                } else {
+                    match (n, g) {
+                        (4, 4) => block::<4, 4>(qb, frames, acc, j, q0, q1),
+                        (4, 3) => block::<4, 3>(qb, frames, acc, j, q0, q1),
+                        (4, 2) => block::<4, 2>(qb, frames, acc, j, q0, q1),
+                        (4, 1) => block::<4, 1>(qb, frames, acc, j, q0, q1),
+                        (3, 4) => block::<3, 4>(qb, frames, acc, j, q0, q1),
+                        (3, 3) => block::<3, 3>(qb, frames, acc, j, q0, q1),
+                        (3, 2) => block::<3, 2>(qb, frames, acc, j, q0, q1),
+                        (3, 1) => block::<3, 1>(qb, frames, acc, j, q0, q1),
+                        (2, 4) => block::<2, 4>(qb, frames, acc, j, q0, q1),
+                        (2, 3) => block::<2, 3>(qb, frames, acc, j, q0, q1),
+                        (2, 2) => block::<2, 2>(qb, frames, acc, j, q0, q1),
+                        (2, 1) => block::<2, 1>(qb, frames, acc, j, q0, q1),
+                        (1, 4) => block::<1, 4>(qb, frames, acc, j, q0, q1),
+                        (1, 3) => block::<1, 3>(qb, frames, acc, j, q0, q1),
+                        (1, 2) => block::<1, 2>(qb, frames, acc, j, q0, q1),
+                        _ => block::<1, 1>(qb, frames, acc, j, q0, q1),
+                    }
                 }
             }
             j += g;
@@ -261,6 +333,48 @@ mod vnni {
                 let w = unsafe { _mm512_loadu_si512(base.add(g * 64) as *const __m512i) };
                 for r in 0..R {
                     a[r][g] = _mm512_dpbusd_epi32(a[r][g], x[r], w);
+                }
+            }
+        }
+        for r in 0..R {
+            for g in 0..G {
+                unsafe { _mm512_storeu_si512(ap.add(r * lanes + (j + g) * 16) as *mut __m512i, a[r][g]) };
+            }
+        }
+    }
+
+    /// [`block`] without VNNI: `vpdpbusd` emulated exactly (module docs), same layout and bits.
+    #[target_feature(enable = "avx512f,avx512bw")]
+    #[allow(clippy::needless_range_loop)] // register arrays indexed by row and block, unrolled
+    unsafe fn block_bw<const R: usize, const G: usize>(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], j: usize, q0: usize, q1: usize) {
+        let (p, kb, lanes) = (qb.n_pixel, qb.kb, qb.lanes());
+        let fp = frames.as_ptr();
+        let wp = qb.packed.as_ptr();
+        let ap = acc.as_mut_ptr();
+        let ones = _mm512_set1_epi16(1);
+        let twos = _mm512_set1_epi16(2);
+        let mut a = [[_mm512_setzero_si512(); G]; R];
+        for r in 0..R {
+            for g in 0..G {
+                a[r][g] = unsafe { _mm512_loadu_si512(ap.add(r * lanes + (j + g) * 16) as *const __m512i) };
+            }
+        }
+        for q in q0..q1 {
+            let mut hi = [_mm512_setzero_si512(); R];
+            let mut lo = [_mm512_setzero_si512(); R];
+            for r in 0..R {
+                let v = unsafe { (fp.add(r * p + 4 * q) as *const u32).read_unaligned() };
+                // x = 2 (x >> 1) + (x & 1), byte by byte.
+                hi[r] = _mm512_set1_epi32(((v >> 1) & 0x7f7f_7f7f) as i32);
+                lo[r] = _mm512_set1_epi32((v & 0x0101_0101) as i32);
+            }
+            let base = unsafe { wp.add((q * kb + j) * 64) };
+            for g in 0..G {
+                let w = unsafe { _mm512_loadu_si512(base.add(g * 64) as *const __m512i) };
+                for r in 0..R {
+                    let h = _mm512_madd_epi16(_mm512_maddubs_epi16(hi[r], w), twos);
+                    let l = _mm512_madd_epi16(_mm512_maddubs_epi16(lo[r], w), ones);
+                    a[r][g] = _mm512_add_epi32(a[r][g], _mm512_add_epi32(h, l));
                 }
             }
         }
