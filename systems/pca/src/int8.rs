@@ -437,6 +437,37 @@ mod tests {
         }
     }
 
+    /// The AVX-512 BW kernel against the portable one on every CPU that has AVX-512 BW, also
+    /// where `project` would choose VNNI; the largest pixel and weight values are included, where
+    /// an unsplit `vpmaddubsw` would saturate.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn the_avx512_bw_kernel_gives_the_portable_bits() {
+        if !(std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw")) {
+            eprintln!("no AVX-512 BW on this CPU: nothing to compare");
+            return;
+        }
+        for (p, k) in [(1024usize, 21usize), (4096, 100), (64, 1)] {
+            let (mut b, m) = basis(p, k);
+            // Components of equal sign and full scale, and saturated pixels: pair sums of
+            // 2 · 255 · 127 per lane.
+            b.iter_mut().take(8 * k).for_each(|v| *v = 0.01);
+            let qb = QuantBasis::new(&b, &m, p, k).unwrap();
+            for n in 1..=ROWS {
+                let mut frames: Vec<u8> = (0..n * p).map(|i| ((i * 31 + i / 7) % 256) as u8).collect();
+                frames.iter_mut().step_by(p).for_each(|f| *f = 255);
+                frames[..8.min(p)].iter_mut().for_each(|f| *f = 255);
+                let mut want = vec![0i32; n * qb.lanes()];
+                for r in 0..n {
+                    portable_quads(&qb, &frames[r * p..(r + 1) * p], &mut want[r * qb.lanes()..(r + 1) * qb.lanes()], 0, p / 4);
+                }
+                let mut got = vec![0i32; n * qb.lanes()];
+                vnni::rows(&qb, &frames, &mut got, n, 0, p / 4, true);
+                assert_eq!(got, want, "p={p} k={k} rows={n}");
+            }
+        }
+    }
+
     #[test]
     fn scores_are_close_to_the_f32_projection() {
         let (p, k) = (4096, 16);
