@@ -10,6 +10,7 @@ use crate::demo::Demo;
 use crate::learn::{EpisodeLimits, EpisodeReport, play, train_supervised};
 use crate::model::{Model, bytes_hash};
 use crate::plot::{Series, image_grid, line_plot, save_rgb};
+use crate::rl::EpisodeEnd;
 use crate::scene::Scene;
 
 /// Demonstration files from command-line paths: a file as it is, a folder as every `*.demo`
@@ -624,7 +625,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         for (l, b) in r.learners.iter().zip(&bars) {
             b.set_position(l.log.len() as u64);
             let tail = &l.log[l.log.len().saturating_sub(50)..];
-            let goals = tail.iter().filter(|e| e.end == 0).count();
+            let goals = tail.iter().filter(|e| e.end == EpisodeEnd::Goal).count();
             let ret = tail.iter().map(|e| e.ret).sum::<f32>() / tail.len().max(1) as f32;
             total += l.log.last().map_or(0.0, |e| e.ret);
             b.set_message(match &l.stopped {
@@ -648,7 +649,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
             let all_due = r.done.is_multiple_of(chunk);
             r.learners.iter().any(|l| {
                 l.stopped.is_none()
-                    && (all_due || l.log.last().is_some_and(|e| e.end == 0 && e.episode + 1 == r.done))
+                    && (all_due || l.log.last().is_some_and(|e| e.end == EpisodeEnd::Goal && e.episode + 1 == r.done))
                     && run_check(&scene, &m, &l.policy, start)[0].reached_goal()
             })
         };
@@ -762,7 +763,7 @@ fn vsil_cmd(
         let (mut goals, mut eps, mut kept) = (0, 0, 0);
         for l in &r.learners {
             let tail = &l.log[l.log.len().saturating_sub(10 * e)..];
-            goals += tail.iter().filter(|x| x.end == 0).count();
+            goals += tail.iter().filter(|x| x.end == EpisodeEnd::Goal).count();
             eps += tail.len();
             kept += l.kept_episodes();
         }

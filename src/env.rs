@@ -4,8 +4,8 @@
 //! with Gymnasium's `NEXT_STEP` autoreset.
 //!
 //! Owns: nothing of the plugins' state; it drives a world built by [`crate::app::build_app`]
-//! (physics + camera, no agents) through the physics plugin's own reset functions
-//! ([`vt_physics::reset_world`]), and keeps per-slot counters (actions taken, episodes begun).
+//! (physics + camera, no agents) through the plugins' own reset schedule ([`vt_core::Reset`]
+//! with a [`vt_core::ResetPlan`]), and keeps per-slot counters (actions taken, episodes begun).
 //! Must not touch: agents, learning, the RL driver (`rl.rs`), which have their own worlds.
 //!
 //! Timing: an episode's first observation is its view at the start pose, before any physics
@@ -30,9 +30,9 @@ use bevy_ecs::prelude::*;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use vt_camera::FrameBatch;
-use vt_core::{Dof, N_DOF, PoseBatch, Slot, derive_seed};
+use vt_core::{Dof, N_DOF, Slot, derive_seed};
 use vt_learning::reward::{hand_distance, image_distance, reward};
-use vt_physics::{Cube, CubeStart, CubeState, Hand, HandCommand, HandState, PhysicsHealth, PhysicsModel, PhysicsWorlds};
+use vt_physics::{Cube, CubeStart, CubeState, Hand, HandCommand, HandState, PhysicsHealth};
 
 use crate::demo::Demo;
 use crate::model::Model;
@@ -306,7 +306,6 @@ impl VecEnv {
         }
         let slots: Vec<bool> = (0..self.n).map(|k| mask.is_none_or(|m| m[k])).collect();
         self.begin_episodes(&slots);
-        vt_camera::render_slots(self.app.world_mut(), &slots);
         self.score(out, &slots, &slots);
         self.project();
         Ok(())
@@ -343,7 +342,6 @@ impl VecEnv {
         if resets.iter().any(|r| *r) {
             // The tick stepped these worlds with a zero action; they start afresh now.
             self.begin_episodes(&resets);
-            vt_camera::render_slots(self.app.world_mut(), &resets);
         }
         let all = std::mem::take(&mut self.all);
         self.score(out, &all, &resets);
@@ -377,8 +375,8 @@ impl VecEnv {
         s
     }
 
-    /// Rebuilds the worlds of `slots` at their next starts and resets their hand and cube
-    /// components (the physics plugin's reset, as the RL driver does).
+    /// Starts new episodes in `slots` at their next starts through the plugins' reset schedule
+    /// (physics and camera; as the RL driver does).
     fn begin_episodes(&mut self, slots: &[bool]) {
         let starts: Vec<Option<CubeStart>> = (0..self.n).map(|k| slots[k].then(|| self.next_start(k))).collect();
         for (k, s) in starts.iter().enumerate() {
@@ -386,36 +384,12 @@ impl VecEnv {
                 self.current_start[k] = *s;
             }
         }
+        // The plugins' own reset (vt_core::Reset): physics rebuilds these worlds and their hand
+        // and cube components, the camera draws their first views; the others are kept.
+        let plan = starts.iter().map(|s| s.map_or(vt_core::SlotReset::Keep, vt_core::SlotReset::Start)).collect();
         let world = self.app.world_mut();
-        let cfg = world.resource::<PhysicsModel>().config.clone();
-        world.resource_scope(|world, mut worlds: Mut<PhysicsWorlds>| {
-            let mut poses = world.resource_mut::<PoseBatch>();
-            for (k, s) in starts.iter().enumerate() {
-                if let Some(s) = s {
-                    vt_physics::reset_world(&mut worlds, &mut poses, &cfg, k, *s);
-                }
-            }
-        });
-        let fresh: Vec<Option<([f32; N_DOF], vt_core::Pose)>> = {
-            let worlds = world.resource::<PhysicsWorlds>();
-            (0..self.n)
-                .map(|k| slots[k].then(|| (vt_physics::world::read_hand_dofs(&worlds.0[k]), vt_physics::world::cube_pose(&worlds.0[k]))))
-                .collect()
-        };
-        let mut q = world.query_filtered::<(&Slot, &mut HandState, &mut HandCommand, &mut PhysicsHealth), With<Hand>>();
-        for (slot, mut h, mut c, mut health) in q.iter_mut(world) {
-            if let Some((dof, _)) = fresh[slot.index()] {
-                *h = HandState { dof, target: cfg.hand.initial };
-                *c = HandCommand::default();
-                *health = PhysicsHealth::default();
-            }
-        }
-        let mut q = world.query_filtered::<(&Slot, &mut CubeState), With<Cube>>();
-        for (slot, mut c) in q.iter_mut(world) {
-            if let Some((_, pose)) = fresh[slot.index()] {
-                c.pose = pose;
-            }
-        }
+        world.insert_resource(vt_core::ResetPlan(plan));
+        world.run_schedule(vt_core::Reset);
         for (k, s) in slots.iter().enumerate() {
             if *s {
                 self.pending_reset[k] = false;

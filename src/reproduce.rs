@@ -5,6 +5,7 @@ use std::fmt::Write as _;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::AtomicBool;
 
+use vt_core::Task;
 use vt_physics::CubeStart;
 
 use crate::commands::{self, RlArgs};
@@ -153,6 +154,39 @@ fn episode_strip(scene: &Scene, frames: &[u8], path: &Path) -> Result<(), String
     )
 }
 
+/// What the paper prints for one task: its section, figure and table numbers, Table II/III's
+/// seconds and Table I's r_goal.
+struct PaperTask {
+    heading: &'static str,
+    /// Figs.: demonstration, SL from the RL start, after RL, success map, learning curve.
+    figs: (u32, u32, u32, u32, u32),
+    table: &'static str,
+    /// Seconds: PCA, BPM, simulation and others, total.
+    seconds: (u32, u32, u32, u32),
+    r_goal: f32,
+}
+
+impl PaperTask {
+    fn of(task: Task) -> PaperTask {
+        match task {
+            Task::Push => PaperTask {
+                heading: "Pushing (§VII-A)",
+                figs: (6, 7, 8, 9, 10),
+                table: "II",
+                seconds: (2806, 130, 3265, 6201),
+                r_goal: -0.011,
+            },
+            Task::PickPlace => PaperTask {
+                heading: "Pick-and-place (§VII-B)",
+                figs: (11, 12, 13, 14, 15),
+                table: "III",
+                seconds: (2526, 481, 3887, 6894),
+                r_goal: -0.018,
+            },
+        }
+    }
+}
+
 /// Runs one task into `out/<task>/` and returns its report section.
 fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool) -> Result<String, String> {
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
@@ -160,8 +194,9 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let dir = out.join(&name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
     let mut md = String::new();
-    let (fig_demo, fig_before, fig_after, fig_map, fig_curve, table) =
-        if name == "push" { (6, 7, 8, 9, 10, "II") } else { (11, 12, 13, 14, 15, "III") };
+    let paper = PaperTask::of(scene.meta.task);
+    let (fig_demo, fig_before, fig_after, fig_map, fig_curve) = paper.figs;
+    let table = paper.table;
     // An interrupted earlier run left an RL checkpoint: continue it with the demonstration and
     // SL model it started from (kept on disk), instead of making new ones.
     let run_dir = dir.join("rl");
@@ -225,7 +260,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let sum = &main_run.sum;
     // Report section.
     let l = &scene.learning;
-    let _ = writeln!(md, "## {} \n", if name == "push" { "Pushing (§VII-A)" } else { "Pick-and-place (§VII-B)" });
+    let _ = writeln!(md, "## {} \n", paper.heading);
     let _ = writeln!(md, "| | this run | paper |\n|---|---|---|");
     let _ = writeln!(md, "| demonstration (Fig. {fig_demo}) | ![]({name}/demo-strip.png) {} steps | 100 images |", demo.len());
     let _ = writeln!(
@@ -297,7 +332,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     }
     md.push('\n');
     let t = sum.timing;
-    let (pp, pb, ps, pt) = if name == "push" { (2806, 130, 3265, 6201) } else { (2526, 481, 3887, 6894) };
+    let (pp, pb, ps, pt) = paper.seconds;
     let _ = writeln!(
         md,
         "Table {table} (seconds per RL run):\n\n| | this run | paper |\n|---|---:|---:|\n| PCA | {:.1} | {pp} |\n| BPM | {:.1} | {pb} |\n| dynamics simulation and others | {:.1} | {ps} |\n| total | {:.1} | {pt} |\n",
@@ -321,7 +356,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         l.sigma_goal,
         l.c,
         l.r_goal,
-        if name == "push" { -0.011 } else { -0.018 },
+        paper.r_goal,
         l.r_fail,
         l.t_max
     );

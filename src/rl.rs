@@ -16,10 +16,10 @@ use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rayon::prelude::*;
 use safetensors::tensor::{Dtype, SafeTensors, TensorView};
-use vt_core::{PoseBatch, Slot, StageClock, derive_seed};
+use vt_core::{Reset, ResetPlan, Slot, SlotReset, StageClock, derive_seed};
 use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, step_sigma};
-use vt_learning::{Episode, EpisodeStatus, LastReward, TargetParams, Trajectory, episode_targets};
-use vt_physics::{Cube, CubeStart, CubeState, Hand, HandCommand, HandState, PhysicsHealth, PhysicsModel, PhysicsWorlds};
+use vt_learning::{Episode, EpisodeStatus, NextExploration, TargetParams, Trajectory, episode_targets};
+use vt_physics::CubeStart;
 use vt_policy::{Agent, Policies, Policy, TrainSet, Trainer};
 
 use crate::learn::{build_agent_app, play, teaching_signals};
@@ -57,8 +57,8 @@ pub struct EpisodeLog {
     pub ret: f32,
     /// Actions taken.
     pub steps: usize,
-    /// 0 goal, 1 time limit, 2 aborted.
-    pub end: u8,
+    /// How it ended.
+    pub end: EpisodeEnd,
     /// r_max of the episode.
     pub r_max: f32,
     /// σ (eq. 15) used.
@@ -67,6 +67,55 @@ pub struct EpisodeLog {
     pub sigma_e: f32,
     /// Wall time of the whole round, seconds.
     pub wall: f32,
+}
+
+/// How a logged episode ended: the `end` column of `learner-K.csv`.
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub enum EpisodeEnd {
+    /// The view-based goal (r ≥ r_goal).
+    Goal,
+    /// t_max actions without the goal.
+    TimeLimit,
+    /// A physics fault (or anything but the two above).
+    Aborted,
+}
+
+impl EpisodeEnd {
+    /// Every end, in the order of their checkpoint codes.
+    pub const ALL: [EpisodeEnd; 3] = [EpisodeEnd::Goal, EpisodeEnd::TimeLimit, EpisodeEnd::Aborted];
+
+    /// The end of a finished episode's status.
+    pub fn of(status: EpisodeStatus) -> EpisodeEnd {
+        match status {
+            EpisodeStatus::Goal => EpisodeEnd::Goal,
+            EpisodeStatus::TimeLimit => EpisodeEnd::TimeLimit,
+            _ => EpisodeEnd::Aborted,
+        }
+    }
+
+    /// Name in CSV files (as [`EpisodeStatus::name`]).
+    pub fn name(self) -> &'static str {
+        match self {
+            EpisodeEnd::Goal => "goal",
+            EpisodeEnd::TimeLimit => "time_limit",
+            EpisodeEnd::Aborted => "aborted",
+        }
+    }
+
+    /// Parses [`EpisodeEnd::name`].
+    pub fn parse(s: &str) -> Option<EpisodeEnd> {
+        EpisodeEnd::ALL.into_iter().find(|e| e.name() == s)
+    }
+
+    /// The number a checkpoint's `log` tensor stores (its index in [`EpisodeEnd::ALL`]).
+    pub fn code(self) -> f32 {
+        EpisodeEnd::ALL.iter().position(|e| *e == self).unwrap_or(2) as f32
+    }
+
+    /// The end of a stored [`EpisodeEnd::code`].
+    pub fn from_code(c: f32) -> Option<EpisodeEnd> {
+        EpisodeEnd::ALL.into_iter().find(|e| e.code() == c)
+    }
 }
 
 /// A learner's state between episodes.
@@ -144,7 +193,7 @@ impl Run {
 fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
     let l = &scene.learning;
     let starts = vec![run.config.start; run.learners.len()];
-    reset_slots(app, scene, &starts, |s| {
+    reset_slots(app, &starts, |s| {
         let lr = &run.learners[s];
         if lr.stopped.is_some() {
             return None;
@@ -156,58 +205,23 @@ fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
     });
 }
 
-/// Puts the episode of every slot `s` back at `starts[s]`: a fresh physics world, the hand,
-/// cube, agent, episode, trajectory and reward components reset, and the first view rendered
-/// and projected. `explore(s)` gives the slot's exploration for the new episode, or `None` for
-/// a slot that must not run (its learner was stopped). Shared by the paper's RL loop and the
-/// view-based self-imitation learner ([`crate::sil`]).
-pub(crate) fn reset_slots(app: &mut App, scene: &Scene, starts: &[CubeStart], mut explore: impl FnMut(usize) -> Option<Exploration>) {
-    let _ = scene;
-    let k = starts.len();
+/// Puts the episode of every slot `s` back at `starts[s]` through the plugins' [`Reset`]
+/// schedule: a fresh physics world, the hand, cube, agent, episode, trajectory and reward
+/// components reset, and the first view rendered and projected. `explore(s)` gives the slot's
+/// exploration for the new episode, or `None` for a slot that must not run (its learner was
+/// stopped: [`SlotReset::Idle`]). Shared by the paper's RL loop and the view-based
+/// self-imitation learner ([`crate::sil`]).
+pub fn reset_slots(app: &mut App, starts: &[CubeStart], mut explore: impl FnMut(usize) -> Option<Exploration>) {
+    let (mut plan, mut next) = (Vec::with_capacity(starts.len()), Vec::with_capacity(starts.len()));
+    for (s, start) in starts.iter().enumerate() {
+        let e = explore(s);
+        plan.push(if e.is_some() { SlotReset::Start(*start) } else { SlotReset::Idle(*start) });
+        next.push(e);
+    }
     let world = app.world_mut();
-    {
-        let cfg = world.resource::<PhysicsModel>().config.clone();
-        world.resource_scope(|world, mut worlds: Mut<PhysicsWorlds>| {
-            let mut poses = world.resource_mut::<PoseBatch>();
-            for (s, start) in starts.iter().enumerate() {
-                vt_physics::reset_world(&mut worlds, &mut poses, &cfg, s, *start);
-            }
-        });
-        let worlds = world.resource::<PhysicsWorlds>();
-        let mut hands = Vec::new();
-        for s in 0..k {
-            hands.push((vt_physics::world::read_hand_dofs(&worlds.0[s]), vt_physics::world::cube_pose(&worlds.0[s])));
-        }
-        let mut q = world.query_filtered::<(&Slot, &mut HandState, &mut HandCommand, &mut PhysicsHealth), With<Hand>>();
-        for (slot, mut h, mut c, mut health) in q.iter_mut(world) {
-            *h = HandState { dof: hands[slot.index()].0, target: cfg.hand.initial };
-            *c = HandCommand::default();
-            *health = PhysicsHealth::default();
-        }
-        let mut q = world.query_filtered::<(&Slot, &mut CubeState), With<Cube>>();
-        for (slot, mut c) in q.iter_mut(world) {
-            c.pose = hands[slot.index()].1;
-        }
-    }
-    let mut q = world.query::<(&Slot, &mut Agent, &mut Episode, &mut Trajectory, &mut LastReward, &mut Exploration)>();
-    for (slot, mut agent, mut ep, mut traj, mut last, mut ex) in q.iter_mut(world) {
-        let s = slot.index();
-        agent.reset();
-        traj.clear();
-        *last = LastReward::default();
-        match explore(s) {
-            Some(e) => {
-                *ep = Episode::default();
-                *ex = e;
-            }
-            None => {
-                agent.active = false;
-                ep.status = EpisodeStatus::Aborted("learner stopped");
-            }
-        }
-    }
-    let _ = world.run_system_cached(vt_camera::render_views);
-    let _ = world.run_system_cached(vt_pca::project_frames);
+    world.insert_resource(ResetPlan(plan));
+    world.insert_resource(NextExploration(next));
+    world.run_schedule(Reset);
 }
 
 /// A retraining loss above this stops the learner: targets are normalised (actions in key
@@ -311,11 +325,7 @@ pub fn run_rl_until(
             } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
                 learner.stopped = Some(format!("retraining loss exploded to {c:.3e} after episode {n} (limit {LOSS_LIMIT:e})"));
             }
-            let end = match ep.status {
-                EpisodeStatus::Goal => 0,
-                EpisodeStatus::TimeLimit => 1,
-                _ => 2,
-            };
+            let end = EpisodeEnd::of(ep.status);
             learner.r_max_prev = ep.r_max;
             learner.log.push(EpisodeLog {
                 episode: n,
@@ -351,7 +361,7 @@ pub fn run_rl_until(
 
 /// An agent world for learners: `build_agent_app` with a stage clock and an [`Exploration`] on
 /// every agent (set anew at each episode's reset). Shared by both RL learners.
-pub(crate) fn learner_world(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
+pub fn learner_world(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
     let mut app = build_agent_app(scene, model, policies, starts, nets);
     app.insert_resource(StageClock::default());
     let world = app.world_mut();
@@ -406,7 +416,7 @@ pub fn save_checkpoint(run: &Run, dir: &Path) -> Result<(), String> {
         let log: Vec<f32> = l
             .log
             .iter()
-            .flat_map(|e| [e.episode as f32, e.ret, e.steps as f32, e.end as f32, e.r_max, e.sigma, e.sigma_e, e.wall])
+            .flat_map(|e| [e.episode as f32, e.ret, e.steps as f32, e.end.code(), e.r_max, e.sigma, e.sigma_e, e.wall])
             .collect();
         bufs.push((format!("{k}/log"), vec![l.log.len(), 8], fb(&log)));
         bufs.push((format!("{k}/r_max_prev"), vec![1], fb(&[l.r_max_prev])));
@@ -423,7 +433,7 @@ pub fn save_checkpoint(run: &Run, dir: &Path) -> Result<(), String> {
     meta.insert("learners".to_string(), c.learners.to_string());
     meta.insert("seed".to_string(), c.seed.to_string());
     meta.insert("start".to_string(), format!("{},{},{}", c.start.x, c.start.y, c.start.yaw));
-    meta.insert("schedule".to_string(), format!("{:?}", c.schedule));
+    meta.insert("schedule".to_string(), c.schedule.name().to_string());
     meta.insert("checkpoint_every".to_string(), c.checkpoint_every.to_string());
     for (k, l) in run.learners.iter().enumerate() {
         if let Some(s) = &l.stopped {
@@ -448,11 +458,9 @@ pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
     if s.len() != 3 {
         return Err(err("metadata `start` is not x,y,yaw".into()));
     }
-    let schedule = match get("schedule")?.as_str() {
-        "Normalised" => EpisodeNoiseSchedule::Normalised,
-        "Printed" => EpisodeNoiseSchedule::Printed,
-        o => return Err(err(format!("metadata `schedule` is `{o}`"))),
-    };
+    let schedule = get("schedule").and_then(|o| {
+        EpisodeNoiseSchedule::parse(&o).ok_or_else(|| err(format!("metadata `schedule` is `{o}`, not `normalised` or `printed`")))
+    })?;
     let config = RlConfig {
         episodes: num("episodes")? as usize,
         learners: num("learners")? as usize,
@@ -486,17 +494,20 @@ pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
         let log = floats(&format!("{k}/log"), usize::MAX)?;
         l.log = log
             .chunks_exact(8)
-            .map(|c| EpisodeLog {
-                episode: c[0] as usize,
-                ret: c[1],
-                steps: c[2] as usize,
-                end: c[3] as u8,
-                r_max: c[4],
-                sigma: c[5],
-                sigma_e: c[6],
-                wall: c[7],
+            .map(|c| {
+                let end = EpisodeEnd::from_code(c[3]).ok_or_else(|| err(format!("tensor `{k}/log` holds the end code {}", c[3])))?;
+                Ok(EpisodeLog {
+                    episode: c[0] as usize,
+                    ret: c[1],
+                    steps: c[2] as usize,
+                    end,
+                    r_max: c[4],
+                    sigma: c[5],
+                    sigma_e: c[6],
+                    wall: c[7],
+                })
             })
-            .collect();
+            .collect::<Result<_, String>>()?;
         l.stopped = meta.get(&format!("{k}/stopped")).cloned();
     }
     let t = floats("timing", 4)?;

@@ -200,9 +200,6 @@ pub fn write_run(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerRe
 /// The header of `learner-K.csv`.
 pub const LEARNER_CSV_HEADER: &str = "episode,start_x,start_y,start_yaw,return,steps,end,r_max,sigma,sigma_e,wall_s";
 
-/// The names of [`EpisodeLog::end`] in `learner-K.csv`.
-pub const END_NAMES: [&str; 3] = ["goal", "time_limit", "aborted"];
-
 /// Per learner: judges its network ([`Judged`]) and writes `learner-K.model` and
 /// `learner-K.csv`, K its global index (`f.first_learner` + its place in `learners`).
 pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[LearnerResult], f: &RunFacts) -> Result<Vec<Judged>, String> {
@@ -227,7 +224,7 @@ pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[Lear
         let mut csv = format!("{LEARNER_CSV_HEADER}\n");
         for (j, e) in l.log.iter().enumerate() {
             let s = l.starts.map_or(f.start, |s| s[j]);
-            let end = END_NAMES[e.end.min(2) as usize];
+            let end = e.end.name();
             let _ = writeln!(
                 csv,
                 "{},{},{},{},{},{},{end},{},{},{},{}",

@@ -29,8 +29,8 @@ use vt_physics::CubeStart;
 
 use crate::eval::{Cell, Grid};
 use crate::model::{Model, bytes_hash};
-use crate::rl::{EpisodeLog, Timing};
-use crate::run_report::{END_NAMES, Judged, LEARNER_CSV_HEADER, LearnerLog, RlSummary, RunFacts};
+use crate::rl::{EpisodeEnd, EpisodeLog, Timing};
+use crate::run_report::{Judged, LEARNER_CSV_HEADER, LearnerLog, RlSummary, RunFacts};
 use crate::scene::{Scene, SecondAxis};
 
 /// Shard `index` of `count` (0-based: `--shard 0/4` … `--shard 3/4`, as Slurm's
@@ -443,18 +443,12 @@ pub fn read_learner_csv(path: &Path) -> Result<(Vec<EpisodeLog>, Vec<CubeStart>)
         }
         let f = |k: usize| c[k].parse::<f32>().map_err(|e| format!("{} `{}`: {e}", at(k), c[k]));
         let u = |k: usize| c[k].parse::<usize>().map_err(|e| format!("{} `{}`: {e}", at(k), c[k]));
-        let end = END_NAMES.iter().position(|e| *e == c[6]).ok_or_else(|| format!("{} `{}`: not one of {END_NAMES:?}", at(6), c[6]))?;
+        let end = EpisodeEnd::parse(c[6]).ok_or_else(|| {
+            let names: Vec<&str> = EpisodeEnd::ALL.iter().map(|e| e.name()).collect();
+            format!("{} `{}`: not one of {}", at(6), c[6], names.join(", "))
+        })?;
         starts.push(CubeStart { x: f(1)?, y: f(2)?, yaw: f(3)? });
-        log.push(EpisodeLog {
-            episode: u(0)?,
-            ret: f(4)?,
-            steps: u(5)?,
-            end: end as u8,
-            r_max: f(7)?,
-            sigma: f(8)?,
-            sigma_e: f(9)?,
-            wall: f(10)?,
-        });
+        log.push(EpisodeLog { episode: u(0)?, ret: f(4)?, steps: u(5)?, end, r_max: f(7)?, sigma: f(8)?, sigma_e: f(9)?, wall: f(10)? });
     }
     Ok((log, starts))
 }

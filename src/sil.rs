@@ -58,7 +58,7 @@ use crate::demo::Demo;
 use crate::eval::Grid;
 use crate::learn::{build_agent_app, teaching_signals};
 use crate::model::Model;
-use crate::rl::{EpisodeLog, LOSS_LIMIT, Timing};
+use crate::rl::{EpisodeEnd, EpisodeLog, LOSS_LIMIT, Timing};
 use crate::scene::{Scene, SecondAxis};
 
 /// Seed streams of this learner (with an index added), apart from [`crate::rl`]'s.
@@ -486,7 +486,7 @@ pub fn run_sil(
         let cells: Vec<usize> = starts.iter().map(|s| cfg.cell_of(*s)).collect();
         // Eqs. (15)–(16) per start cell: the previous episode from the same cell decides σ.
         let mut sig = vec![(0f32, 0f32); slots];
-        crate::rl::reset_slots(&mut app, scene, &starts, |s| {
+        crate::rl::reset_slots(&mut app, &starts, |s| {
             let lr = &run.learners[s / e];
             if lr.stopped.is_some() || s % e >= live {
                 return None;
@@ -605,11 +605,7 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             episode: n * cfg.per_round.max(1) + j,
             ret: ep.ret,
             steps: ep.actions,
-            end: match ep.status {
-                EpisodeStatus::Goal => 0,
-                EpisodeStatus::TimeLimit => 1,
-                _ => 2,
-            },
+            end: EpisodeEnd::of(ep.status),
             r_max: ep.r_max,
             sigma: f.sigma.0,
             sigma_e: f.sigma.1,
@@ -663,7 +659,7 @@ pub fn refit_on_views(
     let mut app = build_agent_app(scene, model, vec![model.policy.clone()], &starts, &vec![0; episodes]);
     let l = &scene.learning;
     let a = model.policy.n_act();
-    crate::rl::reset_slots(&mut app, scene, &starts, |s| {
+    crate::rl::reset_slots(&mut app, &starts, |s| {
         let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, VIEWS + 1 + s as u64));
         Some(Exploration::start(l.sigma_normal, l.c, a, rng).with_period(l.episode_noise_period))
     });

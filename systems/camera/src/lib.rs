@@ -2,8 +2,9 @@
 //! 256 × 256 8-bit grayscale view (paper §IV), written into one contiguous [`FrameBatch`].
 //!
 //! Owns: [`FrameBatch`] (all episodes' images, row `slot`), the camera entities, the camera
-//! intrinsics. Reads: [`vt_core::PoseBatch`] and [`vt_core::SceneShapes`]. Must not touch the
-//! physics. The batch is contiguous because the PCA projection (eq. 1) consumes it as one
+//! intrinsics; draws every tick ([`render_views`]) and the first view of a reset episode
+//! ([`render_reset_views`] in [`vt_core::Reset`]). Reads: [`vt_core::PoseBatch`] and
+//! [`vt_core::SceneShapes`]. Must not touch the physics. The batch is contiguous because the PCA projection (eq. 1) consumes it as one
 //! `[B × N_pixel]` matrix; rendering runs in parallel over its rows with rayon, each thread
 //! reusing one depth buffer, so a frame allocates nothing after warm-up.
 
@@ -202,7 +203,8 @@ impl Plugin for CameraPlugin {
         }
         app.insert_resource(CameraModel { config: self.config.clone(), intrinsics })
             .insert_resource(frames)
-            .add_systems(Update, render_views.in_set(SimSet::Render));
+            .add_systems(Update, render_views.in_set(SimSet::Render))
+            .add_systems(vt_core::Reset, render_reset_views.in_set(SimSet::Render));
         let world = app.world_mut();
         let _ = world.run_system_cached(render_views);
     }
@@ -287,6 +289,22 @@ pub fn render_views(
         }),
     }
     if let Some(mut c) = clock {
+        c.render += t0.elapsed().as_secs_f64();
+    }
+}
+
+/// The camera's part of [`vt_core::Reset`]: draws the first view of every slot the
+/// [`vt_core::ResetPlan`] resets (the others keep their frames), the pixels [`render_views`]
+/// would draw for the same poses. Timed into [`vt_core::StageClock::render`].
+pub fn render_reset_views(world: &mut World) {
+    let t0 = std::time::Instant::now();
+    let slots: Vec<bool> = {
+        let plan = world.resource::<vt_core::ResetPlan>();
+        let f = world.resource::<FrameBatch>();
+        (0..f.pixels.len() / f.frame_len().max(1)).map(|s| plan.resets(s)).collect()
+    };
+    render_slots(world, &slots);
+    if let Some(mut c) = world.get_resource_mut::<vt_core::StageClock>() {
         c.render += t0.elapsed().as_secs_f64();
     }
 }

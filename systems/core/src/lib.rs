@@ -31,16 +31,85 @@ pub enum SimSet {
     Learn,
 }
 
-/// Root plugin: chains [`SimSet`] in `Update` so that one `App::update()` is one control step.
+/// The schedule that starts episodes afresh between ticks. A driver writes [`ResetPlan`] and
+/// runs it (`app.world_mut().run_schedule(Reset)`); its stages are [`SimSet`]'s, chained as in
+/// `Update`, and each plugin puts into it the reset of what it owns: physics rebuilds the
+/// slot's world and its hand and cube components (in [`SimSet::StepPhysics`]), the camera draws
+/// the first view ([`SimSet::Render`]), pca projects it ([`SimSet::Project`]), learning clears
+/// the reward memory ([`SimSet::Reward`]), policy the agent ([`SimSet::Act`]), learning the
+/// episode, trajectory and exploration ([`SimSet::Learn`]). No code outside a plugin touches
+/// its components to reset them.
+#[derive(bevy_ecs::schedule::ScheduleLabel, Debug, Clone, Copy, PartialEq, Eq, Hash)]
+pub struct Reset;
+
+/// Where an episode's cube starts: x, y on the table (m) and yaw (rad).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CubeStart {
+    /// x of the cube centre, metres.
+    pub x: f32,
+    /// y of the cube centre, metres.
+    pub y: f32,
+    /// Yaw about z, radians.
+    pub yaw: f32,
+}
+
+/// What the next [`Reset`] does with one slot.
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum SlotReset {
+    /// Left as it is (its world, frame and agent go on).
+    #[default]
+    Keep,
+    /// A new episode with the cube at this start.
+    Start(CubeStart),
+    /// The world is put back at this start, but no agent acts in it (the slot of a learner
+    /// that was stopped): its episode is [`SlotReset::Idle`] until the next reset.
+    Idle(CubeStart),
+}
+
+/// The per-slot input of the [`Reset`] schedule (one entry per slot; missing entries keep).
+#[derive(Resource, Debug, Clone, Default, PartialEq)]
+pub struct ResetPlan(pub Vec<SlotReset>);
+
+impl ResetPlan {
+    /// Every slot starts a new episode at `starts[slot]`.
+    pub fn start_all(starts: &[CubeStart]) -> ResetPlan {
+        ResetPlan(starts.iter().map(|s| SlotReset::Start(*s)).collect())
+    }
+
+    /// What happens to `slot`.
+    pub fn get(&self, slot: usize) -> SlotReset {
+        self.0.get(slot).copied().unwrap_or_default()
+    }
+
+    /// The cube start of `slot` if it is reset (started or idle).
+    pub fn start(&self, slot: usize) -> Option<CubeStart> {
+        match self.get(slot) {
+            SlotReset::Keep => None,
+            SlotReset::Start(s) | SlotReset::Idle(s) => Some(s),
+        }
+    }
+
+    /// Whether `slot` is reset (started or idle).
+    pub fn resets(&self, slot: usize) -> bool {
+        self.start(slot).is_some()
+    }
+
+    /// Whether every one of `n` slots is reset.
+    pub fn resets_all(&self, n: usize) -> bool {
+        (0..n).all(|s| self.resets(s))
+    }
+}
+
+/// Root plugin: chains [`SimSet`] in `Update` so that one `App::update()` is one control step,
+/// and the same stages in [`Reset`].
 pub struct CorePlugin;
 
 impl Plugin for CorePlugin {
     fn build(&self, app: &mut App) {
-        app.configure_sets(
-            Update,
-            (SimSet::ApplyActions, SimSet::StepPhysics, SimSet::Render, SimSet::Project, SimSet::Reward, SimSet::Act, SimSet::Learn)
-                .chain(),
-        );
+        let stages = || {
+            (SimSet::ApplyActions, SimSet::StepPhysics, SimSet::Render, SimSet::Project, SimSet::Reward, SimSet::Act, SimSet::Learn).chain()
+        };
+        app.configure_sets(Update, stages()).configure_sets(Reset, stages()).init_resource::<ResetPlan>();
     }
 }
 

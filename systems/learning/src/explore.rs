@@ -29,6 +29,22 @@ pub enum EpisodeNoiseSchedule {
     Printed,
 }
 
+impl EpisodeNoiseSchedule {
+    /// Name on the command line (`--schedule`) and in checkpoints.
+    pub fn name(self) -> &'static str {
+        match self {
+            EpisodeNoiseSchedule::Normalised => "normalised",
+            EpisodeNoiseSchedule::Printed => "printed",
+        }
+    }
+
+    /// Parses [`EpisodeNoiseSchedule::name`] in any case (checkpoints before 2026-12-16 wrote
+    /// `Normalised`, `Printed`).
+    pub fn parse(s: &str) -> Option<EpisodeNoiseSchedule> {
+        [EpisodeNoiseSchedule::Normalised, EpisodeNoiseSchedule::Printed].into_iter().find(|e| e.name().eq_ignore_ascii_case(s))
+    }
+}
+
 /// Eq. (15): σ_i = σ_normal while the previous episode's r_max < r_goal, else σ_goal.
 pub fn step_sigma(r_max_prev: f32, r_goal: f32, sigma_normal: f32, sigma_goal: f32) -> f32 {
     if r_max_prev >= r_goal { sigma_goal } else { sigma_normal }

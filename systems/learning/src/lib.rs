@@ -55,6 +55,9 @@ pub enum EpisodeStatus {
     TimeLimit,
     /// The physics went bad; the reason.
     Aborted(&'static str),
+    /// No agent acts in this slot until the next reset (the slot of a stopped learner,
+    /// [`vt_core::SlotReset::Idle`]).
+    Idle,
 }
 
 impl EpisodeStatus {
@@ -65,6 +68,7 @@ impl EpisodeStatus {
             EpisodeStatus::Goal => "goal",
             EpisodeStatus::TimeLimit => "time_limit",
             EpisodeStatus::Aborted(_) => "aborted",
+            EpisodeStatus::Idle => "idle",
         }
     }
 }
@@ -151,14 +155,46 @@ pub struct LearningPlugin {
 
 impl Plugin for LearningPlugin {
     fn build(&self, app: &mut App) {
-        app.insert_resource(self.reward.clone()).init_resource::<ImageDistances>().add_systems(
-            Update,
-            (
-                compute_rewards.in_set(SimSet::Reward),
-                explore::explore_actions.in_set(SimSet::Act).after(vt_policy::act_policies),
-                record_steps.in_set(SimSet::Learn),
-            ),
-        );
+        app.insert_resource(self.reward.clone())
+            .init_resource::<ImageDistances>()
+            .init_resource::<NextExploration>()
+            .add_systems(
+                Update,
+                (
+                    compute_rewards.in_set(SimSet::Reward),
+                    explore::explore_actions.in_set(SimSet::Act).after(vt_policy::act_policies),
+                    record_steps.in_set(SimSet::Learn),
+                ),
+            )
+            .add_systems(vt_core::Reset, reset_episodes.in_set(SimSet::Learn));
+    }
+}
+
+/// The exploration each slot's next episode starts with (eqs. 6–10), taken by [`reset_episodes`]
+/// at the next [`vt_core::Reset`]; `None` (or a missing entry) keeps the agent's current one.
+#[derive(Resource, Debug, Default)]
+pub struct NextExploration(pub Vec<Option<explore::Exploration>>);
+
+/// The learning plugin's part of [`vt_core::Reset`]: for every slot the
+/// [`vt_core::ResetPlan`] resets, a fresh [`Episode`] (or [`EpisodeStatus::Idle`]), an empty
+/// [`Trajectory`], no [`LastReward`], and the [`NextExploration`] given for it.
+pub fn reset_episodes(
+    plan: Res<vt_core::ResetPlan>,
+    mut next: ResMut<NextExploration>,
+    mut agents: Query<(&Slot, &mut Episode, &mut Trajectory, &mut LastReward, Option<&mut explore::Exploration>)>,
+) {
+    for (slot, mut ep, mut traj, mut last, ex) in &mut agents {
+        let s = slot.index();
+        *ep = match plan.get(s) {
+            vt_core::SlotReset::Keep => continue,
+            vt_core::SlotReset::Start(_) => Episode::default(),
+            vt_core::SlotReset::Idle(_) => Episode { status: EpisodeStatus::Idle, ..Episode::default() },
+        };
+        traj.clear();
+        *last = LastReward::default();
+        if let (Some(mut ex), Some(e)) = (ex, next.0.get_mut(s).and_then(Option::take)) {
+            *ex = e;
+        }
     }
 }
 

@@ -458,7 +458,9 @@ impl Plugin for PcaPlugin {
         let m = self.model.clone();
         app.insert_resource(ScoreBatch { n_pc: m.n_pc, scores: vec![0.0; n * m.n_pc], scratch: m.scratch(n) })
             .insert_resource(m)
-            .add_systems(Update, project_frames.in_set(SimSet::Project));
+            .add_systems(Update, project_frames.in_set(SimSet::Project))
+            // A reset episode's first view is projected like every other (vt_core::Reset).
+            .add_systems(vt_core::Reset, project_frames.in_set(SimSet::Project));
         let _ = app.world_mut().run_system_cached(project_frames);
     }
 }

@@ -2,7 +2,8 @@
 //!
 //! Owns: [`PhysicsWorlds`] (slot-indexed rapier worlds), the hand and cube entities and their
 //! plain-data components ([`HandState`], [`HandCommand`], [`CubeState`], [`PhysicsHealth`]),
-//! and the physics rows of [`vt_core::PoseBatch`]. Must not touch: images, PCA, networks.
+//! and the physics rows of [`vt_core::PoseBatch`], from spawning through every episode reset
+//! ([`reset_episodes`] in [`vt_core::Reset`]). Must not touch: images, PCA, networks.
 //!
 //! The rapier worlds live in a slot-indexed `Vec` rather than inside components so that the
 //! step runs as one rayon `par_iter_mut` over contiguous memory with no per-step allocation and
@@ -18,7 +19,7 @@ pub mod world;
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
-use vt_core::{N_DOF, Pose, PoseBatch, SimSet, Slot};
+use vt_core::{N_DOF, Pose, PoseBatch, ResetPlan, SimSet, Slot};
 
 pub use config::{ConfigError, CubeConfig, HandConfig, HandGeometry, HandModel, KinematicConfig, PhysicsConfig, SimConfig, TableConfig};
 pub use world::{CubeStart, EpisodeWorld, SHAPES_PER_EPISODE};
@@ -112,7 +113,8 @@ impl Plugin for PhysicsPlugin {
                     (apply_hand_commands, write_motor_targets).chain().in_set(SimSet::ApplyActions),
                     (step_physics_worlds, sync_physics_state).chain().in_set(SimSet::StepPhysics),
                 ),
-            );
+            )
+            .add_systems(vt_core::Reset, reset_episodes.in_set(SimSet::StepPhysics));
     }
 }
 
@@ -184,32 +186,40 @@ pub fn sync_physics_state(
 
 /// Puts episode `slot` back at its start: a fresh rapier world with the cube at `start` and the
 /// hand at its initial DOFs, and the slot's pose row rewritten. The hand and cube components
-/// are reset by [`reset_episode_components`].
+/// are reset by [`reset_episodes`], which calls this for every slot of the [`ResetPlan`].
 pub fn reset_world(worlds: &mut PhysicsWorlds, poses: &mut PoseBatch, cfg: &PhysicsConfig, slot: usize, start: CubeStart) {
     worlds.0[slot] = world::build_episode_world(cfg, start, cfg.hand.initial);
     let n = poses.shapes_per_episode;
     world::write_poses(&worlds.0[slot], &mut poses.poses[slot * n..(slot + 1) * n]);
 }
 
-/// Resets the hand and cube components of every slot whose world was rebuilt (`slots[i]`
-/// true), from the worlds.
-#[allow(clippy::type_complexity)]
-pub fn reset_episode_components(
-    worlds: &PhysicsWorlds,
-    cfg: &PhysicsConfig,
-    slots: &[bool],
-    hands: &mut Query<(&Slot, &mut HandState, &mut HandCommand, &mut PhysicsHealth), With<Hand>>,
-    cubes: &mut Query<(&Slot, &mut CubeState), With<Cube>>,
+/// The physics plugin's part of [`vt_core::Reset`]: every slot the [`ResetPlan`] resets gets a
+/// fresh rapier world at its cube start with the hand at its initial DOFs ([`reset_world`]), and
+/// its hand and cube components are read back from that world (targets at the initial DOFs, no
+/// command, no fault).
+pub fn reset_episodes(
+    plan: Res<ResetPlan>,
+    model: Res<PhysicsModel>,
+    mut worlds: ResMut<PhysicsWorlds>,
+    mut poses: ResMut<PoseBatch>,
+    mut hands: Query<(&Slot, &mut HandState, &mut HandCommand, &mut PhysicsHealth), With<Hand>>,
+    mut cubes: Query<(&Slot, &mut CubeState), With<Cube>>,
 ) {
-    for (slot, mut h, mut c, mut health) in hands.iter_mut() {
-        if slots[slot.index()] {
+    let cfg = &model.config;
+    for s in 0..worlds.0.len() {
+        if let Some(start) = plan.start(s) {
+            reset_world(&mut worlds, &mut poses, cfg, s, start);
+        }
+    }
+    for (slot, mut h, mut c, mut health) in &mut hands {
+        if plan.resets(slot.index()) {
             *h = HandState { dof: world::read_hand_dofs(&worlds.0[slot.index()]), target: cfg.hand.initial };
             *c = HandCommand::default();
             *health = PhysicsHealth::default();
         }
     }
-    for (slot, mut cube) in cubes.iter_mut() {
-        if slots[slot.index()] {
+    for (slot, mut cube) in &mut cubes {
+        if plan.resets(slot.index()) {
             cube.pose = world::cube_pose(&worlds.0[slot.index()]);
         }
     }

@@ -33,16 +33,7 @@ pub const CUBE_SHAPE: usize = 1;
 /// Pose-row index of the palm.
 pub const PALM_SHAPE: usize = 2;
 
-/// Where an episode's cube starts: x, y on the table (m) and yaw (rad).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct CubeStart {
-    /// x of the cube centre, metres.
-    pub x: f32,
-    /// y of the cube centre, metres.
-    pub y: f32,
-    /// Yaw about z, radians.
-    pub yaw: f32,
-}
+pub use vt_core::CubeStart;
 
 /// Rapier handles of the hand's bodies (both hand models).
 #[derive(Debug, Clone, Copy)]

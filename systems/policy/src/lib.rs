@@ -148,21 +148,40 @@ impl Agent {
         }
     }
 
-    /// Back to the start of an episode.
+    /// Back to the start of an episode: every field as [`Agent::new`] leaves it.
     pub fn reset(&mut self) {
         self.prev_action = [0.0; N_DOF];
         self.action.iter_mut().for_each(|a| *a = 0.0);
+        self.input.iter_mut().for_each(|x| *x = 0.0);
         self.value = 0.0;
         self.active = true;
     }
 }
 
-/// Adds [`act_policies`] in [`SimSet::Act`].
+/// Adds [`act_policies`] in [`SimSet::Act`] and [`reset_agents`] in the reset schedule.
 pub struct PolicyPlugin;
 
 impl Plugin for PolicyPlugin {
     fn build(&self, app: &mut App) {
-        app.init_resource::<Policies>().add_systems(Update, act_policies.in_set(SimSet::Act));
+        app.init_resource::<Policies>()
+            .add_systems(Update, act_policies.in_set(SimSet::Act))
+            .add_systems(vt_core::Reset, reset_agents.in_set(SimSet::Act));
+    }
+}
+
+/// The policy plugin's part of [`vt_core::Reset`]: every agent whose slot the
+/// [`vt_core::ResetPlan`] resets is back at the start of an episode ([`Agent::reset`]); on an
+/// idle slot it does not act.
+pub fn reset_agents(plan: Res<vt_core::ResetPlan>, mut agents: Query<(&Slot, &mut Agent)>) {
+    for (slot, mut agent) in &mut agents {
+        match plan.get(slot.index()) {
+            vt_core::SlotReset::Keep => {}
+            vt_core::SlotReset::Start(_) => agent.reset(),
+            vt_core::SlotReset::Idle(_) => {
+                agent.reset();
+                agent.active = false;
+            }
+        }
     }
 }
 
