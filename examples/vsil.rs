@@ -91,7 +91,7 @@ fn main() -> Result<(), String> {
                 .iter()
                 .map(|l| {
                     let tail = &l.log[l.log.len().saturating_sub(5 * r.config.per_round)..];
-                    format!("{}/{}", tail.iter().filter(|e| e.end == 0).count(), l.kept_episodes())
+                    format!("{}/{}", tail.iter().filter(|e| e.end == viewteach::rl::EpisodeEnd::Goal).count(), l.kept_episodes())
                 })
                 .collect();
             eprintln!("round {} ({:.0}s): goals in last 5 rounds/kept {}", r.rounds, t1.elapsed().as_secs_f32(), goals.join(" "));

@@ -24,14 +24,21 @@ pub fn first_success_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
 
 /// r_goal calibrated from a demonstration: the reward (eq. 14) at the first record from which
 /// the task's true-state success holds for the rest of the demonstration (pushing: the cube
-/// within the goal tolerance; pick-and-place: also resting on the table with the hand open), so
+/// within the goal tolerance; pick-and-place: also lifted, resting on the table with the hand
+/// open: [`crate::success::judge`]), so
 /// the view-based goal condition means "the demonstration's success was reached", lowered by
 /// `margin` (a fraction) so that a policy slightly less exact than the demonstration counts.
 pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
     let rewards = demo_rewards(scene, d);
+    let max_z: Vec<f32> = (0..d.len())
+        .scan(f32::MIN, |m, t| {
+            *m = m.max(d.cube_at(t).z);
+            Some(*m)
+        })
+        .collect();
     let ok = |t: usize| {
         let c = d.cube_at(t);
-        crate::learn::true_success(scene, [c.x, c.y, c.z], d.dof_at(t)).0
+        crate::success::judge(scene, [c.x, c.y, c.z], d.dof_at(t), max_z[t]).success
     };
     let mut first = d.len() - 1;
     for t in (0..d.len()).rev() {

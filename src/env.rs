@@ -102,7 +102,7 @@ pub struct EnvOutput {
     pub dof: Vec<[f32; N_DOF]>,
     /// The cube's true pose: position (m) and quaternion x, y, z, w.
     pub cube: Vec<[f32; 7]>,
-    /// Success by the true state ([`crate::learn::true_success`]) of the current observation.
+    /// Success by the true state ([`crate::success::judge`], the lift counted since the episode began) of the current observation.
     pub success: Vec<bool>,
     /// Planar cube-to-goal distance by the true state, metres.
     pub cube_distance: Vec<f32>,
@@ -148,6 +148,9 @@ pub struct VecEnv {
     /// The slot's episode ended at the last step: reset it at the next.
     pending_reset: Vec<bool>,
     current_start: Vec<CubeStart>,
+    /// The highest cube centre z of the slot's episode so far (pick-and-place's lift,
+    /// [`crate::success::judge`]).
+    max_z: Vec<f32>,
     deltas: Vec<[f32; N_DOF]>,
     /// Scratch: the slots reset in this step.
     resets: Vec<bool>,
@@ -206,6 +209,7 @@ impl VecEnv {
             episode: vec![0; n],
             pending_reset: vec![true; n],
             current_start: first,
+            max_z: vec![f32::MIN; n],
             deltas: vec![[0.0; N_DOF]; n],
             resets: vec![false; n],
             all: vec![true; n],
@@ -448,9 +452,10 @@ impl VecEnv {
             out.d_hand[k] = hand_distance([dof[0], dof[1], dof[2]], self.goal.hand);
             let r = reward(l.alpha_i, l.alpha_h, out.d_image[k], out.d_hand[k]);
             let c = out.cube[k];
-            let (success, dist) = crate::learn::true_success(&self.scene, [c[0], c[1], c[2]], dof);
-            out.success[k] = success;
-            out.cube_distance[k] = dist;
+            self.max_z[k] = if reset[k] { c[2] } else { self.max_z[k].max(c[2]) };
+            let o = crate::success::judge(&self.scene, [c[0], c[1], c[2]], dof, self.max_z[k]);
+            out.success[k] = o.success;
+            out.cube_distance[k] = o.final_distance;
             out.start[k] = self.current_start[k];
             if reset[k] {
                 out.t[k] = 0;

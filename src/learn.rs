@@ -6,7 +6,7 @@ use bevy_app::App;
 use bevy_ecs::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
-use vt_core::{N_DOF, Slot, Task, derive_seed};
+use vt_core::{N_DOF, Slot, derive_seed};
 use vt_learning::reward::{hand_distance, image_distance, reward};
 use vt_learning::targets::demo_values;
 use vt_learning::{Episode, EpisodeStatus, LastReward, LearningPlugin, RewardModel, StepRow, Trajectory};
@@ -355,7 +355,7 @@ pub struct EpisodeReport {
     pub ret: f32,
     /// Final planar cube-to-goal distance, m.
     pub final_distance: f32,
-    /// Success by the true state (see [`true_success`]).
+    /// Success by the true state ([`crate::success::judge`]).
     pub success: bool,
     /// Every observed step.
     pub rows: Vec<StepRow>,
@@ -366,20 +366,6 @@ impl EpisodeReport {
     pub fn reached_goal(&self) -> bool {
         self.status == EpisodeStatus::Goal
     }
-}
-
-/// Success by the true state at the end of an episode: the cube centre within the scene's
-/// tolerance of its goal in the table plane; for pick-and-place also resting on the table
-/// (centre within 3 mm of its resting height) and released (α < 0.1 rad).
-pub fn true_success(scene: &Scene, cube: [f32; 3], dof: [f32; N_DOF]) -> (bool, f32) {
-    let g = scene.goal.position;
-    let dist = ((cube[0] - g[0]).powi(2) + (cube[1] - g[1]).powi(2)).sqrt();
-    let within = dist <= scene.goal.tolerance;
-    let ok = match scene.meta.task {
-        Task::Push => within,
-        Task::PickPlace => within && (cube[2] - scene.physics.cube.size / 2.0).abs() < 0.003 && dof[4] < 0.1,
-    };
-    (ok, dist)
 }
 
 /// Runs every episode of an agent world to its end and reports each, by slot.
@@ -397,9 +383,12 @@ pub fn collect_reports(app: &mut App, scene: &Scene) -> Vec<EpisodeReport> {
         .query::<(&Slot, &Episode, &Trajectory)>()
         .iter(world)
         .map(|(s, e, t)| {
-            let last = t.rows.last().copied();
-            let (success, dist) = match last {
-                Some(r) => true_success(scene, r.cube, r.dof),
+            let max_z = t.rows.iter().map(|r| r.cube[2]).fold(f32::MIN, f32::max);
+            let (success, dist) = match t.rows.last() {
+                Some(r) => {
+                    let o = crate::success::judge(scene, r.cube, r.dof, max_z);
+                    (o.success, o.final_distance)
+                }
                 None => (false, f32::NAN),
             };
             (*s, EpisodeReport { status: e.status, steps: e.actions, ret: e.ret, final_distance: dist, success, rows: t.rows.clone() })

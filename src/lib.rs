@@ -24,6 +24,7 @@ pub mod scene;
 pub mod shard;
 pub mod sil;
 pub mod soak;
+pub mod success;
 pub mod teach;
 pub mod text;
 pub mod window;

@@ -5,7 +5,7 @@
 use bevy_app::App;
 use bevy_ecs::prelude::*;
 use glam::Vec2;
-use vt_core::{N_DOF, Slot, Task};
+use vt_core::{N_DOF, Slot};
 use vt_physics::{CubeStart, Hand, HandCommand};
 use vt_teaching::{DemoTrack, Human, HumanTiming, Script, ScriptSpec, TeachSpec, Teacher, TeachingPlugin, teach_bundle};
 
@@ -99,40 +99,19 @@ pub fn scripted_demos(scene: &Scene, starts: &[CubeStart]) -> Vec<Demo> {
     take_tracks(&mut app).iter().zip(starts).map(|(t, s)| Demo::from_track(scene, t, Maker::Script, *s)).collect()
 }
 
-/// How a demonstration ended by the true state (the scripted demonstrator's success criteria).
-#[derive(Debug, Clone, Copy, PartialEq)]
-pub struct DemoOutcome {
-    /// Final cube-to-goal distance in the table plane, m.
-    pub final_distance: f32,
-    /// Highest lift of the cube above its resting height, m.
-    pub max_lift: f32,
-    /// The cube rests on the table at the end (centre within 3 mm of its resting height).
-    pub on_table: bool,
-    /// The hand is open (α < 0.05 rad) and its fingertips clear the cube top at the end.
-    pub released: bool,
-    /// Success by the task's definition.
-    pub success: bool,
-}
+/// How a demonstration ended by the true state ([`crate::success::judge`] at its last record,
+/// with the highest cube it showed).
+pub type DemoOutcome = crate::success::Outcome;
 
-/// Evaluates a demonstration against the task's success definition: pushing, the cube ends
-/// within the goal tolerance (1 cm); pick-and-place, it was lifted at least 3 cm, ends within
-/// the tolerance resting on the table, and the hand has opened and backed away.
+/// Judges a demonstration by the task's one true-state success definition
+/// ([`crate::success`]): pushing, the cube ends within the goal tolerance (1 cm);
+/// pick-and-place, it was lifted at least 3 cm and ends within the tolerance, resting on the
+/// table, with the hand open.
 pub fn demo_outcome(scene: &Scene, demo: &Demo) -> DemoOutcome {
     let last = demo.len() - 1;
-    let rest = scene.physics.cube.size / 2.0;
-    let final_distance = demo.goal_distance(scene, last);
-    let max_lift = (0..demo.len()).map(|t| demo.cube_at(t).z - rest).fold(f32::MIN, f32::max);
-    let on_table = (demo.cube_at(last).z - rest).abs() < 0.003;
-    let d = demo.dof_at(last);
-    let g = &scene.physics.hand.geometry;
-    let fingertips = d[2] - g.palm_half_extents[2] - 3.0 * g.link_length;
-    let released = d[4] < 0.05 && fingertips > demo.cube_at(last).z - rest + scene.physics.cube.size * 0.5 - 0.02;
-    let within = final_distance <= scene.goal.tolerance;
-    let success = match scene.meta.task {
-        Task::Push => within,
-        Task::PickPlace => within && max_lift >= 0.03 && on_table && released,
-    };
-    DemoOutcome { final_distance, max_lift, on_table, released, success }
+    let c = demo.cube_at(last);
+    let max_z = (0..demo.len()).map(|t| demo.cube_at(t).z).fold(f32::MIN, f32::max);
+    crate::success::judge(scene, [c.x, c.y, c.z], demo.dof_at(last), max_z)
 }
 
 /// Result of replaying a demonstration.
