@@ -15,7 +15,7 @@ use std::collections::HashMap;
 use std::fmt;
 use std::path::{Path, PathBuf};
 
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use safetensors::tensor::Dtype;
 use vt_core::{Dof, N_DOF};
 use vt_physics::CubeStart;
 use vt_teaching::DemoTrack;
@@ -194,10 +194,6 @@ pub(crate) fn scene_mismatch(
     None
 }
 
-fn f32_bytes(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
 fn parse_list(s: &str) -> Option<Vec<f32>> {
     s.split(',').map(|x| x.trim().parse::<f32>().ok()).collect()
 }
@@ -274,36 +270,28 @@ impl Demo {
 
     /// Serializes to safetensors bytes.
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
-        let t = self.len();
-        let a = self.active.len();
-        let actions = f32_bytes(&self.actions);
-        let dof = f32_bytes(&self.dof);
-        let cube = f32_bytes(&self.cube);
-        let time = f32_bytes(&self.time);
-        let e = |e: safetensors::SafeTensorError| e.to_string();
-        let tensors = vec![
-            ("images", TensorView::new(Dtype::U8, vec![t, self.height, self.width], &self.images).map_err(e)?),
-            ("actions", TensorView::new(Dtype::F32, vec![t, a], &actions).map_err(e)?),
-            ("dof", TensorView::new(Dtype::F32, vec![t, N_DOF], &dof).map_err(e)?),
-            ("cube", TensorView::new(Dtype::F32, vec![t, 7], &cube).map_err(e)?),
-            ("time", TensorView::new(Dtype::F32, vec![t], &time).map_err(e)?),
-        ];
-        let mut meta = HashMap::new();
-        meta.insert("format".to_string(), FORMAT.to_string());
-        meta.insert("format_version".to_string(), FORMAT_VERSION.to_string());
-        meta.insert("scene_name".to_string(), self.scene_name.clone());
-        meta.insert("scene_text".to_string(), self.scene_text.clone());
-        meta.insert("scene_hash".to_string(), text_hash(&self.scene_text));
-        meta.insert("active".to_string(), self.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(","));
-        meta.insert("control_dt".to_string(), format!("{}", self.control_dt));
-        meta.insert("made_by".to_string(), self.maker.name().to_string());
-        if let Maker::ScriptHuman(seed) = self.maker {
-            meta.insert("human_seed".to_string(), seed.to_string());
-        }
+        let (t, a) = (self.len(), self.active.len());
+        let mut f = crate::io::TensorWriter::new();
+        f.u8s("images", vec![t, self.height, self.width], &self.images)
+            .f32s("actions", vec![t, a], &self.actions)
+            .f32s("dof", vec![t, N_DOF], &self.dof)
+            .f32s("cube", vec![t, 7], &self.cube)
+            .f32s("time", vec![t], &self.time);
         let cs = self.cube_start;
-        meta.insert("cube_start".to_string(), format!("{},{},{}", cs.x, cs.y, cs.yaw));
-        meta.insert("hand_initial".to_string(), self.hand_initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","));
-        Ok(crate::io::serialize_sorted(tensors, meta))
+        f.meta("format", FORMAT)
+            .meta("format_version", FORMAT_VERSION.to_string())
+            .meta("scene_name", self.scene_name.clone())
+            .meta("scene_text", self.scene_text.clone())
+            .meta("scene_hash", text_hash(&self.scene_text))
+            .meta("active", self.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(","))
+            .meta("control_dt", format!("{}", self.control_dt))
+            .meta("made_by", self.maker.name())
+            .meta("cube_start", format!("{},{},{}", cs.x, cs.y, cs.yaw))
+            .meta("hand_initial", self.hand_initial.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","));
+        if let Maker::ScriptHuman(seed) = self.maker {
+            f.meta("human_seed", seed.to_string());
+        }
+        f.to_bytes()
     }
 
     /// Writes the file atomically.
@@ -321,11 +309,9 @@ impl Demo {
 
     /// Parses and checks demo bytes; the error says what is wrong (without the file name).
     pub fn from_bytes(bytes: &[u8]) -> Result<Demo, String> {
-        let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
-        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
-        let meta = header.metadata().clone().ok_or("no metadata header: not a viewteach demo")?;
-        let (scene_text, active) = common_header(&meta, FORMAT, FORMAT_VERSION, "a model or other file?")?;
-        let get = |k: &str| meta.get(k).cloned().ok_or_else(|| format!("metadata field `{k}` is missing"));
+        let r = crate::io::TensorReader::parse(bytes, "a viewteach demo")?;
+        let (scene_text, active) = common_header(&r.meta, FORMAT, FORMAT_VERSION, "a model or other file?")?;
+        let get = |k: &str| r.get(k);
         let control_dt: f32 = get("control_dt")?.parse().map_err(|_| "metadata `control_dt` is not a number".to_string())?;
         let maker = match get("made_by")?.as_str() {
             "person" => Maker::Person,
@@ -340,15 +326,8 @@ impl Demo {
         let cs = parse_list(&get("cube_start")?).filter(|v| v.len() == 3).ok_or("metadata `cube_start` is not x,y,yaw")?;
         let hi = parse_list(&get("hand_initial")?).filter(|v| v.len() == N_DOF).ok_or("metadata `hand_initial` is not 5 numbers")?;
 
-        let tensor = |name: &str, dtype: Dtype| -> Result<(Vec<usize>, Vec<u8>), String> {
-            let t = st.tensor(name).map_err(|_| format!("tensor `{name}` is missing"))?;
-            if t.dtype() != dtype {
-                return Err(format!("tensor `{name}` has dtype {:?}, expected {dtype:?}", t.dtype()));
-            }
-            Ok((t.shape().to_vec(), t.data().to_vec()))
-        };
-        let floats = |b: Vec<u8>| -> Vec<f32> { b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect() };
-        let (ishape, images) = tensor("images", Dtype::U8)?;
+        let (ishape, images) = r.raw("images", Dtype::U8)?;
+        let images = images.to_vec();
         if ishape.len() != 3 {
             return Err(format!("tensor `images` has shape {ishape:?}, expected [T, H, W]"));
         }
@@ -356,23 +335,15 @@ impl Demo {
         if t == 0 {
             return Err("the demonstration has no records".into());
         }
-        let want = |name: &str, shape: &[usize], expect: &[usize]| {
-            if shape == expect { Ok(()) } else { Err(format!("tensor `{name}` has shape {shape:?}, expected {expect:?}")) }
-        };
-        let (ash, actions) = tensor("actions", Dtype::F32)?;
+        let want = crate::io::want_shape;
+        let (ash, actions) = r.f32s("actions", true)?;
         want("actions", &ash, &[t, active.len()])?;
-        let (dsh, dof) = tensor("dof", Dtype::F32)?;
+        let (dsh, dof) = r.f32s("dof", true)?;
         want("dof", &dsh, &[t, N_DOF])?;
-        let (csh, cube) = tensor("cube", Dtype::F32)?;
+        let (csh, cube) = r.f32s("cube", true)?;
         want("cube", &csh, &[t, 7])?;
-        let (tsh, time) = tensor("time", Dtype::F32)?;
+        let (tsh, time) = r.f32s("time", true)?;
         want("time", &tsh, &[t])?;
-        let (actions, dof, cube, time) = (floats(actions), floats(dof), floats(cube), floats(time));
-        for (name, v) in [("actions", &actions), ("dof", &dof), ("cube", &cube), ("time", &time)] {
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(format!("tensor `{name}` holds a non-finite value at flat index {i}"));
-            }
-        }
         Ok(Demo {
             scene_name: get("scene_name")?,
             scene_text,

@@ -334,3 +334,100 @@ pub fn same_file(a: &Path, b: &Path) -> bool {
         _ => false,
     }
 }
+
+/// A safetensors file being written (demo, model and RL checkpoint files): named tensors and
+/// string metadata, serialised by [`serialize_sorted`] so the same content gives the same bytes.
+#[derive(Debug, Default)]
+pub struct TensorWriter {
+    tensors: Vec<(String, safetensors::Dtype, Vec<usize>, Vec<u8>)>,
+    meta: std::collections::HashMap<String, String>,
+}
+
+impl TensorWriter {
+    /// An empty file.
+    pub fn new() -> TensorWriter {
+        TensorWriter::default()
+    }
+
+    /// Adds an f32 tensor (little-endian).
+    pub fn f32s(&mut self, name: impl Into<String>, shape: Vec<usize>, v: &[f32]) -> &mut TensorWriter {
+        self.tensors.push((name.into(), safetensors::Dtype::F32, shape, v.iter().flat_map(|x| x.to_le_bytes()).collect()));
+        self
+    }
+
+    /// Adds a u8 tensor.
+    pub fn u8s(&mut self, name: impl Into<String>, shape: Vec<usize>, v: &[u8]) -> &mut TensorWriter {
+        self.tensors.push((name.into(), safetensors::Dtype::U8, shape, v.to_vec()));
+        self
+    }
+
+    /// Sets a metadata field.
+    pub fn meta(&mut self, key: impl Into<String>, value: impl Into<String>) -> &mut TensorWriter {
+        self.meta.insert(key.into(), value.into());
+        self
+    }
+
+    /// The file's bytes; fails when a tensor's shape does not match its data.
+    pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
+        let mut views = Vec::with_capacity(self.tensors.len());
+        for (n, d, s, b) in &self.tensors {
+            let v = safetensors::tensor::TensorView::new(*d, s.clone(), b).map_err(|e| format!("tensor `{n}`: {e}"))?;
+            views.push((n.as_str(), v));
+        }
+        Ok(serialize_sorted(views, self.meta.clone()))
+    }
+}
+
+/// A safetensors file being read: metadata by key and tensors by name with their dtype checked.
+/// Every error names the field or tensor (callers prefix the file).
+pub struct TensorReader<'a> {
+    st: safetensors::SafeTensors<'a>,
+    /// The metadata fields.
+    pub meta: std::collections::HashMap<String, String>,
+}
+
+impl<'a> TensorReader<'a> {
+    /// Parses `bytes`; `kind` names the expected file in the error for a file without metadata
+    /// ("a viewteach model").
+    pub fn parse(bytes: &'a [u8], kind: &str) -> Result<TensorReader<'a>, String> {
+        use safetensors::SafeTensors;
+        let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
+        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
+        let meta = header.metadata().clone().ok_or_else(|| format!("no metadata header: not {kind}"))?;
+        Ok(TensorReader { st, meta })
+    }
+
+    /// A metadata field that must be there.
+    pub fn get(&self, key: &str) -> Result<String, String> {
+        self.meta.get(key).cloned().ok_or_else(|| format!("metadata field `{key}` is missing"))
+    }
+
+    /// A numeric metadata field that must be there.
+    pub fn num<T: std::str::FromStr>(&self, key: &str) -> Result<T, String> {
+        self.get(key)?.parse::<T>().map_err(|_| format!("metadata `{key}` is not a number"))
+    }
+
+    /// A tensor's shape and raw little-endian bytes, which must have `dtype`.
+    pub fn raw(&self, name: &str, dtype: safetensors::Dtype) -> Result<(Vec<usize>, &'a [u8]), String> {
+        let v = self.st.tensor(name).map_err(|_| format!("tensor `{name}` is missing"))?;
+        if v.dtype() != dtype {
+            return Err(format!("tensor `{name}` has dtype {:?}, expected {dtype:?}", v.dtype()));
+        }
+        Ok((v.shape().to_vec(), v.data()))
+    }
+
+    /// An f32 tensor's shape and values; with `finite`, a NaN or infinity is refused.
+    pub fn f32s(&self, name: &str, finite: bool) -> Result<(Vec<usize>, Vec<f32>), String> {
+        let (shape, b) = self.raw(name, safetensors::Dtype::F32)?;
+        let v: Vec<f32> = b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        if finite && let Some(i) = v.iter().position(|x| !x.is_finite()) {
+            return Err(format!("tensor `{name}` {shape:?} holds a non-finite value at flat index {i}"));
+        }
+        Ok((shape, v))
+    }
+}
+
+/// `Err` naming tensor `name` unless its shape is `expect`.
+pub fn want_shape(name: &str, got: &[usize], expect: &[usize]) -> Result<(), String> {
+    if got == expect { Ok(()) } else { Err(format!("tensor `{name}` has shape {got:?}, expected {expect:?}")) }
+}

@@ -13,10 +13,9 @@
 //! | `increment` | f32 | [A] |
 //! | `loss_curve` | f32 | [epochs] |
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
+use safetensors::tensor::Dtype;
 
 use vt_pca::PcaModel;
 use vt_policy::{Mlp, Policy};
@@ -97,10 +96,6 @@ impl std::fmt::Display for ModelError {
 
 impl std::error::Error for ModelError {}
 
-fn fb(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
 /// FNV-1a 64 of bytes, hex.
 pub fn bytes_hash(b: &[u8]) -> String {
     let mut h: u64 = 0xcbf2_9ce4_8422_2325;
@@ -115,47 +110,40 @@ impl Model {
     /// Serializes to safetensors bytes.
     pub fn to_bytes(&self) -> Result<Vec<u8>, String> {
         let p = &self.policy;
-        let (np, k, h, i, o) = (self.pca.n_pixel, self.pca.n_pc, p.net.n_hidden, p.net.n_in, p.net.n_out);
-        let bufs: Vec<(&str, Dtype, Vec<usize>, Vec<u8>)> = vec![
-            ("pca_mean", Dtype::F32, vec![np], fb(&self.pca.mean)),
-            ("pca_basis", Dtype::F32, vec![np, k], fb(&self.pca.basis)),
-            ("pca_eigenvalues", Dtype::F32, vec![k], fb(&self.pca.eigenvalues)),
-            ("w1", Dtype::F32, vec![h, i], fb(&p.net.w1)),
-            ("b1", Dtype::F32, vec![h], fb(&p.net.b1)),
-            ("w2", Dtype::F32, vec![o, h], fb(&p.net.w2)),
-            ("b2", Dtype::F32, vec![o], fb(&p.net.b2)),
-            ("goal_image", Dtype::U8, vec![self.height, self.width], self.goal_image.clone()),
-            ("hand_goal", Dtype::F32, vec![3], fb(&self.hand_goal)),
-            ("increment", Dtype::F32, vec![p.increment.len()], fb(&p.increment)),
-            ("loss_curve", Dtype::F32, vec![self.loss_curve.len()], fb(&self.loss_curve)),
-        ];
-        let mut views = Vec::new();
-        for (n, d, s, b) in &bufs {
-            views.push((*n, TensorView::new(*d, s.clone(), b).map_err(|e| e.to_string())?));
+        let (np, k) = (self.pca.n_pixel, self.pca.n_pc);
+        let mut f = crate::io::TensorWriter::new();
+        f.f32s("pca_mean", vec![np], &self.pca.mean).f32s("pca_basis", vec![np, k], &self.pca.basis).f32s(
+            "pca_eigenvalues",
+            vec![k],
+            &self.pca.eigenvalues,
+        );
+        for (name, shape, v) in p.net.tensors() {
+            f.f32s(name, shape, v);
         }
-        let mut m = HashMap::new();
-        m.insert("format".into(), FORMAT.into());
-        m.insert("format_version".into(), FORMAT_VERSION.to_string());
-        m.insert("scene_name".into(), self.scene_name.clone());
-        m.insert("scene_text".into(), self.scene_text.clone());
-        m.insert("scene_hash".into(), text_hash(&self.scene_text));
-        m.insert("demos".into(), self.demos.iter().map(|(p, h)| format!("{p}={h}")).collect::<Vec<_>>().join(";"));
-        m.insert("active".into(), p.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(","));
-        m.insert("score_scale".into(), p.score_scale.to_string());
-        m.insert("value_scale".into(), p.value_scale.to_string());
-        m.insert("seed".into(), self.seed.to_string());
-        m.insert("stage".into(), self.stage.clone());
-        m.insert("pca_precision".into(), self.pca.precision().as_str().into());
+        f.u8s("goal_image", vec![self.height, self.width], &self.goal_image)
+            .f32s("hand_goal", vec![3], &self.hand_goal)
+            .f32s("increment", vec![p.increment.len()], &p.increment)
+            .f32s("loss_curve", vec![self.loss_curve.len()], &self.loss_curve);
+        f.meta("format", FORMAT)
+            .meta("format_version", FORMAT_VERSION.to_string())
+            .meta("scene_name", self.scene_name.clone())
+            .meta("scene_text", self.scene_text.clone())
+            .meta("scene_hash", text_hash(&self.scene_text))
+            .meta("demos", self.demos.iter().map(|(p, h)| format!("{p}={h}")).collect::<Vec<_>>().join(";"))
+            .meta("active", p.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(","))
+            .meta("score_scale", p.score_scale.to_string())
+            .meta("value_scale", p.value_scale.to_string())
+            .meta("seed", self.seed.to_string())
+            .meta("stage", self.stage.clone())
+            .meta("pca_precision", self.pca.precision().as_str())
+            .meta("playback", self.playback.name());
         if let Some(g) = &self.r_goal {
-            m.insert("r_goal".into(), g.r_goal.to_string());
-            m.insert("r_goal_method".into(), g.method.name().into());
-            m.insert("r_goal_margin".into(), g.margin.to_string());
+            f.meta("r_goal", g.r_goal.to_string()).meta("r_goal_method", g.method.name()).meta("r_goal_margin", g.margin.to_string());
         }
-        m.insert("playback".into(), self.playback.name().into());
         if let Some(t) = self.demo_t_max {
-            m.insert("demo_t_max".into(), t.to_string());
+            f.meta("demo_t_max", t.to_string());
         }
-        Ok(crate::io::serialize_sorted(views, m))
+        f.to_bytes()
     }
 
     /// Writes the file atomically.
@@ -173,76 +161,50 @@ impl Model {
 
     /// Parses and checks model bytes.
     pub fn from_bytes(bytes: &[u8]) -> Result<Model, String> {
-        let st = SafeTensors::deserialize(bytes).map_err(|e| format!("not a readable safetensors file ({e}); truncated or corrupt?"))?;
-        let (_, header) = SafeTensors::read_metadata(bytes).map_err(|e| format!("bad header: {e}"))?;
-        let meta = header.metadata().clone().ok_or("no metadata header: not a viewteach model")?;
-        let get = |k: &str| meta.get(k).cloned().ok_or_else(|| format!("metadata field `{k}` is missing"));
-        let num = |k: &str| -> Result<f32, String> { get(k)?.parse::<f32>().map_err(|_| format!("metadata `{k}` is not a number")) };
-        let (scene_text, active) = crate::demo::common_header(&meta, FORMAT, FORMAT_VERSION, "a demo or other file?")?;
-        let t = |name: &str, dtype: Dtype| -> Result<(Vec<usize>, &[u8]), String> {
-            let v = st.tensor(name).map_err(|_| format!("tensor `{name}` is missing"))?;
-            if v.dtype() != dtype {
-                return Err(format!("tensor `{name}` has dtype {:?}, expected {dtype:?}", v.dtype()));
-            }
-            Ok((v.shape().to_vec(), v.data()))
-        };
-        let floats = |name: &str, shape: &[usize], b: &[u8]| -> Result<Vec<f32>, String> {
-            let v: Vec<f32> = b.chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
-            if let Some(i) = v.iter().position(|x| !x.is_finite()) {
-                return Err(format!("tensor `{name}` {shape:?} holds a non-finite value at flat index {i}"));
-            }
-            Ok(v)
-        };
-        let want = |name: &str, got: &[usize], exp: &[usize]| {
-            if got == exp { Ok(()) } else { Err(format!("tensor `{name}` has shape {got:?}, expected {exp:?}")) }
-        };
-        let (ms, mb) = t("pca_mean", Dtype::F32)?;
+        let r = crate::io::TensorReader::parse(bytes, "a viewteach model")?;
+        let meta = &r.meta;
+        let get = |k: &str| r.get(k);
+        let num = |k: &str| r.num::<f32>(k);
+        let (scene_text, active) = crate::demo::common_header(meta, FORMAT, FORMAT_VERSION, "a demo or other file?")?;
+        let want = crate::io::want_shape;
+        let (ms, mean) = r.f32s("pca_mean", true)?;
         if ms.len() != 1 || ms[0] == 0 {
             return Err(format!("tensor `pca_mean` has shape {ms:?}, expected [N_pixel]"));
         }
         let np = ms[0];
-        let (bs, bb) = t("pca_basis", Dtype::F32)?;
+        let (bs, basis) = r.f32s("pca_basis", true)?;
         if bs.len() != 2 || bs[0] != np || bs[1] == 0 {
             return Err(format!("tensor `pca_basis` has shape {bs:?}, expected [{np}, N_PC]"));
         }
         let k = bs[1];
-        let (es, eb) = t("pca_eigenvalues", Dtype::F32)?;
+        let (es, eigenvalues) = r.f32s("pca_eigenvalues", true)?;
         want("pca_eigenvalues", &es, &[k])?;
         let a = active.len();
-        let (w1s, w1b) = t("w1", Dtype::F32)?;
+        let (w1s, w1) = r.f32s("w1", true)?;
         if w1s.len() != 2 || w1s[1] != k + a || w1s[0] == 0 {
             return Err(format!("tensor `w1` has shape {w1s:?}, expected [N_hidden, {}] (N_PC {k} + {a} active DOFs)", k + a));
         }
         let h = w1s[0];
-        let (b1s, b1b) = t("b1", Dtype::F32)?;
-        want("b1", &b1s, &[h])?;
-        let (w2s, w2b) = t("w2", Dtype::F32)?;
-        want("w2", &w2s, &[a + 1, h])?;
-        let (b2s, b2b) = t("b2", Dtype::F32)?;
-        want("b2", &b2s, &[a + 1])?;
-        let (gs, gb) = t("goal_image", Dtype::U8)?;
+        let mut net = Mlp { n_in: k + a, n_hidden: h, n_out: a + 1, w1, b1: vec![], w2: vec![], b2: vec![] };
+        let shapes = net.shapes();
+        for (i, name) in vt_policy::mlp::TENSOR_NAMES.iter().enumerate().skip(1) {
+            let (s, v) = r.f32s(name, true)?;
+            want(name, &s, &shapes[i])?;
+            *net.tensors_mut()[i] = v;
+        }
+        let (gs, gb) = r.raw("goal_image", Dtype::U8)?;
         if gs.len() != 2 || gs[0] * gs[1] != np {
             return Err(format!("tensor `goal_image` has shape {gs:?}, expected [H, W] with H·W = {np}"));
         }
-        let (hs, hb) = t("hand_goal", Dtype::F32)?;
+        let (hs, hg) = r.f32s("hand_goal", true)?;
         want("hand_goal", &hs, &[3])?;
-        let (is, ib) = t("increment", Dtype::F32)?;
+        let (is, increment) = r.f32s("increment", true)?;
         want("increment", &is, &[a])?;
-        let (ls, lb) = t("loss_curve", Dtype::F32)?;
-        let increment = floats("increment", &is, ib)?;
+        let (_, loss_curve) = r.f32s("loss_curve", true)?;
         if increment.iter().any(|v| *v <= 0.0) {
             return Err("tensor `increment` holds a non-positive increment".into());
         }
-        let hg = floats("hand_goal", &hs, hb)?;
-        let mut pca = PcaModel {
-            n_pixel: np,
-            n_pc: k,
-            mean: floats("pca_mean", &ms, mb)?,
-            basis: floats("pca_basis", &bs, bb)?,
-            eigenvalues: floats("pca_eigenvalues", &es, eb)?,
-            offset: vec![],
-            int8: None,
-        };
+        let mut pca = PcaModel { n_pixel: np, n_pc: k, mean, basis, eigenvalues, offset: vec![], int8: None };
         pca.refresh_offset();
         // Models written before the 8-bit projection existed carry no field: they were trained
         // with f32 scores, so they keep f32.
@@ -251,15 +213,6 @@ impl Model {
             Some(v) => vt_pca::Precision::parse(v).ok_or_else(|| format!("metadata `pca_precision` is `{v}`, expected `int8` or `f32`"))?,
         };
         pca.set_precision(precision).map_err(|e| format!("metadata `pca_precision`: {e}"))?;
-        let net = Mlp {
-            n_in: k + a,
-            n_hidden: h,
-            n_out: a + 1,
-            w1: floats("w1", &w1s, w1b)?,
-            b1: floats("b1", &b1s, b1b)?,
-            w2: floats("w2", &w2s, w2b)?,
-            b2: floats("b2", &b2s, b2b)?,
-        };
         let score_scale = num("score_scale")?;
         let value_scale = num("value_scale")?;
         if !(score_scale.is_finite() && score_scale > 0.0 && value_scale.is_finite() && value_scale > 0.0) {
@@ -315,7 +268,7 @@ impl Model {
             scene_text,
             demos,
             seed: get("seed")?.parse().map_err(|_| "metadata `seed` is not an integer".to_string())?,
-            loss_curve: floats("loss_curve", &ls, lb)?,
+            loss_curve,
             stage: get("stage").unwrap_or_default(),
             r_goal,
             demo_t_max,

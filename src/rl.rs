@@ -5,7 +5,6 @@
 //! and the K BPM retrainings run in parallel (rayon). Checkpoints at episode boundaries make a
 //! run resumable bit for bit.
 
-use std::collections::HashMap;
 use std::path::{Path, PathBuf};
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
@@ -15,7 +14,6 @@ use bevy_ecs::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use rayon::prelude::*;
-use safetensors::tensor::{Dtype, SafeTensors, TensorView};
 use vt_core::{Reset, ResetPlan, Slot, SlotReset, StageClock, derive_seed};
 use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, step_sigma};
 use vt_learning::{Episode, EpisodeStatus, NextExploration, TargetParams, Trajectory, episode_targets};
@@ -258,7 +256,7 @@ pub fn run_rl(
 /// (16) still counts towards the run's N_max (`run.config.episodes`), not towards `until`:
 /// running in chunks gives the same episodes, bit for bit, as running straight through
 /// (tests/rl.rs).
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "run_rl's arguments plus the chunk end; a struct would only rename them")]
 pub fn run_rl_until(
     scene: &Scene,
     model: &Model,
@@ -393,10 +391,6 @@ pub fn run_check(scene: &Scene, model: &Model, policy: &Policy, rl_start: CubeSt
     play(scene, &m, &[rl_start, crate::app::scene_start(scene)]).0
 }
 
-fn fb(v: &[f32]) -> Vec<u8> {
-    v.iter().flat_map(|x| x.to_le_bytes()).collect()
-}
-
 /// Checkpoint file of a run folder.
 pub fn checkpoint_path(dir: &Path) -> PathBuf {
     dir.join("checkpoint.safetensors")
@@ -404,44 +398,39 @@ pub fn checkpoint_path(dir: &Path) -> PathBuf {
 
 /// Writes every learner's weights, momentum, r_max and log, and the run's progress, atomically.
 pub fn save_checkpoint(run: &Run, dir: &Path) -> Result<(), String> {
-    let mut bufs: Vec<(String, Vec<usize>, Vec<u8>)> = Vec::new();
+    let mut f = crate::io::TensorWriter::new();
     for (k, l) in run.learners.iter().enumerate() {
-        let n = &l.policy.net;
-        let v = &l.trainer.vel;
-        for (name, data) in
-            [("w1", &n.w1), ("b1", &n.b1), ("w2", &n.w2), ("b2", &n.b2), ("v_w1", &v.w1), ("v_b1", &v.b1), ("v_w2", &v.w2), ("v_b2", &v.b2)]
-        {
-            bufs.push((format!("{k}/{name}"), vec![data.len()], fb(data)));
+        // Flat tensors (the file format since the first checkpoints): the shapes are the model's.
+        for (name, _, data) in l.policy.net.tensors() {
+            f.f32s(format!("{k}/{name}"), vec![data.len()], data);
+        }
+        for (name, _, data) in l.trainer.vel.tensors(&l.policy.net) {
+            f.f32s(format!("{k}/v_{name}"), vec![data.len()], data);
         }
         let log: Vec<f32> = l
             .log
             .iter()
             .flat_map(|e| [e.episode as f32, e.ret, e.steps as f32, e.end.code(), e.r_max, e.sigma, e.sigma_e, e.wall])
             .collect();
-        bufs.push((format!("{k}/log"), vec![l.log.len(), 8], fb(&log)));
-        bufs.push((format!("{k}/r_max_prev"), vec![1], fb(&[l.r_max_prev])));
-    }
-    let t = run.timing;
-    bufs.push(("timing".into(), vec![4], fb(&[t.pca as f32, t.bpm as f32, t.sim_and_rest as f32, t.total as f32])));
-    let views: Vec<(String, TensorView)> =
-        bufs.iter().map(|(n, s, b)| (n.clone(), TensorView::new(Dtype::F32, s.clone(), b).expect("shape matches data"))).collect();
-    let mut meta = HashMap::new();
-    let c = &run.config;
-    meta.insert("format".to_string(), "viewteach-rl-checkpoint".to_string());
-    meta.insert("done".to_string(), run.done.to_string());
-    meta.insert("episodes".to_string(), c.episodes.to_string());
-    meta.insert("learners".to_string(), c.learners.to_string());
-    meta.insert("seed".to_string(), c.seed.to_string());
-    meta.insert("start".to_string(), format!("{},{},{}", c.start.x, c.start.y, c.start.yaw));
-    meta.insert("schedule".to_string(), c.schedule.name().to_string());
-    meta.insert("checkpoint_every".to_string(), c.checkpoint_every.to_string());
-    for (k, l) in run.learners.iter().enumerate() {
+        f.f32s(format!("{k}/log"), vec![l.log.len(), 8], &log).f32s(format!("{k}/r_max_prev"), vec![1], &[l.r_max_prev]);
         if let Some(s) = &l.stopped {
-            meta.insert(format!("{k}/stopped"), s.clone());
+            f.meta(format!("{k}/stopped"), s.clone());
         }
     }
-    let bytes = crate::io::serialize_sorted(views.iter().map(|(n, v)| (n.as_str(), v.clone())).collect(), meta);
-    crate::io::write_atomic(&checkpoint_path(dir), &bytes).map_err(|e| format!("{}: {e}", checkpoint_path(dir).display()))
+    let t = run.timing;
+    let c = &run.config;
+    f.f32s("timing", vec![4], &[t.pca as f32, t.bpm as f32, t.sim_and_rest as f32, t.total as f32])
+        .meta("format", "viewteach-rl-checkpoint")
+        .meta("done", run.done.to_string())
+        .meta("episodes", c.episodes.to_string())
+        .meta("learners", c.learners.to_string())
+        .meta("seed", c.seed.to_string())
+        .meta("start", format!("{},{},{}", c.start.x, c.start.y, c.start.yaw))
+        .meta("schedule", c.schedule.name())
+        .meta("checkpoint_every", c.checkpoint_every.to_string());
+    let path = checkpoint_path(dir);
+    let bytes = f.to_bytes().map_err(|e| format!("{}: {e}", path.display()))?;
+    crate::io::write_atomic(&path, &bytes).map_err(|e| format!("{}: {e}", path.display()))
 }
 
 /// Reads a checkpoint back into a run started from `model`.
@@ -449,16 +438,13 @@ pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
     let p = checkpoint_path(dir);
     let err = |m: String| format!("{}: {m}", p.display());
     let bytes = crate::io::read_safetensors(&p).map_err(err)?;
-    let st = SafeTensors::deserialize(&bytes).map_err(|e| err(format!("not a readable checkpoint ({e})")))?;
-    let (_, header) = SafeTensors::read_metadata(&bytes).map_err(|e| err(e.to_string()))?;
-    let meta = header.metadata().clone().ok_or_else(|| err("no metadata".into()))?;
-    let get = |k: &str| meta.get(k).cloned().ok_or_else(|| err(format!("metadata `{k}` is missing")));
-    let num = |k: &str| get(k)?.parse::<u64>().map_err(|_| err(format!("metadata `{k}` is not a number")));
-    let s: Vec<f32> = get("start")?.split(',').filter_map(|v| v.parse().ok()).collect();
+    let r = crate::io::TensorReader::parse(&bytes, "an RL checkpoint").map_err(err)?;
+    let num = |k: &str| r.num::<u64>(k).map_err(err);
+    let s: Vec<f32> = r.get("start").map_err(err)?.split(',').filter_map(|v| v.parse().ok()).collect();
     if s.len() != 3 {
         return Err(err("metadata `start` is not x,y,yaw".into()));
     }
-    let schedule = get("schedule").and_then(|o| {
+    let schedule = r.get("schedule").map_err(err).and_then(|o| {
         EpisodeNoiseSchedule::parse(&o).ok_or_else(|| err(format!("metadata `schedule` is `{o}`, not `normalised` or `printed`")))
     })?;
     let config = RlConfig {
@@ -471,25 +457,21 @@ pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
     };
     let mut run = Run::new(model, config);
     run.done = num("done")? as usize;
+    // Every tensor has the length the run's model gives it (usize::MAX: any).
     let floats = |name: &str, len: usize| -> Result<Vec<f32>, String> {
-        let t = st.tensor(name).map_err(|_| err(format!("tensor `{name}` is missing")))?;
-        let v: Vec<f32> = t.data().chunks_exact(4).map(|c| f32::from_le_bytes([c[0], c[1], c[2], c[3]])).collect();
+        let (_, v) = r.f32s(name, false).map_err(err)?;
         if len != usize::MAX && v.len() != len {
             return Err(err(format!("tensor `{name}` has {} values, expected {len} (checkpoint of another model?)", v.len())));
         }
         Ok(v)
     };
     for (k, l) in run.learners.iter_mut().enumerate() {
-        let n = &mut l.policy.net;
-        n.w1 = floats(&format!("{k}/w1"), n.w1.len())?;
-        n.b1 = floats(&format!("{k}/b1"), n.b1.len())?;
-        n.w2 = floats(&format!("{k}/w2"), n.w2.len())?;
-        n.b2 = floats(&format!("{k}/b2"), n.b2.len())?;
-        let v = &mut l.trainer.vel;
-        v.w1 = floats(&format!("{k}/v_w1"), v.w1.len())?;
-        v.b1 = floats(&format!("{k}/v_b1"), v.b1.len())?;
-        v.w2 = floats(&format!("{k}/v_w2"), v.w2.len())?;
-        v.b2 = floats(&format!("{k}/v_b2"), v.b2.len())?;
+        for (name, t) in vt_policy::mlp::TENSOR_NAMES.iter().zip(l.policy.net.tensors_mut()) {
+            *t = floats(&format!("{k}/{name}"), t.len())?;
+        }
+        for (name, t) in vt_policy::mlp::TENSOR_NAMES.iter().zip(l.trainer.vel.tensors_mut()) {
+            *t = floats(&format!("{k}/v_{name}"), t.len())?;
+        }
         l.r_max_prev = floats(&format!("{k}/r_max_prev"), 1)?[0];
         let log = floats(&format!("{k}/log"), usize::MAX)?;
         l.log = log
@@ -508,7 +490,7 @@ pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
                 })
             })
             .collect::<Result<_, String>>()?;
-        l.stopped = meta.get(&format!("{k}/stopped")).cloned();
+        l.stopped = r.meta.get(&format!("{k}/stopped")).cloned();
     }
     let t = floats("timing", 4)?;
     run.timing = Timing { pca: t[0] as f64, bpm: t[1] as f64, sim_and_rest: t[2] as f64, total: t[3] as f64 };

@@ -46,10 +46,24 @@ pub struct Grads {
     pub b2: Vec<f32>,
 }
 
+/// The names of a network's four tensors, in the order of [`Mlp::tensors`].
+pub const TENSOR_NAMES: [&str; 4] = ["w1", "b1", "w2", "b2"];
+
 impl Grads {
     /// Zeros shaped like `net`.
     pub fn zeros(net: &Mlp) -> Self {
         Grads { w1: vec![0.0; net.w1.len()], b1: vec![0.0; net.b1.len()], w2: vec![0.0; net.w2.len()], b2: vec![0.0; net.b2.len()] }
+    }
+
+    /// The four tensors shaped like `net`'s ([`Mlp::tensors`]), for files.
+    pub fn tensors(&self, net: &Mlp) -> [(&'static str, Vec<usize>, &[f32]); 4] {
+        let s = net.shapes();
+        [("w1", s[0].clone(), &self.w1), ("b1", s[1].clone(), &self.b1), ("w2", s[2].clone(), &self.w2), ("b2", s[3].clone(), &self.b2)]
+    }
+
+    /// The four tensors to fill, in [`TENSOR_NAMES`] order.
+    pub fn tensors_mut(&mut self) -> [&mut Vec<f32>; 4] {
+        [&mut self.w1, &mut self.b1, &mut self.w2, &mut self.b2]
     }
 }
 
@@ -72,6 +86,22 @@ impl Scratch {
 }
 
 impl Mlp {
+    /// The shapes of `w1` [N_hidden, n_in], `b1` [N_hidden], `w2` [n_out, N_hidden], `b2` [n_out].
+    pub fn shapes(&self) -> [Vec<usize>; 4] {
+        [vec![self.n_hidden, self.n_in], vec![self.n_hidden], vec![self.n_out, self.n_hidden], vec![self.n_out]]
+    }
+
+    /// The four tensors as files store them: (name, shape, values), in [`TENSOR_NAMES`] order.
+    pub fn tensors(&self) -> [(&'static str, Vec<usize>, &[f32]); 4] {
+        let s = self.shapes();
+        [("w1", s[0].clone(), &self.w1), ("b1", s[1].clone(), &self.b1), ("w2", s[2].clone(), &self.w2), ("b2", s[3].clone(), &self.b2)]
+    }
+
+    /// The four tensors to fill, in [`TENSOR_NAMES`] order.
+    pub fn tensors_mut(&mut self) -> [&mut Vec<f32>; 4] {
+        [&mut self.w1, &mut self.b1, &mut self.w2, &mut self.b2]
+    }
+
     /// Weights drawn uniformly in ±1/√fan_in (LeCun-style), biases zero, from `rng`.
     pub fn new(n_in: usize, n_hidden: usize, n_out: usize, rng: &mut impl Rng) -> Self {
         let mut u = |fan_in: usize, n: usize| -> Vec<f32> {
