@@ -9,15 +9,12 @@
 use std::time::Duration;
 
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
-use viewteach::app::build_app;
-use viewteach::bench::{Stage, agent_world, bench_model, run_stage, spread_starts};
+use viewteach::bench::{Stage, bench_model, run_stage, stage_world};
 use viewteach::scene::Scene;
 
 fn step_throughput(c: &mut Criterion) {
     let scene = Scene::load("scenes/push.toml").expect("bundled scene");
     let model = bench_model(&scene);
-    let mut f32_model = model.clone();
-    f32_model.pca.set_precision(vt_pca::Precision::F32).expect("f32 always works");
     {
         let threads = rayon::current_num_threads();
         let mut group = c.benchmark_group(format!("step/{threads}t"));
@@ -25,11 +22,7 @@ fn step_throughput(c: &mut Criterion) {
         for batch in [1usize, 8, 64, 256] {
             group.throughput(Throughput::Elements(batch as u64));
             for stage in Stage::ALL {
-                let mut app = match stage {
-                    Stage::Physics | Stage::Render | Stage::PhysicsRender => build_app(&scene, &spread_starts(&scene, batch)),
-                    Stage::ProjectF32 => agent_world(&scene, &f32_model, batch),
-                    _ => agent_world(&scene, &model, batch),
-                };
+                let mut app = stage_world(&scene, Some(&model), stage, batch);
                 let mut t = 0;
                 group.bench_function(format!("{}/batch{batch}", stage.label()), |b| {
                     b.iter(|| {

@@ -27,6 +27,16 @@ pub fn build_app(scene: &Scene, starts: &[CubeStart]) -> App {
     app
 }
 
+/// A world with the physics plugin only (no camera): one `App::update()` runs exactly the
+/// physics stages of a tick, in the plugin's own order (`viewteach bench`'s physics stage).
+pub fn build_physics_app(scene: &Scene, starts: &[CubeStart]) -> App {
+    let mut app = App::new();
+    app.insert_resource(BatchSize(starts.len()))
+        .add_plugins(CorePlugin)
+        .add_plugins(PhysicsPlugin { config: scene.physics.clone(), starts: starts.to_vec() });
+    app
+}
+
 /// Set by the CLI's Ctrl-C / SIGTERM handler. Long loops that do not take a stop flag of their
 /// own (supervised epochs, evaluation chunks) check it through [`stop_requested`] and end
 /// without writing partial outputs; RL checkpoints and stops.

@@ -90,17 +90,11 @@ pub fn run_stage(app: &mut App, scene: &Scene, stage: Stage, step: usize) {
     let n = app.world().resource::<vt_core::BatchSize>().0;
     match stage {
         Stage::Physics => {
+            // A physics-only world ([`crate::app::build_physics_app`]): one update is the
+            // physics plugin's stages in its own order.
             let a = sweep_action(scene, step);
-            let world = app.world_mut();
-            let _ = world.run_system_once(move |mut q: bevy_ecs::prelude::Query<&mut vt_physics::HandCommand>| {
-                for mut c in &mut q {
-                    c.delta = a;
-                }
-            });
-            let _ = world.run_system_once(vt_physics::apply_hand_commands);
-            let _ = world.run_system_once(vt_physics::write_motor_targets);
-            let _ = world.run_system_once(vt_physics::step_physics_worlds);
-            let _ = world.run_system_once(vt_physics::sync_physics_state);
+            set_commands(app, &vec![a; n]);
+            app.update();
         }
         Stage::Render => {
             let _ = app.world_mut().run_system_once(vt_camera::render_views);
@@ -154,11 +148,13 @@ pub fn agent_world(scene: &Scene, model: &crate::model::Model, batch: usize) -> 
     app
 }
 
-/// Control steps per second (episode-steps, i.e. batch × ticks per second) of `stage`.
-/// `model` is needed by the PCA, actor and full-step stages (see [`bench_model`]).
-pub fn measure(scene: &Scene, model: Option<&crate::model::Model>, batch: usize, stage: Stage, min_seconds: f64) -> f64 {
-    let mut app = match (stage, model) {
-        (Stage::Physics | Stage::Render | Stage::PhysicsRender, _) => build_app(scene, &spread_starts(scene, batch)),
+/// The world `stage` runs in: physics only for [`Stage::Physics`], physics and camera for
+/// rendering, an agent world of `model` (f32 projection for [`Stage::ProjectF32`]) for the rest.
+/// Panics when a stage that needs a model gets none (a caller's bug, not input).
+pub fn stage_world(scene: &Scene, model: Option<&crate::model::Model>, stage: Stage, batch: usize) -> App {
+    match (stage, model) {
+        (Stage::Physics, _) => crate::app::build_physics_app(scene, &spread_starts(scene, batch)),
+        (Stage::Render | Stage::PhysicsRender, _) => build_app(scene, &spread_starts(scene, batch)),
         (Stage::ProjectF32, Some(m)) => {
             let mut m = m.clone();
             m.pca.set_precision(vt_pca::Precision::F32).expect("f32 always works");
@@ -166,7 +162,13 @@ pub fn measure(scene: &Scene, model: Option<&crate::model::Model>, batch: usize,
         }
         (_, Some(m)) => agent_world(scene, m, batch),
         (_, None) => panic!("the {} stage needs a model", stage.label()),
-    };
+    }
+}
+
+/// Control steps per second (episode-steps, i.e. batch × ticks per second) of `stage`.
+/// `model` is needed by the PCA, actor and full-step stages (see [`bench_model`]).
+pub fn measure(scene: &Scene, model: Option<&crate::model::Model>, batch: usize, stage: Stage, min_seconds: f64) -> f64 {
+    let mut app = stage_world(scene, model, stage, batch);
     for s in 0..3 {
         run_stage(&mut app, scene, stage, s);
     }
@@ -198,4 +200,64 @@ pub fn full_step_breakdown(scene: &Scene, model: &crate::model::Model, batch: us
     let c = *app.world().resource::<vt_core::StageClock>();
     let per = 1e6 / (ticks * batch) as f64;
     [c.physics * per, c.render * per, c.project * per, (wall - c.physics - c.render - c.project) * per]
+}
+
+/// `viewteach bench`: the step-throughput table (control steps per second of every stage, or
+/// of `only`'s, at each batch size of `episodes`, `seconds` of wall time each) and the full
+/// step's per-stage breakdown, printed; `threads` is the pool size in force.
+pub fn print_table(scene: &Scene, threads: usize, episodes: &[usize], seconds: f64, only: Option<&[Stage]>) -> Result<(), String> {
+    println!(
+        "scene {}: dt {:.5} s × {} substeps = {:.4} s per control step; {} hand; {} thread(s)",
+        scene.meta.name,
+        scene.physics.sim.dt,
+        scene.physics.sim.substeps,
+        scene.physics.control_dt(),
+        scene.physics.hand.model.name(),
+        threads
+    );
+    // Built on first use, after the stages that do not need it.
+    let mut model: Option<crate::model::Model> = None;
+    let stages = Stage::ALL;
+    println!(
+        "PCA projection: {} ({}); full step uses it",
+        scene.learning.pca_precision.as_str(),
+        if scene.learning.pca_precision == vt_pca::Precision::Int8 { vt_pca::int8::kernel_name() } else { "f32 fixed-order kernel" }
+    );
+    println!(
+        "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10} {:>10}",
+        "batch", "physics", "render", "physics+render", "pca", "pca f32", "actor", "full step"
+    );
+    for &b in episodes {
+        if b == 0 {
+            return Err("--episodes: batch sizes must be at least 1".into());
+        }
+        crate::limits::check(
+            &format!("a benchmark world of {b} episodes"),
+            crate::limits::world_bytes(scene, b, true),
+            "use smaller --episodes",
+        )?;
+        let mut r = Vec::with_capacity(stages.len());
+        for s in stages {
+            if only.is_some_and(|o| !o.contains(&s)) {
+                r.push(f64::NAN);
+                continue;
+            }
+            let needs = matches!(s, Stage::Project | Stage::ProjectF32 | Stage::Actor | Stage::Full);
+            if needs && model.is_none() {
+                model = Some(bench_model(scene));
+            }
+            r.push(measure(scene, if needs { model.as_ref() } else { None }, b, s, seconds));
+        }
+        println!("{:>6} {:>10.0} {:>10.0} {:>15.0} {:>10.0} {:>10.0} {:>10.0} {:>10.0}", b, r[0], r[1], r[2], r[3], r[4], r[5], r[6]);
+    }
+    println!("(control steps per second = episodes × ticks / wall second)");
+    if let Some(m) = model.as_ref().filter(|_| only.is_none_or(|o| o.contains(&Stage::Full))) {
+        println!("full step, µs of wall time per episode-step (stage clocks):");
+        println!("{:>6} {:>9} {:>9} {:>9} {:>9}", "batch", "physics", "render", "pca", "rest");
+        for &b in episodes {
+            let d = full_step_breakdown(scene, m, b, seconds);
+            println!("{:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", b, d[0], d[1], d[2], d[3]);
+        }
+    }
+    Ok(())
 }

@@ -5,7 +5,7 @@ use std::process::ExitCode;
 
 use clap::{Parser, Subcommand};
 use viewteach::app::{build_app, frame, init_threads, scene_start};
-use viewteach::bench::{Stage, measure};
+use viewteach::bench::Stage;
 use viewteach::demo::Demo;
 use viewteach::scene::{DEFAULT_SCENE, Scene};
 use viewteach::{commands, teach, window};
@@ -748,68 +748,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 scene.physics.hand.model = h;
             }
             let t = init_threads(threads);
-            println!(
-                "scene {}: dt {:.5} s × {} substeps = {:.4} s per control step; {} hand; {} thread(s)",
-                scene.meta.name,
-                scene.physics.sim.dt,
-                scene.physics.sim.substeps,
-                scene.physics.control_dt(),
-                scene.physics.hand.model.name(),
-                t
-            );
-            // Built on first use, after the stages that do not need it.
-            let mut model: Option<viewteach::model::Model> = None;
-            let stages = Stage::ALL;
-            println!(
-                "PCA projection: {} ({}); full step uses it",
-                scene.learning.pca_precision.as_str(),
-                if scene.learning.pca_precision == vt_pca::Precision::Int8 {
-                    vt_pca::int8::kernel_name()
-                } else {
-                    "f32 fixed-order kernel"
-                }
-            );
-            println!(
-                "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10} {:>10}",
-                "batch", "physics", "render", "physics+render", "pca", "pca f32", "actor", "full step"
-            );
-            let batches = episodes.clone();
-            for b in episodes {
-                if b == 0 {
-                    return Err("--episodes: batch sizes must be at least 1".into());
-                }
-                viewteach::limits::check(
-                    &format!("a benchmark world of {b} episodes"),
-                    viewteach::limits::world_bytes(&scene, b, true),
-                    "use smaller --episodes",
-                )?;
-                let mut r = Vec::with_capacity(stages.len());
-                for s in stages {
-                    if only.as_ref().is_some_and(|o| !o.contains(&s)) {
-                        r.push(f64::NAN);
-                        continue;
-                    }
-                    let needs = matches!(s, Stage::Project | Stage::ProjectF32 | Stage::Actor | Stage::Full);
-                    if needs && model.is_none() {
-                        model = Some(viewteach::bench::bench_model(&scene));
-                    }
-                    r.push(measure(&scene, if needs { model.as_ref() } else { None }, b, s, seconds));
-                }
-                println!(
-                    "{:>6} {:>10.0} {:>10.0} {:>15.0} {:>10.0} {:>10.0} {:>10.0} {:>10.0}",
-                    b, r[0], r[1], r[2], r[3], r[4], r[5], r[6]
-                );
-            }
-            println!("(control steps per second = episodes × ticks / wall second)");
-            if let Some(m) = model.as_ref().filter(|_| only.as_ref().is_none_or(|o| o.contains(&Stage::Full))) {
-                println!("full step, µs of wall time per episode-step (stage clocks):");
-                println!("{:>6} {:>9} {:>9} {:>9} {:>9}", "batch", "physics", "render", "pca", "rest");
-                for &b in &batches {
-                    let d = viewteach::bench::full_step_breakdown(&scene, m, b, seconds);
-                    println!("{:>6} {:>9.1} {:>9.1} {:>9.1} {:>9.1}", b, d[0], d[1], d[2], d[3]);
-                }
-            }
-            Ok(())
+            viewteach::bench::print_table(&scene, t, &episodes, seconds, only.as_deref())
         }
     }
 }
@@ -821,7 +760,7 @@ mod guard;
 /// Parses `args` (program name first) and runs every check of [`guard::check`], without doing
 /// the work and without writing anything: the entry of the fuzz target
 /// `fuzz/fuzz_targets/cli.rs`, which includes this file as a module.
-#[allow(dead_code)]
+#[allow(dead_code, reason = "called only by the fuzz target, which includes this file as a module")]
 pub fn parse_and_check(args: &[String]) -> Result<(), String> {
     guard::QUIET.store(true, std::sync::atomic::Ordering::Relaxed);
     let cli = Cli::try_parse_from(args).map_err(|e| e.to_string())?;
