@@ -36,13 +36,17 @@ pub fn expand_demo_paths(paths: &[PathBuf]) -> Result<Vec<PathBuf>, String> {
     Ok(out)
 }
 
+/// Whether `--out` of `teach` / `demo` names a folder to number files in ([`demo_out_path`]).
+pub fn is_demo_folder(out: &Path) -> bool {
+    out.is_dir() || out.as_os_str().to_string_lossy().ends_with('/')
+}
+
 /// Where `teach --out` / `demo --out` writes: a file path as it is; a folder (an existing
 /// one, or a path ending in `/`) gets the next numbered file `SCENE-NN.demo` after the highest
 /// number already there (push-01.demo, push-02.demo, …), so an existing demonstration is never
 /// overwritten. Creates the folder.
 pub fn demo_out_path(out: &Path, scene_name: &str) -> Result<PathBuf, String> {
-    let is_dir = out.is_dir() || out.as_os_str().to_string_lossy().ends_with('/');
-    if !is_dir {
+    if !is_demo_folder(out) {
         return Ok(out.to_path_buf());
     }
     std::fs::create_dir_all(out).map_err(|e| format!("{}: cannot create the folder: {e}", out.display()))?;

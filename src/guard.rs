@@ -259,7 +259,11 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             let _ = yaw; // checked by the command itself
             let s = load_scene(scene.as_deref())?;
             start(&s, *cube, "--cube")?;
-            output("--out", out, FileKind::Demo, &scene_in(scene), force)?;
+            // A folder (existing, or a path ending in `/`) gets the next numbered file
+            // (`commands::demo_out_path`), which never exists yet: nothing to refuse.
+            if !commands::is_demo_folder(out) {
+                output("--out", out, FileKind::Demo, &scene_in(scene), force)?;
+            }
         }
         Cmd::Teach { scene, cube, .. } => {
             let s = load_scene(scene.as_deref())?;

@@ -252,3 +252,20 @@ fn viewteach_guard_name(out: &Path) -> PathBuf {
     let saved = err.split("will be saved as ").nth(1).unwrap_or_else(|| panic!("no new name in: {err}"));
     PathBuf::from(saved.lines().next().unwrap().trim())
 }
+
+#[test]
+fn demo_into_a_folder_numbers_the_files_and_keeps_the_earlier_ones() {
+    let dir = std::env::temp_dir().join(format!("vt-guard-demo-folder-{}", std::process::id()));
+    let _ = std::fs::remove_dir_all(&dir);
+    std::fs::create_dir_all(&dir).unwrap();
+    // The README's "Several demonstrations" recipe: the same folder, several starts.
+    ok(&dir, &["demo", "push", "--out", "m5/"]);
+    let first = std::fs::read(dir.join("m5/push-01.demo")).unwrap();
+    ok(&dir, &["demo", "push", "--cube", "0,0.01", "--out", "m5/"]);
+    ok(&dir, &["demo", "push", "--cube", "0,-0.01", "--out", "m5"]);
+    assert_eq!(std::fs::read(dir.join("m5/push-01.demo")).unwrap(), first, "the first demonstration was rewritten");
+    for n in ["02", "03"] {
+        assert!(dir.join(format!("m5/push-{n}.demo")).is_file(), "push-{n}.demo was not written");
+    }
+    let _ = std::fs::remove_dir_all(&dir);
+}
