@@ -70,7 +70,7 @@ fn algo_name(a: commands::Algo) -> &'static str {
 }
 
 /// Runs one RL algorithm into `dir` and scores every learner on `starts`.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "one call site, each argument a different part of the run")]
 fn rl_and_score(
     scene: &Scene,
     scene_path: &Path,

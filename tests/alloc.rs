@@ -9,7 +9,7 @@
 //! The whole tick is counted for both hand models.
 //!
 //! `unsafe` is allowed here only for the counting `GlobalAlloc`, which must forward to `System`.
-#![allow(unsafe_code)]
+#![allow(unsafe_code, reason = "the counting GlobalAlloc must forward to System")]
 
 use std::alloc::{GlobalAlloc, Layout, System};
 use std::sync::atomic::{AtomicUsize, Ordering};

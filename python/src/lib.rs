@@ -425,7 +425,7 @@ fn play<'py>(
 /// (`part`), which `merge` combines.
 #[pyfunction]
 #[pyo3(signature = (model, *, scene=None, grid=None, rl_start=None, out=None, threads=None, shard=None))]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "mirrors the Python keyword arguments one to one")]
 fn evaluate<'py>(
     py: Python<'py>,
     model: &Bound<'py, PyAny>,
@@ -477,7 +477,7 @@ fn evaluate<'py>(
 #[pyo3(signature = (model, out, *, scene=None, start=None, episodes=None, learners=16, seed=1, schedule="normalised",
                     until_success=false, resume=false, demos=None, checkpoint_every=50, threads=None,
                     algo="paper", components=None, per_round=8, shard=None))]
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "mirrors the Python keyword arguments one to one")]
 fn rl<'py>(
     py: Python<'py>,
     model: PathBuf,
@@ -619,7 +619,7 @@ impl PyVecEnv {
 impl PyVecEnv {
     #[new]
     #[pyo3(signature = (scene, num_envs, *, starts=None, seed=None, threads=None, model=None, demo=None, scores=false))]
-    #[allow(clippy::too_many_arguments)]
+    #[allow(clippy::too_many_arguments, reason = "mirrors the Python keyword arguments one to one")]
     fn new(
         py: Python<'_>,
         scene: &str,

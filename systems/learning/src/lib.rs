@@ -202,7 +202,7 @@ pub fn reset_episodes(
 /// physics fault → aborted; r_t ≥ r_goal → goal; t_max actions taken → time limit (r_fail
 /// added to the return). Reads [`FrameBatch`], [`HandState`], [`PhysicsHealth`]; writes
 /// [`Episode`], [`Agent::active`]. After [`SimSet::Project`].
-#[allow(clippy::type_complexity)]
+#[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
 pub fn compute_rewards(
     model: Res<RewardModel>,
     frames: Res<FrameBatch>,
@@ -265,7 +265,7 @@ pub struct LastReward {
 /// Appends this tick's observation to each agent's [`Trajectory`] and counts the action the
 /// agent takes. Reads [`LastReward`], [`Agent`], [`HandCommand`], [`HandState`]; writes
 /// [`Trajectory`], [`Episode::actions`], [`Agent::prev_action`]. After [`SimSet::Act`].
-#[allow(clippy::type_complexity)]
+#[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
 pub fn record_steps(
     policies: Res<Policies>,
     hands: Query<(&Slot, &HandState, &HandCommand), With<Hand>>,

@@ -242,7 +242,7 @@ pub fn kernel_name() -> &'static str {
 }
 
 #[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code)]
+#[allow(unsafe_code, reason = "AVX-512 intrinsics behind runtime feature detection (module docs)")]
 mod vnni {
     //! The AVX-512 VNNI kernel. The only `unsafe` in the project outside FFI-free std calls:
     //! unaligned 64-byte loads and stores at offsets checked against the slice lengths below,
@@ -310,7 +310,7 @@ mod vnni {
 
     /// R frames × G component blocks: R·G accumulator registers live across the quad loop.
     #[target_feature(enable = "avx512f,avx512bw,avx512vnni")]
-    #[allow(clippy::needless_range_loop)] // register arrays indexed by row and block, unrolled
+    #[allow(clippy::needless_range_loop, reason = "register arrays indexed by row and block, unrolled")]
     unsafe fn block<const R: usize, const G: usize>(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], j: usize, q0: usize, q1: usize) {
         let (p, kb, lanes) = (qb.n_pixel, qb.kb, qb.lanes());
         let fp = frames.as_ptr();
@@ -345,7 +345,7 @@ mod vnni {
 
     /// [`block`] without VNNI: `vpdpbusd` emulated exactly (module docs), same layout and bits.
     #[target_feature(enable = "avx512f,avx512bw")]
-    #[allow(clippy::needless_range_loop)] // register arrays indexed by row and block, unrolled
+    #[allow(clippy::needless_range_loop, reason = "register arrays indexed by row and block, unrolled")]
     unsafe fn block_bw<const R: usize, const G: usize>(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], j: usize, q0: usize, q1: usize) {
         let (p, kb, lanes) = (qb.n_pixel, qb.kb, qb.lanes());
         let fp = frames.as_ptr();
