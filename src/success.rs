@@ -10,8 +10,9 @@
 //!
 //! Until 2026-12-16 episodes and demonstrations were judged by two predicates (episodes: α < 0.1
 //! and no lift; demonstrations: α < 0.05, a 3 cm lift, and fingertips clear of the cube's top).
-//! The one left keeps the episodes' α < 0.1 (the bundled pick-and-place SL success map, 18 of 45,
-//! is unchanged by adding the lift) and the demonstrations' lift.
+//! The one left keeps the episodes' α < 0.1 and the demonstrations' lift. Adding the lift cut the
+//! bundled pick-and-place SL success map from 18 to 5 of 45 (`viewteach eval`, README
+//! "Supervised learning"): 13 of those "successes" were cubes slid to the goal.
 
 use vt_core::{N_DOF, Task};
 

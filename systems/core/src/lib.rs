@@ -62,7 +62,7 @@ pub enum SlotReset {
     /// A new episode with the cube at this start.
     Start(CubeStart),
     /// The world is put back at this start, but no agent acts in it (the slot of a learner
-    /// that was stopped): its episode is [`SlotReset::Idle`] until the next reset.
+    /// that was stopped): its episode stays idle until the next reset.
     Idle(CubeStart),
 }
 
