@@ -103,7 +103,7 @@ fn main() -> Result<(), String> {
         let mut m = model.clone();
         m.policy = l.policy.clone();
         let (t, v) = count(&m);
-        let r = viewteach::rl::run_check(&scene, &m, &l.policy, rl_start);
+        let r = viewteach::rl::run_check(&scene, &m, &l.policy, rl_start, None);
         println!(
             "learner {i}: grid {t}/{} true, {v} view | RL start true {} view {} ({:.2} cm) | demo start {} | kept {} {}",
             gstarts.len(),

@@ -654,7 +654,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
             r.learners.iter().any(|l| {
                 l.stopped.is_none()
                     && (all_due || l.log.last().is_some_and(|e| e.end == EpisodeEnd::Goal && e.episode + 1 == r.done))
-                    && run_check(&scene, &m, &l.policy, start)[0].reached_goal()
+                    && run_check(&scene, &m, &l.policy, start, None)[0].reached_goal()
             })
         };
         crate::rl::run_rl_until(&scene, &m, &demos, &mut run, &a.out, stop, n_max, show, reached)?
@@ -695,6 +695,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
         wall,
         notes: &notes,
         shard_timings: Vec::new(),
+        waypoint: None,
     };
     crate::run_report::write_run(&scene, &m, &a.out, &results, &facts)
 }
@@ -757,6 +758,16 @@ fn vsil_cmd(
         m.clone()
     };
     let views_s = t0.elapsed().as_secs_f64();
+    let waypoint = crate::sil::waypoint(&cfg, scene, demos);
+    if let Some(w) = &waypoint {
+        println!(
+            "waypoint: the goal counts after a view with the hand lifted (z ≥ {:.3} m, α ≥ {:.2}) within D_I {:.4} of one of the demonstrations' {} carrying views",
+            w.min_z,
+            w.min_alpha,
+            w.max_distance,
+            w.images.len() / scene.camera.pixels()
+        );
+    }
     let mut run = SilRun::new(&start_model, cfg.clone());
     let total = run.total_rounds();
     let bar = ProgressBar::new(total as u64);
@@ -793,7 +804,7 @@ fn vsil_cmd(
         .collect();
     let g = cfg.region;
     let notes = format!(
-        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}",
+        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}",
         cfg.components.name(),
         cfg.per_round,
         g.x.0,
@@ -820,6 +831,13 @@ fn vsil_cmd(
             )
         } else {
             String::new()
+        },
+        match &waypoint {
+            Some(w) => format!(
+                " Waypoint: an episode ends at the view-based goal only after a view with the hand lifted (z ≥ {:.3} m, α ≥ {:.2}) came within D_I {:.4} of the demonstrations' carrying views; the final checks use the same.",
+                w.min_z, w.min_alpha, w.max_distance
+            ),
+            None => String::new(),
         }
     );
     let facts = crate::run_report::RunFacts {
@@ -835,6 +853,7 @@ fn vsil_cmd(
         wall: t0.elapsed().as_secs_f64(),
         notes: &notes,
         shard_timings: Vec::new(),
+        waypoint: waypoint.as_ref(),
     };
     crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
 }

@@ -7,7 +7,7 @@ use image::{Rgb, RgbImage};
 use indicatif::{ProgressBar, ProgressStyle};
 use vt_physics::CubeStart;
 
-use crate::learn::{EpisodeReport, play};
+use crate::learn::EpisodeReport;
 use crate::model::Model;
 use crate::plot::{Series, line_plot, save_rgb};
 use crate::scene::{Scene, SecondAxis};
@@ -109,6 +109,17 @@ pub const CHUNK: usize = 256;
 /// Stops between chunks on Ctrl-C / SIGTERM ([`crate::app::stop_requested`]): the result is
 /// then shorter than `starts`.
 pub fn evaluate(scene: &Scene, model: &Model, starts: &[CubeStart], label: &str) -> Vec<EpisodeReport> {
+    evaluate_with(scene, model, starts, label, None)
+}
+
+/// [`evaluate`] with a learner's carry waypoint in its goal check ([`crate::learn::play_with`]).
+pub fn evaluate_with(
+    scene: &Scene,
+    model: &Model,
+    starts: &[CubeStart],
+    label: &str,
+    waypoint: Option<&vt_learning::Waypoint>,
+) -> Vec<EpisodeReport> {
     let bar = ProgressBar::new(starts.len() as u64);
     bar.set_style(
         ProgressStyle::with_template(&format!("eval {label} {{bar:40}} {{pos}}/{{len}} poses ({{elapsed}}, {{per_sec}})")).unwrap(),
@@ -118,7 +129,7 @@ pub fn evaluate(scene: &Scene, model: &Model, starts: &[CubeStart], label: &str)
         if crate::app::stop_requested() {
             break;
         }
-        let (r, _) = play(scene, model, c);
+        let (r, _) = crate::learn::play_with(scene, model, c, waypoint);
         out.extend(r.into_iter().map(|mut e| {
             e.rows.clear();
             e

@@ -400,7 +400,21 @@ pub fn collect_reports(app: &mut App, scene: &Scene) -> Vec<EpisodeReport> {
 
 /// Noise-free playback of a model from each start.
 pub fn play(scene: &Scene, model: &Model, starts: &[CubeStart]) -> (Vec<EpisodeReport>, Vec<Vec<u8>>) {
+    play_with(scene, model, starts, None)
+}
+
+/// [`play`] with the goal check of a learner that used a carry [`vt_learning::Waypoint`]
+/// (`--algo vsil` on pick-and-place): its episodes end at the goal only after the waypoint.
+pub fn play_with(
+    scene: &Scene,
+    model: &Model,
+    starts: &[CubeStart],
+    waypoint: Option<&vt_learning::Waypoint>,
+) -> (Vec<EpisodeReport>, Vec<Vec<u8>>) {
     let mut app = build_agent_app(scene, model, vec![model.policy.clone()], starts, &vec![0; starts.len()]);
+    if let Some(w) = waypoint {
+        app.insert_resource(w.clone());
+    }
     let mut frames: Vec<Vec<u8>> = vec![Vec::new(); starts.len()];
     let n = scene.camera.pixels();
     while !all_done(&mut app) {

@@ -25,6 +25,7 @@ pub mod shard;
 pub mod sil;
 pub mod soak;
 pub mod success;
+pub mod waypoint;
 pub mod teach;
 pub mod text;
 pub mod window;

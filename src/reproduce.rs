@@ -106,10 +106,17 @@ fn rl_and_score(
         shard: None,
     };
     let sum = commands::rl_cmd(&args, stop)?;
+    // A learner whose goal check had the carry waypoint is scored with it (its episodes end at
+    // the goal only after the waypoint); the paper's learners and the start policy without.
+    let waypoint = if algo == commands::Algo::Vsil && components.waypoint {
+        crate::waypoint::from_demos(scene, &[crate::demo::Demo::load(demo_path).map_err(|e| e.to_string())?])
+    } else {
+        None
+    };
     let mut counts = Vec::new();
     for i in 0..sum.learners.len() {
         let (lm, _) = commands::model_and_scene(&dir.join(format!("learner-{i}.model")), Some(scene_path))?;
-        let r = crate::eval::evaluate(scene, &lm, starts, &format!("{} learner {i}", algo_name(algo)));
+        let r = crate::eval::evaluate_with(scene, &lm, starts, &format!("{} learner {i}", algo_name(algo)), waypoint.as_ref());
         if r.len() < starts.len() {
             return Err("interrupted while scoring the learners".into());
         }
@@ -441,15 +448,21 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
     let starts = crate::eval::Grid::default_for(&scene).starts(&scene);
     let sl_reports = crate::eval::evaluate(&scene, &m, &starts, "SL");
     let sl_count = sl_reports.iter().filter(|e| e.success).count();
-    let none = Components { curriculum: false, self_imitation: false, actor_critic: true, views: false };
-    let variants: Vec<(String, commands::Algo, Components)> = vec![
+    let none = Components { curriculum: false, self_imitation: false, actor_critic: true, views: false, waypoint: false };
+    let mut variants: Vec<(String, commands::Algo, Components)> = vec![
         ("paper (eqs. 4–16)".into(), commands::Algo::Paper, Components::ALL),
         ("+ starts over the region (curriculum)".into(), commands::Algo::Vsil, Components { curriculum: true, ..none }),
         ("+ self-imitation of view-based goals".into(), commands::Algo::Vsil, Components { self_imitation: true, ..none }),
         ("+ views in the PCA (the scene's mode: refit or extend)".into(), commands::Algo::Vsil, Components { views: true, ..none }),
+        ("+ carry waypoint before the goal".into(), commands::Algo::Vsil, Components { waypoint: true, ..none }),
         ("all (`--algo vsil`)".into(), commands::Algo::Vsil, Components::ALL),
+        ("all but the carry waypoint".into(), commands::Algo::Vsil, Components { waypoint: false, ..Components::ALL }),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
+    // Pushing carries nothing: its waypoint rows would repeat others.
+    if scene.meta.task != crate::scene::Task::PickPlace {
+        variants.retain(|v| !v.0.contains("waypoint"));
+    }
     let n_max = size.episodes.unwrap_or(scene.learning.n_max);
     let mut md = format!(
         "# Ablation: {}\n\n{} learners × {n_max} episodes each, seeds {seed}..{}, from the RL start ({:.3}, {:.3}); every learner scored by the true state on the scene's {}-pose evaluation grid. SL (one demonstration, as trained: key playback) succeeds from {sl_count} of them; \"RL's start\" is the policy each variant began from (the SL network acting continuously, in the views basis where `views` is on).\n\n| variant | components | p (after N_max) | RL's start on the grid | grid successes per learner: min / median / max | learners ≥ 3 × SL | mean return from the RL start, first → last 25 | wall time |\n|---|---|---:|---:|---|---:|---|---:|\n",

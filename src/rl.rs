@@ -20,7 +20,7 @@ use vt_learning::{Episode, EpisodeStatus, NextExploration, TargetParams, Traject
 use vt_physics::CubeStart;
 use vt_policy::{Agent, Policies, Policy, TrainSet, Trainer};
 
-use crate::learn::{build_agent_app, play, teaching_signals};
+use crate::learn::{build_agent_app, teaching_signals};
 use crate::model::Model;
 use crate::scene::Scene;
 
@@ -379,16 +379,23 @@ pub(crate) fn target_params(scene: &Scene, model: &Model) -> TargetParams {
 /// Whether a learner's final policy succeeds by the true state from the RL start and from the
 /// demonstration's own start (the run-success definition of the README).
 pub fn run_success(scene: &Scene, model: &Model, policy: &Policy, rl_start: CubeStart) -> (bool, bool) {
-    let r = run_check(scene, model, policy, rl_start);
+    let r = run_check(scene, model, policy, rl_start, None);
     (r[0].success, r[1].success)
 }
 
 /// The noise-free episodes behind [`run_success`]: from the RL start, then from the
-/// demonstration's start (each with its view-based end and final distance as well).
-pub fn run_check(scene: &Scene, model: &Model, policy: &Policy, rl_start: CubeStart) -> Vec<crate::learn::EpisodeReport> {
+/// demonstration's start (each with its view-based end and final distance as well), with the
+/// learner's carry waypoint in the goal check if it used one.
+pub fn run_check(
+    scene: &Scene,
+    model: &Model,
+    policy: &Policy,
+    rl_start: CubeStart,
+    waypoint: Option<&vt_learning::Waypoint>,
+) -> Vec<crate::learn::EpisodeReport> {
     let mut m = model.clone();
     m.policy = policy.clone();
-    play(scene, &m, &[rl_start, crate::app::scene_start(scene)]).0
+    crate::learn::play_with(scene, &m, &[rl_start, crate::app::scene_start(scene)], waypoint).0
 }
 
 /// Checkpoint file of a run folder.

@@ -69,6 +69,8 @@ pub struct RunFacts<'a> {
     pub notes: &'a str,
     /// For a merged run: each shard's name and stage times (written under the mean).
     pub shard_timings: Vec<(String, Timing)>,
+    /// The carry waypoint the learners' goal check used (`--algo vsil` on pick-and-place).
+    pub waypoint: Option<&'a vt_learning::Waypoint>,
 }
 
 /// How one learner's run was judged (see the module docs): from its final network, by the
@@ -207,7 +209,7 @@ pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[Lear
     for (i, l) in learners.iter().enumerate() {
         let g = f.first_learner + i;
         judged.push(if l.stopped.is_none() {
-            let r = crate::rl::run_check(scene, model, l.policy, f.start);
+            let r = crate::rl::run_check(scene, model, l.policy, f.start, f.waypoint);
             Judged {
                 from_rl: r[0].success,
                 from_demo: r[1].success,

@@ -584,6 +584,7 @@ pub fn merge_rl(dirs: &[PathBuf], out: &Path) -> Result<RlSummary, String> {
         wall: parts.values().map(|p| p.2.wall_s).fold(0.0, f64::max),
         notes: &p0.notes,
         shard_timings: timings,
+        waypoint: None,
     };
     crate::run_report::write_summary(&scene, out, &ll, &judged, &facts)
 }

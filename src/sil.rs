@@ -84,11 +84,14 @@ pub struct Components {
     /// The PCA refitted on exploration views before RL (applied to the model by the caller,
     /// [`refit_on_views`]; recorded here for the report).
     pub views: bool,
+    /// Pick-and-place: the view-based goal counts only after a view with the hand lifted looked
+    /// like the demonstration carrying the cube ([`crate::waypoint`]); no effect on pushing.
+    pub waypoint: bool,
 }
 
 impl Components {
     /// Every change on.
-    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true };
+    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
@@ -97,7 +100,7 @@ impl Components {
 
     /// Parses a comma list of `curriculum`, `sil`, `ac`, `views` (or `all`, `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
-        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false };
+        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, waypoint: false };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
                 "all" => c = Components::ALL,
@@ -106,7 +109,8 @@ impl Components {
                 "sil" => c.self_imitation = true,
                 "ac" => c.actor_critic = true,
                 "views" => c.views = true,
-                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, all, none")),
+                "waypoint" => c.waypoint = true,
+                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, all, none")),
             }
         }
         Ok(c)
@@ -126,6 +130,9 @@ impl Components {
         }
         if self.views {
             v.push("views");
+        }
+        if self.waypoint {
+            v.push("waypoint");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -470,6 +477,9 @@ pub fn run_sil(
     let nets: Vec<usize> = (0..slots).map(|s| s / e).collect();
     let mut app =
         crate::rl::learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; slots], &nets);
+    if let Some(w) = waypoint(&cfg, scene, demos) {
+        app.insert_resource(w);
+    }
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();
     let params = crate::rl::target_params(scene, model);
@@ -515,7 +525,7 @@ pub fn run_sil(
             }
         }
         let t_bpm = Instant::now();
-        let hyper = Update { params, gamma: l.gamma, learning_rate: l.learning_rate, momentum: l.momentum, sign };
+        let hyper = Update { params, gamma: l.gamma, learning_rate: l.learning_rate, momentum: l.momentum, sign, r_goal: l.r_goal };
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
             if learner.stopped.is_some() {
                 return;
@@ -539,6 +549,12 @@ pub fn run_sil(
         progress(run);
     }
     Ok(true)
+}
+
+/// The carry waypoint of the goal check when [`Components::waypoint`] is on and the task has
+/// one ([`crate::waypoint::from_demos`]); the run's final checks use the same.
+pub fn waypoint(cfg: &SilConfig, scene: &Scene, demos: &[Demo]) -> Option<vt_learning::Waypoint> {
+    cfg.components.waypoint.then(|| crate::waypoint::from_demos(scene, demos)).flatten()
 }
 
 /// One finished episode of a learner's round, as [`update_learner`] reads it.
@@ -568,6 +584,8 @@ pub struct Update {
     pub momentum: f32,
     /// +1; −1 imitates the opposite of what succeeded (the tests' broken variant).
     pub sign: f32,
+    /// r_goal, for eqs. (15)–(16)'s "the previous episode reached the goal".
+    pub r_goal: f32,
 }
 
 /// A learner's update after round `n` (the algorithm of this module, step by step):
@@ -589,7 +607,10 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
         if !matches!(ep.status, EpisodeStatus::Aborted(_)) {
             learner.tries[c].0 += 1;
             learner.tries[c].1 += goal as u32;
-            learner.r_max_prev[c] = ep.r_max;
+            // Eqs. (15)–(16) ask whether the previous episode reached the goal. With a waypoint
+            // an episode can see r ≥ r_goal without reaching it (a slide): only a goal episode
+            // keeps an r_max at or above r_goal.
+            learner.r_max_prev[c] = if goal { ep.r_max } else { ep.r_max.min(u.r_goal.next_down()) };
         }
         if cfg.components.actor_critic {
             episode_targets(traj, ep.status, &u.params, &mut set);

@@ -61,6 +61,7 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
         learning_rate: 0.01,
         momentum: 0.9,
         sign,
+        r_goal: -0.0025,
     };
     let mut scratch = Scratch::new(&learner.policy.net);
     let mean = |l: &SilLearner, s: &mut Scratch| {
@@ -95,7 +96,7 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
                 taken_actions: vec![taken, 0.0],
             };
             let status = if reached { EpisodeStatus::Goal } else { EpisodeStatus::TimeLimit };
-            let ep = Episode { actions: 1, status, ret: -0.01 + r1 + if reached { 0.0 } else { -10.0 }, r_max: r1 };
+            let ep = Episode { actions: 1, status, ret: -0.01 + r1 + if reached { 0.0 } else { -10.0 }, r_max: r1, carry_distance: None };
             eps.push((ep, traj));
         }
         let fin: Vec<Finished> =

@@ -84,6 +84,43 @@ pub struct Episode {
     pub ret: f32,
     /// Largest r_t seen (r_max of eqs. 15–16).
     pub r_max: f32,
+    /// The smallest D_I (eq. 12) so far between a view taken with the hand lifted and the
+    /// demonstration's carrying views ([`Waypoint`]); `None` before the hand was lifted or
+    /// without a waypoint.
+    pub carry_distance: Option<f32>,
+}
+
+impl Episode {
+    /// Whether the episode has passed the [`Waypoint`] (always, without one).
+    pub fn passed(&self, waypoint: Option<&Waypoint>) -> bool {
+        waypoint.is_none_or(|w| self.carry_distance.is_some_and(|d| d <= w.max_distance))
+    }
+}
+
+/// A view-based waypoint before the goal (not in the paper; `--components waypoint` of
+/// `--algo vsil`, pick-and-place). The goal image of eq. (14) shows the cube at the goal and the
+/// hand open above it, which a cube slid along the table matches as well as a placed one; so
+/// with a waypoint, r_t ≥ r_goal ends the episode at the goal only once some view taken with
+/// the hand lifted (DOF z ≥ `min_z`, fingers bent α ≥ `min_alpha`) was within `max_distance`
+/// (eq. 12's D_I) of one of the demonstration's views of it carrying the cube. Images and the
+/// hand's own DOFs only. Built from the demonstrations by `viewteach::waypoint`.
+#[derive(Resource, Debug, Clone, PartialEq)]
+pub struct Waypoint {
+    /// The demonstration's carrying views, `n × H × W`, 8-bit.
+    pub images: Vec<u8>,
+    /// Hand height (DOF z, m) from which a view is compared.
+    pub min_z: f32,
+    /// Finger bend (DOF α, rad) from which a view is compared.
+    pub min_alpha: f32,
+    /// D_I at or below which a view counts as carrying.
+    pub max_distance: f32,
+}
+
+impl Waypoint {
+    /// The smallest D_I (eq. 12) between `img` and the carrying views.
+    pub fn distance(&self, img: &[u8]) -> f32 {
+        self.images.chunks(img.len()).map(|v| reward::image_distance(img, v)).fold(f32::INFINITY, f32::min)
+    }
 }
 
 /// One observed step of an episode.
@@ -199,12 +236,14 @@ pub fn reset_episodes(
 }
 
 /// Scores every running episode's new observation with eqs. (12)–(14) and ends episodes:
-/// physics fault → aborted; r_t ≥ r_goal → goal; t_max actions taken → time limit (r_fail
-/// added to the return). Reads [`FrameBatch`], [`HandState`], [`PhysicsHealth`]; writes
-/// [`Episode`], [`Agent::active`]. After [`SimSet::Project`].
+/// physics fault → aborted; r_t ≥ r_goal (and, with a [`Waypoint`], the waypoint passed) →
+/// goal; t_max actions taken → time limit (r_fail added to the return). Reads [`FrameBatch`],
+/// [`HandState`], [`PhysicsHealth`], [`Waypoint`]; writes [`Episode`], [`Agent::active`].
+/// After [`SimSet::Project`].
 #[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
 pub fn compute_rewards(
     model: Res<RewardModel>,
+    waypoint: Option<Res<Waypoint>>,
     frames: Res<FrameBatch>,
     mut dists: ResMut<ImageDistances>,
     hands: Query<(&Slot, &HandState, &PhysicsHealth), With<Hand>>,
@@ -237,7 +276,12 @@ pub fn compute_rewards(
         }
         ep.ret += r;
         ep.r_max = if ep.actions == 0 { r } else { ep.r_max.max(r) };
-        if r >= model.r_goal {
+        let wp = waypoint.as_deref();
+        if let Some(w) = wp.filter(|w| dof[2] >= w.min_z && dof[4] >= w.min_alpha) {
+            let d = w.distance(&frames.pixels[slot.index() * n..(slot.index() + 1) * n]);
+            ep.carry_distance = Some(ep.carry_distance.map_or(d, |c| c.min(d)));
+        }
+        if r >= model.r_goal && ep.passed(wp) {
             ep.status = EpisodeStatus::Goal;
         } else if ep.actions >= model.t_max {
             ep.status = EpisodeStatus::TimeLimit;
