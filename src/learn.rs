@@ -60,7 +60,7 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         let rewards: Vec<f32> = demo_rewards(scene, d).iter().map(|r| r.0).collect();
         let mut values = vec![0f32; d.len()];
         demo_values(&rewards, scene.learning.gamma, &mut values);
-        let actions = actor_targets(d);
+        let actions = actor_targets(d, scene.learning.hesitations.scripted(demos.len()));
         for t in 0..d.len() {
             pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
             let prev = if t > 0 { d.action_full(t - 1) } else { [0f32; N_DOF] };
@@ -89,17 +89,20 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
 /// (the images of the fingers opening had no target left); with them relabelled all succeed.
 ///
 /// Kept as recorded: the first idle record after a press (previous action ≠ 0, target 0: how a
-/// demonstrator says "stop here"), the final idle run (the goal, held still), and every record
-/// of a scripted demonstration ([`crate::demo::Maker::Script`]), whose idle records are waits for
-/// the hand to settle, not hesitations. The critic targets (eqs. 2–3) are not changed.
-pub fn actor_targets(d: &Demo) -> Vec<[f32; N_DOF]> {
+/// demonstrator says "stop here"), the final idle run (the goal, held still), and, unless
+/// `scripted` is set, every record of a scripted demonstration ([`crate::demo::Maker::Script`]),
+/// whose idle records are waits for the hand to settle. With several demonstrations those
+/// waits alias across them: the scripted pick-and-place demonstration from the scene start
+/// waits one record above the cube before it descends, the ones from ±2 cm wait after moving
+/// over it, and at that view the network learned a third of a key press, which key playback
+/// rounds to nothing: 3 and 5 demonstrations over x gave 0 of 45 grid poses, relabelled 10 and
+/// 17 (one demonstration: 5 recorded, 3 relabelled; pushing's scripted demonstrations have no
+/// such waits, unchanged). Hence `[learning] hesitations = "auto"`
+/// ([`crate::scene::Hesitations`]). The critic targets (eqs. 2–3) are not changed.
+pub fn actor_targets(d: &Demo, scripted: bool) -> Vec<[f32; N_DOF]> {
     let idle = |t: usize| d.action_full(t).iter().all(|v| *v == 0.0);
     let mut out: Vec<[f32; N_DOF]> = (0..d.len()).map(|t| d.action_full(t)).collect();
-    if d.maker == crate::demo::Maker::Script {
-        // The scripted demonstrator never hesitates: its idle records wait for the hand to
-        // settle (the PD lags its target) and the images change meanwhile. Kept as recorded,
-        // so that the bundled scripted demonstrations train exactly the networks whose RL
-        // results the README reports.
+    if d.maker == crate::demo::Maker::Script && !scripted {
         return out;
     }
     let mut next = None;

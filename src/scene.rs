@@ -152,6 +152,12 @@ pub struct LearningConfig {
     /// demonstration"). Stored in the model by `train`; RL always runs continuous.
     #[serde(default)]
     pub playback: Playback,
+    /// Which idle records of the demonstrations get the next key press as their actor target
+    /// ([`crate::learn::actor_targets`]): `auto` (the default: a person's hesitations always,
+    /// a scripted demonstrator's waits too when training on several demonstrations), `human`,
+    /// or `all`.
+    #[serde(default)]
+    pub hesitations: Hesitations,
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
     pub learning_rate: f32,
@@ -190,6 +196,32 @@ pub struct LearningConfig {
     /// and views, SL retrained in it); see `sil::ViewsMode`. Optional; default `extend`.
     #[serde(default)]
     pub vsil_views: Option<String>,
+}
+
+/// `[learning] hesitations`: see [`LearningConfig::hesitations`] and
+/// [`crate::learn::actor_targets`].
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+pub enum Hesitations {
+    /// `human` for one demonstration, `all` for several.
+    #[default]
+    Auto,
+    /// Only demonstrations made by a person (or the human-style presser).
+    Human,
+    /// Scripted demonstrations' waits too.
+    All,
+}
+
+impl Hesitations {
+    /// Whether a scripted demonstration's waits are relabelled when training on `demos`
+    /// demonstrations.
+    pub fn scripted(self, demos: usize) -> bool {
+        match self {
+            Hesitations::Auto => demos > 1,
+            Hesitations::Human => false,
+            Hesitations::All => true,
+        }
+    }
 }
 
 /// `[learning] playback`: see [`LearningConfig::playback`].

@@ -1,7 +1,7 @@
 //! The engine's recommended learner, `--algo vsil`: **view-based self-imitation over a
 //! distribution of starts**. The paper's actor-critic (eqs. 4–16, [`crate::rl`], `--algo
 //! paper`) stays the baseline; this learner keeps its state, reward, exploration and targets
-//! and adds three changes, each of which can be switched off for an ablation ([`Components`]):
+//! and adds four changes, each of which can be switched off for an ablation ([`Components`]):
 //!
 //! 1. **Starts** (`curriculum`): every round each learner runs `per_round` episodes at once,
 //!    slot 0 from the RL start and the others from a region of starts (by default the
@@ -25,6 +25,11 @@
 //!    bit; pick-and-place, whose 10 components the views would take over); `refit` fits a new
 //!    basis on demonstration and views together and retrains SL in it (pushing: the SL policy
 //!    then succeeds from 21 of 81 grid poses instead of 9, before any RL).
+//! 4. **Carry waypoint** (`waypoint`, pick-and-place only): r_t ≥ r_goal ends an episode at the
+//!    goal only after a view taken with the hand lifted came close (eq. 12's D_I) to one of the
+//!    demonstration's views of it carrying the cube ([`crate::waypoint`]). Without it the
+//!    learners' view-based goals on pick-and-place were slides, which the goal image cannot
+//!    tell from a placed cube; self-imitation then kept and taught the slides.
 //!
 //! Measured and rejected (docs/experiments.md): a σ_e floor for the region's slots, imitating
 //! each cell's closest non-goal episode, looser r_goal, whitened factor scores.

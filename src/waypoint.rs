@@ -12,8 +12,12 @@
 //! lowest point of the hand (the grasp), the views with the hand at least [`LIFT`] above it and
 //! the fingers bent at least half as far as the demonstration ever bent them. The threshold on
 //! D_I is [`DISTANCE_FRACTION`] of the D_I between the demonstration's first carrying view and
-//! its view at the grasp: a lifted hand whose view differs from every carrying view by more
-//! than that much has left the cube behind (measured on the SL grid, docs/experiments.md).
+//! its view at the grasp (0.0051 for the bundled demonstration). Measured 2026-12-16
+//! (`cargo run --release --example waypoint -- scenes/pick_place.toml [learner.model]`): the SL
+//! policy's five picks on the 45-pose grid come within 0.0000–0.0032 of a carrying view, its ten
+//! slides never lift the hand; with the fraction at 0.5 (D_I ≤ 0.0127) vsil learners learned
+//! to pass it without carrying — the cube raised 0–2 cm and dropped, or left beside the lifted
+//! hand, at 0.0091–0.0123 — in 25 of their 45 × 4 grid episodes; at 0.2 none did.
 
 use crate::demo::Demo;
 use crate::scene::{Scene, Task};

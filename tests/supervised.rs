@@ -272,3 +272,32 @@ fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstrati
         }
     }
 }
+
+/// Several scripted pick-and-place demonstrations (x = −2, 0, +2 cm): the scene-start one waits
+/// one record above the cube before descending, the others wait after moving over it, and the
+/// network cannot tell those views apart. With their waits relabelled (`[learning] hesitations
+/// = "auto"`, several demonstrations) one model plays each back from its own start to a true
+/// pick; kept as recorded (`human`), at least one playback stalls where the demonstrations
+/// waited (measured: all three, hand never moves).
+#[test]
+fn several_scripted_pick_and_place_demonstrations_train_one_model_that_reproduces_each() {
+    let mut scene = Scene::load("scenes/pick_place.toml").unwrap();
+    let s0 = scene_start(&scene);
+    let starts: Vec<_> = [-0.02f32, 0.0, 0.02].iter().map(|&x| vt_physics::CubeStart { x, ..s0 }).collect();
+    let demos: Vec<(String, Demo, String)> = scripted_demos(&scene, &starts)
+        .into_iter()
+        .enumerate()
+        .map(|(i, d)| {
+            let h = bytes_hash(&d.to_bytes().unwrap());
+            (format!("demo-{i}"), d, h)
+        })
+        .collect();
+    let ends = |scene: &Scene| {
+        let m = train_supervised(scene, &demos, 1, |_, _| {}).unwrap().model;
+        play(scene, &m, &starts).0.iter().map(|r| r.success).collect::<Vec<bool>>()
+    };
+    assert_eq!(scene.learning.hesitations, viewteach::scene::Hesitations::Auto);
+    assert_eq!(ends(&scene), vec![true; 3], "one model, three demonstrations, each reproduced");
+    scene.learning.hesitations = viewteach::scene::Hesitations::Human;
+    assert!(ends(&scene).contains(&false), "the waits no longer alias: this test no longer shows why `auto` relabels them");
+}
