@@ -722,6 +722,14 @@ fn vsil_cmd(
     let mut cfg = SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
     cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
     cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
+    // `keys`: RL acts in key presses like the SL model's playback (its learner models too).
+    let keyed;
+    let m = if cfg.components.keys {
+        keyed = Model { playback: vt_policy::ActionOutput::Keys, ..m.clone() };
+        &keyed
+    } else {
+        m
+    };
     cfg.per_round = a.per_round.max(1);
     cfg.schedule = a.schedule;
     let slots = cfg.learners * cfg.per_round;

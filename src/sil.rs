@@ -92,11 +92,15 @@ pub struct Components {
     /// Pick-and-place: the view-based goal counts only after a view with the hand lifted looked
     /// like the demonstration carrying the cube ([`crate::waypoint`]); no effect on pushing.
     pub waypoint: bool,
+    /// Act in key presses: the noise-free actor and the exploring one round to −1, 0, +1 as
+    /// the SL model's key playback does, so RL starts from the SL policy as it was measured
+    /// (otherwise RL's episodes, checks and learner models run continuous).
+    pub keys: bool,
 }
 
 impl Components {
     /// Every change on.
-    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true };
+    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, keys: false };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
@@ -105,7 +109,7 @@ impl Components {
 
     /// Parses a comma list of `curriculum`, `sil`, `ac`, `views` (or `all`, `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
-        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, waypoint: false };
+        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, waypoint: false, keys: false };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
                 "all" => c = Components::ALL,
@@ -115,7 +119,8 @@ impl Components {
                 "ac" => c.actor_critic = true,
                 "views" => c.views = true,
                 "waypoint" => c.waypoint = true,
-                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, all, none")),
+                "keys" => c.keys = true,
+                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, all, none")),
             }
         }
         Ok(c)
@@ -138,6 +143,9 @@ impl Components {
         }
         if self.waypoint {
             v.push("waypoint");
+        }
+        if self.keys {
+            v.push("keys");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }

@@ -35,7 +35,7 @@ pub fn from_demos(scene: &Scene, demos: &[Demo]) -> Option<Waypoint> {
     if scene.meta.task != Task::PickPlace {
         return None;
     }
-    let mut images = Vec::new();
+    let (mut images, mut hand) = (Vec::new(), Vec::new());
     let (mut min_z, mut min_alpha, mut scale) = (f32::INFINITY, f32::INFINITY, f32::INFINITY);
     for d in demos {
         let n = d.width * d.height;
@@ -52,9 +52,10 @@ pub fn from_demos(scene: &Scene, demos: &[Demo]) -> Option<Waypoint> {
         scale = scale.min(image_distance(view(first), view(grasp)));
         for &i in &carry {
             images.extend_from_slice(view(i));
+            hand.push([d.dof[i * 5], z(i)]);
         }
         min_z = min_z.min(z0);
         min_alpha = min_alpha.min(a0);
     }
-    (!images.is_empty()).then(|| Waypoint { images, min_z, min_alpha, max_distance: DISTANCE_FRACTION * scale })
+    (!images.is_empty()).then(|| Waypoint { images, hand, min_z, min_alpha, max_distance: DISTANCE_FRACTION * scale })
 }

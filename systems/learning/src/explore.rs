@@ -125,11 +125,13 @@ impl Exploration {
 }
 
 /// Adds exploration to each acting agent that has an [`Exploration`]: a' = a + R_t + R_e
-/// (eq. 6), written into the hand's [`HandCommand`] (clamped to ±1 increment). Reads
-/// [`Agent`]; writes [`Exploration`] (its RNG) and [`HandCommand`]. After
-/// [`vt_policy::act_policies`].
+/// (eq. 6), written into the hand's [`HandCommand`] (clamped to ±1 increment; with
+/// [`vt_policy::ActionOutput::Keys`] in the world, rounded to the key presses −1, 0, +1 as the
+/// noise-free key playback is, while the trajectory keeps a' as drawn). Reads [`Agent`];
+/// writes [`Exploration`] (its RNG) and [`HandCommand`]. After [`vt_policy::act_policies`].
 pub fn explore_actions(
     policies: Res<Policies>,
+    output: Option<Res<vt_policy::ActionOutput>>,
     mut agents: Query<(&Slot, &Agent, &mut Exploration)>,
     mut hands: Query<(&Slot, &mut HandCommand), With<Hand>>,
     mut by_slot: Local<Vec<Option<[f32; N_DOF]>>>,
@@ -146,6 +148,9 @@ pub fn explore_actions(
         let p = &policies.0[agent.net];
         let a = p.n_act();
         ex.perturb(&agent.action, &mut buf[..a]);
+        if output.as_deref() == Some(&vt_policy::ActionOutput::Keys) {
+            buf[..a].iter_mut().for_each(|v| *v = v.round());
+        }
         by_slot[slot.index()] = Some(p.to_delta(&buf[..a]));
     }
     for (slot, mut cmd) in &mut hands {

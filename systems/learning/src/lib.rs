@@ -108,6 +108,8 @@ impl Episode {
 pub struct Waypoint {
     /// The demonstration's carrying views, `n × H × W`, 8-bit.
     pub images: Vec<u8>,
+    /// The hand's (x, z) DOFs (m) in each carrying view.
+    pub hand: Vec<[f32; 2]>,
     /// Hand height (DOF z, m) from which a view is compared.
     pub min_z: f32,
     /// Finger bend (DOF α, rad) from which a view is compared.
@@ -116,10 +118,27 @@ pub struct Waypoint {
     pub max_distance: f32,
 }
 
+/// Carrying views compared per observation: those nearest to the hand's own (x, z).
+pub const WAYPOINT_NEAREST: usize = 4;
+
 impl Waypoint {
-    /// The smallest D_I (eq. 12) between `img` and the carrying views.
-    pub fn distance(&self, img: &[u8]) -> f32 {
-        self.images.chunks(img.len()).map(|v| reward::image_distance(img, v)).fold(f32::INFINITY, f32::min)
+    /// The smallest D_I (eq. 12) between `img`, seen with the hand at DOF (x, z) = `hand`, and
+    /// the [`WAYPOINT_NEAREST`] carrying views taken with the hand nearest to there (a held
+    /// cube is where the hand is; views of the hand elsewhere differ by the hand alone).
+    pub fn distance(&self, img: &[u8], hand: [f32; 2]) -> f32 {
+        let n = img.len();
+        let mut near: [(f32, usize); WAYPOINT_NEAREST] = [(f32::INFINITY, usize::MAX); WAYPOINT_NEAREST];
+        for (i, h) in self.hand.iter().enumerate() {
+            let d = (h[0] - hand[0]).abs() + (h[1] - hand[1]).abs();
+            if d < near[WAYPOINT_NEAREST - 1].0 {
+                near[WAYPOINT_NEAREST - 1] = (d, i);
+                near.sort_by(|a, b| a.0.total_cmp(&b.0));
+            }
+        }
+        near.iter()
+            .filter(|(_, i)| *i != usize::MAX)
+            .map(|(_, i)| reward::image_distance(img, &self.images[i * n..(i + 1) * n]))
+            .fold(f32::INFINITY, f32::min)
     }
 }
 
@@ -278,7 +297,7 @@ pub fn compute_rewards(
         ep.r_max = if ep.actions == 0 { r } else { ep.r_max.max(r) };
         let wp = waypoint.as_deref();
         if let Some(w) = wp.filter(|w| dof[2] >= w.min_z && dof[4] >= w.min_alpha) {
-            let d = w.distance(&frames.pixels[slot.index() * n..(slot.index() + 1) * n]);
+            let d = w.distance(&frames.pixels[slot.index() * n..(slot.index() + 1) * n], [dof[0], dof[2]]);
             ep.carry_distance = Some(ep.carry_distance.map_or(d, |c| c.min(d)));
         }
         if r >= model.r_goal && ep.passed(wp) {
