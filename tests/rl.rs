@@ -153,3 +153,39 @@ fn recorded_exploration_is_the_drawn_noise_even_at_the_actuator_limit() {
     assert!(mean.abs() < 0.08, "mean of a' − a in x = {mean} over {n} steps");
     assert!((sd - sigma).abs() < 0.08, "sd of a' − a in x = {sd}");
 }
+
+/// `vsil --components keys`: with key output in the world the exploring hand presses keys —
+/// every applied Δx is −1, 0 or +1 increment, the rounding of the drawn a' — while the
+/// trajectory keeps a' as drawn (eq. 11 and the kept episodes learn from it).
+#[test]
+fn key_output_rounds_the_explored_action_for_the_hand_and_keeps_it_as_drawn() {
+    use bevy_ecs::prelude::*;
+    use rand::SeedableRng;
+    let (scene, model, _) = setup();
+    let mut app = viewteach::learn::build_agent_app(&scene, &model, vec![model.policy.clone()], &[scene_start(&scene)], &[0]);
+    app.insert_resource(vt_policy::ActionOutput::Keys);
+    {
+        let world = app.world_mut();
+        let e = world.query_filtered::<Entity, With<vt_policy::Agent>>().single(world).unwrap();
+        let ex = vt_learning::explore::Exploration::start(0.3, 0.2, 3, rand::rngs::Xoshiro256PlusPlus::seed_from_u64(5));
+        world.entity_mut(e).insert(ex);
+    }
+    while !viewteach::learn::all_done(&mut app) {
+        app.update();
+    }
+    let world = app.world_mut();
+    let traj = world.query::<&vt_learning::Trajectory>().single(world).unwrap().clone();
+    let p = &model.policy;
+    let n = traj.rows.len() - 1;
+    let mut fractional = 0;
+    for t in 0..n {
+        let mut keys = [0f32; 3];
+        for j in 0..3 {
+            let drawn = traj.taken_actions[t * 3 + j];
+            fractional += (drawn.fract().abs() > 0.05) as usize;
+            keys[j] = drawn.round();
+        }
+        assert_eq!(traj.rows[t].delta, p.to_delta(&keys), "step {t}: the hand did not press the rounded keys");
+    }
+    assert!(fractional > n, "a' is kept as drawn, not rounded ({fractional} fractional of {})", 3 * n);
+}
