@@ -2,7 +2,8 @@
 //! view-based actor-critic learning (§VI-A).
 //!
 //! Owns: [`RewardModel`] (goal image I_G, hand goal x_G, Table I weights and thresholds), the
-//! agents' [`Episode`] and [`Trajectory`] components. Reads [`vt_camera::FrameBatch`],
+//! optional [`Waypoint`] that gates the view-based goal (not in the paper), the agents'
+//! [`Episode`] and [`Trajectory`] components. Reads [`vt_camera::FrameBatch`],
 //! [`vt_physics::HandState`], [`vt_physics::PhysicsHealth`], [`vt_policy::Agent`].
 //!
 //! Timing within a tick: the frame rendered this tick is I_t; [`compute_rewards`] (stage
