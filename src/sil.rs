@@ -99,7 +99,7 @@ pub struct Components {
 }
 
 impl Components {
-    /// Every change on.
+    /// Every change on but `keys` (measured, not adopted: README, "The two learners").
     pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, keys: false };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
@@ -107,7 +107,8 @@ impl Components {
         scene.learning.vsil_components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
     }
 
-    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views` (or `all`, `none`).
+    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys` (or `all`:
+    /// every change but `keys`; `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
         let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, waypoint: false, keys: false };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
