@@ -521,7 +521,7 @@ pub fn run_sil(
             let sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
             sig[s] = (sigma, sigma_e);
             let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add((s / e) as u64), EXPLORE + ep_index));
-            Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period))
+            Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period).with_keys(cfg.components.keys))
         });
         let clock0 = *app.world().resource::<StageClock>();
         while !crate::learn::all_done(&mut app) {

@@ -154,7 +154,7 @@ fn recorded_exploration_is_the_drawn_noise_even_at_the_actuator_limit() {
     assert!((sd - sigma).abs() < 0.08, "sd of a' − a in x = {sd}");
 }
 
-/// `vsil --components keys`: with key output in the world the exploring hand presses keys —
+/// `vsil --components keys`: an exploration with keys makes the hand press keys —
 /// every applied Δx is −1, 0 or +1 increment, the rounding of the drawn a' — while the
 /// trajectory keeps a' as drawn (eq. 11 and the kept episodes learn from it).
 #[test]
@@ -163,11 +163,10 @@ fn key_output_rounds_the_explored_action_for_the_hand_and_keeps_it_as_drawn() {
     use rand::SeedableRng;
     let (scene, model, _) = setup();
     let mut app = viewteach::learn::build_agent_app(&scene, &model, vec![model.policy.clone()], &[scene_start(&scene)], &[0]);
-    app.insert_resource(vt_policy::ActionOutput::Keys);
     {
         let world = app.world_mut();
         let e = world.query_filtered::<Entity, With<vt_policy::Agent>>().single(world).unwrap();
-        let ex = vt_learning::explore::Exploration::start(0.3, 0.2, 3, rand::rngs::Xoshiro256PlusPlus::seed_from_u64(5));
+        let ex = vt_learning::explore::Exploration::start(0.3, 0.2, 3, rand::rngs::Xoshiro256PlusPlus::seed_from_u64(5)).with_keys(true);
         world.entity_mut(e).insert(ex);
     }
     while !viewteach::learn::all_done(&mut app) {

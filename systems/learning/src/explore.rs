@@ -86,6 +86,9 @@ pub struct Exploration {
     /// a > 1 would always see a' − a < 0, and eq. (11) with a negative TD error would push a
     /// further out every episode.)
     pub taken: [f32; N_DOF],
+    /// The hand presses keys: a' rounded to −1, 0, +1 for the hand (`taken` stays as drawn).
+    /// Not in the paper; see [`Exploration::with_keys`].
+    pub keys: bool,
 }
 
 impl Exploration {
@@ -95,7 +98,7 @@ impl Exploration {
         for r in r_e.iter_mut().take(n_act) {
             *r = gaussian(&mut rng, sigma_e);
         }
-        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0, taken: [0.0; N_DOF] }
+        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0, taken: [0.0; N_DOF], keys: false }
     }
 
     /// R_e redrawn (with the same σ_e, from the same RNG) every `period` steps instead of once
@@ -104,6 +107,14 @@ impl Exploration {
     /// in the paper (eqs. 9–10 draw R_e once per episode, which `period` = 0 keeps).
     pub fn with_period(mut self, period: usize) -> Self {
         self.period = period;
+        self
+    }
+
+    /// The explored action a' of eq. (6) pressed as keys (rounded to −1, 0, +1) by the hand,
+    /// like a supervised model's key playback (`vsil --components keys`); eq. (11) and the
+    /// trajectory keep a' as drawn.
+    pub fn with_keys(mut self, keys: bool) -> Self {
+        self.keys = keys;
         self
     }
 
@@ -125,13 +136,12 @@ impl Exploration {
 }
 
 /// Adds exploration to each acting agent that has an [`Exploration`]: a' = a + R_t + R_e
-/// (eq. 6), written into the hand's [`HandCommand`] (clamped to ±1 increment; with
-/// [`vt_policy::ActionOutput::Keys`] in the world, rounded to the key presses −1, 0, +1 as the
-/// noise-free key playback is, while the trajectory keeps a' as drawn). Reads [`Agent`];
-/// writes [`Exploration`] (its RNG) and [`HandCommand`]. After [`vt_policy::act_policies`].
+/// (eq. 6), written into the hand's [`HandCommand`] (clamped to ±1 increment; rounded to the
+/// key presses −1, 0, +1 for an [`Exploration::with_keys`], while the trajectory keeps a' as
+/// drawn). Reads [`Agent`]; writes [`Exploration`] (its RNG) and [`HandCommand`]. After
+/// [`vt_policy::act_policies`].
 pub fn explore_actions(
     policies: Res<Policies>,
-    output: Option<Res<vt_policy::ActionOutput>>,
     mut agents: Query<(&Slot, &Agent, &mut Exploration)>,
     mut hands: Query<(&Slot, &mut HandCommand), With<Hand>>,
     mut by_slot: Local<Vec<Option<[f32; N_DOF]>>>,
@@ -148,7 +158,7 @@ pub fn explore_actions(
         let p = &policies.0[agent.net];
         let a = p.n_act();
         ex.perturb(&agent.action, &mut buf[..a]);
-        if output.as_deref() == Some(&vt_policy::ActionOutput::Keys) {
+        if ex.keys {
             buf[..a].iter_mut().for_each(|v| *v = v.round());
         }
         by_slot[slot.index()] = Some(p.to_delta(&buf[..a]));
