@@ -11,8 +11,8 @@
 use viewteach::learn::{all_done, build_agent_app, collect_reports, train_supervised};
 use viewteach::model::bytes_hash;
 use viewteach::scene::Scene;
-use vt_learning::{Episode, EpisodeStatus};
 use vt_core::Slot;
+use vt_learning::{Episode, EpisodeStatus};
 
 fn main() -> Result<(), String> {
     let a: Vec<String> = std::env::args().collect();
@@ -32,7 +32,13 @@ fn main() -> Result<(), String> {
     }
     let w = viewteach::waypoint::from_demos(&scene, std::slice::from_ref(&d)).ok_or("no waypoint")?;
     let n = scene.camera.pixels();
-    println!("waypoint: {} carrying views, hand z ≥ {:.3} m, α ≥ {:.2}, D_I ≤ {:.4}", w.images.len() / n, w.min_z, w.min_alpha, w.max_distance);
+    println!(
+        "waypoint: {} carrying views, hand z ≥ {:.3} m, α ≥ {:.2}, D_I ≤ {:.4}",
+        w.images.len() / n,
+        w.min_z,
+        w.min_alpha,
+        w.max_distance
+    );
     let starts = viewteach::eval::Grid::default_for(&scene).starts(&scene);
     let mut app = build_agent_app(&scene, &m, vec![m.policy.clone()], &starts, &vec![0; starts.len()]);
     app.insert_resource(w.clone());

@@ -25,9 +25,9 @@ pub mod shard;
 pub mod sil;
 pub mod soak;
 pub mod success;
-pub mod waypoint;
 pub mod teach;
 pub mod text;
+pub mod waypoint;
 pub mod window;
 
 /// The git commit this build was made from (`git rev-parse HEAD` at build time, `unknown`

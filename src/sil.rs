@@ -100,7 +100,8 @@ pub struct Components {
 
 impl Components {
     /// Every change on but `keys` (measured, not adopted: README, "The two learners").
-    pub const ALL: Components = Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, keys: false };
+    pub const ALL: Components =
+        Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, keys: false };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
@@ -110,7 +111,8 @@ impl Components {
     /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys` (or `all`:
     /// every change but `keys`; `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
-        let mut c = Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, waypoint: false, keys: false };
+        let mut c =
+            Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, waypoint: false, keys: false };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
                 "all" => c = Components::ALL,
@@ -521,7 +523,11 @@ pub fn run_sil(
             let sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
             sig[s] = (sigma, sigma_e);
             let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add((s / e) as u64), EXPLORE + ep_index));
-            Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.episode_noise_period).with_keys(cfg.components.keys))
+            Some(
+                Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng)
+                    .with_period(l.episode_noise_period)
+                    .with_keys(cfg.components.keys),
+            )
         });
         let clock0 = *app.world().resource::<StageClock>();
         while !crate::learn::all_done(&mut app) {
