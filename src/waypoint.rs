@@ -38,21 +38,19 @@ pub fn from_demos(scene: &Scene, demos: &[Demo]) -> Option<Waypoint> {
     let (mut images, mut hand) = (Vec::new(), Vec::new());
     let (mut min_z, mut min_alpha, mut scale) = (f32::INFINITY, f32::INFINITY, f32::INFINITY);
     for d in demos {
-        let n = d.width * d.height;
-        let t = d.images.len() / n;
-        let z = |i: usize| d.dof[i * 5 + 2];
-        let alpha = |i: usize| d.dof[i * 5 + 4];
+        let t = d.len();
+        let z = |i: usize| d.dof_at(i)[2];
+        let alpha = |i: usize| d.dof_at(i)[4];
         let bend = (0..t).map(alpha).fold(0.0, f32::max);
         let a0 = 0.5 * bend;
         let Some(grasp) = (0..t).find(|&i| bend > 0.0 && alpha(i) >= a0) else { continue };
         let z0 = z(grasp) + LIFT;
         let carry: Vec<usize> = (grasp..t).filter(|&i| z(i) >= z0 && alpha(i) >= a0).collect();
         let Some(&first) = carry.first() else { continue };
-        let view = |i: usize| &d.images[i * n..(i + 1) * n];
-        scale = scale.min(image_distance(view(first), view(grasp)));
+        scale = scale.min(image_distance(d.frame(first), d.frame(grasp)));
         for &i in &carry {
-            images.extend_from_slice(view(i));
-            hand.push([d.dof[i * 5], z(i)]);
+            images.extend_from_slice(d.frame(i));
+            hand.push([d.dof_at(i)[0], z(i)]);
         }
         min_z = min_z.min(z0);
         min_alpha = min_alpha.min(a0);
