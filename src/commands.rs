@@ -812,7 +812,7 @@ fn vsil_cmd(
         .collect();
     let g = cfg.region;
     let notes = format!(
-        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}",
+        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}{}",
         cfg.components.name(),
         cfg.per_round,
         g.x.0,
@@ -846,7 +846,8 @@ fn vsil_cmd(
                 w.min_z, w.min_alpha, w.max_distance
             ),
             None => String::new(),
-        }
+        },
+        if cfg.components.select { select_note(&run) } else { String::new() }
     );
     let facts = crate::run_report::RunFacts {
         algo: format!("vsil:{}", cfg.components.name()),
@@ -864,6 +865,36 @@ fn vsil_cmd(
         waypoint: waypoint.as_ref(),
     };
     crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
+}
+
+/// The report's sentence on [`crate::sil::Components::select`]: how the check ran and which
+/// weights each learner kept.
+fn select_note(run: &crate::sil::SilRun) -> String {
+    let c = &run.config;
+    let kept: Vec<String> = run
+        .learners
+        .iter()
+        .enumerate()
+        .map(|(k, l)| match &l.best {
+            Some((_, b)) => format!(
+                "learner {} episode {} ({}/{} goals, mean return {:.2}; checks {})",
+                k,
+                b.episode,
+                b.goals,
+                c.check_starts.len(),
+                b.mean_return,
+                l.checks.iter().map(|s| s.goals.to_string()).collect::<Vec<_>>().join("→")
+            ),
+            None => format!("learner {k}: none"),
+        })
+        .collect();
+    format!(
+        " Select: before RL and every {} rounds each learner's noise-free actor played {} check starts (the RL start, the demonstration's start, {} drawn uniformly over the region, not the grid's points); the weights with the most view-based goals (ties: higher mean return) are its result (check time is in T): {}.",
+        c.check_every,
+        c.check_starts.len(),
+        c.check_starts.len().saturating_sub(2),
+        kept.join("; ")
+    )
 }
 
 /// Loads a model and the scene it runs in (the given one, checked, or its own).

@@ -213,8 +213,8 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = AlgoArg::Paper)]
         algo: AlgoArg,
         /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views,
-        /// waypoint, keys (or all = every one but keys, none) — for ablations. Default: the
-        /// scene's `learning.vsil_components`, else all.
+        /// waypoint, keys, select (or all = every one but keys and select, none) — for
+        /// ablations. Default: the scene's `learning.vsil_components`, else all.
         #[arg(long)]
         components: Option<String>,
         /// vsil only: episodes per learner per update.

@@ -448,7 +448,7 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
     let starts = crate::eval::Grid::default_for(&scene).starts(&scene);
     let sl_reports = crate::eval::evaluate(&scene, &m, &starts, "SL");
     let sl_count = sl_reports.iter().filter(|e| e.success).count();
-    let none = Components { curriculum: false, self_imitation: false, actor_critic: true, views: false, waypoint: false, keys: false };
+    let none = Components { actor_critic: true, ..Components::parse("none").expect("none parses") };
     let mut variants: Vec<(String, commands::Algo, Components)> = vec![
         ("paper (eqs. 4–16)".into(), commands::Algo::Paper, Components::ALL),
         ("+ starts over the region (curriculum)".into(), commands::Algo::Vsil, Components { curriculum: true, ..none }),
@@ -457,6 +457,11 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         ("+ carry waypoint before the goal".into(), commands::Algo::Vsil, Components { waypoint: true, ..none }),
         ("all (`--algo vsil`)".into(), commands::Algo::Vsil, Components::ALL),
         ("all but the carry waypoint".into(), commands::Algo::Vsil, Components { waypoint: false, ..Components::ALL }),
+        (
+            "all + select (best weights by the view-based check)".into(),
+            commands::Algo::Vsil,
+            Components { select: true, ..Components::ALL },
+        ),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
     // Pushing carries nothing: its waypoint rows would repeat others.

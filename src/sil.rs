@@ -71,6 +71,29 @@ const EXPLORE: u64 = 3 << 40;
 const RETRAIN: u64 = 4 << 40;
 const STARTS: u64 = 5 << 40;
 const VIEWS: u64 = 6 << 40;
+const CHECK: u64 = 7 << 40;
+
+/// Rounds between [`Components::select`]'s checks (200 episodes at 8 per round).
+pub const CHECK_EVERY: usize = 25;
+/// Starts of [`Components::select`]'s check: two rounds of 8 episodes per learner.
+pub const CHECK_STARTS: usize = 16;
+
+/// [`SilConfig::check_starts`]: the RL start, the scene's start, and starts drawn uniformly in
+/// `region` by `derive_seed(seed, CHECK)`.
+pub fn check_starts(scene: &Scene, rl_start: CubeStart, region: &Grid, seed: u64) -> Vec<CubeStart> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, CHECK));
+    let mut v = vec![rl_start, crate::app::scene_start(scene)];
+    let u = |r: (f32, f32, usize), rng: &mut Xoshiro256PlusPlus| r.0 + (r.1 - r.0) * rng.random::<f32>();
+    while v.len() < CHECK_STARTS {
+        let x = u(region.x, &mut rng);
+        let s = u(region.s, &mut rng);
+        v.push(match region.axis {
+            SecondAxis::Y => CubeStart { x, y: s, yaw: rl_start.yaw },
+            SecondAxis::Yaw => CubeStart { x, y: rl_start.y, yaw: s },
+        });
+    }
+    v
+}
 
 /// Noisy SL episodes whose views refit the PCA ([`refit_on_views`]).
 pub const VIEW_EPISODES: usize = 48;
@@ -96,23 +119,36 @@ pub struct Components {
     /// the SL model's key playback does, so RL starts from the SL policy as it was measured
     /// (otherwise RL's episodes, checks and learner models run continuous).
     pub keys: bool,
+    /// Keep the best weights by a noise-free, view-based check ([`check_learners`]): before RL
+    /// and every [`SilConfig::check_every`] rounds each learner's noise-free actor plays the
+    /// check starts; the weights with the most view-based goals (ties: the higher mean
+    /// return) are the learner's result. Successes that exploration found and a later update
+    /// lost are kept, and the result is never below the SL policy by that check.
+    pub select: bool,
 }
 
 impl Components {
-    /// Every change on but `keys` (measured, not adopted: README, "The two learners").
+    /// Every change on but `keys` and `select` (measured: README, "The two learners").
     pub const ALL: Components =
-        Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, keys: false };
+        Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, keys: false, select: false };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
         scene.learning.vsil_components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
     }
 
-    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys` (or `all`:
-    /// every change but `keys`; `none`).
+    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys`, `select`
+    /// (or `all`: every change but `keys` and `select`; `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
-        let mut c =
-            Components { curriculum: false, self_imitation: false, actor_critic: false, views: false, waypoint: false, keys: false };
+        let mut c = Components {
+            curriculum: false,
+            self_imitation: false,
+            actor_critic: false,
+            views: false,
+            waypoint: false,
+            keys: false,
+            select: false,
+        };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
                 "all" => c = Components::ALL,
@@ -123,7 +159,10 @@ impl Components {
                 "views" => c.views = true,
                 "waypoint" => c.waypoint = true,
                 "keys" => c.keys = true,
-                o => return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, all, none")),
+                "select" => c.select = true,
+                o => {
+                    return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, all, none"));
+                }
             }
         }
         Ok(c)
@@ -149,6 +188,9 @@ impl Components {
         }
         if self.keys {
             v.push("keys");
+        }
+        if self.select {
+            v.push("select");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -246,6 +288,13 @@ pub struct SilConfig {
     /// the episodes: the same weights come out (tests/sil.rs), which shows that no learning
     /// decision reads it.
     pub blind_true_state: bool,
+    /// With [`Components::select`]: rounds between the view-based checks (and one before RL
+    /// and one after the last round).
+    pub check_every: usize,
+    /// With [`Components::select`]: the check's starts: the RL start, the demonstration's
+    /// start, then starts drawn uniformly over the region from the run seed (not the grid's
+    /// points, which score the result).
+    pub check_starts: Vec<CubeStart>,
 }
 
 impl SilConfig {
@@ -269,6 +318,8 @@ impl SilConfig {
             prior: Prior::Neighbours,
             views: scene.learning.vsil_views.as_deref().and_then(|v| ViewsMode::parse(v).ok()).unwrap_or(ViewsMode::Extend),
             blind_true_state: false,
+            check_every: CHECK_EVERY,
+            check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
         }
     }
 
@@ -333,7 +384,30 @@ pub struct SilLearner {
     pub r_max_prev: Vec<f32>,
     /// Why it was stopped, if it was.
     pub stopped: Option<String>,
+    /// With [`Components::select`]: the best weights so far by the view-based check and their
+    /// score; at the end of the run they become `policy`.
+    pub best: Option<(Policy, CheckScore)>,
+    /// Every check's score, in order (the first is the SL policy's).
+    pub checks: Vec<CheckScore>,
     kept: Vec<VecDeque<Kept>>,
+}
+
+/// What one view-based check of [`Components::select`] measured for one learner.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct CheckScore {
+    /// Episodes the learner had run when checked.
+    pub episode: usize,
+    /// Check starts from which the noise-free actor reached the view-based goal.
+    pub goals: u32,
+    /// Mean return of the check's episodes.
+    pub mean_return: f32,
+}
+
+impl CheckScore {
+    /// Better than `other`: more view-based goals, or as many and a higher mean return.
+    pub fn beats(&self, other: &CheckScore) -> bool {
+        self.goals > other.goals || (self.goals == other.goals && self.mean_return > other.mean_return)
+    }
 }
 
 impl SilLearner {
@@ -347,6 +421,8 @@ impl SilLearner {
             tries: vec![(0, 0); cells],
             r_max_prev: vec![f32::NEG_INFINITY; cells],
             stopped: None,
+            best: None,
+            checks: Vec::new(),
             kept: vec![VecDeque::new(); cells],
         }
     }
@@ -499,6 +575,12 @@ pub fn run_sil(
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();
     let params = crate::rl::target_params(scene, model);
+    let select = cfg.components.select;
+    if select && run.rounds == 0 && run.learners.iter().all(|l| l.checks.is_empty()) {
+        let t_check = Instant::now();
+        check_learners(&mut app, run, 0);
+        run.timing.add_round(0.0, 0.0, t_check.elapsed().as_secs_f64());
+    }
     while run.rounds < total {
         if stop.load(Ordering::SeqCst) {
             return Ok(false);
@@ -566,9 +648,70 @@ pub fn run_sil(
         }
         run.timing.add_round(pca, bpm, wall);
         run.rounds += 1;
+        if select && (run.rounds % cfg.check_every.max(1) == 0 || run.rounds == total) {
+            let t_check = Instant::now();
+            check_learners(&mut app, run, run.episodes_done());
+            run.timing.add_round(0.0, 0.0, t_check.elapsed().as_secs_f64());
+        }
         progress(run);
     }
+    if select {
+        for l in &mut run.learners {
+            if let Some((p, _)) = &l.best {
+                l.policy = p.clone();
+            }
+        }
+    }
     Ok(true)
+}
+
+/// [`Components::select`]'s check, in the learners' own world: every learner's noise-free
+/// actor (σ = σ_e = 0 in eq. 6; rounded to key presses when the run acts in keys) plays
+/// [`SilConfig::check_starts`], `per_round` at a time; its score is the number of view-based
+/// goals (r ≥ r_goal, after the carry waypoint where there is one) and the mean return. A
+/// score that beats the learner's best so far makes the current weights its best. Reads only
+/// the episodes' ends and returns (images and hand DOFs): never the cube's pose.
+fn check_learners(app: &mut bevy_app::App, run: &mut SilRun, episode: usize) {
+    let cfg = &run.config;
+    let (k, e) = (run.learners.len(), cfg.per_round.max(1));
+    let mut score = vec![(0u32, 0f64, 0u32); k];
+    app.world_mut().insert_resource(Policies(run.learners.iter().map(|l| l.policy.clone()).collect()));
+    for chunk in cfg.check_starts.chunks(e) {
+        let starts: Vec<CubeStart> = (0..k * e).map(|s| chunk.get(s % e).copied().unwrap_or(cfg.rl_start)).collect();
+        let learners = &run.learners;
+        crate::rl::reset_slots(app, &starts, |s| {
+            let l = &learners[s / e];
+            if l.stopped.is_some() || s % e >= chunk.len() {
+                return None;
+            }
+            let n_act = l.policy.n_act();
+            Some(Exploration::start(0.0, 0.0, n_act, Xoshiro256PlusPlus::seed_from_u64(0)).with_keys(cfg.components.keys))
+        });
+        while !crate::learn::all_done(app) {
+            app.update();
+        }
+        let world = app.world_mut();
+        for (slot, ep) in world.query::<(&Slot, &Episode)>().iter(world) {
+            let s = slot.index();
+            if s % e >= chunk.len() || run.learners[s / e].stopped.is_some() {
+                continue;
+            }
+            let sc = &mut score[s / e];
+            sc.0 += (ep.status == EpisodeStatus::Goal) as u32;
+            sc.1 += ep.ret as f64;
+            sc.2 += 1;
+        }
+    }
+    for (l, (goals, ret, n)) in run.learners.iter_mut().zip(score) {
+        if l.stopped.is_some() || n == 0 {
+            continue;
+        }
+        let s = CheckScore { episode, goals, mean_return: (ret / n as f64) as f32 };
+        l.checks.push(s);
+        if l.best.as_ref().is_none_or(|(_, b)| s.beats(b)) {
+            l.best = Some((l.policy.clone(), s));
+        }
+    }
 }
 
 /// The carry waypoint of the goal check when [`Components::waypoint`] is on and the task has

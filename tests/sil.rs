@@ -54,6 +54,8 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
         prior: viewteach::sil::Prior::Uniform,
         views: viewteach::sil::ViewsMode::Extend,
         blind_true_state: false,
+        check_every: viewteach::sil::CHECK_EVERY,
+        check_starts: Vec::new(),
     };
     let u = Update {
         params: TargetParams { gamma: 0.98, beta: 0.1, rho: 0.1, r_fail: -10.0, value_scale: 10.0, lambda: 0.0 },
@@ -162,4 +164,38 @@ fn the_learner_never_reads_the_cubes_true_pose() {
     assert!(distinct.len() >= 4, "slot 0 from the RL start, the others over the region: {distinct:?}");
     assert!(seeing.learners[0].starts.iter().step_by(4).all(|s| (s.x, s.y) == (0.0, 0.01)));
     assert_ne!(seeing.learners[0].policy.net, m.policy.net, "the learner was updated");
+}
+
+/// `select` keeps the best weights by the noise-free, view-based check: when the updates
+/// wreck the network (a learning rate 30 times the scene's), the run's result is the SL
+/// policy it started from, bit for bit, while the same run without `select` ends with the
+/// wrecked weights. The kept weights are the ones whose check score no other check beat.
+#[test]
+fn select_keeps_the_best_weights_by_the_view_based_check() {
+    let (mut scene, m, demos) = setup();
+    scene.learning.learning_rate *= 30.0;
+    let stop = AtomicBool::new(false);
+    let cfg = |select: bool| {
+        let mut c = small(&scene, false);
+        c.components.select = select;
+        c.check_every = 1;
+        c.check_starts.truncate(4);
+        c
+    };
+    let mut with = SilRun::new(&m, cfg(true));
+    run_sil(&scene, &m, &demos, &mut with, &stop, 1.0, |_| {}).unwrap();
+    let mut without = SilRun::new(&m, cfg(false));
+    run_sil(&scene, &m, &demos, &mut without, &stop, 1.0, |_| {}).unwrap();
+    for (a, b) in with.learners.iter().zip(&without.learners) {
+        // One check before RL and one after each of the two rounds.
+        assert_eq!(a.checks.len(), 3, "{:?} {:?}", a.checks, a.stopped);
+        assert_eq!(a.checks[0].episode, 0);
+        assert!(a.checks[0].goals >= 1, "the SL policy reaches the view-based goal from the demonstration's start: {:?}", a.checks);
+        let (best, score) = a.best.as_ref().expect("a best");
+        assert_eq!(&a.policy.net, &best.net, "the result is the best weights");
+        assert!(a.checks.iter().all(|s| !s.beats(score)), "no check beat the kept one: {:?} vs {score:?}", a.checks);
+        assert_eq!(a.policy.net, m.policy.net, "wrecking updates never beat SL: the SL weights are kept ({:?})", a.checks);
+        assert_ne!(b.policy.net, m.policy.net, "without select the wrecked weights are the result");
+        assert!(b.best.is_none() && b.checks.is_empty());
+    }
 }
