@@ -57,7 +57,7 @@ struct Scored {
     /// index). A view-based choice: the true state only scores it.
     shown: usize,
     /// The policy RL started from, scored on the same starts as the learners (true, view-based):
-    /// the SL network acting continuously, in the views basis when `views` was on. It differs
+    /// the SL network acting continuously (in key presses with `keys`), in the views basis when `views` was on. It differs
     /// from the SL map ("before"), which plays the SL model as trained (key playback).
     start: (usize, usize),
 }
@@ -125,7 +125,10 @@ fn rl_and_score(
     let shown = (0..counts.len()).max_by_key(|&i| (counts[i].1, std::cmp::Reverse(i))).unwrap_or(0);
     let views = dir.join("sl-views.model");
     let (sm, _) = commands::model_and_scene(if views.exists() { &views } else { sl }, Some(scene_path))?;
-    let sm = crate::model::Model { playback: vt_policy::ActionOutput::Continuous, ..sm };
+    // RL's start acts as RL's episodes did: continuous, or key presses with vsil's `keys`.
+    let keys = algo == commands::Algo::Vsil && components.keys;
+    let playback = if keys { vt_policy::ActionOutput::Keys } else { vt_policy::ActionOutput::Continuous };
+    let sm = crate::model::Model { playback, ..sm };
     let r = crate::eval::evaluate(scene, &sm, starts, &format!("{} start policy", algo_name(algo)));
     if r.len() < starts.len() {
         return Err("interrupted while scoring the starting policy".into());
@@ -303,7 +306,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         writeln!(md, "| expected time to success, eq. (17): T / p, T the wall time of one learner's N_max episodes | {exp} | 28,000 s |\n");
     let _ = writeln!(
         md,
-        "Per algorithm, same SL model, seeds and budget; grid counts by the true state over {} starts (SL as trained, key playback: {}; \"RL's start\" is the policy RL began from: the SL network acting continuously, in the views basis where vsil's `views` is on):\n\n| algorithm | p | learners succeeding | RL's start on the grid | grid successes per learner: min / median / max | shown learner (view-based choice) | mean return from the RL start, first → last 25 episodes | T per run |\n|---|---:|---:|---:|---|---|---|---:|",
+        "Per algorithm, same SL model, seeds and budget; grid counts by the true state over {} starts (SL as trained, key playback: {}; \"RL's start\" is the policy RL began from: the SL network acting continuously, or in key presses where vsil's `keys` is on, in the views basis where vsil's `views` is on):\n\n| algorithm | p | learners succeeding | RL's start on the grid | grid successes per learner: min / median / max | shown learner (view-based choice) | mean return from the RL start, first → last 25 episodes | T per run |\n|---|---:|---:|---:|---|---|---|---:|",
         grid_starts.len(),
         counts[0]
     );
@@ -470,7 +473,7 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
     }
     let n_max = size.episodes.unwrap_or(scene.learning.n_max);
     let mut md = format!(
-        "# Ablation: {}\n\n{} learners × {n_max} episodes each, seeds {seed}..{}, from the RL start ({:.3}, {:.3}); every learner scored by the true state on the scene's {}-pose evaluation grid. SL (one demonstration, as trained: key playback) succeeds from {sl_count} of them; \"RL's start\" is the policy each variant began from (the SL network acting continuously, in the views basis where `views` is on).\n\n| variant | components | p (after N_max) | RL's start on the grid | grid successes per learner: min / median / max | learners ≥ 3 × SL | mean return from the RL start, first → last 25 | wall time |\n|---|---|---:|---:|---|---:|---|---:|\n",
+        "# Ablation: {}\n\n{} learners × {n_max} episodes each, seeds {seed}..{}, from the RL start ({:.3}, {:.3}); every learner scored by the true state on the scene's {}-pose evaluation grid. SL (one demonstration, as trained: key playback) succeeds from {sl_count} of them; \"RL's start\" is the policy each variant began from (the SL network acting continuously, or in key presses where `keys` is on, in the views basis where `views` is on).\n\n| variant | components | p (after N_max) | RL's start on the grid | grid successes per learner: min / median / max | learners ≥ 3 × SL | mean return from the RL start, first → last 25 | wall time |\n|---|---|---:|---:|---|---:|---|---:|\n",
         scene.meta.name,
         size.learners,
         seed + size.learners as u64 - 1,
