@@ -722,6 +722,9 @@ fn vsil_cmd(
     let mut cfg = SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
     cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
     cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
+    // The check starts of `select` come from the run's seed, not the shard's first learner's:
+    // a learner is checked on the same starts in a shard as in the whole run.
+    cfg.check_starts = crate::sil::check_starts(scene, start, &cfg.region, a.seed);
     // `keys`: RL acts in key presses like the SL model's playback (its learner models too).
     let keyed;
     let m = if cfg.components.keys {
@@ -847,8 +850,14 @@ fn vsil_cmd(
             ),
             None => String::new(),
         },
-        if cfg.components.select { select_note(&run) } else { String::new() }
+        if cfg.components.select { select_note(&run.config) } else { String::new() }
     );
+    if cfg.components.select {
+        // Per learner (the global index), on stdout: the notes are the run's, equal in every shard.
+        for line in select_lines(&run, range.start) {
+            println!("{line}");
+        }
+    }
     let facts = crate::run_report::RunFacts {
         algo: format!("vsil:{}", cfg.components.name()),
         episodes: run.episodes_done(),
@@ -867,34 +876,34 @@ fn vsil_cmd(
     crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
 }
 
-/// The report's sentence on [`crate::sil::Components::select`]: how the check ran and which
-/// weights each learner kept.
-fn select_note(run: &crate::sil::SilRun) -> String {
-    let c = &run.config;
-    let kept: Vec<String> = run
-        .learners
+/// The report's sentence on [`crate::sil::Components::select`]: how the check ran.
+fn select_note(c: &crate::sil::SilConfig) -> String {
+    format!(
+        " Select: before RL and every {} rounds each learner's noise-free actor played {} check starts (the RL start, the demonstration's start, {} drawn uniformly over the region, not the grid's points); the weights with the most view-based goals (ties: higher mean return) are its result (check time is in T; `rl` prints each learner's checks).",
+        c.check_every,
+        c.check_starts.len(),
+        c.check_starts.len().saturating_sub(2),
+    )
+}
+
+/// Which weights each learner of a `select` run kept, and every check's view-based goals.
+fn select_lines(run: &crate::sil::SilRun, first: usize) -> Vec<String> {
+    let n = run.config.check_starts.len();
+    run.learners
         .iter()
         .enumerate()
         .map(|(k, l)| match &l.best {
             Some((_, b)) => format!(
-                "learner {} episode {} ({}/{} goals, mean return {:.2}; checks {})",
-                k,
+                "select: learner {} kept the weights after episode {} ({}/{n} view-based goals, mean return {:.2}); checks {}",
+                first + k,
                 b.episode,
                 b.goals,
-                c.check_starts.len(),
                 b.mean_return,
                 l.checks.iter().map(|s| s.goals.to_string()).collect::<Vec<_>>().join("→")
             ),
-            None => format!("learner {k}: none"),
+            None => format!("select: learner {} was never checked", first + k),
         })
-        .collect();
-    format!(
-        " Select: before RL and every {} rounds each learner's noise-free actor played {} check starts (the RL start, the demonstration's start, {} drawn uniformly over the region, not the grid's points); the weights with the most view-based goals (ties: higher mean return) are its result (check time is in T): {}.",
-        c.check_every,
-        c.check_starts.len(),
-        c.check_starts.len().saturating_sub(2),
-        kept.join("; ")
-    )
+        .collect()
 }
 
 /// Loads a model and the scene it runs in (the given one, checked, or its own).

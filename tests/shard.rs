@@ -146,7 +146,7 @@ fn merged_paper_rl_shards_give_the_learners_of_one_run() {
 
 #[test]
 fn merged_vsil_rl_shards_give_the_learners_of_one_run() {
-    rl_shards_match("vsil", &["--algo", "vsil", "--components", "curriculum,sil", "--per-round", "2", "--episodes", "4"], 3);
+    rl_shards_match("vsil", &["--algo", "vsil", "--components", "curriculum,sil,select", "--per-round", "2", "--episodes", "4"], 3);
 }
 
 #[test]
