@@ -213,7 +213,7 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = AlgoArg::Paper)]
         algo: AlgoArg,
         /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views,
-        /// waypoint, keys, select (or all = every one but keys and select, none) — for
+        /// waypoint, keys, select, adv (or all = every one but keys, select and adv, none) — for
         /// ablations. Default: the scene's `learning.vsil_components`, else all.
         #[arg(long)]
         components: Option<String>,

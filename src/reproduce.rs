@@ -465,6 +465,8 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
             commands::Algo::Vsil,
             Components { select: true, ..Components::ALL },
         ),
+        ("+ normalised advantages in eq. 11 (adv)".into(), commands::Algo::Vsil, Components { adv: true, ..none }),
+        ("all + adv".into(), commands::Algo::Vsil, Components { adv: true, ..Components::ALL }),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
     // Pushing carries nothing: its waypoint rows would repeat others.

@@ -31,6 +31,10 @@
 //!    learners' view-based goals on pick-and-place were slides, which the goal image cannot
 //!    tell from a placed cube; self-imitation then kept and taught the slides.
 //!
+//! Opt-in, measured (docs/experiments.md): `keys` (act in key presses), `select` (keep the
+//! best weights by a view-based check) and `adv` (eq. 11's step scaled by normalised
+//! advantages instead of ρ · TD_error; [`advantage_targets`]).
+//!
 //! Measured and rejected (docs/experiments.md): a σ_e floor for the region's slots, imitating
 //! each cell's closest non-goal episode, looser r_goal, whitened factor scores.
 //!
@@ -55,7 +59,7 @@ use rayon::prelude::*;
 use vt_core::{Slot, StageClock, derive_seed};
 use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, step_sigma};
 use vt_learning::targets::demo_values;
-use vt_learning::{Episode, EpisodeStatus, TargetParams, Trajectory, episode_targets};
+use vt_learning::{Episode, EpisodeStatus, TargetParams, Trajectory, episode_targets, episode_td_errors, targets_from_errors};
 use vt_physics::CubeStart;
 use vt_policy::{Policies, Policy, TrainSet, Trainer};
 
@@ -125,20 +129,40 @@ pub struct Components {
     /// return) are the learner's result. Successes that exploration found and a later update
     /// lost are kept, and the result is never below the SL policy by that check.
     pub select: bool,
+    /// Eq. (11) with normalised advantages: the actor's step toward (or away from) the
+    /// executed action is ρ_A · clip((δ^λ_t − mean) / std, ±[`ADV_CLIP`]) instead of ρ ·
+    /// TD_error, the mean and std taken over the learner's transitions of the round. Eq. 11
+    /// as printed moves the actor ~10⁻³ of (a' − a) per step (ρ = 0.1, TD errors ~0.01);
+    /// normalised, a better-than-average step is pulled [`SilConfig::adv_step`] of the way
+    /// to a'. The critic's target stays eq. (5). Needs `ac`.
+    pub adv: bool,
 }
 
+/// [`SilConfig::adv_step`]'s default.
+pub const ADV_STEP: f32 = 0.5;
+/// [`Components::adv`]: normalised advantages are clipped to ± this many standard deviations.
+pub const ADV_CLIP: f32 = 3.0;
+
 impl Components {
-    /// Every change on but `keys` and `select` (measured: README, "The two learners").
-    pub const ALL: Components =
-        Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, keys: false, select: false };
+    /// Every change on but `keys`, `select` and `adv` (measured: README, "The two learners").
+    pub const ALL: Components = Components {
+        curriculum: true,
+        self_imitation: true,
+        actor_critic: true,
+        views: true,
+        waypoint: true,
+        keys: false,
+        select: false,
+        adv: false,
+    };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
         scene.learning.vsil_components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
     }
 
-    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys`, `select`
-    /// (or `all`: every change but `keys` and `select`; `none`).
+    /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys`, `select`,
+    /// `adv` (or `all`: every change but `keys`, `select` and `adv`; `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
         let mut c = Components {
             curriculum: false,
@@ -148,6 +172,7 @@ impl Components {
             waypoint: false,
             keys: false,
             select: false,
+            adv: false,
         };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
@@ -160,8 +185,11 @@ impl Components {
                 "waypoint" => c.waypoint = true,
                 "keys" => c.keys = true,
                 "select" => c.select = true,
+                "adv" => c.adv = true,
                 o => {
-                    return Err(format!("--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, all, none"));
+                    return Err(format!(
+                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, all, none"
+                    ));
                 }
             }
         }
@@ -191,6 +219,9 @@ impl Components {
         }
         if self.select {
             v.push("select");
+        }
+        if self.adv {
+            v.push("adv");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -295,6 +326,13 @@ pub struct SilConfig {
     /// start, then starts drawn uniformly over the region from the run seed (not the grid's
     /// points, which score the result).
     pub check_starts: Vec<CubeStart>,
+    /// With [`Components::adv`]: ρ_A, the actor's step toward a' per standard deviation of
+    /// advantage.
+    pub adv_step: f32,
+    /// With [`Components::adv`]: λ of the advantages (default the scene's `td_lambda`; 1 is the
+    /// return to the episode's end minus V(s_t), which credits a correction early in an
+    /// episode with how the episode ended; measured worse on pushing, docs/experiments.md).
+    pub adv_lambda: f32,
 }
 
 impl SilConfig {
@@ -320,6 +358,8 @@ impl SilConfig {
             blind_true_state: false,
             check_every: CHECK_EVERY,
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
+            adv_step: ADV_STEP,
+            adv_lambda: scene.learning.td_lambda,
         }
     }
 
@@ -775,7 +815,7 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             // keeps an r_max at or above r_goal.
             learner.r_max_prev[c] = if goal { ep.r_max } else { ep.r_max.min(u.r_goal.next_down()) };
         }
-        if cfg.components.actor_critic {
+        if cfg.components.actor_critic && !cfg.components.adv {
             episode_targets(traj, ep.status, &u.params, &mut set);
         }
         if cfg.components.self_imitation && goal {
@@ -797,6 +837,9 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
         });
         learner.starts.push(f.start);
     }
+    if cfg.components.actor_critic && cfg.components.adv {
+        advantage_targets(cfg, u, eps, &mut set);
+    }
     if set.targets.iter().any(|v| !v.is_finite()) {
         learner.stopped = Some(format!("non-finite TD targets in round {n}"));
         return;
@@ -816,6 +859,28 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
         learner.stopped = Some(format!("non-finite weights or loss after round {n}"));
     } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
         learner.stopped = Some(format!("retraining loss exploded to {c:.3e} after round {n}"));
+    }
+}
+
+/// [`Components::adv`]: eq. (11)'s targets for the round's episodes with the TD(λ) errors
+/// (eq. 4 and [`vt_learning::targets::lambda_errors`]) normalised over all of them: the actor
+/// coefficient is ρ_A · clip((δ − mean) / std, ±[`ADV_CLIP`]); T_c is eq. (5) as printed.
+fn advantage_targets(cfg: &SilConfig, u: &Update, eps: &[Finished], set: &mut TrainSet) {
+    let adv_params = TargetParams { lambda: cfg.adv_lambda, ..u.params };
+    let tds: Vec<Vec<f32>> = eps.iter().map(|f| episode_td_errors(f.trajectory, f.episode.status, &adv_params)).collect();
+    let n = tds.iter().map(Vec::len).sum::<usize>();
+    if n == 0 {
+        return;
+    }
+    let mean = tds.iter().flatten().map(|&d| d as f64).sum::<f64>() / n as f64;
+    let var = tds.iter().flatten().map(|&d| (d as f64 - mean).powi(2)).sum::<f64>() / n as f64;
+    let std = var.sqrt().max(1e-6);
+    for (f, adv) in eps.iter().zip(&tds) {
+        let coef: Vec<f32> =
+            adv.iter().map(|&d| cfg.adv_step * (((d as f64 - mean) / std) as f32).clamp(-ADV_CLIP, ADV_CLIP) * u.sign).collect();
+        // The critic's target keeps eq. (5) with the scene's λ.
+        let td = if cfg.adv_lambda == u.params.lambda { adv.clone() } else { episode_td_errors(f.trajectory, f.episode.status, &u.params) };
+        targets_from_errors(f.trajectory, &td, &coef, &u.params, set);
     }
 }
 

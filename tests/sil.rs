@@ -24,8 +24,10 @@ use vt_policy::{Mlp, Policy, Scratch, TrainSet};
 /// press, and the "view-based goal" is an action within 0.25 of 0.8. The SL policy (trained on
 /// one demonstration row saying 0) almost never reaches it; exploration (σ = 0.3) sometimes
 /// does. Returns the goal rate of the noisy actor over 400 fresh draws before and after 40
-/// rounds of 8 episodes, and the final noise-free action.
-fn bandit(sign: f32) -> (f32, f32, f32) {
+/// rounds of 8 episodes, and the final noise-free action. With `reachable` false no action
+/// counts as the goal: only the dense reward r = −0.01 |a − 0.8| (and r_fail) is left to learn
+/// from, which is what eq. (11)'s targets (with `ac`, and normalised with `adv`) must use.
+fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32, f32) {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
     let net = Mlp::new(2, 16, 2, &mut rng);
     let policy = Policy { net, active: vec![vt_core::Dof::X], increment: vec![0.003], score_scale: 1.0, value_scale: 10.0 };
@@ -46,7 +48,7 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
         per_round: 8,
         rl_start_slots: 1,
         region,
-        components: Components::ALL,
+        components,
         keep_per_cell: 4,
         sil_rows: 200,
         epochs: 2,
@@ -56,6 +58,8 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
         blind_true_state: false,
         check_every: viewteach::sil::CHECK_EVERY,
         check_starts: Vec::new(),
+        adv_step: viewteach::sil::ADV_STEP,
+        adv_lambda: 1.0,
     };
     let u = Update {
         params: TargetParams { gamma: 0.98, beta: 0.1, rho: 0.1, r_fail: -10.0, value_scale: 10.0, lambda: 0.0 },
@@ -79,7 +83,7 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
         let mut eps = Vec::new();
         for _ in 0..8 {
             let taken = m + gaussian(&mut rng, 0.3);
-            let reached = goal(taken);
+            let reached = reachable && goal(taken);
             let row = |reward: f32| StepRow {
                 t: 0,
                 reward,
@@ -108,6 +112,25 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
     }
     let m = mean(&learner, &mut scratch);
     (before, rate(m, &mut eval_rng), m)
+}
+
+fn bandit(sign: f32) -> (f32, f32, f32) {
+    bandit_with(Components::ALL, sign, true)
+}
+
+#[test]
+fn normalised_advantages_learn_from_the_dense_reward_and_eq_11_as_printed_does_not() {
+    let ac = Components { actor_critic: true, ..Components::parse("none").unwrap() };
+    let adv = Components { adv: true, ..ac };
+    let (_, _, m_adv) = bandit_with(adv, 1.0, false);
+    let (_, _, m_ac) = bandit_with(ac, 1.0, false);
+    let (_, _, m_flip) = bandit_with(adv, -1.0, false);
+    eprintln!("noise-free action after 40 rounds: adv {m_adv}, eq. 11 as printed {m_ac}, adv flipped {m_flip}");
+    assert!((m_adv - 0.8).abs() < 0.2, "normalised advantages move the action to the reward's peak 0.8: {m_adv}");
+    // The control: eq. 11 as printed scales a' − a by ρ · TD, which r_fail dominates (every
+    // episode fails here); the dense part is ~10⁻³ of it, so it does not find the peak.
+    assert!((m_ac - 0.8).abs() > 0.5, "the control: eq. 11 as printed does not find the peak: {m_ac}");
+    assert!(m_flip < 0.0, "the flipped update moves away from the peak: {m_flip}");
 }
 
 #[test]
@@ -139,31 +162,46 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
     c
 }
 
-/// Everything the learner decides (ends, kept episodes, curriculum, targets) is view-based:
-/// the same run with the cube's true pose replaced by NaN in every recorded step gives the
-/// same weights, bit for bit, and the same logs.
+/// Everything the learner decides (ends, kept episodes, curriculum, targets, and with
+/// `select` and `adv` the kept weights and the advantages) is view-based: the same run with the
+/// cube's true pose replaced by NaN in every recorded step gives the same weights, bit for bit,
+/// and the same logs.
 #[test]
 fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
-    let mut seeing = SilRun::new(&m, small(&scene, false));
-    run_sil(&scene, &m, &demos, &mut seeing, &stop, 1.0, |_| {}).unwrap();
-    let mut blind = SilRun::new(&m, small(&scene, true));
-    run_sil(&scene, &m, &demos, &mut blind, &stop, 1.0, |_| {}).unwrap();
-    for (a, b) in seeing.learners.iter().zip(&blind.learners) {
-        assert!(a.stopped.is_none() && b.stopped.is_none(), "{:?} {:?}", a.stopped, b.stopped);
-        assert_eq!(a.policy.net, b.policy.net, "weights differ when the true pose is hidden");
-        let no_wall = |l: &[viewteach::rl::EpisodeLog]| l.iter().map(|e| viewteach::rl::EpisodeLog { wall: 0.0, ..*e }).collect::<Vec<_>>();
-        assert_eq!(no_wall(&a.log), no_wall(&b.log));
-        assert_eq!(a.tries, b.tries);
+    for extra in [Components::parse("none").unwrap(), Components::parse("select,adv").unwrap()] {
+        let cfg = |blind: bool| {
+            let mut c = small(&scene, blind);
+            c.components.select = extra.select;
+            c.components.adv = extra.adv;
+            c.check_starts.truncate(4);
+            c
+        };
+        let mut seeing = SilRun::new(&m, cfg(false));
+        run_sil(&scene, &m, &demos, &mut seeing, &stop, 1.0, |_| {}).unwrap();
+        let mut blind = SilRun::new(&m, cfg(true));
+        run_sil(&scene, &m, &demos, &mut blind, &stop, 1.0, |_| {}).unwrap();
+        let name = seeing.config.components.name();
+        for (a, b) in seeing.learners.iter().zip(&blind.learners) {
+            assert!(a.stopped.is_none() && b.stopped.is_none(), "{name}: {:?} {:?}", a.stopped, b.stopped);
+            assert_eq!(a.policy.net, b.policy.net, "{name}: weights differ when the true pose is hidden");
+            let no_wall =
+                |l: &[viewteach::rl::EpisodeLog]| l.iter().map(|e| viewteach::rl::EpisodeLog { wall: 0.0, ..*e }).collect::<Vec<_>>();
+            assert_eq!(no_wall(&a.log), no_wall(&b.log), "{name}");
+            assert_eq!(a.tries, b.tries, "{name}");
+            assert_eq!(a.checks, b.checks, "{name}");
+        }
+        // The runs did something: two rounds of four episodes per learner, from several starts.
+        assert_eq!(seeing.learners[0].log.len(), 8);
+        let distinct: std::collections::HashSet<(u32, u32)> =
+            seeing.learners[0].starts.iter().map(|s| (s.x.to_bits(), s.y.to_bits())).collect();
+        assert!(distinct.len() >= 4, "slot 0 from the RL start, the others over the region: {distinct:?}");
+        assert!(seeing.learners[0].starts.iter().step_by(4).all(|s| (s.x, s.y) == (0.0, 0.01)));
+        if !extra.select {
+            assert_ne!(seeing.learners[0].policy.net, m.policy.net, "the learner was updated");
+        }
     }
-    // The runs did something: two rounds of four episodes per learner, from several starts.
-    assert_eq!(seeing.learners[0].log.len(), 8);
-    let distinct: std::collections::HashSet<(u32, u32)> =
-        seeing.learners[0].starts.iter().map(|s| (s.x.to_bits(), s.y.to_bits())).collect();
-    assert!(distinct.len() >= 4, "slot 0 from the RL start, the others over the region: {distinct:?}");
-    assert!(seeing.learners[0].starts.iter().step_by(4).all(|s| (s.x, s.y) == (0.0, 0.01)));
-    assert_ne!(seeing.learners[0].policy.net, m.policy.net, "the learner was updated");
 }
 
 /// `select` keeps the best weights by the noise-free, view-based check: when the updates

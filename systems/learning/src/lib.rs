@@ -406,20 +406,15 @@ pub struct TargetParams {
     pub lambda: f32,
 }
 
-/// The desired outputs of one finished episode (§VI-A): for every transition s_t → s_{t+1},
-/// TD_error (eq. 4), T_c (eq. 5) and T_a (eq. 11), appended to `out` as (s_t, [T_a, T_c]).
-/// The last transition ends at the goal or at t_max (terminal: no bootstrap, r_fail added at
-/// t_max); an aborted episode contributes nothing. With `p.lambda > 0` eqs. (5) and (11) use
-/// the TD(λ) error of [`targets::lambda_errors`] in place of eq. (4)'s. Returns the number of
-/// rows added.
-pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParams, out: &mut vt_policy::TrainSet) -> usize {
+/// The TD errors of one finished episode: eq. (4) for every transition s_t → s_{t+1}, then,
+/// with `p.lambda > 0`, their discounted tails ([`targets::lambda_errors`]). The last
+/// transition ends at the goal or at t_max (terminal: no bootstrap, r_fail added at t_max). An
+/// aborted or running episode, or one of fewer than two steps, has none (empty).
+pub fn episode_td_errors(traj: &Trajectory, status: EpisodeStatus, p: &TargetParams) -> Vec<f32> {
     let n = traj.rows.len();
     if n < 2 || matches!(status, EpisodeStatus::Aborted(_) | EpisodeStatus::Running) {
-        return 0;
+        return Vec::new();
     }
-    let (n_in, a) = (out.n_in, out.n_out - 1);
-    let mut tgt = vec![0f32; a + 1];
-    // Eq. (4) for every transition first, then (when λ > 0) their discounted tails.
     let mut tds = Vec::with_capacity(n - 1);
     for t in 0..n - 1 {
         let last = t + 1 == n - 1;
@@ -437,15 +432,38 @@ pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParam
         tds.push(targets::td_error(r_next, p.gamma, traj.rows[t + 1].value, traj.rows[t].value, end));
     }
     targets::lambda_errors(&mut tds, p.gamma, p.lambda);
-    for (t, &td) in tds.iter().enumerate() {
+    tds
+}
+
+/// The desired outputs of one finished episode (§VI-A): for every transition s_t → s_{t+1},
+/// TD_error (eq. 4), T_c (eq. 5) and T_a (eq. 11), appended to `out` as (s_t, [T_a, T_c]).
+/// The last transition ends at the goal or at t_max (terminal: no bootstrap, r_fail added at
+/// t_max); an aborted episode contributes nothing. With `p.lambda > 0` eqs. (5) and (11) use
+/// the TD(λ) error of [`targets::lambda_errors`] in place of eq. (4)'s. Returns the number of
+/// rows added.
+pub fn episode_targets(traj: &Trajectory, status: EpisodeStatus, p: &TargetParams, out: &mut vt_policy::TrainSet) -> usize {
+    let tds = episode_td_errors(traj, status, p);
+    let coef: Vec<f32> = tds.iter().map(|td| p.rho * td).collect();
+    targets_from_errors(traj, &tds, &coef, p, out)
+}
+
+/// Appends (s_t, [T_a, T_c]) for every transition with TD error `tds[t]` (from
+/// [`episode_td_errors`]): T_c by eq. (5), T_a = a + `actor_coef[t]` · (a' − a), which is eq.
+/// (11) for `actor_coef[t]` = ρ · `tds[t]` ([`episode_targets`]); a learner may scale eq. 11's
+/// step otherwise (the self-imitation learner's normalised advantages). Returns the rows added.
+pub fn targets_from_errors(traj: &Trajectory, tds: &[f32], actor_coef: &[f32], p: &TargetParams, out: &mut vt_policy::TrainSet) -> usize {
+    assert_eq!(tds.len(), actor_coef.len());
+    let (n_in, a) = (out.n_in, out.n_out - 1);
+    let mut tgt = vec![0f32; a + 1];
+    for (t, (&td, &k)) in tds.iter().zip(actor_coef).enumerate() {
         let mean = &traj.mean_actions[t * a..(t + 1) * a];
         let taken = &traj.taken_actions[t * a..(t + 1) * a];
         // T_a in the network's normalised action units; the TD error is in reward units.
-        targets::actor_target(mean, taken, p.rho, td, &mut tgt[..a]);
+        targets::actor_target(mean, taken, 1.0, k, &mut tgt[..a]);
         tgt[a] = targets::critic_target(traj.rows[t].value, p.beta, td) / p.value_scale;
         out.push(&traj.inputs[t * n_in..(t + 1) * n_in], &tgt);
     }
-    n - 1
+    tds.len()
 }
 
 #[cfg(test)]
