@@ -1,6 +1,6 @@
 //! Diagnostic: does continued BPM on the demonstration's own teaching signals (what `vsil`
 //! retrains on every round, with nothing from RL) change the key policy's success map?
-//! `cargo run --release --example retrain_drift -- MODEL SCENE DEMO [EPOCHS_PER_CALL] [CALLS] [LR_FACTOR]`
+//! `cargo run --release --example retrain_drift -- MODEL SCENE DEMO[,DEMO...] [EPOCHS_PER_CALL] [CALLS] [LR_FACTOR]`
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use viewteach::demo::Demo;
@@ -14,13 +14,13 @@ fn main() {
     let a: Vec<String> = std::env::args().collect();
     let m = Model::load(a[1].as_ref()).unwrap();
     let scene = Scene::load(&a[2]).unwrap();
-    let demo = Demo::load(a[3].as_ref()).unwrap();
+    let demos: Vec<Demo> = a[3].split(',').map(|p| Demo::load(p.as_ref()).unwrap()).collect();
     let per: usize = a.get(4).map(|s| s.parse().unwrap()).unwrap_or(2);
     let calls: usize = a.get(5).map(|s| s.parse().unwrap()).unwrap_or(50);
     let lr_factor: f32 = a.get(6).map(|s| s.parse().unwrap()).unwrap_or(1.0);
     let starts = Grid::default_for(&scene).starts(&scene);
     let count = |m: &Model| evaluate(&scene, m, &starts, "x").iter().filter(|e| e.success).count();
-    let set = teaching_signals(&scene, &m.pca, &m.policy, &[demo]);
+    let set = teaching_signals(&scene, &m.pca, &m.policy, &demos);
     println!("start: {} of {} (rows {})", count(&m), starts.len(), set.len());
     // Where the network cannot fit its own demonstration: the records with the largest action
     // error, with the target key presses and the network's outputs (in increments).
