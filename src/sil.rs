@@ -193,6 +193,9 @@ impl Components {
                 }
             }
         }
+        if c.adv && !c.actor_critic {
+            return Err("--components: `adv` scales eq. 11's actor targets, so it needs `ac` (or `all`)".into());
+        }
         Ok(c)
     }
 

@@ -119,6 +119,18 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
 }
 
 #[test]
+fn components_parse_round_trips_and_names_what_is_wrong() {
+    for s in ["all", "none", "all,keys,select", "ac,adv", "curriculum,sil,ac,views,waypoint,keys,select,adv"] {
+        let c = Components::parse(s).unwrap();
+        assert_eq!(Components::parse(&c.name()).unwrap(), c, "{s}");
+    }
+    let e = Components::parse("sil,adv").unwrap_err();
+    assert!(e.contains("`adv`") && e.contains("`ac`"), "{e}");
+    let e = Components::parse("all,fast").unwrap_err();
+    assert!(e.contains("`fast`"), "{e}");
+}
+
+#[test]
 fn normalised_advantages_learn_from_the_dense_reward_and_eq_11_as_printed_does_not() {
     let ac = Components { actor_critic: true, ..Components::parse("none").unwrap() };
     let adv = Components { adv: true, ..ac };
@@ -170,7 +182,7 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
 fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
-    for extra in [Components::parse("none").unwrap(), Components::parse("select,adv").unwrap()] {
+    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv").unwrap()] {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
             c.components.select = extra.select;
