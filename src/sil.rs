@@ -332,10 +332,6 @@ pub struct SilConfig {
     /// With [`Components::adv`]: ρ_A, the actor's step toward a' per standard deviation of
     /// advantage.
     pub adv_step: f32,
-    /// With [`Components::adv`]: λ of the advantages (default the scene's `td_lambda`; 1 is the
-    /// return to the episode's end minus V(s_t), which credits a correction early in an
-    /// episode with how the episode ended; measured worse on pushing, docs/experiments.md).
-    pub adv_lambda: f32,
 }
 
 impl SilConfig {
@@ -362,7 +358,6 @@ impl SilConfig {
             check_every: CHECK_EVERY,
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
             adv_step: ADV_STEP,
-            adv_lambda: scene.learning.td_lambda,
         }
     }
 
@@ -869,8 +864,9 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
 /// (eq. 4 and [`vt_learning::targets::lambda_errors`]) normalised over all of them: the actor
 /// coefficient is ρ_A · clip((δ − mean) / std, ±[`ADV_CLIP`]); T_c is eq. (5) as printed.
 fn advantage_targets(cfg: &SilConfig, u: &Update, eps: &[Finished], set: &mut TrainSet) {
-    let adv_params = TargetParams { lambda: cfg.adv_lambda, ..u.params };
-    let tds: Vec<Vec<f32>> = eps.iter().map(|f| episode_td_errors(f.trajectory, f.episode.status, &adv_params)).collect();
+    // The advantages use the scene's λ, the critic's eq. (5) the same errors (λ = 1 for the
+    // advantages alone was measured worse on pushing: docs/experiments.md, seventh session).
+    let tds: Vec<Vec<f32>> = eps.iter().map(|f| episode_td_errors(f.trajectory, f.episode.status, &u.params)).collect();
     let n = tds.iter().map(Vec::len).sum::<usize>();
     if n == 0 {
         return;
@@ -881,9 +877,7 @@ fn advantage_targets(cfg: &SilConfig, u: &Update, eps: &[Finished], set: &mut Tr
     for (f, adv) in eps.iter().zip(&tds) {
         let coef: Vec<f32> =
             adv.iter().map(|&d| cfg.adv_step * (((d as f64 - mean) / std) as f32).clamp(-ADV_CLIP, ADV_CLIP) * u.sign).collect();
-        // The critic's target keeps eq. (5) with the scene's λ.
-        let td = if cfg.adv_lambda == u.params.lambda { adv.clone() } else { episode_td_errors(f.trajectory, f.episode.status, &u.params) };
-        targets_from_errors(f.trajectory, &td, &coef, &u.params, set);
+        targets_from_errors(f.trajectory, adv, &coef, &u.params, set);
     }
 }
 
