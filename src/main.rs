@@ -416,12 +416,12 @@ fn parse_shard(s: &str) -> Result<viewteach::shard::Shard, String> {
     viewteach::shard::Shard::parse(s)
 }
 
-/// A count of at least 1 (`--episodes`, `--learners`, …).
 /// `multibody` or `kinematic`.
 fn parse_hand_model(s: &str) -> Result<vt_physics::HandModel, String> {
     vt_physics::HandModel::parse(s.trim()).ok_or_else(|| format!("`{s}`: expected multibody or kinematic"))
 }
 
+/// A count of at least 1 (`--episodes`, `--learners`, …).
 fn parse_count(s: &str) -> Result<usize, String> {
     match s.trim().parse::<usize>() {
         Ok(0) => Err("must be at least 1".into()),
@@ -459,120 +459,11 @@ fn run(cli: Cli) -> Result<(), String> {
     }
     match cli.cmd {
         Cmd::Scenes { write } => guard::scenes(write.as_deref(), cli.force),
-        Cmd::Render { scene, cube, hand, out } => {
-            let mut scene = load(scene)?;
-            if let Some(h) = hand {
-                let hc = &mut scene.physics.hand;
-                for i in 0..N_DOF {
-                    if !(hc.lower[i]..=hc.upper[i]).contains(&h[i]) {
-                        return Err(format!(
-                            "--hand: {} = {} is outside the scene's limits [{}, {}]",
-                            vt_core::Dof::ALL[i].name(),
-                            h[i],
-                            hc.lower[i],
-                            hc.upper[i]
-                        ));
-                    }
-                }
-                hc.initial = h;
-            }
-            let start = start_at(&scene, cube);
-            init_threads(threads);
-            let app = build_app(&scene, &[start]);
-            viewteach::io::write_gray_png(&out, scene.camera.width, scene.camera.height, frame(&app, 0))?;
-            println!("wrote {} ({}×{}, cube at {:.3},{:.3})", out.display(), scene.camera.width, scene.camera.height, start.x, start.y);
-            Ok(())
-        }
-        Cmd::Check { scenes } => {
-            let mut bad = 0;
-            for p in scenes {
-                match Scene::load(&p) {
-                    Ok(s) => println!("ok   {}: {}", p.display(), s.summary()),
-                    Err(e) => {
-                        bad += 1;
-                        println!("FAIL {e}");
-                    }
-                }
-            }
-            if bad > 0 { Err(format!("{bad} scene file(s) failed")) } else { Ok(()) }
-        }
-        Cmd::Demo { scene, cube, yaw, out, style, seed } => {
-            let scene = load(scene)?;
-            let mut start = start_at(&scene, cube);
-            if let Some(y) = yaw {
-                start.yaw = y;
-            }
-            commands::check_start_clear(&scene, start, "--cube")?;
-            init_threads(threads);
-            let t0 = std::time::Instant::now();
-            let demo = match style {
-                DemoStyle::Script => teach::scripted_demos(&scene, &[start]).remove(0),
-                DemoStyle::Human => teach::human_demos(&scene, &[start], &[seed]).remove(0),
-            };
-            let secs = t0.elapsed().as_secs_f64();
-            let out = commands::demo_out_path(&out, &scene.meta.name)?;
-            demo.save(&out).map_err(|e| e.to_string())?;
-            let o = teach::demo_outcome(&scene, &demo);
-            println!(
-                "wrote {}: {} records in {secs:.2} s, final cube-to-goal distance {:.4} m, max lift {:.4} m: {}",
-                out.display(),
-                demo.len(),
-                o.final_distance,
-                o.max_lift,
-                if o.success { "success" } else { "FAILED the task's success definition" }
-            );
-            if o.success { Ok(()) } else { Err("the scripted demonstration did not succeed from this cube start".into()) }
-        }
-        Cmd::Show { demo, gif, strip, frames } => {
-            let d = Demo::load(&demo).map_err(|e| e.to_string())?;
-            let scene = d.scene(&demo).map_err(|e| e.to_string())?;
-            let o = teach::demo_outcome(&scene, &d);
-            let active: Vec<&str> = d.active.iter().map(|a| a.name()).collect();
-            println!(
-                "{}: scene {}, made by {:?}, {} records ({:.2} s), active DOFs [{}], {}×{} images",
-                demo.display(),
-                d.scene_name,
-                d.maker,
-                d.len(),
-                d.len() as f32 * d.control_dt,
-                active.join(", "),
-                d.width,
-                d.height
-            );
-            println!(
-                "  cube start ({:.3}, {:.3}), final cube-to-goal distance {:.4} m, max lift {:.4} m, success by the task definition: {}",
-                d.cube_start.x, d.cube_start.y, o.final_distance, o.max_lift, o.success
-            );
-            if let Some(g) = gif {
-                let all: Vec<&[u8]> = (0..d.len()).map(|t| d.frame(t)).collect();
-                viewteach::io::write_gray_gif(&g, d.width, d.height, &all, (d.control_dt * 1000.0).round() as u32)?;
-                println!("  wrote {}", g.display());
-            }
-            if let Some(s) = strip {
-                let idx = viewteach::io::even_indices(d.len(), frames);
-                let fr: Vec<&[u8]> = idx.iter().map(|&t| d.frame(t)).collect();
-                viewteach::io::write_filmstrip(&s, d.width, d.height, &fr)?;
-                println!("  wrote {} (records {:?})", s.display(), idx);
-            }
-            Ok(())
-        }
-        Cmd::Replay { demo } => {
-            let d = Demo::load(&demo).map_err(|e| e.to_string())?;
-            let scene = d.scene(&demo).map_err(|e| e.to_string())?;
-            init_threads(threads);
-            let r = teach::replay(&scene, &d);
-            if r.identical() {
-                println!("{}: all {} records reproduced bit for bit (images, hand DOFs, cube poses)", demo.display(), r.records);
-                Ok(())
-            } else {
-                Err(format!(
-                    "{}: replay differs: first image mismatch at record {:?}, first state mismatch at record {:?}",
-                    demo.display(),
-                    r.first_image_mismatch,
-                    r.first_state_mismatch
-                ))
-            }
-        }
+        Cmd::Render { scene, cube, hand, out } => render(scene, cube, hand, out, threads),
+        Cmd::Check { scenes } => check(scenes),
+        Cmd::Demo { scene, cube, yaw, out, style, seed } => demo(scene, cube, yaw, out, style, seed, threads),
+        Cmd::Show { demo, gif, strip, frames } => show(demo, gif, strip, frames),
+        Cmd::Replay { demo } => replay(demo, threads),
         Cmd::Teach { scene, cube, out, scale } => {
             let scene = load(scene)?;
             let start = start_at(&scene, cube);
@@ -681,77 +572,226 @@ fn run(cli: Cli) -> Result<(), String> {
             };
             viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
         }
-        Cmd::Soak(a) => {
-            let t = init_threads(threads);
-            let scenes = if a.scenes.is_empty() {
-                viewteach::scene::BUNDLED.iter().map(|b| PathBuf::from(format!("scenes/{}", b.file))).collect()
-            } else {
-                a.scenes
-            };
-            let mut bad = 0;
-            for p in scenes {
-                let scene = Scene::load(&p).map_err(|e| e.to_string())?;
-                let bar = indicatif::ProgressBar::new(a.episodes as u64);
-                bar.set_style(
-                    indicatif::ProgressStyle::with_template("soak {msg} {bar:40} {pos}/{len} episodes ({elapsed}, eta {eta})").unwrap(),
-                );
-                bar.set_message(scene.meta.name.clone());
-                let t0 = std::time::Instant::now();
-                let r = viewteach::soak::soak(&scene, a.episodes, a.steps, a.seed, viewteach::eval::CHUNK, |e| bar.set_position(e as u64));
-                bar.finish_and_clear();
-                let secs = t0.elapsed().as_secs_f64();
-                println!(
-                    "{}: {} episodes × {} random actions ({} steps, {:.0} steps/s on {t} thread(s)): {} faults {:?}, {} non-finite states, cube z in [{:.4}, {:.4}] m",
-                    scene.meta.name,
-                    r.episodes,
-                    a.steps,
-                    r.steps,
-                    r.steps as f64 / secs,
-                    r.faults.values().sum::<usize>(),
-                    r.faults,
-                    r.non_finite,
-                    r.min_cube_z,
-                    r.max_cube_z
-                );
-                let d = &r.deepest;
-                println!(
-                    "  deepest after any step, mm: cube into table {:.2} (while the hand touches it {:.2}), hand into cube {:.2}, hand into table {:.2}, finger into finger {:.2}",
-                    d.cube_table * 1e3,
-                    d.cube_table_pressed * 1e3,
-                    d.hand_cube * 1e3,
-                    d.hand_table * 1e3,
-                    d.finger_finger * 1e3
-                );
-                if !r.clean() {
-                    bad += 1;
-                }
-                if viewteach::app::stop_requested() {
-                    return Err("interrupted".into());
-                }
+        Cmd::Soak(a) => soak(a, threads),
+        Cmd::Bench { scene, episodes, seconds, stages: only, hand } => bench(scene, episodes, seconds, only, hand, threads),
+    }
+}
+
+/// `viewteach render`.
+fn render(
+    scene: Option<PathBuf>,
+    cube: Option<[f32; 2]>,
+    hand: Option<[f32; N_DOF]>,
+    out: PathBuf,
+    threads: Option<usize>,
+) -> Result<(), String> {
+    let mut scene = load(scene)?;
+    if let Some(h) = hand {
+        let hc = &mut scene.physics.hand;
+        for i in 0..N_DOF {
+            if !(hc.lower[i]..=hc.upper[i]).contains(&h[i]) {
+                return Err(format!(
+                    "--hand: {} = {} is outside the scene's limits [{}, {}]",
+                    vt_core::Dof::ALL[i].name(),
+                    h[i],
+                    hc.lower[i],
+                    hc.upper[i]
+                ));
             }
-            if bad > 0 { Err(format!("{bad} scene(s) had physics faults")) } else { Ok(()) }
         }
-        Cmd::Bench { scene, episodes, seconds, stages: only, hand } => {
-            let only: Option<Vec<Stage>> = match only {
-                None => None,
-                Some(v) => Some(
-                    v.iter()
-                        .map(|s| {
-                            Stage::parse(s).ok_or_else(|| {
-                                format!("--stages: unknown stage `{s}` (physics, render, physics-render, pca, pca-f32, actor, full)")
-                            })
-                        })
-                        .collect::<Result<_, _>>()?,
-                ),
-            };
-            let mut scene = load(scene)?;
-            if let Some(h) = hand {
-                scene.physics.hand.model = h;
+        hc.initial = h;
+    }
+    let start = start_at(&scene, cube);
+    init_threads(threads);
+    let app = build_app(&scene, &[start]);
+    viewteach::io::write_gray_png(&out, scene.camera.width, scene.camera.height, frame(&app, 0))?;
+    println!("wrote {} ({}×{}, cube at {:.3},{:.3})", out.display(), scene.camera.width, scene.camera.height, start.x, start.y);
+    Ok(())
+}
+
+/// `viewteach check`.
+fn check(scenes: Vec<PathBuf>) -> Result<(), String> {
+    let mut bad = 0;
+    for p in scenes {
+        match Scene::load(&p) {
+            Ok(s) => println!("ok   {}: {}", p.display(), s.summary()),
+            Err(e) => {
+                bad += 1;
+                println!("FAIL {e}");
             }
-            let t = init_threads(threads);
-            viewteach::bench::print_table(&scene, t, &episodes, seconds, only.as_deref())
         }
     }
+    if bad > 0 { Err(format!("{bad} scene file(s) failed")) } else { Ok(()) }
+}
+
+/// `viewteach demo`.
+fn demo(
+    scene: Option<PathBuf>,
+    cube: Option<[f32; 2]>,
+    yaw: Option<f32>,
+    out: PathBuf,
+    style: DemoStyle,
+    seed: u64,
+    threads: Option<usize>,
+) -> Result<(), String> {
+    let scene = load(scene)?;
+    let mut start = start_at(&scene, cube);
+    if let Some(y) = yaw {
+        start.yaw = y;
+    }
+    commands::check_start_clear(&scene, start, "--cube")?;
+    init_threads(threads);
+    let t0 = std::time::Instant::now();
+    let demo = match style {
+        DemoStyle::Script => teach::scripted_demos(&scene, &[start]).remove(0),
+        DemoStyle::Human => teach::human_demos(&scene, &[start], &[seed]).remove(0),
+    };
+    let secs = t0.elapsed().as_secs_f64();
+    let out = commands::demo_out_path(&out, &scene.meta.name)?;
+    demo.save(&out).map_err(|e| e.to_string())?;
+    let o = teach::demo_outcome(&scene, &demo);
+    println!(
+        "wrote {}: {} records in {secs:.2} s, final cube-to-goal distance {:.4} m, max lift {:.4} m: {}",
+        out.display(),
+        demo.len(),
+        o.final_distance,
+        o.max_lift,
+        if o.success { "success" } else { "FAILED the task's success definition" }
+    );
+    if o.success { Ok(()) } else { Err("the scripted demonstration did not succeed from this cube start".into()) }
+}
+
+/// `viewteach show`.
+fn show(demo: PathBuf, gif: Option<PathBuf>, strip: Option<PathBuf>, frames: usize) -> Result<(), String> {
+    let d = Demo::load(&demo).map_err(|e| e.to_string())?;
+    let scene = d.scene(&demo).map_err(|e| e.to_string())?;
+    let o = teach::demo_outcome(&scene, &d);
+    let active: Vec<&str> = d.active.iter().map(|a| a.name()).collect();
+    println!(
+        "{}: scene {}, made by {:?}, {} records ({:.2} s), active DOFs [{}], {}×{} images",
+        demo.display(),
+        d.scene_name,
+        d.maker,
+        d.len(),
+        d.len() as f32 * d.control_dt,
+        active.join(", "),
+        d.width,
+        d.height
+    );
+    println!(
+        "  cube start ({:.3}, {:.3}), final cube-to-goal distance {:.4} m, max lift {:.4} m, success by the task definition: {}",
+        d.cube_start.x, d.cube_start.y, o.final_distance, o.max_lift, o.success
+    );
+    if let Some(g) = gif {
+        let all: Vec<&[u8]> = (0..d.len()).map(|t| d.frame(t)).collect();
+        viewteach::io::write_gray_gif(&g, d.width, d.height, &all, (d.control_dt * 1000.0).round() as u32)?;
+        println!("  wrote {}", g.display());
+    }
+    if let Some(s) = strip {
+        let idx = viewteach::io::even_indices(d.len(), frames);
+        let fr: Vec<&[u8]> = idx.iter().map(|&t| d.frame(t)).collect();
+        viewteach::io::write_filmstrip(&s, d.width, d.height, &fr)?;
+        println!("  wrote {} (records {:?})", s.display(), idx);
+    }
+    Ok(())
+}
+
+/// `viewteach replay`.
+fn replay(demo: PathBuf, threads: Option<usize>) -> Result<(), String> {
+    let d = Demo::load(&demo).map_err(|e| e.to_string())?;
+    let scene = d.scene(&demo).map_err(|e| e.to_string())?;
+    init_threads(threads);
+    let r = teach::replay(&scene, &d);
+    if r.identical() {
+        println!("{}: all {} records reproduced bit for bit (images, hand DOFs, cube poses)", demo.display(), r.records);
+        Ok(())
+    } else {
+        Err(format!(
+            "{}: replay differs: first image mismatch at record {:?}, first state mismatch at record {:?}",
+            demo.display(),
+            r.first_image_mismatch,
+            r.first_state_mismatch
+        ))
+    }
+}
+
+/// `viewteach soak`.
+fn soak(a: SoakArgs, threads: Option<usize>) -> Result<(), String> {
+    let t = init_threads(threads);
+    let scenes = if a.scenes.is_empty() {
+        viewteach::scene::BUNDLED.iter().map(|b| PathBuf::from(format!("scenes/{}", b.file))).collect()
+    } else {
+        a.scenes
+    };
+    let mut bad = 0;
+    for p in scenes {
+        let scene = Scene::load(&p).map_err(|e| e.to_string())?;
+        let bar = indicatif::ProgressBar::new(a.episodes as u64);
+        bar.set_style(indicatif::ProgressStyle::with_template("soak {msg} {bar:40} {pos}/{len} episodes ({elapsed}, eta {eta})").unwrap());
+        bar.set_message(scene.meta.name.clone());
+        let t0 = std::time::Instant::now();
+        let r = viewteach::soak::soak(&scene, a.episodes, a.steps, a.seed, viewteach::eval::CHUNK, |e| bar.set_position(e as u64));
+        bar.finish_and_clear();
+        let secs = t0.elapsed().as_secs_f64();
+        println!(
+            "{}: {} episodes × {} random actions ({} steps, {:.0} steps/s on {t} thread(s)): {} faults {:?}, {} non-finite states, cube z in [{:.4}, {:.4}] m",
+            scene.meta.name,
+            r.episodes,
+            a.steps,
+            r.steps,
+            r.steps as f64 / secs,
+            r.faults.values().sum::<usize>(),
+            r.faults,
+            r.non_finite,
+            r.min_cube_z,
+            r.max_cube_z
+        );
+        let d = &r.deepest;
+        println!(
+            "  deepest after any step, mm: cube into table {:.2} (while the hand touches it {:.2}), hand into cube {:.2}, hand into table {:.2}, finger into finger {:.2}",
+            d.cube_table * 1e3,
+            d.cube_table_pressed * 1e3,
+            d.hand_cube * 1e3,
+            d.hand_table * 1e3,
+            d.finger_finger * 1e3
+        );
+        if !r.clean() {
+            bad += 1;
+        }
+        if viewteach::app::stop_requested() {
+            return Err("interrupted".into());
+        }
+    }
+    if bad > 0 { Err(format!("{bad} scene(s) had physics faults")) } else { Ok(()) }
+}
+
+/// `viewteach bench`.
+fn bench(
+    scene: Option<PathBuf>,
+    episodes: Vec<usize>,
+    seconds: f64,
+    only: Option<Vec<String>>,
+    hand: Option<vt_physics::HandModel>,
+    threads: Option<usize>,
+) -> Result<(), String> {
+    let only: Option<Vec<Stage>> = match only {
+        None => None,
+        Some(v) => Some(
+            v.iter()
+                .map(|s| {
+                    Stage::parse(s).ok_or_else(|| {
+                        format!("--stages: unknown stage `{s}` (physics, render, physics-render, pca, pca-f32, actor, full)")
+                    })
+                })
+                .collect::<Result<_, _>>()?,
+        ),
+    };
+    let mut scene = load(scene)?;
+    if let Some(h) = hand {
+        scene.physics.hand.model = h;
+    }
+    let t = init_threads(threads);
+    viewteach::bench::print_table(&scene, t, &episodes, seconds, only.as_deref())
 }
 
 use viewteach::app::STOP;
