@@ -134,7 +134,7 @@ pub struct Components {
     /// TD_error, the mean and std taken over the learner's transitions of the round. Eq. 11
     /// as printed moves the actor ~10⁻³ of (a' − a) per step (ρ = 0.1, TD errors ~0.01);
     /// normalised, a better-than-average step is pulled [`SilConfig::adv_step`] of the way
-    /// to a'. The critic's target stays eq. (5). Needs `ac`.
+    /// to a'. The critic's target stays eq. (5) (with the scene's TD(λ) errors). Needs `ac`.
     pub adv: bool,
 }
 
@@ -862,7 +862,7 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
 
 /// [`Components::adv`]: eq. (11)'s targets for the round's episodes with the TD(λ) errors
 /// (eq. 4 and [`vt_learning::targets::lambda_errors`]) normalised over all of them: the actor
-/// coefficient is ρ_A · clip((δ − mean) / std, ±[`ADV_CLIP`]); T_c is eq. (5) as printed.
+/// coefficient is ρ_A · clip((δ − mean) / std, ±[`ADV_CLIP`]); T_c is eq. (5) with the same δ.
 fn advantage_targets(cfg: &SilConfig, u: &Update, eps: &[Finished], set: &mut TrainSet) {
     // The advantages use the scene's λ, the critic's eq. (5) the same errors (λ = 1 for the
     // advantages alone was measured worse on pushing: docs/experiments.md, seventh session).
