@@ -467,6 +467,11 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         ),
         ("+ normalised advantages in eq. 11 (adv)".into(), commands::Algo::Vsil, Components { adv: true, ..none }),
         ("all + adv".into(), commands::Algo::Vsil, Components { adv: true, ..Components::ALL }),
+        (
+            "all + key-press stretches in exploration (segments)".into(),
+            commands::Algo::Vsil,
+            Components { segments: true, ..Components::ALL },
+        ),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
     // Pushing carries nothing: its waypoint rows would repeat others.

@@ -57,7 +57,7 @@ use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
 use rayon::prelude::*;
 use vt_core::{Slot, StageClock, derive_seed};
-use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, episode_sigma, step_sigma};
+use vt_learning::explore::{EpisodeNoiseSchedule, Exploration, Segment, episode_sigma, step_sigma};
 use vt_learning::targets::demo_values;
 use vt_learning::{Episode, EpisodeStatus, TargetParams, Trajectory, episode_targets, episode_td_errors, targets_from_errors};
 use vt_physics::CubeStart;
@@ -76,6 +76,35 @@ const RETRAIN: u64 = 4 << 40;
 const STARTS: u64 = 5 << 40;
 const VIEWS: u64 = 6 << 40;
 const CHECK: u64 = 7 << 40;
+const SEGMENT: u64 = 8 << 40;
+
+/// [`Components::segments`]: the share of exploring episodes that get a [`Segment`], the range
+/// of its held key presses (either sign), its length in steps, and the latest step it starts
+/// at as a fraction of t_max. Chosen, not tuned: half the episodes keep eq. (6) as it is; a
+/// bias of 0.3–0.8 key presses keeps a lateral push within the finger's friction cone (μ 0.6)
+/// at the 1-key forward speed; 10–40 steps move the hand 1–4 increments' worth per key.
+pub const SEGMENT_SHARE: f64 = 0.5;
+/// See [`SEGMENT_SHARE`].
+pub const SEGMENT_BIAS: (f32, f32) = (0.3, 0.8);
+/// See [`SEGMENT_SHARE`].
+pub const SEGMENT_STEPS: (usize, usize) = (10, 40);
+/// See [`SEGMENT_SHARE`].
+pub const SEGMENT_LATEST_START: f32 = 0.5;
+
+/// Draws episode `ep_index`'s [`Segment`] (or none) from its own seed stream, so the other
+/// draws of the run are unchanged.
+fn draw_segment(seed: u64, ep_index: u64, n_act: usize, t_max: usize) -> Option<Segment> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, SEGMENT + ep_index));
+    if n_act == 0 || !rng.random_bool(SEGMENT_SHARE) {
+        return None;
+    }
+    let action = rng.random_range(0..n_act);
+    let sign = if rng.random_bool(0.5) { 1.0 } else { -1.0 };
+    let bias = sign * rng.random_range(SEGMENT_BIAS.0..SEGMENT_BIAS.1);
+    let from = rng.random_range(0..((t_max as f32 * SEGMENT_LATEST_START) as usize).max(1));
+    let len = rng.random_range(SEGMENT_STEPS.0..=SEGMENT_STEPS.1);
+    Some(Segment { action, bias, from, to: from + len })
+}
 
 /// Rounds between [`Components::select`]'s checks (200 episodes at 8 per round).
 pub const CHECK_EVERY: usize = 25;
@@ -136,6 +165,10 @@ pub struct Components {
     /// normalised, a better-than-average step is pulled [`SilConfig::adv_step`] of the way
     /// to a'. The critic's target stays eq. (5) (with the scene's TD(λ) errors). Needs `ac`.
     pub adv: bool,
+    /// Exploration in key-press stretches: half the exploring episodes hold one drawn action's
+    /// key (0.3–0.8 presses, either sign) for 10–40 steps starting in the first half of
+    /// t_max, on top of eq. (6) ([`vt_learning::explore::Segment`]).
+    pub segments: bool,
 }
 
 /// [`SilConfig::adv_step`]'s default.
@@ -144,7 +177,8 @@ pub const ADV_STEP: f32 = 0.5;
 pub const ADV_CLIP: f32 = 3.0;
 
 impl Components {
-    /// Every change on but `keys`, `select` and `adv` (measured: README, "The two learners").
+    /// Every change on but `keys`, `select`, `adv` and `segments` (measured: README, "The two
+    /// learners").
     pub const ALL: Components = Components {
         curriculum: true,
         self_imitation: true,
@@ -154,6 +188,7 @@ impl Components {
         keys: false,
         select: false,
         adv: false,
+        segments: false,
     };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
@@ -162,7 +197,8 @@ impl Components {
     }
 
     /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys`, `select`,
-    /// `adv` (or `all`: every change but `keys`, `select` and `adv`; `none`).
+    /// `adv`, `segments` (or `all`: every change but `keys`, `select`, `adv` and `segments`;
+    /// `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
         let mut c = Components {
             curriculum: false,
@@ -173,6 +209,7 @@ impl Components {
             keys: false,
             select: false,
             adv: false,
+            segments: false,
         };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
@@ -186,9 +223,10 @@ impl Components {
                 "keys" => c.keys = true,
                 "select" => c.select = true,
                 "adv" => c.adv = true,
+                "segments" => c.segments = true,
                 o => {
                     return Err(format!(
-                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, all, none"
+                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, all, none"
                     ));
                 }
             }
@@ -225,6 +263,9 @@ impl Components {
         }
         if self.adv {
             v.push("adv");
+        }
+        if self.segments {
+            v.push("segments");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -642,11 +683,14 @@ pub fn run_sil(
             let sigma = step_sigma(prev, l.r_goal, l.sigma_normal, l.sigma_goal);
             let sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
             sig[s] = (sigma, sigma_e);
-            let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(cfg.seed.wrapping_add((s / e) as u64), EXPLORE + ep_index));
+            let learner_seed = cfg.seed.wrapping_add((s / e) as u64);
+            let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed, EXPLORE + ep_index));
+            let segment = if cfg.components.segments { draw_segment(learner_seed, ep_index, lr.policy.n_act(), l.t_max) } else { None };
             Some(
                 Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng)
                     .with_period(l.episode_noise_period)
-                    .with_keys(cfg.components.keys),
+                    .with_keys(cfg.components.keys)
+                    .with_segment(segment),
             )
         });
         let clock0 = *app.world().resource::<StageClock>();

@@ -119,7 +119,7 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
 
 #[test]
 fn components_parse_round_trips_and_names_what_is_wrong() {
-    for s in ["all", "none", "all,keys,select", "ac,adv", "curriculum,sil,ac,views,waypoint,keys,select,adv"] {
+    for s in ["all", "none", "all,keys,select", "ac,adv", "all,segments", "curriculum,sil,ac,views,waypoint,keys,select,adv,segments"] {
         let c = Components::parse(s).unwrap();
         assert_eq!(Components::parse(&c.name()).unwrap(), c, "{s}");
     }

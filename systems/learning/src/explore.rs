@@ -89,6 +89,25 @@ pub struct Exploration {
     /// The hand presses keys: a' rounded to −1, 0, +1 for the hand (`taken` stays as drawn).
     /// Not in the paper; see [`Exploration::with_keys`].
     pub keys: bool,
+    /// A held key press added to one action over a stretch of the episode (not in the paper;
+    /// see [`Exploration::with_segment`]).
+    pub segment: Option<Segment>,
+}
+
+/// Exploration in the space of key-press stretches (not in the paper): `bias` key presses added
+/// to action `action` for the steps `from..to` of an episode, on top of eq. (6)'s R_t and R_e.
+/// Per-step noise around a straight push never holds a lateral key long enough to move the
+/// cube sideways (docs/experiments.md, eighth session); a stretch can.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct Segment {
+    /// Index of the action (in the policy's action order).
+    pub action: usize,
+    /// Key presses added, signed.
+    pub bias: f32,
+    /// First step of the stretch.
+    pub from: usize,
+    /// One past its last step.
+    pub to: usize,
 }
 
 impl Exploration {
@@ -98,7 +117,7 @@ impl Exploration {
         for r in r_e.iter_mut().take(n_act) {
             *r = gaussian(&mut rng, sigma_e);
         }
-        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0, taken: [0.0; N_DOF], keys: false }
+        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0, taken: [0.0; N_DOF], keys: false, segment: None }
     }
 
     /// R_e redrawn (with the same σ_e, from the same RNG) every `period` steps instead of once
@@ -118,18 +137,34 @@ impl Exploration {
         self
     }
 
+    /// A [`Segment`] added to this episode's exploration (`None` leaves eq. 6 as it is). The
+    /// segment draws nothing from the episode's RNG, so R_t and R_e are the same bits with
+    /// or without it.
+    pub fn with_segment(mut self, segment: Option<Segment>) -> Self {
+        self.segment = segment;
+        self
+    }
+
     /// Eq. (6): a' = a + R_t + R_e for the first `a.len()` actions, drawing R_t now (and R_e
-    /// anew at each multiple of a non-zero `period`).
+    /// anew at each multiple of a non-zero `period`), plus the [`Segment`]'s held key while
+    /// the step is inside it.
     pub fn perturb(&mut self, a: &[f32], out: &mut [f32]) {
         if self.period > 0 && self.steps > 0 && self.steps.is_multiple_of(self.period) {
             for r in self.r_e.iter_mut().take(a.len()) {
                 *r = gaussian(&mut self.rng, self.sigma_e);
             }
         }
+        let step = self.steps;
         self.steps += 1;
         for j in 0..a.len() {
             let r_t = gaussian(&mut self.rng, self.sigma);
             out[j] = a[j] + r_t + self.r_e[j];
+            if let Some(sg) = self.segment
+                && sg.action == j
+                && (sg.from..sg.to).contains(&step)
+            {
+                out[j] += sg.bias;
+            }
             self.taken[j] = out[j];
         }
     }
@@ -184,6 +219,23 @@ mod tests {
         let sd = (v.iter().map(|x| (x - mean).powi(2)).sum::<f64>() / n as f64).sqrt();
         assert!(mean.abs() < 0.002, "mean {mean}");
         assert!((sd - 0.1).abs() < 0.002, "sd {sd}");
+    }
+
+    #[test]
+    fn a_segment_adds_its_held_key_inside_its_stretch_and_changes_no_other_draw() {
+        let seg = Segment { action: 1, bias: -0.5, from: 3, to: 7 };
+        let mut plain = Exploration::start(0.1, 0.05, 3, Xoshiro256PlusPlus::seed_from_u64(9));
+        let mut held = Exploration::start(0.1, 0.05, 3, Xoshiro256PlusPlus::seed_from_u64(9)).with_segment(Some(seg));
+        let (mut a, mut b) = ([0f32; 3], [0f32; 3]);
+        for t in 0..12 {
+            plain.perturb(&[0.2, 0.0, -0.1], &mut a);
+            held.perturb(&[0.2, 0.0, -0.1], &mut b);
+            for j in 0..3 {
+                let want = if j == 1 && (3..7).contains(&t) { a[j] - 0.5 } else { a[j] };
+                assert_eq!(b[j], want, "step {t}, action {j}");
+            }
+            assert_eq!(held.taken[..3], b[..], "eq. 11 sees the executed a'");
+        }
     }
 
     #[test]
