@@ -11,7 +11,7 @@ use vt_learning::reward::{hand_distance, image_distance, reward};
 use vt_learning::targets::demo_values;
 use vt_learning::{Episode, EpisodeStatus, LastReward, LearningPlugin, RewardModel, StepRow, Trajectory};
 use vt_pca::{PcaModel, PcaPlugin};
-use vt_physics::CubeStart;
+use vt_physics::{CubeStart, EpisodeBodies, Hand};
 use vt_policy::{Agent, Mlp, Policies, Policy, PolicyPlugin, TrainSet, Trainer};
 
 use crate::app::build_app;
@@ -321,7 +321,8 @@ pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
 }
 
 /// A world of agents: one episode per start; episode k is driven by policy `nets[k]` of
-/// `policies`. All share one PCA model (the learners start from one SL model).
+/// `policies`, on an entity with slot k and the [`EpisodeBodies`] of that slot's hand. All
+/// share one PCA model (the learners start from one SL model).
 pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
     assert_eq!(starts.len(), nets.len());
     let mut app = build_app(scene, starts);
@@ -332,11 +333,16 @@ pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, star
     app.insert_resource(model.playback);
     let world = app.world_mut();
     let t_max = EpisodeLimits::resolve(scene, model).t_max;
+    let mut bodies: Vec<(Slot, EpisodeBodies)> =
+        world.query_filtered::<(&Slot, &EpisodeBodies), With<Hand>>().iter(world).map(|(s, b)| (*s, *b)).collect();
+    bodies.sort_by_key(|(s, _)| *s);
     for (k, &net) in nets.iter().enumerate() {
         let pol = world.resource::<Policies>();
         let agent = Agent::new(pol, net);
         let (n_in, n_act) = (pol.0[net].net.n_in, pol.0[net].n_act());
-        world.spawn((Slot(k as u32), agent, Episode::default(), LastReward::default(), Trajectory::with_capacity(t_max + 2, n_in, n_act)));
+        let (slot, bodies) = bodies[k];
+        assert_eq!(slot, Slot(k as u32), "one hand per slot");
+        world.spawn((slot, bodies, agent, Episode::default(), LastReward::default(), Trajectory::with_capacity(t_max + 2, n_in, n_act)));
     }
     app
 }

@@ -116,7 +116,8 @@ impl Plugin for CorePlugin {
 /// Index of an episode in the batch. Every entity of one episode (hand, cube, camera, agent)
 /// carries the same slot; plugins keep their heavy per-episode buffers (rapier worlds, frames,
 /// factor scores) in slot-indexed batches so that the hot loops run over contiguous memory with
-/// rayon and no per-step allocation.
+/// rayon and no per-step allocation. Entities of an episode name each other by `Entity` (the
+/// physics plugin's `EpisodeBodies`), not by joining on the slot.
 #[derive(Component, Debug, Clone, Copy, PartialEq, Eq, Hash, PartialOrd, Ord)]
 pub struct Slot(pub u32);
 

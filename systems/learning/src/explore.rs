@@ -4,8 +4,8 @@
 use bevy_ecs::prelude::*;
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{Rng, RngExt};
-use vt_core::{N_DOF, Slot};
-use vt_physics::{Hand, HandCommand};
+use vt_core::N_DOF;
+use vt_physics::{EpisodeBodies, Hand, HandCommand};
 use vt_policy::{Agent, Policies};
 
 /// A zero-mean Gaussian draw with standard deviation σ, by the Box–Muller transform that eqs.
@@ -136,22 +136,17 @@ impl Exploration {
 }
 
 /// Adds exploration to each acting agent that has an [`Exploration`]: a' = a + R_t + R_e
-/// (eq. 6), written into the hand's [`HandCommand`] (clamped to ±1 increment; rounded to the
-/// key presses −1, 0, +1 for an [`Exploration::with_keys`], while the trajectory keeps a' as
-/// drawn). Reads [`Agent`]; writes [`Exploration`] (its RNG) and [`HandCommand`]. After
-/// [`vt_policy::act_policies`].
+/// (eq. 6), written into its hand's ([`EpisodeBodies::hand`]) [`HandCommand`] (clamped to ±1
+/// increment; rounded to the key presses −1, 0, +1 for an [`Exploration::with_keys`], while the
+/// trajectory keeps a' as drawn). Reads [`Agent`]; writes [`Exploration`] (its RNG) and
+/// [`HandCommand`]. After [`vt_policy::act_policies`].
 pub fn explore_actions(
     policies: Res<Policies>,
-    mut agents: Query<(&Slot, &Agent, &mut Exploration)>,
-    mut hands: Query<(&Slot, &mut HandCommand), With<Hand>>,
-    mut by_slot: Local<Vec<Option<[f32; N_DOF]>>>,
+    mut agents: Query<(&EpisodeBodies, &Agent, &mut Exploration)>,
+    mut hands: Query<&mut HandCommand, With<Hand>>,
 ) {
-    by_slot.clear();
     let mut buf = [0f32; N_DOF];
-    for (slot, agent, mut ex) in &mut agents {
-        if by_slot.len() <= slot.index() {
-            by_slot.resize(slot.index() + 1, None);
-        }
+    for (bodies, agent, mut ex) in &mut agents {
         if !agent.active {
             continue;
         }
@@ -161,11 +156,8 @@ pub fn explore_actions(
         if ex.keys {
             buf[..a].iter_mut().for_each(|v| *v = v.round());
         }
-        by_slot[slot.index()] = Some(p.to_delta(&buf[..a]));
-    }
-    for (slot, mut cmd) in &mut hands {
-        if let Some(Some(d)) = by_slot.get(slot.index()) {
-            cmd.delta = *d;
+        if let Ok(mut cmd) = hands.get_mut(bodies.hand) {
+            cmd.delta = p.to_delta(&buf[..a]);
         }
     }
 }

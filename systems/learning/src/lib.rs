@@ -4,7 +4,8 @@
 //! Owns: [`RewardModel`] (goal image I_G, hand goal x_G, Table I weights and thresholds), the
 //! optional [`Waypoint`] that gates the view-based goal (not in the paper), the agents'
 //! [`Episode`] and [`Trajectory`] components. Reads [`vt_camera::FrameBatch`],
-//! [`vt_physics::HandState`], [`vt_physics::PhysicsHealth`], [`vt_policy::Agent`].
+//! [`vt_physics::HandState`], [`vt_physics::PhysicsHealth`], [`vt_policy::Agent`]; an agent's
+//! hand and cube are the entities its [`vt_physics::EpisodeBodies`] names.
 //!
 //! Timing within a tick: the frame rendered this tick is I_t; [`compute_rewards`] (stage
 //! Reward) scores it as r_t and decides whether the episode ended at s_t; the actor then picks
@@ -19,7 +20,7 @@ use bevy_ecs::prelude::*;
 use rayon::prelude::*;
 use vt_camera::FrameBatch;
 use vt_core::{N_DOF, SimSet, Slot};
-use vt_physics::{Hand, HandCommand, HandState, PhysicsHealth};
+use vt_physics::{EpisodeBodies, Hand, HandCommand, HandState, PhysicsHealth};
 use vt_policy::{Agent, Policies};
 
 pub use targets::StepEnd;
@@ -266,25 +267,20 @@ pub fn compute_rewards(
     waypoint: Option<Res<Waypoint>>,
     frames: Res<FrameBatch>,
     mut dists: ResMut<ImageDistances>,
-    hands: Query<(&Slot, &HandState, &PhysicsHealth), With<Hand>>,
-    mut hand_by_slot: Local<Vec<([f32; N_DOF], Option<&'static str>)>>,
-    mut agents: Query<(&Slot, &mut Episode, &mut Agent, &mut LastReward)>,
+    hands: Query<(&HandState, &PhysicsHealth), With<Hand>>,
+    mut agents: Query<(&Slot, &EpisodeBodies, &mut Episode, &mut Agent, &mut LastReward)>,
 ) {
     let n = frames.frame_len();
     let b = frames.pixels.len() / n;
     dists.0.resize(b, 0.0);
     let goal = &model.goal_image;
     dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal));
-    hand_by_slot.clear();
-    hand_by_slot.resize(b, ([0.0; N_DOF], None));
-    for (slot, h, health) in &hands {
-        hand_by_slot[slot.index()] = (h.dof, health.fault);
-    }
-    for (slot, mut ep, mut agent, mut last) in &mut agents {
+    for (slot, bodies, mut ep, mut agent, mut last) in &mut agents {
         if ep.status != EpisodeStatus::Running {
             continue;
         }
-        let (dof, fault) = hand_by_slot[slot.index()];
+        let (h, health) = hands.get(bodies.hand).expect("an agent's EpisodeBodies names its hand entity");
+        let (dof, fault) = (h.dof, health.fault);
         let d_i = dists.0[slot.index()];
         let d_h = reward::hand_distance([dof[0], dof[1], dof[2]], model.hand_goal);
         let r = reward::reward(model.alpha_i, model.alpha_h, d_i, d_h);
@@ -332,31 +328,18 @@ pub struct LastReward {
 #[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
 pub fn record_steps(
     policies: Res<Policies>,
-    hands: Query<(&Slot, &HandState, &HandCommand), With<Hand>>,
-    cubes: Query<(&Slot, &vt_physics::CubeState)>,
-    mut by_slot: Local<Vec<([f32; N_DOF], [f32; N_DOF], [f32; 3])>>,
-    mut agents: Query<(&Slot, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory, Option<&explore::Exploration>)>,
+    hands: Query<(&HandState, &HandCommand), With<Hand>>,
+    cubes: Query<&vt_physics::CubeState>,
+    mut agents: Query<(&EpisodeBodies, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory, Option<&explore::Exploration>)>,
 ) {
-    by_slot.clear();
-    for (slot, h, cmd) in &hands {
-        if by_slot.len() <= slot.index() {
-            by_slot.resize(slot.index() + 1, ([0.0; N_DOF], [0.0; N_DOF], [0.0; 3]));
-        }
-        by_slot[slot.index()].0 = h.dof;
-        by_slot[slot.index()].1 = cmd.delta;
-    }
-    for (slot, c) in &cubes {
-        if let Some(e) = by_slot.get_mut(slot.index()) {
-            let p = c.pose.translation;
-            e.2 = [p.x, p.y, p.z];
-        }
-    }
-    for (slot, mut agent, mut ep, mut last, mut traj, ex) in &mut agents {
+    for (bodies, mut agent, mut ep, mut last, mut traj, ex) in &mut agents {
         if !last.fresh {
             continue;
         }
         last.fresh = false;
-        let (dof, delta, cube) = by_slot[slot.index()];
+        let (h, cmd) = hands.get(bodies.hand).expect("an agent's EpisodeBodies names its hand entity");
+        let c = cubes.get(bodies.cube).expect("an agent's EpisodeBodies names its cube entity").pose.translation;
+        let (dof, delta, cube) = (h.dof, cmd.delta, [c.x, c.y, c.z]);
         let acting = agent.active;
         let p = &policies.0[agent.net];
         let applied = if acting { delta } else { [0.0; N_DOF] };

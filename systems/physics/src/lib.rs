@@ -1,9 +1,10 @@
 //! Physics plugin: one rapier3d world per episode, the PD-controlled 5-DOF hand and the cube.
 //!
 //! Owns: [`PhysicsWorlds`] (slot-indexed rapier worlds), the hand and cube entities and their
-//! plain-data components ([`HandState`], [`HandCommand`], [`CubeState`], [`PhysicsHealth`]),
-//! and the physics rows of [`vt_core::PoseBatch`], from spawning through every episode reset
-//! ([`reset_episodes`] in [`vt_core::Reset`]). Must not touch: images, PCA, networks.
+//! plain-data components ([`HandState`], [`HandCommand`], [`CubeState`], [`PhysicsHealth`],
+//! [`EpisodeBodies`]), and the physics rows of [`vt_core::PoseBatch`], from spawning through
+//! every episode reset ([`reset_episodes`] in [`vt_core::Reset`]). Must not touch: images, PCA,
+//! networks.
 //!
 //! The rapier worlds live in a slot-indexed `Vec` rather than inside components so that the
 //! step runs as one rayon `par_iter_mut` over contiguous memory with no per-step allocation and
@@ -69,6 +70,18 @@ pub struct CubeState {
     pub pose: Pose,
 }
 
+/// The hand and cube entities of one episode. Physics puts it on the hand (naming the hand
+/// itself), so that what lives on the hand (a teacher) finds its cube; whoever spawns another
+/// entity of the episode (an agent) copies it from the hand. Systems look the bodies up with
+/// `query.get(bodies.hand)` rather than joining by [`Slot`].
+#[derive(Component, Debug, Clone, Copy, PartialEq, Eq)]
+pub struct EpisodeBodies {
+    /// The episode's [`Hand`] entity.
+    pub hand: Entity,
+    /// The episode's [`Cube`] entity.
+    pub cube: Entity,
+}
+
 /// Whether an episode's physics is still sound; a fault freezes that episode (it is no longer
 /// stepped) and names the reason, while the other episodes go on.
 #[derive(Component, Debug, Clone, Copy, Default, PartialEq)]
@@ -79,7 +92,8 @@ pub struct PhysicsHealth {
 
 /// Adds the physics stage: [`apply_hand_commands`] and [`write_motor_targets`] in
 /// [`SimSet::ApplyActions`], [`step_physics_worlds`] then [`sync_physics_state`] in
-/// [`SimSet::StepPhysics`]. Spawns one hand and one cube entity per start pose.
+/// [`SimSet::StepPhysics`]. Spawns one hand and one cube entity per start pose, the hand with
+/// their [`EpisodeBodies`].
 pub struct PhysicsPlugin {
     /// Validated configuration.
     pub config: PhysicsConfig,
@@ -100,8 +114,11 @@ impl Plugin for PhysicsPlugin {
         for (k, ep) in worlds.iter().enumerate() {
             let slot = Slot(k as u32);
             let dof = world::read_hand_dofs(ep);
-            world_mut.spawn((Hand, slot, HandState { dof, target: cfg.hand.initial }, HandCommand::default(), PhysicsHealth::default()));
-            world_mut.spawn((Cube, slot, CubeState { pose: world::cube_pose(ep) }));
+            let hand = world_mut
+                .spawn((Hand, slot, HandState { dof, target: cfg.hand.initial }, HandCommand::default(), PhysicsHealth::default()))
+                .id();
+            let cube = world_mut.spawn((Cube, slot, CubeState { pose: world::cube_pose(ep) })).id();
+            world_mut.entity_mut(hand).insert(EpisodeBodies { hand, cube });
         }
         app.insert_resource(PhysicsModel { config: cfg, active })
             .insert_resource(PhysicsWorlds(worlds))

@@ -19,7 +19,7 @@ use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use vt_core::{Dof, N_DOF, SimSet, Slot};
 use vt_pca::ScoreBatch;
-use vt_physics::{Hand, HandCommand};
+use vt_physics::{EpisodeBodies, Hand, HandCommand};
 
 pub use mlp::{Mlp, Scratch, TrainSet, Trainer};
 
@@ -82,7 +82,8 @@ impl Policy {
 #[derive(Resource, Debug, Clone, Default)]
 pub struct Policies(pub Vec<Policy>);
 
-/// An agent: the actor of one episode. Lives on its own entity with the episode's [`Slot`].
+/// An agent: the actor of one episode. Lives on its own entity with the episode's [`Slot`]
+/// (its row of the batches) and [`EpisodeBodies`] (the hand it drives).
 #[derive(Component, Debug, Clone)]
 pub struct Agent {
     /// Index into [`Policies`].
@@ -186,47 +187,41 @@ pub fn reset_agents(plan: Res<vt_core::ResetPlan>, mut agents: Query<(&Slot, &mu
 }
 
 /// Runs each active agent's network on its episode's factor scores and previous action, and
-/// writes the noise-free Δx into the hand's [`HandCommand`]. Reads [`ScoreBatch`],
-/// [`Policies`]; writes [`Agent`], [`HandCommand`]. After [`SimSet::Reward`].
+/// writes the noise-free Δx into its hand's ([`EpisodeBodies::hand`]) [`HandCommand`] (zero for
+/// an inactive agent). Reads [`ScoreBatch`], [`Policies`]; writes [`Agent`], [`HandCommand`].
+/// After [`SimSet::Reward`].
 pub fn act_policies(
     policies: Res<Policies>,
     output: Option<Res<ActionOutput>>,
     scores: Res<ScoreBatch>,
-    mut agents: Query<(&Slot, &mut Agent)>,
-    mut hands: Query<(&Slot, &mut HandCommand), With<Hand>>,
-    mut by_slot: Local<Vec<Option<[f32; N_DOF]>>>,
+    mut agents: Query<(&Slot, &EpisodeBodies, &mut Agent)>,
+    mut hands: Query<&mut HandCommand, With<Hand>>,
 ) {
     let output = output.map(|o| *o).unwrap_or_default();
-    by_slot.clear();
-    for (slot, mut agent) in &mut agents {
-        if by_slot.len() <= slot.index() {
-            by_slot.resize(slot.index() + 1, None);
+    for (slot, bodies, mut agent) in &mut agents {
+        let delta = if agent.active { act(&policies.0[agent.net], output, scores.row(slot.index()), &mut agent) } else { [0.0; N_DOF] };
+        if let Ok(mut cmd) = hands.get_mut(bodies.hand) {
+            cmd.delta = delta;
         }
-        if !agent.active {
-            by_slot[slot.index()] = Some([0.0; N_DOF]);
-            continue;
-        }
-        let p = &policies.0[agent.net];
-        let agent = &mut *agent;
-        p.input(scores.row(slot.index()), &agent.prev_action, &mut agent.input);
-        p.net.forward(&agent.input, &mut agent.scratch);
-        let a = p.n_act();
-        agent.action.copy_from_slice(&agent.scratch.out[..a]);
-        agent.value = agent.scratch.out[a] * p.value_scale;
-        by_slot[slot.index()] = Some(match output {
-            ActionOutput::Continuous => p.to_delta(&agent.action),
-            ActionOutput::Keys => {
-                // Each output rounded to the nearest key state −1, 0, +1 (to_delta clamps).
-                for (k, v) in agent.keys.iter_mut().zip(&agent.action) {
-                    *k = v.round();
-                }
-                p.to_delta(&agent.keys)
-            }
-        });
     }
-    for (slot, mut cmd) in &mut hands {
-        if let Some(Some(d)) = by_slot.get(slot.index()) {
-            cmd.delta = *d;
+}
+
+/// One agent's step of [`act_policies`] on its episode's factor scores: sets [`Agent::input`],
+/// [`Agent::action`] and [`Agent::value`], and returns the Δx for its hand.
+fn act(p: &Policy, output: ActionOutput, scores: &[f32], agent: &mut Agent) -> [f32; N_DOF] {
+    p.input(scores, &agent.prev_action, &mut agent.input);
+    p.net.forward(&agent.input, &mut agent.scratch);
+    let a = p.n_act();
+    agent.action.copy_from_slice(&agent.scratch.out[..a]);
+    agent.value = agent.scratch.out[a] * p.value_scale;
+    match output {
+        ActionOutput::Continuous => p.to_delta(&agent.action),
+        ActionOutput::Keys => {
+            // Each output rounded to the nearest key state −1, 0, +1 (to_delta clamps).
+            for (k, v) in agent.keys.iter_mut().zip(&agent.action) {
+                *k = v.round();
+            }
+            p.to_delta(&agent.keys)
         }
     }
 }

@@ -15,7 +15,7 @@ use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use vt_camera::FrameBatch;
 use vt_core::{N_DOF, SimSet, Slot};
-use vt_physics::{CubeState, Hand, HandCommand, HandState, PhysicsModel};
+use vt_physics::{CubeState, EpisodeBodies, Hand, HandCommand, HandState, PhysicsModel};
 
 pub use human::{Human, HumanTiming};
 pub use script::{Phase, Script, ScriptSpec, ScriptView};
@@ -108,29 +108,22 @@ pub fn teach_bundle(teacher: Teacher) -> (Teacher, DemoTrack, TeacherDone) {
     (teacher, DemoTrack::default(), TeacherDone(false))
 }
 
-/// Every cube's pose indexed by slot, in a buffer reused across ticks.
-fn cube_poses_by_slot(cubes: &Query<(&Slot, &CubeState)>, out: &mut Vec<vt_core::Pose>) {
-    out.clear();
-    for (slot, c) in cubes {
-        if out.len() <= slot.index() {
-            out.resize(slot.index() + 1, vt_core::Pose::IDENTITY);
-        }
-        out[slot.index()] = c.pose;
-    }
+/// The pose of the hand's cube ([`EpisodeBodies::cube`]).
+fn cube_pose(cubes: &Query<&CubeState>, bodies: &EpisodeBodies) -> vt_core::Pose {
+    cubes.get(bodies.cube).expect("a hand's EpisodeBodies names its cube entity").pose
 }
 
-/// Turns each teacher's key presses into the hand's next command. Reads [`HandState`],
-/// [`CubeState`], [`KeyboardKeys`]; writes [`HandCommand`], [`Teacher`], [`TeacherDone`].
+/// Turns each teacher's key presses into the hand's next command. Reads [`HandState`], the
+/// [`CubeState`] of the hand's [`EpisodeBodies::cube`], [`KeyboardKeys`]; writes
+/// [`HandCommand`], [`Teacher`], [`TeacherDone`].
 pub fn drive_teachers(
     spec: Res<TeachSpec>,
     keys: Res<KeyboardKeys>,
     model: Res<PhysicsModel>,
-    cubes: Query<(&Slot, &CubeState)>,
-    mut cube_by_slot: Local<Vec<vt_core::Pose>>,
-    mut hands: Query<(&Slot, &HandState, &mut HandCommand, &mut Teacher, &mut TeacherDone, &DemoTrack), With<Hand>>,
+    cubes: Query<&CubeState>,
+    mut hands: Query<(&EpisodeBodies, &HandState, &mut HandCommand, &mut Teacher, &mut TeacherDone, &DemoTrack), With<Hand>>,
 ) {
-    cube_poses_by_slot(&cubes, &mut cube_by_slot);
-    for (slot, hand, mut cmd, mut teacher, mut done, track) in &mut hands {
+    for (bodies, hand, mut cmd, mut teacher, mut done, track) in &mut hands {
         if done.0 || track.finished {
             cmd.delta = [0.0; N_DOF];
             done.0 = true;
@@ -144,7 +137,7 @@ pub fn drive_teachers(
                 keys.held
             }
             Teacher::Script(s) => {
-                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_by_slot[slot.index()].translation };
+                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_pose(&cubes, bodies).translation };
                 let k = s.keys(&spec.script, &view);
                 if s.phase == Phase::Done {
                     done.0 = true;
@@ -152,7 +145,7 @@ pub fn drive_teachers(
                 k
             }
             Teacher::Human(h) => {
-                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_by_slot[slot.index()].translation };
+                let view = ScriptView { dof: hand.dof, target: hand.target, cube: cube_pose(&cubes, bodies).translation };
                 let k = h.keys(&spec.script, &view);
                 if h.done {
                     done.0 = true;
@@ -173,16 +166,14 @@ pub fn record_demo_steps(
     spec: Res<TeachSpec>,
     model: Res<PhysicsModel>,
     frames: Res<FrameBatch>,
-    cubes: Query<(&Slot, &CubeState)>,
-    mut cube_by_slot: Local<Vec<vt_core::Pose>>,
-    mut hands: Query<(&Slot, &HandState, &HandCommand, &TeacherDone, &mut DemoTrack), With<Hand>>,
+    cubes: Query<&CubeState>,
+    mut hands: Query<(&Slot, &EpisodeBodies, &HandState, &HandCommand, &TeacherDone, &mut DemoTrack), With<Hand>>,
 ) {
-    cube_poses_by_slot(&cubes, &mut cube_by_slot);
-    for (slot, hand, cmd, done, mut track) in &mut hands {
+    for (slot, bodies, hand, cmd, done, mut track) in &mut hands {
         if track.finished {
             continue;
         }
-        let p = cube_by_slot[slot.index()];
+        let p = cube_pose(&cubes, bodies);
         // The commanded Δx, as the teacher pressed it (inactive DOFs zero). The hand clamps
         // its targets to the limits when it applies it; recording the command rather than the
         // clamped difference makes a replay apply bit-identical targets.
