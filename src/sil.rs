@@ -81,8 +81,9 @@ const SEGMENT: u64 = 8 << 40;
 /// [`Components::segments`]: the share of exploring episodes that get a [`Segment`], the range
 /// of its held key presses (either sign), its length in steps, and the latest step it starts
 /// at as a fraction of t_max. Chosen, not tuned: half the episodes keep eq. (6) as it is; a
-/// bias of 0.3–0.8 key presses keeps a lateral push within the finger's friction cone (μ 0.6)
-/// at the 1-key forward speed; 10–40 steps move the hand 1–4 increments' worth per key.
+/// lateral bias of 0.3–0.8 key presses against a forward speed of about one key per step is a
+/// slope of 0.3–0.8, around the finger–cube friction coefficient 0.6 (reasoned, not measured);
+/// 10–40 steps at that bias move the hand 3–32 increments (0.9–9.6 cm of pushing's y).
 pub const SEGMENT_SHARE: f64 = 0.5;
 /// See [`SEGMENT_SHARE`].
 pub const SEGMENT_BIAS: (f32, f32) = (0.3, 0.8);

@@ -181,11 +181,13 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
 fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
-    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv").unwrap()] {
+    let mut logs_by_segments = Vec::new();
+    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments").unwrap()] {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
             c.components.select = extra.select;
             c.components.adv = extra.adv;
+            c.components.segments = extra.segments;
             c.check_starts.truncate(4);
             c
         };
@@ -212,7 +214,17 @@ fn the_learner_never_reads_the_cubes_true_pose() {
         if !extra.select {
             assert_ne!(seeing.learners[0].policy.net, m.policy.net, "the learner was updated");
         }
+        if extra.segments {
+            // The control: the same run without the segments explores differently, so the
+            // comparison above covered episodes that held segment keys.
+            let mut plain =
+                SilRun::new(&m, SilConfig { components: Components { segments: false, ..cfg(false).components }, ..cfg(false) });
+            run_sil(&scene, &m, &demos, &mut plain, &stop, 1.0, |_| {}).unwrap();
+            logs_by_segments.push(plain.learners[0].log.iter().map(|e| e.ret).collect::<Vec<_>>());
+            logs_by_segments.push(seeing.learners[0].log.iter().map(|e| e.ret).collect::<Vec<_>>());
+        }
     }
+    assert_ne!(logs_by_segments[0], logs_by_segments[1], "segments change the exploring episodes");
 }
 
 /// `select` keeps the best weights by the noise-free, view-based check: when the updates
