@@ -51,10 +51,9 @@ pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
     rewards[first].0 * (1.0 + margin)
 }
 
-/// Reward (eq. 14) of the demonstration's final scene, re-rendered with the hand at its final
-/// pose x_G and the cube moved by `offset` (metres, world frame) from where the demonstration
-/// left it, against the demonstration's last view I_G.
-pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32 {
+/// The demonstration's final scene re-rendered with the hand at its final pose x_G and the
+/// cube moved by `offset` (metres, world frame) from where the demonstration left it.
+pub fn displaced_goal_image(scene: &Scene, d: &Demo, offset: glam::Vec3) -> Vec<u8> {
     use vt_physics::world::{CUBE_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
     let last = d.len() - 1;
     let xg = d.dof_at(last);
@@ -66,10 +65,42 @@ pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32
     poses[CUBE_SHAPE] = vt_core::Pose { translation: c + offset, rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize() };
     let mut image = vec![0u8; scene.camera.pixels()];
     vt_camera::render_frame(&scene.camera.intrinsics(), &scene_shapes(&scene.physics), &poses, &mut image);
-    let di = vt_learning::reward::image_distance(&image, d.frame(last));
+    image
+}
+
+/// Reward (eq. 14) of [`displaced_goal_image`] against the demonstration's last view I_G.
+pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32 {
+    let di = vt_learning::reward::image_distance(&displaced_goal_image(scene, d, offset), d.frame(d.len() - 1));
     let l = &scene.learning;
     // The hand is at x_G, so D_H = 0.
     vt_learning::reward::reward(l.alpha_i, l.alpha_h, di, 0.0)
+}
+
+/// The hand-masked goal check of `--components handmask` ([`vt_learning::masked`]) for
+/// demonstration `d`'s goal (its last view and DOFs), with its threshold calibrated like
+/// [`tolerance_r_goal`]: the highest masked score among the final scene with the cube moved by
+/// the tolerance along ±x, ±y (and +z for pick-and-place), the hand at x_G.
+pub fn hand_masked_goal(scene: &Scene, d: &Demo) -> Result<vt_learning::masked::HandMaskedGoal, String> {
+    use vt_physics::kinematic::{HAND_BOXES, KinematicParams};
+    let shapes = vt_physics::world::scene_shapes(&scene.physics);
+    let hand: [vt_core::BoxShape; HAND_BOXES] = std::array::from_fn(|i| shapes.shapes[vt_physics::world::PALM_SHAPE + i]);
+    let last = d.len() - 1;
+    let xg = d.dof_at(last);
+    let mut g = vt_learning::masked::HandMaskedGoal::new(
+        scene.camera.intrinsics(),
+        hand,
+        KinematicParams::new(&scene.physics),
+        d.frame(last).to_vec(),
+        &xg,
+        scene.learning.alpha_i,
+    )?;
+    let tol = scene.goal.tolerance;
+    let mut dirs = vec![glam::Vec3::X, -glam::Vec3::X, glam::Vec3::Y, -glam::Vec3::Y];
+    if scene.meta.task == vt_core::Task::PickPlace {
+        dirs.push(glam::Vec3::Z);
+    }
+    g.r_goal = dirs.into_iter().map(|v| g.score(&displaced_goal_image(scene, d, v * tol), &xg)).fold(f32::MIN, f32::max);
+    Ok(g)
 }
 
 /// r_goal from the goal tolerance (`viewteach calibrate --method tolerance`, the default): the

@@ -170,6 +170,11 @@ pub struct Components {
     /// key (0.3–0.8 presses, either sign) for 10–40 steps starting in the first half of
     /// t_max, on top of eq. (6) ([`vt_learning::explore::Segment`]).
     pub segments: bool,
+    /// The goal check compares the views apart from the hand: D_I over the pixels the hand
+    /// covers neither now nor in I_G (its silhouette drawn from its own DOFs), against a
+    /// threshold calibrated like r_goal ([`crate::calibrate::hand_masked_goal`],
+    /// [`vt_learning::masked`]); eq. (14)'s reward is unchanged.
+    pub handmask: bool,
 }
 
 /// [`SilConfig::adv_step`]'s default.
@@ -190,6 +195,7 @@ impl Components {
         select: false,
         adv: false,
         segments: false,
+        handmask: false,
     };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
@@ -198,8 +204,8 @@ impl Components {
     }
 
     /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys`, `select`,
-    /// `adv`, `segments` (or `all`: every change but `keys`, `select`, `adv` and `segments`;
-    /// `none`).
+    /// `adv`, `segments`, `handmask` (or `all`: every change but `keys`, `select`, `adv`,
+    /// `segments` and `handmask`; `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
         let mut c = Components {
             curriculum: false,
@@ -211,6 +217,7 @@ impl Components {
             select: false,
             adv: false,
             segments: false,
+            handmask: false,
         };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
@@ -225,9 +232,10 @@ impl Components {
                 "select" => c.select = true,
                 "adv" => c.adv = true,
                 "segments" => c.segments = true,
+                "handmask" => c.handmask = true,
                 o => {
                     return Err(format!(
-                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, all, none"
+                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, all, none"
                     ));
                 }
             }
@@ -267,6 +275,9 @@ impl Components {
         }
         if self.segments {
             v.push("segments");
+        }
+        if self.handmask {
+            v.push("handmask");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -651,6 +662,10 @@ pub fn run_sil(
         crate::rl::learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; slots], &nets);
     if let Some(w) = waypoint(&cfg, scene, demos) {
         app.insert_resource(w);
+    }
+    if cfg.components.handmask {
+        let d = demos.first().ok_or("--components handmask: the goal check needs the model's demonstration")?;
+        app.insert_resource(crate::calibrate::hand_masked_goal(scene, d)?);
     }
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();

@@ -2,7 +2,8 @@
 //! view-based actor-critic learning (§VI-A).
 //!
 //! Owns: [`RewardModel`] (goal image I_G, hand goal x_G, Table I weights and thresholds), the
-//! optional [`Waypoint`] that gates the view-based goal (not in the paper), the agents'
+//! optional [`Waypoint`] that gates the view-based goal and the optional
+//! [`masked::HandMaskedGoal`] that replaces its image check (both not in the paper), the agents'
 //! [`Episode`] and [`Trajectory`] components. Reads [`vt_camera::FrameBatch`],
 //! [`vt_physics::HandState`], [`vt_physics::PhysicsHealth`], [`vt_policy::Agent`]; an agent's
 //! hand and cube are the entities its [`vt_physics::EpisodeBodies`] names.
@@ -12,6 +13,7 @@
 //! a_t (stage Act); [`record_steps`] (stage Learn) keeps (s_t, a(s_t), a'(s_t), V(s_t), r_t).
 
 pub mod explore;
+pub mod masked;
 pub mod reward;
 pub mod targets;
 
@@ -257,24 +259,44 @@ pub fn reset_episodes(
 }
 
 /// Scores every running episode's new observation with eqs. (12)–(14) and ends episodes:
-/// physics fault → aborted; r_t ≥ r_goal (and, with a [`Waypoint`], the waypoint passed) →
-/// goal; t_max actions taken → time limit (r_fail added to the return). Reads [`FrameBatch`],
+/// physics fault → aborted; r_t ≥ r_goal (with a [`masked::HandMaskedGoal`], its check in
+/// place of r_t ≥ r_goal; with a [`Waypoint`], the waypoint passed too) → goal; t_max actions taken → time limit (r_fail added to the return). Reads [`FrameBatch`],
 /// [`HandState`], [`PhysicsHealth`], [`Waypoint`]; writes [`Episode`], [`Agent::active`].
 /// After [`SimSet::Project`].
 #[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
+#[allow(clippy::too_many_arguments, reason = "a system's parameters are what it reads and writes")]
 pub fn compute_rewards(
     model: Res<RewardModel>,
     waypoint: Option<Res<Waypoint>>,
+    masked: Option<Res<masked::HandMaskedGoal>>,
     frames: Res<FrameBatch>,
     mut dists: ResMut<ImageDistances>,
     hands: Query<(&HandState, &PhysicsHealth), With<Hand>>,
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Episode, &mut Agent, &mut LastReward)>,
+    mut masked_hits: Local<Vec<(Option<[f32; N_DOF]>, bool)>>,
 ) {
     let n = frames.frame_len();
     let b = frames.pixels.len() / n;
     dists.0.resize(b, 0.0);
     let goal = &model.goal_image;
     dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal));
+    // The hand-masked check's per-slot verdicts, in parallel like D_I (the hand's DOFs per slot
+    // gathered first; a slot without a running agent is not checked).
+    let hits = &mut *masked_hits;
+    if let Some(m) = masked.as_deref() {
+        hits.clear();
+        hits.resize(b, (None, false));
+        for (slot, bodies, ep, _, _) in &agents {
+            if ep.status == EpisodeStatus::Running {
+                hits[slot.index()].0 = hands.get(bodies.hand).ok().map(|(h, _)| h.dof);
+            }
+        }
+        hits.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(h, img)| {
+            if let Some(dof) = h.0 {
+                h.1 = m.reached(img, &dof);
+            }
+        });
+    }
     for (slot, bodies, mut ep, mut agent, mut last) in &mut agents {
         if ep.status != EpisodeStatus::Running {
             continue;
@@ -297,7 +319,8 @@ pub fn compute_rewards(
             let d = w.distance(&frames.pixels[slot.index() * n..(slot.index() + 1) * n], [dof[0], dof[2]]);
             ep.carry_distance = Some(ep.carry_distance.map_or(d, |c| c.min(d)));
         }
-        if r >= model.r_goal && ep.passed(wp) {
+        let at_goal = if masked.is_some() { hits[slot.index()].1 } else { r >= model.r_goal };
+        if at_goal && ep.passed(wp) {
             ep.status = EpisodeStatus::Goal;
         } else if ep.actions >= model.t_max {
             ep.status = EpisodeStatus::TimeLimit;

@@ -1,0 +1,57 @@
+//! The hand-masked goal check (`--components handmask`, `vt_learning::masked`): its silhouette
+//! drawn from the hand's DOFs covers the hand the camera draws, so a view that differs from
+//! I_G by the hand alone scores as the goal, and one whose cube is off does not.
+
+use viewteach::app::scene_start;
+use viewteach::calibrate::{displaced_goal_image, hand_masked_goal};
+use viewteach::scene::Scene;
+use viewteach::teach::scripted_demos;
+use vt_physics::CubeStart;
+use vt_physics::world::{CUBE_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
+
+/// The demonstration's goal scene (cube where it ended) drawn with the hand at `dof`: the
+/// multibody hand's own link poses, as the tick renders them.
+fn goal_scene_with_hand(scene: &Scene, d: &viewteach::demo::Demo, dof: [f32; 5]) -> Vec<u8> {
+    let last = d.len() - 1;
+    let c = d.cube_at(last);
+    let q = &d.cube[last * 7 + 3..last * 7 + 7];
+    let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, dof);
+    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
+    write_poses(&ep, &mut poses);
+    poses[CUBE_SHAPE] = vt_core::Pose { translation: c, rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize() };
+    let mut image = vec![0u8; scene.camera.pixels()];
+    vt_camera::render_frame(&scene.camera.intrinsics(), &scene_shapes(&scene.physics), &poses, &mut image);
+    image
+}
+
+#[test]
+fn the_hand_masked_goal_ignores_the_hand_and_sees_the_cube() {
+    for path in ["scenes/push.toml", "scenes/pick_place.toml"] {
+        let scene = Scene::load(path).unwrap();
+        let d = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+        let g = hand_masked_goal(&scene, &d).unwrap();
+        let xg = d.dof_at(d.len() - 1);
+        let goal = d.frame(d.len() - 1);
+        println!("{path}: masked r_goal {:.6} (eq. 14 r_goal of the scene {:.6})", g.r_goal, scene.learning.r_goal);
+        assert!(g.r_goal < 0.0, "{path}: a cube a tolerance off must score below 0");
+        assert!(g.reached(goal, &xg), "{path}: I_G itself is the goal");
+        // The hand elsewhere (turned, short of x_G, sideways), the cube where it ended: the full
+        // D_I sees the hand, the masked one (nearly) nothing, and the check passes.
+        for (dx, dy, dth) in [(-0.02f32, 0.0f32, 0.0f32), (0.0, 0.01, 0.3), (-0.01, -0.015, -0.4)] {
+            let mut dof = xg;
+            dof[0] += dx;
+            dof[1] += dy;
+            dof[3] += dth;
+            let img = goal_scene_with_hand(&scene, &d, dof);
+            let full = vt_learning::reward::image_distance(&img, goal);
+            let masked = g.distance(&img, &dof);
+            println!("  hand moved ({dx}, {dy}, θ {dth}): D_I {full:.6}, masked {masked:.6}");
+            assert!(full > 2.0 * -g.r_goal, "{path}: the hand's move must show in the full D_I ({full})");
+            assert!(masked < 0.1 * -g.r_goal, "{path}: the silhouette must cover the drawn hand (masked D_I {masked})");
+            assert!(g.reached(&img, &dof), "{path}: only the hand differs, so the view is the goal");
+        }
+        // The cube off by twice the tolerance in y (its least visible direction): no goal.
+        let off = displaced_goal_image(&scene, &d, glam::Vec3::Y * 2.0 * scene.goal.tolerance);
+        assert!(!g.reached(&off, &xg), "{path}: a cube two tolerances off is no goal ({})", g.score(&off, &xg));
+    }
+}
