@@ -59,6 +59,12 @@ fn main() -> Result<(), String> {
     let start = CubeStart { x: xy[0], y: xy[1], yaw: 0.0 };
     let starts = vec![start; combos.len()];
     let mut app = build_agent_app(&scene, &model, vec![model.policy.clone()], &starts, &vec![0; combos.len()]);
+    // `--handmask DEMO`: the goal check of `--components handmask`, from that demonstration.
+    if let Some(i) = a.iter().position(|a| a == "--handmask") {
+        let path = a.get(i + 1).ok_or("--handmask DEMO")?;
+        let d = viewteach::demo::Demo::load(std::path::Path::new(path)).map_err(|e| format!("{path}: {e}"))?;
+        app.insert_resource(viewteach::calibrate::hand_masked_goal(&scene, &d));
+    }
     {
         let world = app.world_mut();
         let agents: Vec<(Entity, u32)> = world.query::<(Entity, &vt_core::Slot, &Agent)>().iter(world).map(|(e, s, _)| (e, s.0)).collect();
@@ -81,7 +87,16 @@ fn main() -> Result<(), String> {
         app.update();
         step += 1;
     }
+    let frames = app.world().resource::<vt_camera::FrameBatch>().pixels.clone();
     let reps = run_episodes(&mut app, &scene);
+    // The first view-based goal that is no true success: its last view, for a look.
+    if let Some(i) = reps.iter().position(|r| r.reached_goal() && !r.success) {
+        let (w, h) = (scene.camera.width as u32, scene.camera.height as u32);
+        let n = (w * h) as usize;
+        let img = image::GrayImage::from_raw(w, h, frames[i * n..(i + 1) * n].to_vec()).ok_or("frame size")?;
+        img.save("drift-false-goal.png").map_err(|e| e.to_string())?;
+        println!("R_e {:?}: a view-based goal without true success, its view in drift-false-goal.png", combos[i]);
+    }
     let mut best: Vec<(f32, usize)> =
         reps.iter().enumerate().map(|(i, r)| (r.rows.iter().map(|r| r.reward).fold(f32::MIN, f32::max), i)).collect();
     best.sort_by(|a, b| b.0.total_cmp(&a.0));

@@ -76,31 +76,58 @@ pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32
     vt_learning::reward::reward(l.alpha_i, l.alpha_h, di, 0.0)
 }
 
-/// The hand-masked goal check of `--components handmask` ([`vt_learning::masked`]) for
-/// demonstration `d`'s goal (its last view and DOFs), with its threshold calibrated like
-/// [`tolerance_r_goal`]: the highest masked score among the final scene with the cube moved by
-/// the tolerance along ±x, ±y (and +z for pick-and-place), the hand at x_G.
-pub fn hand_masked_goal(scene: &Scene, d: &Demo) -> Result<vt_learning::masked::HandMaskedGoal, String> {
+/// The hand-masked goal check ([`vt_learning::masked`]) of goal image `goal_image`, taken with
+/// the hand at `goal_dof`, with threshold `r_goal`, in `scene`'s camera and hand.
+pub fn hand_masked_check(
+    scene: &Scene,
+    goal_image: &[u8],
+    goal_dof: &[f32; vt_core::N_DOF],
+    r_goal: f32,
+) -> vt_learning::masked::HandMaskedGoal {
     use vt_physics::kinematic::{HAND_BOXES, KinematicParams};
-    let shapes = vt_physics::world::scene_shapes(&scene.physics);
-    let hand: [vt_core::BoxShape; HAND_BOXES] = std::array::from_fn(|i| shapes.shapes[vt_physics::world::PALM_SHAPE + i]);
-    let last = d.len() - 1;
-    let xg = d.dof_at(last);
+    use vt_physics::world::{PALM_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
+    let shapes = scene_shapes(&scene.physics);
+    let hand: [vt_core::BoxShape; HAND_BOXES] = std::array::from_fn(|i| shapes.shapes[PALM_SHAPE + i]);
+    // The empty table: the scene's fixed boxes alone (the table's pose from any episode world).
+    let ep = build_episode_world(&scene.physics, CubeStart { x: 0.0, y: 0.0, yaw: 0.0 }, *goal_dof);
+    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
+    write_poses(&ep, &mut poses);
+    let background = vt_camera::StaticLayer::new(&scene.camera.intrinsics(), &shapes, &poses).image;
+    let cam = scene.camera.intrinsics();
     let mut g = vt_learning::masked::HandMaskedGoal::new(
-        scene.camera.intrinsics(),
+        cam,
         hand,
         KinematicParams::new(&scene.physics),
-        d.frame(last).to_vec(),
-        &xg,
+        goal_image.to_vec(),
+        &background,
+        goal_dof,
         scene.learning.alpha_i,
-    )?;
+    );
+    g.r_goal = r_goal;
+    g
+}
+
+/// The hand-masked goal of `--components handmask` for demonstration `d`'s goal (its last
+/// view and DOFs), its threshold calibrated like [`tolerance_r_goal`]: the highest masked
+/// score among the final scene with the cube moved by the tolerance along ±x, ±y (and +z for
+/// pick-and-place), the hand at x_G.
+pub fn hand_masked_spec(scene: &Scene, d: &Demo) -> crate::model::HandMaskedSpec {
+    let last = d.len() - 1;
+    let xg = d.dof_at(last);
+    let g = hand_masked_check(scene, d.frame(last), &xg, 0.0);
     let tol = scene.goal.tolerance;
     let mut dirs = vec![glam::Vec3::X, -glam::Vec3::X, glam::Vec3::Y, -glam::Vec3::Y];
     if scene.meta.task == vt_core::Task::PickPlace {
         dirs.push(glam::Vec3::Z);
     }
-    g.r_goal = dirs.into_iter().map(|v| g.score(&displaced_goal_image(scene, d, v * tol), &xg)).fold(f32::MIN, f32::max);
-    Ok(g)
+    let r_goal = dirs.into_iter().map(|v| g.score(&displaced_goal_image(scene, d, v * tol), &xg)).fold(f32::MIN, f32::max);
+    crate::model::HandMaskedSpec { goal_dof: xg, r_goal }
+}
+
+/// [`hand_masked_spec`]'s check, ready to run.
+pub fn hand_masked_goal(scene: &Scene, d: &Demo) -> vt_learning::masked::HandMaskedGoal {
+    let s = hand_masked_spec(scene, d);
+    hand_masked_check(scene, d.frame(d.len() - 1), &s.goal_dof, s.r_goal)
 }
 
 /// r_goal from the goal tolerance (`viewteach calibrate --method tolerance`, the default): the

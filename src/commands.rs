@@ -769,6 +769,17 @@ fn vsil_cmd(
         m.clone()
     };
     let views_s = t0.elapsed().as_secs_f64();
+    let mut start_model = start_model;
+    if cfg.components.handmask {
+        let d = demos.first().ok_or("--components handmask: the goal check needs the model's demonstration (--demos)")?;
+        let h = crate::calibrate::hand_masked_spec(scene, d);
+        println!(
+            "handmask: the goal counts when the view apart from the hand (its silhouette from its DOFs) scores ≥ {:.6} (the cube a tolerance off) and the hand hides ≤ {:.0} % of the goal's cube",
+            h.r_goal,
+            100.0 * vt_learning::masked::MAX_HIDDEN
+        );
+        start_model.hand_masked = Some(h);
+    }
     let waypoint = crate::sil::waypoint(&cfg, scene, demos);
     if let Some(w) = &waypoint {
         println!(

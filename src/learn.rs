@@ -189,6 +189,7 @@ pub fn train_supervised(
         r_goal: None,
         demo_t_max: Some(demo_t_max(&plain)),
         playback: scene.learning.playback.output(),
+        hand_masked: None,
     };
     let mut model = model;
     model.r_goal = Some(model_r_goal(scene, &model, &plain));
@@ -329,6 +330,9 @@ pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, star
     app.add_plugins(PcaPlugin { model: model.pca.clone() })
         .add_plugins(PolicyPlugin)
         .add_plugins(LearningPlugin { reward: reward_model(scene, model) });
+    if let Some(h) = &model.hand_masked {
+        app.insert_resource(crate::calibrate::hand_masked_check(scene, &model.goal_image, &h.goal_dof, h.r_goal));
+    }
     app.insert_resource(Policies(policies));
     app.insert_resource(model.playback);
     let world = app.world_mut();

@@ -66,6 +66,21 @@ pub struct Model {
     /// for supervised models (`[learning] playback`, default keys), `continuous` for RL
     /// learners and for files written before the field existed (they were measured that way).
     pub playback: vt_policy::ActionOutput,
+    /// The hand-masked goal check this model's episodes end with (`--components handmask` of
+    /// `--algo vsil`; metadata `hand_masked_goal_dof`, `hand_masked_r_goal`), or `None` for
+    /// eq. (14)'s r_t ≥ r_goal. A learner is played, checked and evaluated with the goal check
+    /// it learned with ([`crate::learn::build_agent_app`]).
+    pub hand_masked: Option<HandMaskedSpec>,
+}
+
+/// What a model stores of its [`vt_learning::masked::HandMaskedGoal`] (the rest comes from the
+/// model's goal image and the scene): the hand's DOFs in I_G and the threshold.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct HandMaskedSpec {
+    /// The hand's DOFs when I_G was taken (the demonstration's last record).
+    pub goal_dof: [f32; vt_core::N_DOF],
+    /// The threshold of −α_I · D_I over the unmasked pixels.
+    pub r_goal: f32,
 }
 
 /// An r_goal and how it was calibrated.
@@ -142,6 +157,10 @@ impl Model {
         }
         if let Some(t) = self.demo_t_max {
             f.meta("demo_t_max", t.to_string());
+        }
+        if let Some(h) = &self.hand_masked {
+            f.meta("hand_masked_goal_dof", h.goal_dof.iter().map(|v| v.to_string()).collect::<Vec<_>>().join(","))
+                .meta("hand_masked_r_goal", h.r_goal.to_string());
         }
         f.to_bytes()
     }
@@ -257,6 +276,22 @@ impl Model {
                 vt_policy::ActionOutput::parse(v).ok_or_else(|| format!("metadata `playback` is `{v}`, expected `keys` or `continuous`"))?
             }
         };
+        let hand_masked = match meta.get("hand_masked_goal_dof") {
+            None => None,
+            Some(v) => {
+                let dof: Vec<f32> = v.split(',').filter_map(|x| x.trim().parse().ok()).collect();
+                let goal_dof: [f32; vt_core::N_DOF] = dof
+                    .try_into()
+                    .ok()
+                    .filter(|d: &[f32; vt_core::N_DOF]| d.iter().all(|x| x.is_finite()))
+                    .ok_or_else(|| format!("metadata `hand_masked_goal_dof` is `{v}`, expected {} finite numbers", vt_core::N_DOF))?;
+                let r = num("hand_masked_r_goal")?;
+                if !(r.is_finite() && r <= 0.0) {
+                    return Err(format!("metadata `hand_masked_r_goal` is {r}: must be a finite number ≤ 0"));
+                }
+                Some(HandMaskedSpec { goal_dof, r_goal: r })
+            }
+        };
         Ok(Model {
             pca,
             policy: Policy { net, active, increment, score_scale, value_scale },
@@ -273,6 +308,7 @@ impl Model {
             r_goal,
             demo_t_max,
             playback,
+            hand_masked,
         })
     }
 

@@ -653,6 +653,12 @@ pub fn run_sil(
     mut progress: impl FnMut(&SilRun),
 ) -> Result<bool, String> {
     let cfg = run.config.clone();
+    if cfg.components.handmask && model.hand_masked.is_none() {
+        return Err(
+            "--components handmask: the model carries no hand-masked goal (set `Model::hand_masked` with `calibrate::hand_masked_spec`)"
+                .into(),
+        );
+    }
     let k = run.learners.len();
     let e = cfg.per_round.max(1);
     let total = run.total_rounds();
@@ -662,10 +668,6 @@ pub fn run_sil(
         crate::rl::learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; slots], &nets);
     if let Some(w) = waypoint(&cfg, scene, demos) {
         app.insert_resource(w);
-    }
-    if cfg.components.handmask {
-        let d = demos.first().ok_or("--components handmask: the goal check needs the model's demonstration")?;
-        app.insert_resource(crate::calibrate::hand_masked_goal(scene, d)?);
     }
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let l = scene.learning.clone();

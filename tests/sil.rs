@@ -174,7 +174,8 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
 }
 
 /// Everything the learner decides (ends, kept episodes, curriculum, targets, and with
-/// `select` and `adv` the kept weights and the advantages) is view-based: the same run with the
+/// `select` and `adv` the kept weights and the advantages, with `handmask` its goal check) is
+/// view-based: the same run with the
 /// cube's true pose replaced by NaN in every recorded step gives the same weights, bit for bit,
 /// and the same logs.
 #[test]
@@ -182,15 +183,20 @@ fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
     let mut logs_by_segments = Vec::new();
-    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments").unwrap()] {
+    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask").unwrap()] {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
             c.components.select = extra.select;
             c.components.adv = extra.adv;
             c.components.segments = extra.segments;
+            c.components.handmask = extra.handmask;
             c.check_starts.truncate(4);
             c
         };
+        let mut m = m.clone();
+        if extra.handmask {
+            m.hand_masked = Some(viewteach::calibrate::hand_masked_spec(&scene, &demos[0]));
+        }
         let mut seeing = SilRun::new(&m, cfg(false));
         run_sil(&scene, &m, &demos, &mut seeing, &stop, 1.0, |_| {}).unwrap();
         let mut blind = SilRun::new(&m, cfg(true));
