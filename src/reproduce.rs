@@ -472,6 +472,8 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
             commands::Algo::Vsil,
             Components { segments: true, ..Components::ALL },
         ),
+        ("+ hand-masked goal check (handmask)".into(), commands::Algo::Vsil, Components { handmask: true, ..none }),
+        ("all + handmask".into(), commands::Algo::Vsil, Components { handmask: true, ..Components::ALL }),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
     // Pushing carries nothing: its waypoint rows would repeat others.
