@@ -52,11 +52,14 @@ fn main() -> Result<(), String> {
     let grid = Grid::default_for(&scene);
     let gstarts = grid.starts(&scene);
     let t0 = std::time::Instant::now();
-    let model = if comps.views {
+    let mut model = if comps.views {
         refit_on_views(&scene, &model, std::slice::from_ref(&demo), &cfg.region, 48, 4, cfg.views, |m| eprintln!("{m}"))?
     } else {
         model
     };
+    if comps.handmask {
+        model.hand_masked = Some(viewteach::calibrate::hand_masked_spec(&scene, &demo));
+    }
     let nx = grid.x.2;
     let show_map = opts.contains_key("map");
     // Per grid pose: `#` true success and view-based goal, `t` true only, `v` view-based only,

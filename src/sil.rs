@@ -32,8 +32,11 @@
 //!    tell from a placed cube; self-imitation then kept and taught the slides.
 //!
 //! Opt-in, measured (docs/experiments.md): `keys` (act in key presses), `select` (keep the
-//! best weights by a view-based check) and `adv` (eq. 11's step scaled by normalised
-//! advantages instead of ρ · TD_error; [`advantage_targets`]).
+//! best weights by a view-based check), `adv` (eq. 11's step scaled by normalised
+//! advantages instead of ρ · TD_error; [`advantage_targets`]), `segments` (key-press
+//! stretches in exploration) and `handmask` (the goal check over the pixels the hand covers in
+//! neither view, [`vt_learning::masked`]; pushing's scene turns it on: with it pushing widens
+//! from 21 to 40–44 of 81 grid poses, README).
 //!
 //! Measured and rejected (docs/experiments.md): a σ_e floor for the region's slots, imitating
 //! each cell's closest non-goal episode, looser r_goal, whitened factor scores.

@@ -1,4 +1,4 @@
-//! The hand-masked goal check (not in the paper; `--components cubegoal` of `--algo vsil`).
+//! The hand-masked goal check (not in the paper; `--components handmask` of `--algo vsil`).
 //!
 //! Owns [`HandMaskedGoal`]: eq. (12)'s image distance taken only over the pixels that the
 //! hand covers neither in the current view nor in the goal image I_G, and the threshold it is
