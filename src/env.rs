@@ -242,8 +242,11 @@ impl VecEnv {
 
     fn project(&mut self) {
         if let Some((pca, scratch, scores)) = &mut self.pca {
-            let frames = &self.app.world().resource::<FrameBatch>().pixels;
-            pca.project_frames_u8(frames, self.n, scores, scratch, rayon::current_num_threads() >= 2);
+            let world = self.app.world();
+            let frames = world.resource::<FrameBatch>();
+            // Rows equal to the table's static layer come from precomputed sums (same bits).
+            pca.use_background(scratch, world.get_resource::<vt_camera::StaticLayer>().map(|l| l.image.as_slice()), frames.width);
+            pca.project_frames_u8(&frames.pixels, self.n, scores, scratch, rayon::current_num_threads() >= 2);
         }
     }
 

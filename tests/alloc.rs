@@ -89,7 +89,7 @@ fn the_engine_hot_kernels_allocate_nothing() {
     let goal = demo.frame(demo.len() - 1).to_vec();
     let mut f32_pca = m.pca.clone();
     f32_pca.set_precision(vt_pca::Precision::F32).unwrap();
-    let (mut scratch_i8, mut scratch_f32) = (m.pca.scratch(b), f32_pca.scratch(b));
+    let (mut scratch_i8, mut scratch_f32, mut scratch_band) = (m.pca.scratch(b), f32_pca.scratch(b), m.pca.scratch(b));
     let mut agent_scratch = vt_policy::Scratch::new(&m.policy.net);
     let mut x = vec![0f32; m.policy.net.n_in];
     let mut ex = {
@@ -108,6 +108,10 @@ fn the_engine_hot_kernels_allocate_nothing() {
         // Sequential: rayon's work-stealing deques may grow at any time.
         f32_pca.project_frames_u8(&frames, b, &mut scores, &mut scratch_f32, false);
         m.pca.project_frames_u8(&frames, b, &mut scores, &mut scratch_i8, false);
+        // The band projection over the static layer, as `project_frames` runs it every tick
+        // (its sums are built in the warm-up, then only checked).
+        m.pca.use_background(&mut scratch_band, Some(&layer.image), cam.width);
+        m.pca.project_frames_u8(&frames, b, &mut scores, &mut scratch_band, false);
         let mut total = 0.0;
         for k in 0..b {
             total += vt_learning::reward::image_distance(&frames[k * np..(k + 1) * np], &goal);

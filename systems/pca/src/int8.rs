@@ -24,6 +24,27 @@
 //!
 //! Exactness needs Σ_p 255 |q_i(p)| ≤ i32::MAX; [`QuantBasis::new`] checks it (it holds for any
 //! unit-norm component of up to 66,000 pixels, and for most far larger).
+//!
+//! **Band projection over a background.** Every rendered frame is a copy of the camera's static
+//! layer (the table) with the hand and cube drawn over it, so most of its rows equal that
+//! background. [`Background`] holds the background image and, per component, the prefix sums
+//! P_r = Σ_{rows < r} Σ_{p in the row} bg_p q_i(p). [`QuantBasis::project_over`] finds, for each
+//! frame, the first row r0 and one past the last row r1 that differ from the background (row by
+//! row from the top and from the bottom) and computes
+//!
+//! Σ_p x_p q_i(p) = P_r0 + (P_H − P_r1) + Σ_{p in rows r0..r1} x_p q_i(p),
+//!
+//! running the kernels over the band's quads only (a frame equal to the background needs none).
+//! Every partial value is a sum of products over a subset of the pixels, so bounded like the
+//! total: the scores are the bits of the full projection, on every kernel, batch, split and
+//! thread count (tested below). The band is found by comparing the frames themselves with the
+//! background, so it is right whatever wrote them (the tick's render, a reset, the Python
+//! environment, demonstrations). Frames are projected ROWS at a time over the *union* of the
+//! group's bands (measured against per-frame bands in the README, "Step throughput"), in
+//! blocks of [`BAND_BLOCK`] frames whose bands are kept on the stack. Needs a width that is a
+//! multiple of 4 (rows start on whole quads); otherwise [`Background::new`] gives `None` and the
+//! full projection runs. A background remembers the [`QuantBasis::fingerprint`] of the basis it
+//! was summed with, and one from another basis is ignored (full projection), never misused.
 
 /// Pixel quads per tile: 256 quads × 7 blocks × 64 B = 115 KB of basis stays in L2 while every
 /// row block of the chunk passes over it.
@@ -32,6 +53,10 @@ const TILE_QUADS: usize = 256;
 const ROWS: usize = 4;
 /// Component blocks of 16 accumulated together (ROWS × GROUP = 16 accumulator registers).
 const GROUP: usize = 4;
+/// Frames whose bands are found before one kernel pass over the basis tiles (their bands stay on
+/// the stack; the basis is streamed once per block, which costs nothing measurable next to the
+/// block's arithmetic).
+pub const BAND_BLOCK: usize = 64;
 
 /// The basis rounded to i8 per component and packed for the 8-bit projection.
 #[derive(Debug, Clone, PartialEq)]
@@ -50,6 +75,9 @@ pub struct QuantBasis {
     pub scale: Vec<f64>,
     /// s_i Σ_p I_avg,p q_i(p) per component.
     pub offset: Vec<f64>,
+    /// A 64-bit hash of the sizes and `packed`, so that a [`Background`] summed with another
+    /// basis is recognised (equal bases give equal fingerprints).
+    pub fingerprint: u64,
 }
 
 impl QuantBasis {
@@ -82,7 +110,8 @@ impl QuantBasis {
             scale[i] = s / 255.0;
             offset[i] = s * off;
         }
-        Ok(QuantBasis { n_pixel, n_pc, kb, nq, packed, scale, offset })
+        let fingerprint = fingerprint(&packed, n_pixel, n_pc);
+        Ok(QuantBasis { n_pixel, n_pc, kb, nq, packed, scale, offset, fingerprint })
     }
 
     /// i32 accumulator lanes per frame (`kb × 16`): the scratch [`Self::project`] needs per frame.
@@ -94,11 +123,20 @@ impl QuantBasis {
     /// using `acc` (`b × lanes()`) as scratch. With `split` the frames are cut into one
     /// contiguous chunk per rayon thread. Bit-identical for any batch, split or CPU.
     pub fn project(&self, frames: &[u8], b: usize, scores: &mut [f32], acc: &mut [i32], split: bool) {
+        self.project_over(None, frames, b, scores, acc, split);
+    }
+
+    /// [`Self::project`] with the rows that equal `background` taken from its prefix sums (module
+    /// docs): the same bits, at a cost proportional to the rows that differ. A background of
+    /// another basis (see [`Self::fingerprint`]) or `None` gives the full projection.
+    pub fn project_over(&self, background: Option<&Background>, frames: &[u8], b: usize, scores: &mut [f32], acc: &mut [i32], split: bool) {
         let (p, k, lanes) = (self.n_pixel, self.n_pc, self.lanes());
         assert_eq!(frames.len(), b * p, "frames buffer");
         assert_eq!(scores.len(), b * k, "scores buffer");
         assert!(acc.len() >= b * lanes, "accumulator scratch");
+        let bg = background.filter(|g| g.fingerprint == self.fingerprint && g.width * g.height == p && g.lanes == lanes);
         let acc = &mut acc[..b * lanes];
+        let kern = kernel();
         let threads = rayon::current_num_threads();
         if split && threads > 1 && b >= 2 * ROWS {
             use rayon::prelude::*;
@@ -106,39 +144,54 @@ impl QuantBasis {
             acc.par_chunks_mut(per * lanes)
                 .zip(frames.par_chunks(per * p))
                 .zip(scores.par_chunks_mut(per * k))
-                .for_each(|((a, f), s)| self.project_chunk(f, s, a));
+                .for_each(|((a, f), s)| self.project_chunk(kern, bg, f, s, a));
         } else {
-            self.project_chunk(frames, scores, acc);
+            self.project_chunk(kern, bg, frames, scores, acc);
         }
     }
 
-    fn project_chunk(&self, frames: &[u8], scores: &mut [f32], acc: &mut [i32]) {
+    fn project_chunk(&self, kern: Kernel, bg: Option<&Background>, frames: &[u8], scores: &mut [f32], acc: &mut [i32]) {
         let (p, k, lanes) = (self.n_pixel, self.n_pc, self.lanes());
         let rows = frames.len() / p;
-        acc.fill(0);
         let full = p / 4;
-        let mut done = false;
-        #[cfg(target_arch = "x86_64")]
-        if kernel() != Kernel::Portable {
-            let bw = kernel() == Kernel::Avx512Bw;
-            for q0 in (0..full).step_by(TILE_QUADS) {
-                let q1 = (q0 + TILE_QUADS).min(full);
-                let mut r = 0;
-                while r < rows {
-                    let n = (rows - r).min(ROWS);
-                    vnni::rows(self, &frames[r * p..(r + n) * p], &mut acc[r * lanes..(r + n) * lanes], n, q0, q1, bw);
-                    r += n;
+        let mut r = 0;
+        while r < rows {
+            let m = (rows - r).min(BAND_BLOCK);
+            let (f, a) = (&frames[r * p..(r + m) * p], &mut acc[r * lanes..(r + m) * lanes]);
+            // Quads [q0, q1) each frame still needs, after its accumulators start from the
+            // background's sums outside those rows.
+            let mut bands = [(0usize, full); BAND_BLOCK];
+            match bg {
+                None => a.fill(0),
+                Some(bg) => {
+                    let h = bg.height;
+                    let mut rows_of = [(h, h); BAND_BLOCK];
+                    for (t, band) in rows_of.iter_mut().enumerate().take(m) {
+                        *band = bg.band(&f[t * p..(t + 1) * p]);
+                    }
+                    if grouped(kern) {
+                        // The kernel runs ROWS frames over the same quads: each takes the union
+                        // of its group's bands (a frame equal to the background included).
+                        for group in rows_of[..m].chunks_mut(ROWS) {
+                            let u = group.iter().filter(|b| b.0 < b.1).fold((h, 0), |u, b| (u.0.min(b.0), u.1.max(b.1)));
+                            if u.0 < u.1 {
+                                group.fill(u);
+                            }
+                        }
+                    }
+                    let qr = bg.width / 4;
+                    for (t, &(r0, r1)) in rows_of[..m].iter().enumerate() {
+                        bg.start(r0, r1, &mut a[t * lanes..(t + 1) * lanes]);
+                        bands[t] = (r0 * qr, r1 * qr);
+                    }
                 }
             }
-            done = true;
-        }
-        if !done {
-            for r in 0..rows {
-                portable_quads(self, &frames[r * p..(r + 1) * p], &mut acc[r * lanes..(r + 1) * lanes], 0, full);
-            }
+            self.accumulate(kern, f, a, &bands[..m]);
+            r += m;
         }
         if full < self.nq {
-            // The short last quad, zero-padded.
+            // The short last quad, zero-padded (never with a background: its width is a
+            // multiple of 4).
             for r in 0..rows {
                 let mut x = [0u8; 4];
                 x[..p - 4 * full].copy_from_slice(&frames[r * p + 4 * full..(r + 1) * p]);
@@ -150,12 +203,144 @@ impl QuantBasis {
         }
     }
 
+    /// Adds quads `bands[t]` of every frame t of `frames` into its accumulators, on `kern` (one
+    /// this CPU has). SIMD: tile by tile over the basis, so a tile stays in L2 while all frames
+    /// pass over it, ROWS frames at a time when [`grouped`] (the caller gave each group one
+    /// band, or empty ones); portable: frame by frame.
+    fn accumulate(&self, kern: Kernel, frames: &[u8], acc: &mut [i32], bands: &[(usize, usize)]) {
+        let (p, lanes) = (self.n_pixel, self.lanes());
+        assert_eq!(bands.len(), frames.len() / p, "one band per frame");
+        #[cfg(target_arch = "x86_64")]
+        if kern != Kernel::Portable {
+            let bw = kern == Kernel::Avx512Bw;
+            let filled = || bands.iter().filter(|b| b.0 < b.1);
+            let (lo, hi) = (filled().map(|b| b.0).min().unwrap_or(0), filled().map(|b| b.1).max().unwrap_or(0));
+            let per_frame = !grouped(kern);
+            let mut t0 = lo / TILE_QUADS * TILE_QUADS;
+            while t0 < hi {
+                let t1 = t0 + TILE_QUADS;
+                if per_frame {
+                    for (t, &(b0, b1)) in bands.iter().enumerate() {
+                        let (q0, q1) = (b0.max(t0), b1.min(t1));
+                        if q0 < q1 {
+                            vnni::rows(self, &frames[t * p..(t + 1) * p], &mut acc[t * lanes..(t + 1) * lanes], 1, q0, q1, bw);
+                        }
+                    }
+                } else {
+                    for (g, group) in bands.chunks(ROWS).enumerate() {
+                        let (r, n) = (g * ROWS, group.len());
+                        debug_assert!(group.iter().all(|b| b == &group[0]), "one band per group");
+                        let (q0, q1) = (group[0].0.max(t0), group[0].1.min(t1));
+                        if q0 < q1 {
+                            vnni::rows(self, &frames[r * p..(r + n) * p], &mut acc[r * lanes..(r + n) * lanes], n, q0, q1, bw);
+                        }
+                    }
+                }
+                t0 = t1;
+            }
+            return;
+        }
+        let _ = kern;
+        for (t, &(q0, q1)) in bands.iter().enumerate() {
+            portable_quads(self, &frames[t * p..(t + 1) * p], &mut acc[t * lanes..(t + 1) * lanes], q0, q1);
+        }
+    }
+
     /// Scores from one frame's integer sums: w_i = (s_i / 255) · acc_i − s_i Σ_p I_avg,p q_i(p).
     fn finish(&self, acc: &[i32], scores: &mut [f32]) {
         for (i, s) in scores.iter_mut().enumerate() {
             *s = (acc[i] as f64 * self.scale[i] - self.offset[i]) as f32;
         }
     }
+}
+
+/// The background every frame is drawn over, with the basis's integer sums of its rows: what
+/// [`QuantBasis::project_over`] needs to project only the rows of a frame that differ from it
+/// (module docs). Built once per (basis, background).
+#[derive(Debug, Clone, PartialEq)]
+pub struct Background {
+    /// Image width, pixels (a multiple of 4).
+    pub width: usize,
+    /// Image height, rows.
+    pub height: usize,
+    /// The background's `width × height` gray levels, top row first.
+    pub image: Vec<u8>,
+    /// Accumulator lanes per row of `prefix` ([`QuantBasis::lanes`]).
+    pub lanes: usize,
+    /// `(height + 1) × lanes`: row r holds P_r = Σ_{rows < r} Σ_p bg_p q_i(p) per lane.
+    pub prefix: Vec<i32>,
+    /// [`QuantBasis::fingerprint`] of the basis the sums were taken with.
+    pub fingerprint: u64,
+}
+
+impl Background {
+    /// The prefix sums of `image` (`width` pixels per row) under `qb`; `None` when the width is
+    /// not a multiple of 4 or the image is not one frame of `qb` (then project in full).
+    pub fn new(qb: &QuantBasis, image: &[u8], width: usize) -> Option<Self> {
+        if width == 0 || width % 4 != 0 || image.len() != qb.n_pixel || image.len() % width != 0 {
+            return None;
+        }
+        let (height, lanes, qr) = (image.len() / width, qb.lanes(), width / 4);
+        let mut prefix = vec![0i32; (height + 1) * lanes];
+        // Row sums first (each row alone, on this CPU's kernel), then running totals.
+        let mut row = vec![0i32; lanes];
+        for r in 0..height {
+            row.fill(0);
+            let bands = [(r * qr, (r + 1) * qr)];
+            qb.accumulate(kernel(), image, &mut row, &bands);
+            let (done, next) = prefix.split_at_mut((r + 1) * lanes);
+            for ((n, d), x) in next[..lanes].iter_mut().zip(&done[r * lanes..]).zip(&row) {
+                *n = d + x;
+            }
+        }
+        Some(Background { width, height, image: image.to_vec(), lanes, prefix, fingerprint: qb.fingerprint })
+    }
+
+    /// The rows `[r0, r1)` of `frame` from its first to its last row that differ from the
+    /// background; `(height, height)` when none does.
+    pub fn band(&self, frame: &[u8]) -> (usize, usize) {
+        let w = self.width;
+        let same = |r: usize| frame[r * w..(r + 1) * w] == self.image[r * w..(r + 1) * w];
+        let mut r0 = 0;
+        while r0 < self.height && same(r0) {
+            r0 += 1;
+        }
+        if r0 == self.height {
+            return (self.height, self.height);
+        }
+        let mut r1 = self.height;
+        while same(r1 - 1) {
+            r1 -= 1;
+        }
+        (r0, r1)
+    }
+
+    /// Sets a frame's accumulators to the background's sums outside rows `[r0, r1)`:
+    /// P_r0 + (P_H − P_r1), each a sum over a subset of the pixels (so within the i32 range).
+    fn start(&self, r0: usize, r1: usize, acc: &mut [i32]) {
+        let l = self.lanes;
+        let (p0, p1, ph) = (&self.prefix[r0 * l..(r0 + 1) * l], &self.prefix[r1 * l..(r1 + 1) * l], &self.prefix[self.height * l..]);
+        for (((a, x0), x1), xh) in acc.iter_mut().zip(p0).zip(p1).zip(ph) {
+            *a = x0 + (xh - x1);
+        }
+    }
+}
+
+/// FNV-1a over the sizes and the packed weights, eight bytes at a time, rotated after each
+/// multiply so the high bits mix down too (a check against mix-ups, not cryptographic).
+fn fingerprint(packed: &[i8], n_pixel: usize, n_pc: usize) -> u64 {
+    const PRIME: u64 = 0x0000_0100_0000_01b3;
+    let mut h = 0xcbf2_9ce4_8422_2325u64;
+    for w in [n_pixel as u64, n_pc as u64].into_iter().chain(packed.chunks(8).map(|c| {
+        let mut b = [0u8; 8];
+        for (d, s) in b.iter_mut().zip(c) {
+            *d = *s as u8;
+        }
+        u64::from_le_bytes(b)
+    })) {
+        h = (h ^ w).wrapping_mul(PRIME).rotate_left(29);
+    }
+    h
 }
 
 /// One quad of one frame into its accumulator lanes, portable.
@@ -175,6 +360,14 @@ fn portable_quads(qb: &QuantBasis, frame: &[u8], acc: &mut [i32], q0: usize, q1:
             quad(qb, x, q, acc);
         }
     }
+}
+
+/// Whether `kern` projects ROWS frames at a time over one band (the SIMD kernels) rather than
+/// each frame over its own (portable).
+fn grouped(kern: Kernel) -> bool {
+    use std::sync::OnceLock;
+    static K: OnceLock<bool> = OnceLock::new();
+    kern != Kernel::Portable && !*K.get_or_init(|| std::env::var_os("VT_PCA_PER_FRAME").is_some())
 }
 
 /// The kernels of the 8-bit projection; all give the same bits.
@@ -466,6 +659,179 @@ mod tests {
                 assert_eq!(got, want, "p={p} k={k} rows={n}");
             }
         }
+    }
+
+    /// A small deterministic generator for the band tests.
+    struct Lcg(u64);
+    impl Lcg {
+        fn next(&mut self) -> u64 {
+            self.0 = self.0.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            self.0 >> 33
+        }
+        fn below(&mut self, n: usize) -> usize {
+            (self.next() % n as u64) as usize
+        }
+    }
+
+    /// The kernels this CPU can run, slowest first.
+    fn kernels() -> Vec<Kernel> {
+        let mut k = vec![Kernel::Portable];
+        #[cfg(target_arch = "x86_64")]
+        {
+            if matches!(best_kernel(), Kernel::Avx512Bw | Kernel::Vnni) {
+                k.push(Kernel::Avx512Bw);
+            }
+            if best_kernel() == Kernel::Vnni {
+                k.push(Kernel::Vnni);
+            }
+        }
+        k
+    }
+
+    /// A background and frames drawn over it: copies that differ in row bands of every kind.
+    fn banded_frames(rng: &mut Lcg, w: usize, h: usize, n: usize) -> (Vec<u8>, Vec<u8>, Vec<(usize, usize)>) {
+        let p = w * h;
+        let bg: Vec<u8> = (0..p).map(|_| rng.below(256) as u8).collect();
+        let mut frames = Vec::with_capacity(n * p);
+        let mut bands = Vec::with_capacity(n);
+        for t in 0..n {
+            // Identical, first row, last row, one middle row, whole frame, then random bands.
+            let (r0, r1) = match t % 8 {
+                0 => (h, h),
+                1 => (0, 1),
+                2 => (h - 1, h),
+                3 => (h / 2, h / 2 + 1),
+                4 => (0, h),
+                _ => {
+                    let a = rng.below(h);
+                    (a, a + 1 + rng.below(h - a))
+                }
+            };
+            let mut f = bg.clone();
+            if r0 < r1 {
+                // The band's first and last rows differ in one pixel at least, rows between
+                // maybe not at all.
+                for r in r0..r1 {
+                    let edge = r == r0 || r == r1 - 1;
+                    if edge || rng.below(2) == 0 {
+                        for x in &mut f[r * w..(r + 1) * w] {
+                            if rng.below(3) == 0 {
+                                *x = rng.below(256) as u8;
+                            }
+                        }
+                        let c = r * w + rng.below(w);
+                        f[c] = bg[c].wrapping_add(1 + rng.below(255) as u8);
+                    }
+                }
+            }
+            frames.extend_from_slice(&f);
+            bands.push((r0, r1));
+        }
+        (bg, frames, bands)
+    }
+
+    fn random_basis(rng: &mut Lcg, p: usize, k: usize) -> QuantBasis {
+        let b: Vec<f32> = (0..p * k).map(|_| (rng.below(2001) as f32 - 1000.0) * 1e-5).collect();
+        let m: Vec<f32> = (0..p).map(|_| rng.below(256) as f32 / 255.0).collect();
+        QuantBasis::new(&b, &m, p, k).unwrap()
+    }
+
+    /// Runs `project_over`'s chunk on one kernel, unsplit (the split is tested through
+    /// `project_over` itself, on the CPU's kernel).
+    fn project_on(qb: &QuantBasis, kern: Kernel, bg: Option<&Background>, frames: &[u8], n: usize) -> Vec<f32> {
+        let mut s = vec![0f32; n * qb.n_pc];
+        let mut acc = vec![0i32; n * qb.lanes()];
+        qb.project_chunk(kern, bg, frames, &mut s, &mut acc);
+        s
+    }
+
+    #[test]
+    fn band_projection_gives_the_full_bits_on_every_kernel_batch_and_split() {
+        let mut rng = Lcg(7);
+        // Square, wide and tall images; one and several component blocks, a partial last one.
+        for (w, h, k) in [(64usize, 64usize, 100usize), (40, 30, 21), (256, 12, 7), (4, 9, 16)] {
+            let p = w * h;
+            let qb = random_basis(&mut rng, p, k);
+            // More than BAND_BLOCK frames, so blocks and groups of every size occur.
+            let n = BAND_BLOCK + 13;
+            let (bg_img, frames, want_bands) = banded_frames(&mut rng, w, h, n);
+            let bg = Background::new(&qb, &bg_img, w).expect("width is a multiple of 4");
+            for (t, &(r0, r1)) in want_bands.iter().enumerate() {
+                assert_eq!(bg.band(&frames[t * p..(t + 1) * p]), (r0, r1), "{w}×{h} frame {t}");
+            }
+            let mut want = vec![0f32; n * k];
+            project_portable(&qb, &frames, &mut want);
+            for kern in kernels() {
+                for b in [1, 2, 3, 4, 5, 8, 11, BAND_BLOCK, n] {
+                    let f = &frames[(n - b) * p..];
+                    let w_b = &want[(n - b) * k..];
+                    assert_eq!(project_on(&qb, kern, Some(&bg), f, b), w_b, "{w}×{h} k={k} {kern:?} batch {b}");
+                    assert_eq!(project_on(&qb, kern, None, f, b), w_b, "{w}×{h} k={k} {kern:?} batch {b}, full");
+                }
+            }
+            let mut acc = vec![0i32; n * qb.lanes()];
+            for split in [false, true] {
+                for b in [1, 7, 8, 33, n] {
+                    let mut got = vec![0f32; b * k];
+                    qb.project_over(Some(&bg), &frames[..b * p], b, &mut got, &mut acc, split);
+                    assert_eq!(got, want[..b * k], "{w}×{h} k={k} batch {b} split={split}");
+                }
+            }
+        }
+    }
+
+    #[test]
+    fn a_frame_differing_in_its_last_row_only_needs_the_right_prefix() {
+        // One differing row at the bottom: the scores come from P_{H−1} (the rows above, from
+        // the table) plus that row; an off-by-one in the prefix rows changes them.
+        let mut rng = Lcg(11);
+        let (w, h, k) = (32, 16, 16);
+        let p = w * h;
+        let qb = random_basis(&mut rng, p, k);
+        let bg_img: Vec<u8> = (0..p).map(|_| 1 + rng.below(255) as u8).collect();
+        let bg = Background::new(&qb, &bg_img, w).unwrap();
+        let mut frame = bg_img.clone();
+        frame[p - 1] = frame[p - 1].wrapping_add(100);
+        assert_eq!(bg.band(&frame), (h - 1, h));
+        let mut want = vec![0f32; k];
+        project_portable(&qb, &frame, &mut want);
+        for kern in kernels() {
+            assert_eq!(project_on(&qb, kern, Some(&bg), &frame, 1), want, "{kern:?}");
+        }
+        // The same sums with the prefix rows shifted by one are wrong: the test can fail.
+        let mut shifted = bg.clone();
+        shifted.prefix.copy_within(0..h * bg.lanes, bg.lanes);
+        assert_ne!(project_on(&qb, Kernel::Portable, Some(&shifted), &frame, 1), want);
+        // And the background itself needs no kernel pass at all: P_H are its whole sums.
+        let mut whole = vec![0f32; k];
+        project_portable(&qb, &bg_img, &mut whole);
+        assert_eq!(bg.band(&bg_img), (h, h));
+        let mut acc = vec![0i32; qb.lanes()];
+        bg.start(h, h, &mut acc);
+        let mut s = vec![0f32; k];
+        qb.finish(&acc, &mut s);
+        assert_eq!(s, whole);
+    }
+
+    #[test]
+    fn a_background_of_another_basis_or_width_is_not_used() {
+        let mut rng = Lcg(3);
+        let (w, h, k) = (16, 16, 5);
+        let p = w * h;
+        let (qa, qb) = (random_basis(&mut rng, p, k), random_basis(&mut rng, p, k));
+        assert_ne!(qa.fingerprint, qb.fingerprint);
+        assert_eq!(qa.fingerprint, qa.clone().fingerprint);
+        let (bg_img, frames, _) = banded_frames(&mut rng, w, h, 9);
+        let foreign = Background::new(&qa, &bg_img, w).unwrap();
+        let mut want = vec![0f32; 9 * k];
+        project_portable(&qb, &frames, &mut want);
+        let mut got = vec![0f32; 9 * k];
+        let mut acc = vec![0i32; 9 * qb.lanes()];
+        qb.project_over(Some(&foreign), &frames, 9, &mut got, &mut acc, false);
+        assert_eq!(got, want);
+        // Rows that do not start on whole quads: no background.
+        assert!(Background::new(&qb, &bg_img, 2).is_none());
+        assert!(Background::new(&qb, &bg_img[1..], w).is_none());
     }
 
     #[test]

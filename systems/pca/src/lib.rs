@@ -9,7 +9,13 @@
 //! - **int8** (default): u8 pixels × the basis rounded to i8 per component, exact i32 sums, on
 //!   AVX-512 VNNI where the CPU has it ([`int8`]). `viewteach bench` measured 42,781 against
 //!   2,934 frames/s for f32 at batch 64 on 2 threads; the scores differ from f32 by the basis
-//!   rounding only (measured in the README).
+//!   rounding only (measured in the README). [`project_frames`] gives it the camera's
+//!   [`StaticLayer`]: a frame's rows equal to it are taken from precomputed sums and only the band
+//!   of rows the hand and cube touch is projected, with the same bits ([`int8`], "Band
+//!   projection"). The sums live in the [`Scratch`] (built on first use, rebuilt only when the
+//!   model or the layer change), so vt_pca owns them and the camera knows nothing of them;
+//!   callers outside the ECS (demonstrations, SL training, `project_image`) project in full,
+//!   the same bits.
 //! - **f32**: the basis **[N_pixel × N_PC] row-major** (each pixel's N_PC weights contiguous,
 //!   `../shared/MEASURED.md`) and our own fixed-order kernel ([`PcaModel::project`]).
 //!
@@ -25,11 +31,11 @@ use bevy_ecs::prelude::*;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par, Side};
 use rayon::prelude::*;
-use vt_camera::FrameBatch;
+use vt_camera::{FrameBatch, StaticLayer};
 use vt_core::{BatchSize, SimSet};
 
 pub mod int8;
-pub use int8::QuantBasis;
+pub use int8::{Background, QuantBasis};
 
 /// Arithmetic of the projection (the scene's `[learning] pca_precision`, `"int8"` or `"f32"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
@@ -68,6 +74,9 @@ pub struct Scratch {
     pub pixels: Vec<f32>,
     /// `b × lanes` i32 accumulators (int8 path only).
     pub acc: Vec<i32>,
+    /// The background the frames are drawn over, with its sums under the int8 basis (set by
+    /// [`PcaModel::use_background`]): rows equal to it are not projected again ([`int8`]).
+    pub background: Option<Background>,
 }
 
 /// Rows projected together (each group of four basis rows is reused across them from L1).
@@ -298,16 +307,34 @@ impl PcaModel {
     /// Scratch for projecting up to `b` frames with [`Self::project_frames_u8`].
     pub fn scratch(&self, b: usize) -> Scratch {
         match &self.int8 {
-            Some(q) => Scratch { pixels: Vec::new(), acc: vec![0; b * q.lanes()] },
-            None => Scratch { pixels: vec![0.0; b * self.n_pixel], acc: Vec::new() },
+            Some(q) => Scratch { pixels: Vec::new(), acc: vec![0; b * q.lanes()], background: None },
+            None => Scratch { pixels: vec![0.0; b * self.n_pixel], acc: Vec::new(), background: None },
+        }
+    }
+
+    /// Lets `scratch`'s int8 projections take the rows equal to `image` (the camera's static
+    /// layer, `width` pixels per row) from precomputed sums: the same scores, fewer rows
+    /// projected ([`int8`], "Band projection"). Builds the sums only when `scratch` holds none
+    /// for this basis and image (one full projection's work; checking costs one comparison of
+    /// the image), so it can run every tick. `None`, the f32 precision or a width that is not a
+    /// multiple of 4 clear it (full projection).
+    pub fn use_background(&self, scratch: &mut Scratch, image: Option<&[u8]>, width: usize) {
+        let (Some(q), Some(image)) = (&self.int8, image) else {
+            scratch.background = None;
+            return;
+        };
+        let current = scratch.background.as_ref().is_some_and(|g| g.fingerprint == q.fingerprint && g.width == width && g.image == image);
+        if !current {
+            scratch.background = Background::new(q, image, width);
         }
     }
 
     /// Factor scores (eq. 1) of `b` 8-bit frames with the model's [`Precision`]: the one entry
-    /// point every caller uses, so demonstrations, training and runs see the same scores.
+    /// point every caller uses, so demonstrations, training and runs see the same scores (with
+    /// or without a background in `scratch`, the same bits).
     pub fn project_frames_u8(&self, frames: &[u8], b: usize, scores: &mut [f32], scratch: &mut Scratch, split: bool) {
         match &self.int8 {
-            Some(q) => q.project(frames, b, scores, &mut scratch.acc, split),
+            Some(q) => q.project_over(scratch.background.as_ref(), frames, b, scores, &mut scratch.acc, split),
             None => {
                 let px = &mut scratch.pixels[..b * self.n_pixel];
                 if split {
@@ -466,16 +493,21 @@ impl Plugin for PcaPlugin {
 }
 
 /// Projects every episode's frame onto the basis (eq. 1) in one batched product. Reads
-/// [`FrameBatch`], [`PcaModel`]; writes [`ScoreBatch`]. After [`SimSet::Render`].
+/// [`FrameBatch`], [`PcaModel`] and, when the camera has one, [`StaticLayer`] (rows of a frame
+/// equal to it are taken from precomputed sums, same bits; built on the first run, which
+/// [`PcaPlugin`] does, and again only if the model or the layer change); writes [`ScoreBatch`].
+/// After [`SimSet::Render`].
 pub fn project_frames(
     model: Res<PcaModel>,
     frames: Res<FrameBatch>,
+    layer: Option<Res<StaticLayer>>,
     mut batch: ResMut<ScoreBatch>,
     clock: Option<ResMut<vt_core::StageClock>>,
 ) {
     let t0 = std::time::Instant::now();
     let b = frames.pixels.len() / model.n_pixel;
     let batch = &mut *batch;
+    model.use_background(&mut batch.scratch, layer.as_deref().map(|l| l.image.as_slice()), frames.width);
     model.project_frames_u8(&frames.pixels, b, &mut batch.scores, &mut batch.scratch, rayon::current_num_threads() >= 2);
     if let Some(mut c) = clock {
         c.project += t0.elapsed().as_secs_f64();
