@@ -364,10 +364,10 @@ fn portable_quads(qb: &QuantBasis, frame: &[u8], acc: &mut [i32], q0: usize, q1:
 
 /// Whether `kern` projects ROWS frames at a time over one band (the SIMD kernels) rather than
 /// each frame over its own (portable).
+/// Per-frame bands on the SIMD kernels (n = 1 calls) measured no faster than the union of each
+/// group's (README, "Step throughput"), so the SIMD kernels group.
 fn grouped(kern: Kernel) -> bool {
-    use std::sync::OnceLock;
-    static K: OnceLock<bool> = OnceLock::new();
-    kern != Kernel::Portable && !*K.get_or_init(|| std::env::var_os("VT_PCA_PER_FRAME").is_some())
+    kern != Kernel::Portable
 }
 
 /// The kernels of the 8-bit projection; all give the same bits.
