@@ -39,8 +39,9 @@
 //! total: the scores are the bits of the full projection, on every kernel, batch, split and
 //! thread count (tested below). The band is found by comparing the frames themselves with the
 //! background, so it is right whatever wrote them (the tick's render, a reset, the Python
-//! environment, demonstrations). Frames are projected ROWS at a time over the *union* of the
-//! group's bands (measured against per-frame bands in the README, "Step throughput"), in
+//! environment, demonstrations). The SIMD kernels project ROWS frames at a time over the
+//! *union* of the group's bands (per-frame bands measured no faster, README "Step
+//! throughput"; the portable kernel goes frame by frame over each one's own band), in
 //! blocks of [`BAND_BLOCK`] frames whose bands are kept on the stack. Needs a width that is a
 //! multiple of 4 (rows start on whole quads); otherwise [`Background::new`] gives `None` and the
 //! full projection runs. A background remembers the [`QuantBasis::fingerprint`] of the basis it
