@@ -36,7 +36,7 @@
 //! advantages instead of ρ · TD_error; [`advantage_targets`]), `segments` (key-press
 //! stretches in exploration) and `handmask` (the goal check over the pixels the hand covers in
 //! neither view, [`vt_learning::masked`]; pushing's scene turns it on: with it pushing widens
-//! from 21 to 40–44 of 81 grid poses, README).
+//! from 21 to 33–46 of 81 grid poses over 16 learners, README).
 //!
 //! Measured and rejected (docs/experiments.md): a σ_e floor for the region's slots, imitating
 //! each cell's closest non-goal episode, looser r_goal, whitened factor scores.
@@ -875,7 +875,10 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             learner.tries[c].1 += goal as u32;
             // Eqs. (15)–(16) ask whether the previous episode reached the goal. With a waypoint
             // an episode can see r ≥ r_goal without reaching it (a slide): only a goal episode
-            // keeps an r_max at or above r_goal.
+            // keeps an r_max at or above r_goal. With `handmask` a goal episode keeps its own
+            // eq. (14) r_max, which may lie below r_goal (the hand elsewhere): eqs. 15–16 then
+            // keep σ_normal after it. That is how the handmask runs were measured; raising such
+            // an r_max to r_goal (σ_goal after every goal) is untried.
             learner.r_max_prev[c] = if goal { ep.r_max } else { ep.r_max.min(u.r_goal.next_down()) };
         }
         if cfg.components.actor_critic && !cfg.components.adv {
