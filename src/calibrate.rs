@@ -54,12 +54,18 @@ pub fn calibrated_r_goal(scene: &Scene, d: &Demo, margin: f32) -> f32 {
 /// The demonstration's final scene re-rendered with the hand at its final pose x_G and the
 /// cube moved by `offset` (metres, world frame) from where the demonstration left it.
 pub fn displaced_goal_image(scene: &Scene, d: &Demo, offset: glam::Vec3) -> Vec<u8> {
+    goal_scene_image(scene, d, offset, d.dof_at(d.len() - 1))
+}
+
+/// The demonstration's final scene re-rendered with the cube moved by `offset` (metres, world
+/// frame) from where the demonstration left it and the hand (the multibody hand's own link
+/// poses, as the tick renders them) at DOFs `hand`.
+pub fn goal_scene_image(scene: &Scene, d: &Demo, offset: glam::Vec3, hand: [f32; vt_core::N_DOF]) -> Vec<u8> {
     use vt_physics::world::{CUBE_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
     let last = d.len() - 1;
-    let xg = d.dof_at(last);
     let c = d.cube_at(last);
     let q = &d.cube[last * 7 + 3..last * 7 + 7];
-    let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, xg);
+    let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, hand);
     let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
     write_poses(&ep, &mut poses);
     poses[CUBE_SHAPE] = vt_core::Pose { translation: c + offset, rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize() };

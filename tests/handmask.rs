@@ -4,26 +4,9 @@
 //! the hand hides the goal's cube does not either.
 
 use viewteach::app::scene_start;
-use viewteach::calibrate::{displaced_goal_image, hand_masked_goal};
+use viewteach::calibrate::{displaced_goal_image, goal_scene_image, hand_masked_goal};
 use viewteach::scene::Scene;
 use viewteach::teach::scripted_demos;
-use vt_physics::CubeStart;
-use vt_physics::world::{CUBE_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
-
-/// The demonstration's goal scene (cube where it ended) drawn with the hand at `dof`: the
-/// multibody hand's own link poses, as the tick renders them.
-fn goal_scene_with_hand(scene: &Scene, d: &viewteach::demo::Demo, dof: [f32; 5]) -> Vec<u8> {
-    let last = d.len() - 1;
-    let c = d.cube_at(last);
-    let q = &d.cube[last * 7 + 3..last * 7 + 7];
-    let ep = build_episode_world(&scene.physics, CubeStart { x: c.x, y: c.y, yaw: 0.0 }, dof);
-    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
-    write_poses(&ep, &mut poses);
-    poses[CUBE_SHAPE] = vt_core::Pose { translation: c, rotation: glam::Quat::from_xyzw(q[0], q[1], q[2], q[3]).normalize() };
-    let mut image = vec![0u8; scene.camera.pixels()];
-    vt_camera::render_frame(&scene.camera.intrinsics(), &scene_shapes(&scene.physics), &poses, &mut image);
-    image
-}
 
 #[test]
 fn the_hand_masked_goal_ignores_the_hand_and_sees_the_cube() {
@@ -43,7 +26,7 @@ fn the_hand_masked_goal_ignores_the_hand_and_sees_the_cube() {
             dof[0] += dx;
             dof[1] += dy;
             dof[3] += dth;
-            let img = goal_scene_with_hand(&scene, &d, dof);
+            let img = goal_scene_image(&scene, &d, glam::Vec3::ZERO, dof);
             let full = vt_learning::reward::image_distance(&img, goal);
             let (masked, hidden) = g.distance(&img, &dof);
             println!("  hand moved ({dx}, {dy}, θ {dth}): D_I {full:.6}, masked {masked:.6}, cube hidden {hidden:.3}");
@@ -58,7 +41,7 @@ fn the_hand_masked_goal_ignores_the_hand_and_sees_the_cube() {
         dof[0] = d.cube_at(d.len() - 1).x;
         dof[1] = d.cube_at(d.len() - 1).y - 0.06;
         dof[2] = scene.physics.hand.lower[2];
-        let img = goal_scene_with_hand(&scene, &d, dof);
+        let img = goal_scene_image(&scene, &d, glam::Vec3::ZERO, dof);
         let (masked, hidden) = g.distance(&img, &dof);
         println!("  hand in front of the goal: masked {masked:.6}, cube hidden {hidden:.3}");
         assert!(hidden > vt_learning::masked::MAX_HIDDEN && !g.reached(&img, &dof), "{path}: a hidden cube is no goal");
