@@ -540,105 +540,17 @@ pub use crate::run_report::RlSummary;
 
 /// `viewteach rl`.
 pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSummary, String> {
-    use crate::rl::{RlConfig, Run, RunEnd, load_checkpoint, run_check, run_rl};
-    let m = Model::load(&a.model).map_err(|e| e.to_string())?;
-    let scene = match &a.scene {
-        Some(p) => {
-            let s = Scene::load(p).map_err(|e| e.to_string())?;
-            m.check_matches(&s, &a.model).map_err(|e| e.to_string())?;
-            s
-        }
-        None => m.scene(&a.model).map_err(|e| e.to_string())?,
-    };
-    // The RL loop reads r_goal (eqs. 15–16) and t_max from the scene: give it the model's.
-    let scene = EpisodeLimits::resolve(&scene, &m).apply(&scene);
-    // RL's actor changes by small steps (eq. 11) that key rounding would hide: its episodes,
-    // checks and learner models run continuous, as before.
-    let m = Model { playback: vt_policy::ActionOutput::Continuous, ..m };
-    let demo_paths: Vec<PathBuf> =
-        if a.demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { a.demos.clone() };
-    let demos: Vec<Demo> = load_demos(&scene, &demo_paths)
-        .map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?
-        .into_iter()
-        .map(|d| d.1)
-        .collect();
+    use crate::rl::{RunEnd, run_check, run_rl};
+    let (m, scene, demos) = rl_inputs(a)?;
     let range = a.learner_range()?;
     a.unmark_part()?;
     if a.algo == Algo::Vsil {
         return vsil_cmd(a, range, &m, &scene, &demos, stop);
     }
-    // K learners: one world of K episodes, and per learner its network, trainer and targets.
-    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 64 * 1024;
-    crate::limits::check(
-        &format!("{} learners", range.len()),
-        crate::limits::world_bytes(&scene, range.len(), true) + range.len() as u64 * per_learner,
-        "use fewer --learners",
-    )?;
-    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
-    let mut run = if a.resume {
-        let run = load_checkpoint(&m, &a.out)?;
-        let c = &run.config;
-        if let Some(s) = a.shard
-            && (c.seed != a.seed + range.start as u64 || c.learners != range.len())
-        {
-            return Err(format!(
-                "--resume --shard {s}: the checkpoint in {} holds {} learners from seed {}, but this shard is learners {}..{} from seed {}: give the --seed, --learners and --shard it was started with",
-                a.out.display(),
-                c.learners,
-                c.seed,
-                range.start,
-                range.end - 1,
-                a.seed + range.start as u64
-            ));
-        }
-        run
-    } else {
-        let base = crate::app::scene_start(&scene);
-        let start = a.start.map(|[x, y]| CubeStart { x, y, yaw: base.yaw }).unwrap_or(base);
-        check_start(&scene, start, "--start")?;
-        let cfg = RlConfig {
-            episodes: a.episodes.unwrap_or(scene.learning.n_max),
-            learners: range.len(),
-            // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
-            seed: a.seed + range.start as u64,
-            start,
-            schedule: a.schedule,
-            checkpoint_every: a.checkpoint_every,
-        };
-        Run::new(&m, cfg)
-    };
+    let mut run = paper_run(a, &range, &m, &scene)?;
     let n_max = run.config.episodes;
-    // One bar for the run and one per learner: its episodes, its share of view-based goals over
-    // the last 50 episodes, its mean return there, and why it stopped if it did.
-    let multi = indicatif::MultiProgress::new();
-    let bar = multi.add(ProgressBar::new(n_max as u64));
-    bar.set_style(ProgressStyle::with_template("RL  {bar:30} {pos}/{len} episodes × {msg} ({elapsed}, eta {eta})").unwrap());
-    bar.set_position(run.done as u64);
-    let style = ProgressStyle::with_template("  learner {prefix:>2} {bar:20} {pos}/{len} {msg}").unwrap();
-    let bars: Vec<ProgressBar> = (0..run.learners.len())
-        .map(|i| {
-            let b = multi.add(ProgressBar::new(n_max as u64));
-            b.set_style(style.clone());
-            b.set_prefix(i.to_string());
-            b
-        })
-        .collect();
-    let show = |r: &crate::rl::Run| {
-        bar.set_position(r.done as u64);
-        let mut total = 0.0;
-        for (l, b) in r.learners.iter().zip(&bars) {
-            b.set_position(l.log.len() as u64);
-            let tail = &l.log[l.log.len().saturating_sub(50)..];
-            let goals = tail.iter().filter(|e| e.end == EpisodeEnd::Goal).count();
-            let ret = tail.iter().map(|e| e.ret).sum::<f32>() / tail.len().max(1) as f32;
-            total += l.log.last().map_or(0.0, |e| e.ret);
-            b.set_message(match &l.stopped {
-                Some(why) => format!("stopped: {why}"),
-                None => format!("goal {goals}/{} of the last episodes, mean return {ret:.2}", tail.len()),
-            });
-        }
-        bar.set_message(format!("{} learners, mean return {:.2}", r.learners.len(), total / r.learners.len().max(1) as f32));
-    };
+    let bars = RunBars::new(n_max, run.learners.len(), run.done);
+    let show = |r: &crate::rl::Run| bars.show(r);
     let t0 = std::time::Instant::now();
     let end = if a.until_success {
         // One straight run that pauses at the first learner whose noise-free actor reaches the
@@ -661,8 +573,7 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     } else {
         run_rl(&scene, &m, &demos, &mut run, &a.out, stop, show)?
     };
-    bar.finish();
-    bars.iter().for_each(|b| b.finish());
+    bars.finish();
     let wall = t0.elapsed().as_secs_f64();
     if end == RunEnd::Interrupted {
         println!("interrupted after {} episodes; checkpoint in {}; continue with --resume", run.done, a.out.display());
@@ -700,6 +611,127 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     crate::run_report::write_run(&scene, &m, &a.out, &results, &facts)
 }
 
+/// What an RL run reads: the model (continuous output), its scene with the model's r_goal and
+/// t_max, and the demonstrations its retraining needs.
+fn rl_inputs(a: &RlArgs) -> Result<(Model, Scene, Vec<Demo>), String> {
+    let m = Model::load(&a.model).map_err(|e| e.to_string())?;
+    let scene = match &a.scene {
+        Some(p) => {
+            let s = Scene::load(p).map_err(|e| e.to_string())?;
+            m.check_matches(&s, &a.model).map_err(|e| e.to_string())?;
+            s
+        }
+        None => m.scene(&a.model).map_err(|e| e.to_string())?,
+    };
+    // The RL loop reads r_goal (eqs. 15–16) and t_max from the scene: give it the model's.
+    let scene = EpisodeLimits::resolve(&scene, &m).apply(&scene);
+    // RL's actor changes by small steps (eq. 11) that key rounding would hide: its episodes,
+    // checks and learner models run continuous, as before.
+    let m = Model { playback: vt_policy::ActionOutput::Continuous, ..m };
+    let demo_paths: Vec<PathBuf> =
+        if a.demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { a.demos.clone() };
+    let demos: Vec<Demo> = load_demos(&scene, &demo_paths)
+        .map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?
+        .into_iter()
+        .map(|d| d.1)
+        .collect();
+    Ok((m, scene, demos))
+}
+
+/// The paper algorithm's run for this shard's learners: resumed from `a.out`'s checkpoint, or
+/// new (K learners: one world of K episodes, and per learner its network, trainer and targets).
+fn paper_run(a: &RlArgs, range: &std::ops::Range<usize>, m: &Model, scene: &Scene) -> Result<crate::rl::Run, String> {
+    use crate::rl::{RlConfig, Run, load_checkpoint};
+    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 64 * 1024;
+    crate::limits::check(
+        &format!("{} learners", range.len()),
+        crate::limits::world_bytes(scene, range.len(), true) + range.len() as u64 * per_learner,
+        "use fewer --learners",
+    )?;
+    std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
+    if a.resume {
+        let run = load_checkpoint(m, &a.out)?;
+        let c = &run.config;
+        if let Some(s) = a.shard
+            && (c.seed != a.seed + range.start as u64 || c.learners != range.len())
+        {
+            return Err(format!(
+                "--resume --shard {s}: the checkpoint in {} holds {} learners from seed {}, but this shard is learners {}..{} from seed {}: give the --seed, --learners and --shard it was started with",
+                a.out.display(),
+                c.learners,
+                c.seed,
+                range.start,
+                range.end - 1,
+                a.seed + range.start as u64
+            ));
+        }
+        return Ok(run);
+    }
+    let base = crate::app::scene_start(scene);
+    let start = a.start.map(|[x, y]| CubeStart { x, y, yaw: base.yaw }).unwrap_or(base);
+    check_start(scene, start, "--start")?;
+    let cfg = RlConfig {
+        episodes: a.episodes.unwrap_or(scene.learning.n_max),
+        learners: range.len(),
+        // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
+        seed: a.seed + range.start as u64,
+        start,
+        schedule: a.schedule,
+        checkpoint_every: a.checkpoint_every,
+    };
+    Ok(Run::new(m, cfg))
+}
+
+/// The paper run's progress: one bar for the run and one per learner (its episodes, its share
+/// of view-based goals over the last 50 episodes, its mean return there, and why it stopped if
+/// it did).
+struct RunBars {
+    run: ProgressBar,
+    learners: Vec<ProgressBar>,
+    _multi: indicatif::MultiProgress,
+}
+
+impl RunBars {
+    fn new(n_max: usize, learners: usize, done: usize) -> Self {
+        let multi = indicatif::MultiProgress::new();
+        let run = multi.add(ProgressBar::new(n_max as u64));
+        run.set_style(ProgressStyle::with_template("RL  {bar:30} {pos}/{len} episodes × {msg} ({elapsed}, eta {eta})").unwrap());
+        run.set_position(done as u64);
+        let style = ProgressStyle::with_template("  learner {prefix:>2} {bar:20} {pos}/{len} {msg}").unwrap();
+        let learners = (0..learners)
+            .map(|i| {
+                let b = multi.add(ProgressBar::new(n_max as u64));
+                b.set_style(style.clone());
+                b.set_prefix(i.to_string());
+                b
+            })
+            .collect();
+        RunBars { run, learners, _multi: multi }
+    }
+
+    fn show(&self, r: &crate::rl::Run) {
+        self.run.set_position(r.done as u64);
+        let mut total = 0.0;
+        for (l, b) in r.learners.iter().zip(&self.learners) {
+            b.set_position(l.log.len() as u64);
+            let tail = &l.log[l.log.len().saturating_sub(50)..];
+            let goals = tail.iter().filter(|e| e.end == EpisodeEnd::Goal).count();
+            let ret = tail.iter().map(|e| e.ret).sum::<f32>() / tail.len().max(1) as f32;
+            total += l.log.last().map_or(0.0, |e| e.ret);
+            b.set_message(match &l.stopped {
+                Some(why) => format!("stopped: {why}"),
+                None => format!("goal {goals}/{} of the last episodes, mean return {ret:.2}", tail.len()),
+            });
+        }
+        self.run.set_message(format!("{} learners, mean return {:.2}", r.learners.len(), total / r.learners.len().max(1) as f32));
+    }
+
+    fn finish(&self) {
+        self.run.finish();
+        self.learners.iter().for_each(|b| b.finish());
+    }
+}
+
 /// `viewteach rl --algo vsil`: the view-based self-imitation learner ([`crate::sil`]).
 fn vsil_cmd(
     a: &RlArgs,
@@ -709,22 +741,12 @@ fn vsil_cmd(
     demos: &[Demo],
     stop: &std::sync::atomic::AtomicBool,
 ) -> Result<RlSummary, String> {
-    use crate::sil::{SilConfig, SilRun, refit_on_views, run_sil};
+    use crate::sil::{SilRun, run_sil};
     if a.resume || a.until_success {
         return Err("--resume and --until-success are options of --algo paper; a vsil run is judged after its N_max episodes".into());
     }
-    let base = crate::app::scene_start(scene);
-    let rl = scene.demo.rl_start.unwrap_or([base.x + 0.03, base.y]);
-    let [x, y] = a.start.unwrap_or(rl);
-    let start = CubeStart { x, y, yaw: base.yaw };
-    check_start_clear(scene, start, "--start")?;
-    // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
-    let mut cfg = SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
-    cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
-    cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
-    // The check starts of `select` come from the run's seed, not the shard's first learner's:
-    // a learner is checked on the same starts in a shard as in the whole run.
-    cfg.check_starts = crate::sil::check_starts(scene, start, &cfg.region, a.seed);
+    let cfg = vsil_config(a, &range, scene)?;
+    let start = cfg.rl_start;
     // `keys`: RL acts in key presses like the SL model's playback (its learner models too).
     let keyed;
     let m = if cfg.components.keys {
@@ -733,8 +755,6 @@ fn vsil_cmd(
     } else {
         m
     };
-    cfg.per_round = a.per_round.max(1);
-    cfg.schedule = a.schedule;
     let slots = cfg.learners * cfg.per_round;
     let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 8 * 1024 * 1024;
     crate::limits::check(
@@ -744,42 +764,7 @@ fn vsil_cmd(
     )?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let t0 = std::time::Instant::now();
-    let start_model = if cfg.components.views {
-        let spin = ProgressBar::new_spinner();
-        let vm = refit_on_views(scene, m, demos, &cfg.region, crate::sil::VIEW_EPISODES, crate::sil::VIEW_STRIDE, cfg.views, |msg| {
-            spin.set_message(msg.to_string());
-            spin.tick();
-        })?;
-        spin.finish_and_clear();
-        let p = a.out.join("sl-views.model");
-        vm.save(&p).map_err(|e| e.to_string())?;
-        println!(
-            "views ({}): {} noisy SL episodes' frames; PCA of {} → {} components; {}",
-            cfg.views.name(),
-            crate::sil::VIEW_EPISODES,
-            m.pca.n_pc,
-            vm.pca.n_pc,
-            match cfg.views {
-                crate::sil::ViewsMode::Extend => format!("zero weights on the new ones, SL unchanged: {}", p.display()),
-                crate::sil::ViewsMode::Refit => format!("SL retrained in the new basis: {}", p.display()),
-            }
-        );
-        vm
-    } else {
-        m.clone()
-    };
-    let views_s = t0.elapsed().as_secs_f64();
-    let mut start_model = start_model;
-    if cfg.components.handmask {
-        let d = demos.first().ok_or("--components handmask: the goal check needs the model's demonstration (--demos)")?;
-        let h = crate::calibrate::hand_masked_spec(scene, d);
-        println!(
-            "handmask: the goal counts when the view apart from the hand (its silhouette from its DOFs) scores ≥ {:.6} (the cube a tolerance off) and the hand hides ≤ {:.0} % of the goal's cube",
-            h.r_goal,
-            100.0 * vt_learning::masked::MAX_HIDDEN
-        );
-        start_model.hand_masked = Some(h);
-    }
+    let (start_model, views_s) = vsil_start_model(scene, m, demos, &cfg, &a.out)?;
     let waypoint = crate::sil::waypoint(&cfg, scene, demos);
     if let Some(w) = &waypoint {
         println!(
@@ -824,8 +809,99 @@ fn vsil_cmd(
         .iter()
         .map(|l| crate::run_report::LearnerResult { policy: &l.policy, log: &l.log, starts: Some(&l.starts), stopped: l.stopped.clone() })
         .collect();
+    let notes = vsil_notes(&cfg, views_s, waypoint.as_ref());
+    if cfg.components.select {
+        // Per learner (the global index), on stdout: the notes are the run's, equal in every shard.
+        for line in select_lines(&run, range.start) {
+            println!("{line}");
+        }
+    }
+    let facts = crate::run_report::RunFacts {
+        algo: format!("vsil:{}", cfg.components.name()),
+        episodes: run.episodes_done(),
+        n_max: cfg.episodes,
+        seed: a.seed,
+        first_learner: range.start,
+        learners_total: if a.shard.is_some() { a.learners.max(1) } else { range.len() },
+        shard: a.shard,
+        start,
+        timing: run.timing,
+        wall: t0.elapsed().as_secs_f64(),
+        notes: &notes,
+        shard_timings: Vec::new(),
+        waypoint: waypoint.as_ref(),
+    };
+    crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
+}
+
+/// The vsil run's configuration from the scene and the command line (this shard's learners).
+fn vsil_config(a: &RlArgs, range: &std::ops::Range<usize>, scene: &Scene) -> Result<crate::sil::SilConfig, String> {
+    let base = crate::app::scene_start(scene);
+    let rl = scene.demo.rl_start.unwrap_or([base.x + 0.03, base.y]);
+    let [x, y] = a.start.unwrap_or(rl);
+    let start = CubeStart { x, y, yaw: base.yaw };
+    check_start_clear(scene, start, "--start")?;
+    // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
+    let mut cfg = crate::sil::SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
+    cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
+    cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
+    // The check starts of `select` come from the run's seed, not the shard's first learner's:
+    // a learner is checked on the same starts in a shard as in the whole run.
+    cfg.check_starts = crate::sil::check_starts(scene, start, &cfg.region, a.seed);
+    cfg.per_round = a.per_round.max(1);
+    cfg.schedule = a.schedule;
+    Ok(cfg)
+}
+
+/// The policy vsil starts from: the SL model, with the views put into its PCA (`views`, saved
+/// as `out/sl-views.model`) and the hand-masked goal check (`handmask`); and the seconds the
+/// views took (not in T).
+fn vsil_start_model(scene: &Scene, m: &Model, demos: &[Demo], cfg: &crate::sil::SilConfig, out: &Path) -> Result<(Model, f64), String> {
+    use crate::sil::refit_on_views;
+    let t0 = std::time::Instant::now();
+    let start_model = if cfg.components.views {
+        let spin = ProgressBar::new_spinner();
+        let vm = refit_on_views(scene, m, demos, &cfg.region, crate::sil::VIEW_EPISODES, crate::sil::VIEW_STRIDE, cfg.views, |msg| {
+            spin.set_message(msg.to_string());
+            spin.tick();
+        })?;
+        spin.finish_and_clear();
+        let p = out.join("sl-views.model");
+        vm.save(&p).map_err(|e| e.to_string())?;
+        println!(
+            "views ({}): {} noisy SL episodes' frames; PCA of {} → {} components; {}",
+            cfg.views.name(),
+            crate::sil::VIEW_EPISODES,
+            m.pca.n_pc,
+            vm.pca.n_pc,
+            match cfg.views {
+                crate::sil::ViewsMode::Extend => format!("zero weights on the new ones, SL unchanged: {}", p.display()),
+                crate::sil::ViewsMode::Refit => format!("SL retrained in the new basis: {}", p.display()),
+            }
+        );
+        vm
+    } else {
+        m.clone()
+    };
+    let views_s = t0.elapsed().as_secs_f64();
+    let mut start_model = start_model;
+    if cfg.components.handmask {
+        let d = demos.first().ok_or("--components handmask: the goal check needs the model's demonstration (--demos)")?;
+        let h = crate::calibrate::hand_masked_spec(scene, d);
+        println!(
+            "handmask: the goal counts when the view apart from the hand (its silhouette from its DOFs) scores ≥ {:.6} (the cube a tolerance off) and the hand hides ≤ {:.0} % of the goal's cube",
+            h.r_goal,
+            100.0 * vt_learning::masked::MAX_HIDDEN
+        );
+        start_model.hand_masked = Some(h);
+    }
+    Ok((start_model, views_s))
+}
+
+/// The run report's notes on vsil's settings.
+fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
     let g = cfg.region;
-    let notes = format!(
+    format!(
         "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}{}",
         cfg.components.name(),
         cfg.per_round,
@@ -854,37 +930,15 @@ fn vsil_cmd(
         } else {
             String::new()
         },
-        match &waypoint {
+        match waypoint {
             Some(w) => format!(
                 " Waypoint: an episode ends at the view-based goal only after a view with the hand lifted (z ≥ {:.3} m, α ≥ {:.2}) came within D_I {:.4} of the demonstrations' carrying views; the final checks use the same.",
                 w.min_z, w.min_alpha, w.max_distance
             ),
             None => String::new(),
         },
-        if cfg.components.select { select_note(&run.config) } else { String::new() }
-    );
-    if cfg.components.select {
-        // Per learner (the global index), on stdout: the notes are the run's, equal in every shard.
-        for line in select_lines(&run, range.start) {
-            println!("{line}");
-        }
-    }
-    let facts = crate::run_report::RunFacts {
-        algo: format!("vsil:{}", cfg.components.name()),
-        episodes: run.episodes_done(),
-        n_max: cfg.episodes,
-        seed: a.seed,
-        first_learner: range.start,
-        learners_total: if a.shard.is_some() { a.learners.max(1) } else { range.len() },
-        shard: a.shard,
-        start,
-        timing: run.timing,
-        wall: t0.elapsed().as_secs_f64(),
-        notes: &notes,
-        shard_timings: Vec::new(),
-        waypoint: waypoint.as_ref(),
-    };
-    crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
+        if cfg.components.select { select_note(cfg) } else { String::new() }
+    )
 }
 
 /// The report's sentence on [`crate::sil::Components::select`]: how the check ran.

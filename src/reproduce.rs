@@ -203,10 +203,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let name = scene.meta.name.clone();
     let dir = out.join(&name);
     std::fs::create_dir_all(&dir).map_err(|e| format!("{}: {e}", dir.display()))?;
-    let mut md = String::new();
     let paper = PaperTask::of(scene.meta.task);
-    let (fig_demo, fig_before, fig_after, fig_map, fig_curve) = paper.figs;
-    let table = paper.table;
     // An interrupted earlier run left an RL checkpoint: continue it with the demonstration and
     // SL model it started from (kept on disk), instead of making new ones.
     let run_dir = dir.join("rl");
@@ -267,26 +264,76 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     episode_strip(&scene, &rl_frames[0], &dir.join("rl-from-rl-start.png"))?;
     // 6. Evaluation before and after (the shown learner).
     let counts = commands::eval_cmd(&sl, Some(scene_path), grid.as_deref(), Some(&best_model), Some(rl), None, &dir.join("eval"))?;
+    let curve = main_run.dir.strip_prefix(out).unwrap_or(&main_run.dir).join("learning-curve.png");
+    let done = TaskRun {
+        scene: &scene,
+        paper,
+        demo_len: demo.len(),
+        rl,
+        sl_rl: &sl_rl[0],
+        rl_rl: &rl_rl[0],
+        runs: &runs,
+        counts: &counts,
+        curve,
+        sl_time,
+        n_pc: m.pca.n_pc,
+        size,
+        grid_len: grid_starts.len(),
+    };
+    Ok(task_report(&done))
+}
+
+/// What one task's reproduction produced, for its report section ([`task_report`]).
+struct TaskRun<'a> {
+    scene: &'a Scene,
+    paper: PaperTask,
+    demo_len: usize,
+    /// The RL start (m).
+    rl: [f32; 2],
+    /// SL's and the shown learner's noise-free episode from the RL start.
+    sl_rl: &'a crate::learn::EpisodeReport,
+    rl_rl: &'a crate::learn::EpisodeReport,
+    /// Every algorithm's run; the last is the recommended one the figures show.
+    runs: &'a [Scored],
+    /// The grid map's counts: SL, then the shown learner.
+    counts: &'a [usize],
+    /// The shown run's learning curve, relative to the report.
+    curve: PathBuf,
+    sl_time: String,
+    n_pc: usize,
+    size: Size,
+    grid_len: usize,
+}
+
+/// One task's section of the report: the paper's figures and tables beside this run's.
+fn task_report(r: &TaskRun) -> String {
+    let TaskRun { scene, paper, demo_len, rl, sl_rl, rl_rl, runs, counts, curve, sl_time, n_pc, size, grid_len } = r;
+    let (rl, size) = (*rl, *size);
+    let name = &scene.meta.name;
+    let main_run = runs.last().expect("at least one algorithm");
+    let best = main_run.shown;
+    let (fig_demo, fig_before, fig_after, fig_map, fig_curve) = paper.figs;
+    let table = paper.table;
+    let mut md = String::new();
     let sum = &main_run.sum;
-    // Report section.
     let l = &scene.learning;
     let _ = writeln!(md, "## {} \n", paper.heading);
     let _ = writeln!(md, "| | this run | paper |\n|---|---|---|");
-    let _ = writeln!(md, "| demonstration (Fig. {fig_demo}) | ![]({name}/demo-strip.png) {} steps | 100 images |", demo.len());
+    let _ = writeln!(md, "| demonstration (Fig. {fig_demo}) | ![]({name}/demo-strip.png) {} steps | 100 images |", demo_len);
     let _ = writeln!(
         md,
         "| SL from the RL start ({:.1}, {:.1}) cm (Fig. {fig_before}) | ![]({name}/sl-from-rl-start.png) {}, true success {} | fails |",
         rl[0] * 100.0,
         rl[1] * 100.0,
-        sl_rl[0].status.name(),
-        sl_rl[0].success
+        sl_rl.status.name(),
+        sl_rl.success
     );
     let _ = writeln!(
         md,
         "| after RL ({}), learner {best}: the most view-based goals on the grid (Fig. {fig_after}) | ![]({name}/rl-from-rl-start.png) {}, true success {} | succeeds |",
         algo_name(main_run.algo),
-        rl_rl[0].status.name(),
-        rl_rl[0].success
+        rl_rl.status.name(),
+        rl_rl.success
     );
     let _ = writeln!(
         md,
@@ -294,10 +341,9 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         counts[0],
         counts.get(1).copied().unwrap_or(0)
     );
-    let curve = main_run.dir.strip_prefix(out).unwrap_or(&main_run.dir).join("learning-curve.png");
     let _ = writeln!(md, "| average cumulative reward from the RL start (Fig. {fig_curve}) | ![]({}) | rises |", curve.display());
     let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
-    let _ = writeln!(md, "| supervised training | {sl_time}, {} components | – |", m.pca.n_pc);
+    let _ = writeln!(md, "| supervised training | {sl_time}, {} components | – |", n_pc);
     let n_max = size.episodes.unwrap_or(l.n_max);
     let _ =
         writeln!(md, "| RL success rate p ({} learners × {n_max} episodes, judged after N_max) | {:.2} | ≈ 0.25 |", size.learners, sum.p);
@@ -307,21 +353,12 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
     let _ = writeln!(
         md,
         "Per algorithm, same SL model, seeds and budget; grid counts by the true state over {} starts (SL as trained, key playback: {}; \"RL's start\" is the policy RL began from: the SL network acting continuously, or in key presses where vsil's `keys` is on, in the views basis where vsil's `views` is on):\n\n| algorithm | p | learners succeeding | RL's start on the grid | grid successes per learner: min / median / max | shown learner (view-based choice) | mean return from the RL start, first → last 25 episodes | T per run |\n|---|---:|---:|---:|---|---|---|---:|",
-        grid_starts.len(),
-        counts[0]
+        grid_len, counts[0]
     );
-    for r in &runs {
+    for r in runs.iter() {
         let mut c: Vec<usize> = r.counts.iter().map(|c| c.0).collect();
         c.sort();
         let ok = r.sum.learners.iter().filter(|l| l.0 && l.1).count();
-        let json = std::fs::read_to_string(r.dir.join("summary.json")).unwrap_or_default();
-        let num = |k: &str| {
-            json.split(&format!("\"{k}\":"))
-                .nth(1)
-                .and_then(|t| t.split([',', '}']).next())
-                .and_then(|v| v.parse::<f32>().ok())
-                .unwrap_or(f32::NAN)
-        };
         let _ = writeln!(
             md,
             "| {} | {:.2} | {ok} / {} | {} | {} / {} / {} | {} ({} true, {} view-based) | {:.2} → {:.2} | {:.0} s |",
@@ -335,8 +372,8 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
             r.shown,
             r.counts[r.shown].0,
             r.counts[r.shown].1,
-            num("return_first_25"),
-            num("return_last_25"),
+            r.sum.returns.0,
+            r.sum.returns.1,
             r.sum.t_run
         );
     }
@@ -348,12 +385,20 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         "Table {table} (seconds per RL run):\n\n| | this run | paper |\n|---|---:|---:|\n| PCA | {:.1} | {pp} |\n| BPM | {:.1} | {pb} |\n| dynamics simulation and others | {:.1} | {ps} |\n| total | {:.1} | {pt} |\n",
         t.pca, t.bpm, t.sim_and_rest, t.total
     );
+    md.push_str(&table_i(scene, *n_pc, size, paper));
+    md
+}
+
+/// Table I as this run used it, and the settings that are not in it.
+fn table_i(scene: &Scene, n_pc: usize, size: Size, paper: &PaperTask) -> String {
+    let l = &scene.learning;
+    let mut md = String::new();
     let _ = writeln!(
         md,
         "Table I as used: N_hidden {}, N_PC {} (effective {}), N_pixel {}×{}, N_max {}, β {}, ρ {}, α_I {}, α_H {}, γ {}, σ_normal {}, σ_goal {}, C {}, r_goal {} (calibrated; paper {}), r_fail {}, t_max {}.\n",
         l.n_hidden,
         l.n_pc,
-        m.pca.n_pc,
+        n_pc,
         scene.camera.width,
         scene.camera.height,
         size.episodes.unwrap_or(l.n_max),
@@ -384,7 +429,7 @@ fn task(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool)
         l.momentum,
         l.rl_epochs
     );
-    Ok(md)
+    md
 }
 
 /// Runs the reproduction and writes `out/README.md`.
@@ -502,14 +547,6 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         let r = rl_and_score(&scene, scene_path, &sl, &demo_path, rl, size, seed, *algo, *comps, sub, &starts, stop)?;
         let mut c: Vec<usize> = r.counts.iter().map(|c| c.0).collect();
         c.sort();
-        let json = std::fs::read_to_string(r.dir.join("summary.json")).unwrap_or_default();
-        let num = |k: &str| {
-            json.split(&format!("\"{k}\":"))
-                .nth(1)
-                .and_then(|t| t.split([',', '}']).next())
-                .and_then(|v| v.parse::<f32>().ok())
-                .unwrap_or(f32::NAN)
-        };
         let _ = writeln!(
             md,
             "| {label} | {} | {:.2} | {} | {} / {} / {} | {} of {} | {:.2} → {:.2} | {:.0} s |",
@@ -521,8 +558,8 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
             c[c.len() - 1],
             c.iter().filter(|&&x| x >= 3 * sl_count.max(1)).count(),
             c.len(),
-            num("return_first_25"),
-            num("return_last_25"),
+            r.sum.returns.0,
+            r.sum.returns.1,
             t.elapsed().as_secs_f64()
         );
         crate::io::write_atomic(&dir.join("ablation.md"), md.as_bytes()).map_err(|e| e.to_string())?;

@@ -26,6 +26,8 @@ use std::path::Path;
 use vt_physics::CubeStart;
 use vt_policy::Policy;
 
+use serde::{Deserialize, Serialize};
+
 use crate::model::Model;
 use crate::plot::{Series, line_plot, save_rgb};
 use crate::rl::{EpisodeLog, Timing};
@@ -113,6 +115,91 @@ pub struct RlSummary {
     pub timing: Timing,
     /// Episodes each learner ran (fewer than N_max when `--until-success` stopped early).
     pub episodes_run: usize,
+    /// Mean return from the RL start over learners, first and last 25 episodes (the learning
+    /// curve's first and last point; NaN without episodes from the RL start).
+    pub returns: (f32, f32),
+}
+
+/// `summary.json`, field by field: written by [`write_summary`], read back by
+/// [`crate::shard::merge_rl`] (a shard's part) and by any other tool. `null` where a value does
+/// not exist (no eq. 17 without a success, no check of a stopped learner, a non-finite number).
+#[derive(Debug, Clone, Serialize, Deserialize)]
+pub struct SummaryFile {
+    /// Scene name.
+    pub scene: String,
+    /// `paper` or `vsil` with its components.
+    pub algo: String,
+    /// Learners written here.
+    pub learners: usize,
+    /// Episodes each learner ran.
+    pub episodes: usize,
+    /// N_max the run was set up for.
+    pub n_max: usize,
+    /// Run seed.
+    pub seed: u64,
+    /// Run success rate p.
+    pub p: f64,
+    /// Wall time per learner run T (s).
+    pub t_run_s: f64,
+    /// Wall time of the command (s).
+    pub wall_s: f64,
+    /// Eq. (17): T / p (s), for a full run with p > 0.
+    pub expected_time_to_success_s: Option<f64>,
+    /// The paper's eq. (17) figure (s).
+    pub paper_expected_s: u32,
+    /// Mean return from the RL start over learners, first 25 episodes.
+    pub return_first_25: Option<f32>,
+    /// The same, last 25 episodes.
+    pub return_last_25: Option<f32>,
+    /// Stage times per run (Tables II, III).
+    pub timing: TimingFile,
+    /// Per learner: run success (from the RL start and the demonstration's start).
+    pub success: Vec<bool>,
+    /// Per learner: the view-based goal from the RL start (null: stopped, not checked).
+    pub view_based_goal_from_rl_start: Vec<Option<bool>>,
+    /// Per learner: final cube-to-goal distance from the RL start (m).
+    pub final_distance_from_rl_start_m: Vec<Option<f32>>,
+    /// Global index of the first learner written here.
+    pub first_learner: usize,
+    /// Learners of the whole run.
+    pub learners_total: usize,
+    /// The shard (`I/N`), or null.
+    pub shard: Option<String>,
+    /// The RL start, `x,y,yaw`.
+    pub start: String,
+    /// Per learner: success by the true state from the RL start.
+    pub success_from_rl_start: Vec<bool>,
+    /// Per learner: success by the true state from the demonstration's start.
+    pub success_from_demo_start: Vec<bool>,
+    /// Per learner: why it stopped, or null.
+    pub stopped: Vec<Option<String>>,
+    /// The algorithm's settings (Markdown).
+    pub notes: String,
+}
+
+/// Stage times of `summary.json` (s per run).
+#[derive(Debug, Clone, Copy, Serialize, Deserialize)]
+pub struct TimingFile {
+    /// PCA projection.
+    pub pca_s: f64,
+    /// BPM.
+    pub bpm_s: f64,
+    /// Simulation, rendering and the rest.
+    pub sim_and_rest_s: f64,
+    /// Total.
+    pub total_s: f64,
+}
+
+impl From<Timing> for TimingFile {
+    fn from(t: Timing) -> Self {
+        TimingFile { pca_s: t.pca, bpm_s: t.bpm, sim_and_rest_s: t.sim_and_rest, total_s: t.total }
+    }
+}
+
+impl From<TimingFile> for Timing {
+    fn from(t: TimingFile) -> Self {
+        Timing { pca: t.pca_s, bpm: t.bpm_s, sim_and_rest: t.sim_and_rest_s, total: t.total_s }
+    }
 }
 
 /// Mean, 25th and 75th percentile over learners of each learner's return, per point of `xs`
@@ -323,34 +410,35 @@ pub fn write_summary(scene: &Scene, out: &Path, learners: &[LearnerLog], judged:
         ok.iter().filter(|o| **o).count(),
     );
     crate::io::write_atomic(&out.join("summary.md"), md.as_bytes()).map_err(|e| e.to_string())?;
-    let list = |v: Vec<String>| v.join(",");
-    let js = |s: &str| serde_json::to_string(s).expect("a string serializes");
-    let json = format!(
-        "{{\"scene\":\"{}\",\"algo\":\"{}\",\"learners\":{k},\"episodes\":{},\"n_max\":{},\"seed\":{},\"p\":{p},\"t_run_s\":{t_run},\"wall_s\":{},\"expected_time_to_success_s\":{},\"paper_expected_s\":28000,\"return_first_25\":{ret0},\"return_last_25\":{ret1},\"timing\":{{\"pca_s\":{},\"bpm_s\":{},\"sim_and_rest_s\":{},\"total_s\":{}}},\"success\":[{}],\"view_based_goal_from_rl_start\":[{}],\"final_distance_from_rl_start_m\":[{}],\"first_learner\":{first},\"learners_total\":{},\"shard\":{},\"start\":\"{},{},{}\",\"success_from_rl_start\":[{}],\"success_from_demo_start\":[{}],\"stopped\":[{}],\"notes\":{}}}\n",
-        scene.meta.name,
-        f.algo,
-        f.episodes,
-        f.n_max,
-        f.seed,
-        f.wall,
-        if expected.is_finite() { format!("{expected}") } else { "null".into() },
-        t.pca,
-        t.bpm,
-        t.sim_and_rest,
-        t.total,
-        list(ok.iter().map(|o| o.to_string()).collect()),
-        list(judged.iter().map(|j| j.rl_check.map_or("null".into(), |c| c.0.to_string())).collect()),
-        list(judged.iter().map(|j| j.rl_check.filter(|c| c.1.is_finite()).map_or("null".into(), |c| c.1.to_string())).collect()),
-        f.learners_total,
-        f.shard.map_or("null".into(), |s| format!("\"{s}\"")),
-        f.start.x,
-        f.start.y,
-        f.start.yaw,
-        list(judged.iter().map(|j| j.from_rl.to_string()).collect()),
-        list(judged.iter().map(|j| j.from_demo.to_string()).collect()),
-        list(judged.iter().map(|j| j.stopped.as_deref().map_or("null".into(), js)).collect()),
-        js(f.notes),
-    );
+    let finite = |v: f32| v.is_finite().then_some(v);
+    let file = SummaryFile {
+        scene: scene.meta.name.clone(),
+        algo: f.algo.clone(),
+        learners: k,
+        episodes: f.episodes,
+        n_max: f.n_max,
+        seed: f.seed,
+        p,
+        t_run_s: t_run,
+        wall_s: f.wall,
+        expected_time_to_success_s: expected.is_finite().then_some(expected),
+        paper_expected_s: 28_000,
+        return_first_25: finite(ret0),
+        return_last_25: finite(ret1),
+        timing: t.into(),
+        success: ok.clone(),
+        view_based_goal_from_rl_start: judged.iter().map(|j| j.rl_check.map(|c| c.0)).collect(),
+        final_distance_from_rl_start_m: judged.iter().map(|j| j.rl_check.and_then(|c| finite(c.1))).collect(),
+        first_learner: first,
+        learners_total: f.learners_total,
+        shard: f.shard.map(|s| s.to_string()),
+        start: format!("{},{},{}", f.start.x, f.start.y, f.start.yaw),
+        success_from_rl_start: judged.iter().map(|j| j.from_rl).collect(),
+        success_from_demo_start: judged.iter().map(|j| j.from_demo).collect(),
+        stopped: judged.iter().map(|j| j.stopped.clone()).collect(),
+        notes: f.notes.to_string(),
+    };
+    let json = serde_json::to_string(&file).map_err(|e| e.to_string())? + "\n";
     crate::io::write_atomic(&out.join("summary.json"), json.as_bytes()).map_err(|e| e.to_string())?;
     println!("{md}");
     Ok(RlSummary {
@@ -361,5 +449,6 @@ pub fn write_summary(scene: &Scene, out: &Path, learners: &[LearnerLog], judged:
         wall: f.wall,
         timing: t,
         episodes_run: f.episodes,
+        returns: (ret0, ret1),
     })
 }

@@ -30,7 +30,7 @@ use vt_physics::CubeStart;
 use crate::eval::{Cell, Grid};
 use crate::model::{Model, bytes_hash};
 use crate::rl::{EpisodeEnd, EpisodeLog, Timing};
-use crate::run_report::{Judged, LEARNER_CSV_HEADER, LearnerLog, RlSummary, RunFacts};
+use crate::run_report::{Judged, LEARNER_CSV_HEADER, LearnerLog, RlSummary, RunFacts, SummaryFile};
 use crate::scene::{Scene, SecondAxis};
 
 /// Shard `index` of `count` (0-based: `--shard 0/4` … `--shard 3/4`, as Slurm's
@@ -393,37 +393,6 @@ fn merge_eval(files: &[PathBuf], out: &Path) -> Result<String, String> {
     Ok(msg)
 }
 
-/// What an RL shard's `summary.json` says (the fields the merge reads).
-#[derive(Debug, Deserialize)]
-struct RlPart {
-    scene: String,
-    algo: String,
-    learners: usize,
-    episodes: usize,
-    n_max: usize,
-    seed: u64,
-    wall_s: f64,
-    timing: PartTiming,
-    first_learner: usize,
-    learners_total: usize,
-    shard: Option<String>,
-    start: String,
-    success_from_rl_start: Vec<bool>,
-    success_from_demo_start: Vec<bool>,
-    view_based_goal_from_rl_start: Vec<Option<bool>>,
-    final_distance_from_rl_start_m: Vec<Option<f32>>,
-    stopped: Vec<Option<String>>,
-    notes: String,
-}
-
-#[derive(Debug, Deserialize)]
-struct PartTiming {
-    pca_s: f64,
-    bpm_s: f64,
-    sim_and_rest_s: f64,
-    total_s: f64,
-}
-
 /// Reads `learner-K.csv` back: its episodes and their starts (the numbers read back to the
 /// same bits: Rust prints the shortest text that does).
 pub fn read_learner_csv(path: &Path) -> Result<(Vec<EpisodeLog>, Vec<CubeStart>), String> {
@@ -453,10 +422,10 @@ pub fn read_learner_csv(path: &Path) -> Result<(Vec<EpisodeLog>, Vec<CubeStart>)
     Ok((log, starts))
 }
 
-fn read_rl_part(dir: &Path) -> Result<(Shard, RlPart), String> {
+fn read_rl_part(dir: &Path) -> Result<(Shard, SummaryFile), String> {
     let p = dir.join("summary.json");
     let bytes = crate::io::read_bounded(&p, 64 << 20, "a run summary").map_err(|e| format!("{}: {e}", p.display()))?;
-    let part: RlPart = serde_json::from_slice(&bytes).map_err(|e| format!("{}: not the summary of an RL shard: {e}", p.display()))?;
+    let part: SummaryFile = serde_json::from_slice(&bytes).map_err(|e| format!("{}: not the summary of an RL shard: {e}", p.display()))?;
     let s = part.shard.as_deref().ok_or_else(|| {
         format!("{}: field `shard` is null: this run was not started with `rl --shard I/N`, so it is not a part of another", p.display())
     })?;
@@ -488,7 +457,7 @@ fn read_rl_part(dir: &Path) -> Result<(Shard, RlPart), String> {
 
 /// Merges RL shard folders into `out` (see the module docs).
 pub fn merge_rl(dirs: &[PathBuf], out: &Path) -> Result<RlSummary, String> {
-    let mut parts: BTreeMap<usize, (PathBuf, Shard, RlPart)> = BTreeMap::new();
+    let mut parts: BTreeMap<usize, (PathBuf, Shard, SummaryFile)> = BTreeMap::new();
     for d in dirs {
         if crate::io::same_file(d, out) {
             return Err(format!("merge --out {}: is the shard folder {}; merge into another folder", out.display(), d.display()));
@@ -555,12 +524,8 @@ pub fn merge_rl(dirs: &[PathBuf], out: &Path) -> Result<RlSummary, String> {
                 stopped: part.stopped[i].clone(),
             });
         }
-        let t = &part.timing;
         let r = s.learners(part.learners_total);
-        timings.push((
-            format!("{s} (learners {}..{}, {:.1} s)", r.start, r.end - 1, part.wall_s),
-            Timing { pca: t.pca_s, bpm: t.bpm_s, sim_and_rest: t.sim_and_rest_s, total: t.total_s },
-        ));
+        timings.push((format!("{s} (learners {}..{}, {:.1} s)", r.start, r.end - 1, part.wall_s), Timing::from(part.timing)));
     }
     let n = timings.len() as f64;
     let mean = timings.iter().fold(Timing::default(), |a, (_, t)| Timing {
