@@ -36,7 +36,12 @@
 //! advantages instead of ρ · TD_error; [`advantage_targets`]), `segments` (key-press
 //! stretches in exploration) and `handmask` (the goal check over the pixels the hand covers in
 //! neither view, [`vt_learning::masked`]; pushing's scene turns it on: with it pushing widens
-//! from 21 to 33–46 of 81 grid poses over 16 learners, README).
+//! from 21 to 33–46 of 81 grid poses over 16 learners, README) and `replay` (half the exploring
+//! episodes of slots 1.. replay the demonstration's key presses shifted by a blindly drawn
+//! number of x presses, [`replay_keys`]: a pick from a start the one-demonstration SL policy
+//! never picks from needs a whole new approach, descent and grasp, which eq. 6's noise around
+//! the policy does not find; a shifted replay is such a trajectory, and the view-based goal
+//! says which shifts found the cube, `examples/replay.rs`).
 //!
 //! Measured and rejected (docs/experiments.md): a σ_e floor for the region's slots, imitating
 //! each cell's closest non-goal episode, looser r_goal, whitened factor scores.
@@ -80,6 +85,8 @@ const STARTS: u64 = 5 << 40;
 const VIEWS: u64 = 6 << 40;
 const CHECK: u64 = 7 << 40;
 const SEGMENT: u64 = 8 << 40;
+const REPLAY: u64 = 9 << 40;
+const DISTILL: u64 = 10 << 40;
 
 /// [`Components::segments`]: the share of exploring episodes that get a [`Segment`], the range
 /// of its held key presses (either sign), its length in steps, and the latest step it starts
@@ -108,6 +115,70 @@ fn draw_segment(seed: u64, ep_index: u64, n_act: usize, t_max: usize) -> Option<
     let from = rng.random_range(0..((t_max as f32 * SEGMENT_LATEST_START) as usize).max(1));
     let len = rng.random_range(SEGMENT_STEPS.0..=SEGMENT_STEPS.1);
     Some(Segment { action, bias, from, to: from + len })
+}
+
+/// [`Components::replay`]: the share of exploring episodes that replay the demonstration, and
+/// the idle steps between the shift and the replay (the PD hand lags its x target by about a
+/// centimetre after four presses, measured with `examples/prefix.rs`; four idle steps let it
+/// arrive). Chosen, not tuned.
+pub const REPLAY_SHARE: f64 = 0.5;
+/// See [`REPLAY_SHARE`].
+pub const REPLAY_SETTLE: usize = 4;
+
+/// The key schedule of a replay shifted by `n` presses of the x key (see
+/// [`Components::replay`]): `|n|` presses of x (sign of n), [`REPLAY_SETTLE`] idle steps, then
+/// `demo`'s recorded key presses (rounded), in which the carry — the steps after the fingers
+/// first close that press +x or −x — loses its first `n` presses when n > 0 and gains `|n|`
+/// copies of its first press when n < 0, so the hand ends at the demonstration's final x. A
+/// demonstration without an x DOF, or without a carry, is replayed after the shift unchanged.
+/// Reads the demonstration's actions only (never its recorded cube poses); `increment` is the
+/// policy's per action (a demonstration records Δx, a key press is Δx / increment).
+pub fn replay_keys(demo: &Demo, increment: &[f32], n: i32) -> Vec<[f32; vt_core::N_DOF]> {
+    let a = demo.active.len();
+    let ix = demo.active.iter().position(|d| *d == vt_core::Dof::X);
+    let ia = demo.active.iter().position(|d| *d == vt_core::Dof::Alpha);
+    let mut keys: Vec<[f32; vt_core::N_DOF]> = Vec::with_capacity(demo.len() + n.unsigned_abs() as usize + REPLAY_SETTLE);
+    let Some(ix) = ix else {
+        return keys;
+    };
+    let mut press = [0.0; vt_core::N_DOF];
+    press[ix] = n.signum() as f32;
+    keys.extend(std::iter::repeat_n(press, n.unsigned_abs() as usize));
+    keys.extend(std::iter::repeat_n([0.0; vt_core::N_DOF], REPLAY_SETTLE));
+    let rec: Vec<[f32; vt_core::N_DOF]> = (0..demo.len())
+        .map(|t| {
+            let mut k = [0.0; vt_core::N_DOF];
+            for j in 0..a {
+                k[j] = (demo.actions[t * a + j] / increment[j]).round();
+            }
+            k
+        })
+        .collect();
+    let closed = ia.and_then(|ia| rec.iter().position(|k| k[ia] > 0.0));
+    let carry: Vec<usize> = match closed {
+        Some(c) => (c..rec.len()).filter(|&t| rec[t][ix] != 0.0).collect(),
+        None => Vec::new(),
+    };
+    let drop: Vec<usize> = if n > 0 { carry.iter().take(n as usize).copied().collect() } else { Vec::new() };
+    for (t, k) in rec.iter().enumerate() {
+        if n < 0 && carry.first() == Some(&t) {
+            keys.extend(std::iter::repeat_n(*k, n.unsigned_abs() as usize));
+        }
+        if !drop.contains(&t) {
+            keys.push(*k);
+        }
+    }
+    keys
+}
+
+/// Draws episode `ep_index`'s replay schedule (or none) from its own seed stream: the shift n
+/// uniform over ±`half` presses.
+fn draw_replay(seed: u64, ep_index: u64, demo: &Demo, increment: &[f32], half: i32) -> Option<Vec<[f32; vt_core::N_DOF]>> {
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, REPLAY + ep_index));
+    if !rng.random_bool(REPLAY_SHARE) {
+        return None;
+    }
+    Some(replay_keys(demo, increment, rng.random_range(-half..=half)))
 }
 
 /// Rounds between [`Components::select`]'s checks (200 episodes at 8 per round).
@@ -178,7 +249,30 @@ pub struct Components {
     /// threshold calibrated like r_goal ([`crate::calibrate::hand_masked_goal`],
     /// [`vt_learning::masked`]); eq. (14)'s reward is unchanged.
     pub handmask: bool,
+    /// Exploration by replaying the demonstration shifted along x: a share of the exploring
+    /// episodes (not slot 0, whose episodes are the learning curve's) press a key schedule
+    /// instead of eq. (6) — `n` presses of the x key (n drawn uniformly over the region's
+    /// half-width in increments, either sign, blind to where the cube is), a pause for the PD
+    /// to settle, then the demonstration's own key presses with its carry shortened or
+    /// lengthened by those `n` presses so the hand ends where the demonstration's did
+    /// ([`replay_keys`]). Whether a replay found the cube is the view-based goal's to say;
+    /// kept goal episodes teach their keys like any other (`sil`). Opt-in.
+    pub replay: bool,
+    /// At the end of the run, each learner's network is fitted afresh (new weights, as `train`
+    /// draws them) on the demonstrations' teaching signals and every goal episode it kept,
+    /// for [`DISTILL_PASSES`] row passes, like SL on several demonstrations. The per-round
+    /// retraining (a few BPM epochs on a mix of targets) moves a key policy across its rounding
+    /// threshold rather than fitting what the kept episodes show (docs/experiments.md,
+    /// seventh session); a full fit does what SL on as many demonstrations would. With
+    /// `select` the distilled weights are checked like any other. Opt-in.
+    pub distill: bool,
 }
+
+/// [`Components::distill`]: row passes (epochs × rows) of the final fit; about what `train`
+/// spends on nine demonstrations (3,000 epochs × ~900 rows), which gave pick-and-place 31 of
+/// 45 grid poses from scripted demonstrations at the nine grid columns (docs/experiments.md,
+/// tenth session). Epochs are clamped to 100..=sl_epochs.
+pub const DISTILL_PASSES: usize = 3_000_000;
 
 /// [`SilConfig::adv_step`]'s default.
 pub const ADV_STEP: f32 = 0.5;
@@ -199,6 +293,8 @@ impl Components {
         adv: false,
         segments: false,
         handmask: false,
+        replay: false,
+        distill: false,
     };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
@@ -221,6 +317,8 @@ impl Components {
             adv: false,
             segments: false,
             handmask: false,
+            replay: false,
+            distill: false,
         };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
@@ -236,9 +334,11 @@ impl Components {
                 "adv" => c.adv = true,
                 "segments" => c.segments = true,
                 "handmask" => c.handmask = true,
+                "replay" => c.replay = true,
+                "distill" => c.distill = true,
                 o => {
                     return Err(format!(
-                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, all, none"
+                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, replay, distill, all, none"
                     ));
                 }
             }
@@ -281,6 +381,12 @@ impl Components {
         }
         if self.handmask {
             v.push("handmask");
+        }
+        if self.replay {
+            v.push("replay");
+        }
+        if self.distill {
+            v.push("distill");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -620,7 +726,7 @@ pub fn cell_weights(cfg: &SilConfig, tries: &[(u32, u32)]) -> Vec<f64> {
 /// step at which it acted, input s_t, actor target the executed action a'_t (clamped to the
 /// actuator's ±1), critic target V(s_t) by eqs. (2)–(3) on the episode's rewards, V = 0 at the
 /// goal. `sign` = −1 turns it into the opposite of imitation (a broken variant for the tests).
-fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32) -> TrainSet {
+fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32, relabel: bool) -> TrainSet {
     let n = traj.rows.len();
     let mut set = TrainSet::new(n_in, a + 1);
     if n < 2 {
@@ -629,14 +735,38 @@ fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a:
     let rewards: Vec<f32> = traj.rows.iter().map(|r| r.reward).collect();
     let mut values = vec![0f32; n];
     demo_values(&rewards, gamma, &mut values);
+    // With `relabel` ([`Components::distill`]), a hesitation — an idle step (no key pressed)
+    // that opens the episode or follows another idle step, before its last press — teaches
+    // the next key press instead, as `train` does for several demonstrations
+    // ([`crate::learn::actor_targets`]): a replay's settling steps and the demonstration's
+    // opening wait show the same still view first with "wait" and then with "press".
+    // With `relabel` the targets are the keys pressed (a' rounded, as the hand executed it),
+    // not a' as drawn: a key policy fitted on fractions of a press near ±½ rounds either way.
+    let taken = |t: usize, j: usize| {
+        let v = traj.taken_actions[t * a + j].clamp(-1.0, 1.0);
+        if relabel { v.round() } else { v }
+    };
+    let mut teach: Vec<usize> = (0..n - 1).collect();
+    if relabel {
+        let idle = |t: usize| (0..a).all(|j| taken(t, j).round() == 0.0);
+        let mut next = None;
+        for t in (0..n - 1).rev() {
+            if !idle(t) {
+                next = Some(t);
+            } else if let Some(nx) = next
+                && (t == 0 || idle(t - 1))
+            {
+                teach[t] = nx;
+            }
+        }
+    }
     let mut tgt = vec![0f32; a + 1];
     // The last row is the goal observation, at which the agent no longer acted (its input is
     // stale): only rows 0..n−1 teach.
     for t in 0..n - 1 {
         for j in 0..a {
             let mean = traj.mean_actions[t * a + j];
-            let taken = traj.taken_actions[t * a + j].clamp(-1.0, 1.0);
-            tgt[j] = mean + sign * (taken - mean);
+            tgt[j] = mean + sign * (taken(teach[t], j) - mean);
         }
         tgt[a] = values[t] / value_scale;
         set.push(&traj.inputs[t * n_in..(t + 1) * n_in], &tgt);
@@ -673,6 +803,21 @@ pub fn run_sil(
         app.insert_resource(w);
     }
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
+    // `distill`'s fit treats the demonstrations like one of several (their waits relabelled, as
+    // `train` does then), since the kept episodes join them.
+    let distill_set = cfg.components.distill.then(|| {
+        let mut all = scene.clone();
+        all.learning.hesitations = crate::scene::Hesitations::All;
+        teaching_signals(&all, &model.pca, &model.policy, demos)
+    });
+    // `replay`: the first demonstration, and the region's half-width along x in presses.
+    let replay_demo = match (cfg.components.replay, demos.first(), model.policy.active.iter().position(|d| *d == vt_core::Dof::X)) {
+        (true, Some(d), Some(ix)) => {
+            let half = 0.5 * (cfg.region.x.1 - cfg.region.x.0) / model.policy.increment[ix];
+            Some((d, half.round() as i32))
+        }
+        _ => None,
+    };
     let l = scene.learning.clone();
     let params = crate::rl::target_params(scene, model);
     let select = cfg.components.select;
@@ -707,11 +852,16 @@ pub fn run_sil(
             let learner_seed = cfg.seed.wrapping_add((s / e) as u64);
             let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed, EXPLORE + ep_index));
             let segment = if cfg.components.segments { draw_segment(learner_seed, ep_index, lr.policy.n_act(), l.t_max) } else { None };
+            let replay = match (&replay_demo, s % e) {
+                (Some((d, half)), 1..) => draw_replay(learner_seed, ep_index, d, &lr.policy.increment, *half),
+                _ => None,
+            };
             Some(
                 Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng)
                     .with_period(l.episode_noise_period)
                     .with_keys(cfg.components.keys)
-                    .with_segment(segment),
+                    .with_segment(segment)
+                    .with_replay(replay),
             )
         });
         let clock0 = *app.world().resource::<StageClock>();
@@ -751,6 +901,17 @@ pub fn run_sil(
         }
         run.timing.add_round(pca, bpm, wall);
         run.rounds += 1;
+        if cfg.components.distill && run.rounds == total {
+            let t_fit = Instant::now();
+            let n_hidden = run.learners.first().map_or(0, |l| l.policy.net.n_hidden);
+            run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+                if learner.stopped.is_none() {
+                    let seed = derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL);
+                    distill_learner(learner, distill_set.as_ref().unwrap_or(&demo_set), n_hidden, l.sl_epochs, &hyper, seed);
+                }
+            });
+            run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
+        }
         if select && (run.rounds % cfg.check_every.max(1) == 0 || run.rounds == total) {
             let t_check = Instant::now();
             check_learners(&mut app, run, run.episodes_done());
@@ -863,6 +1024,28 @@ pub struct Update {
 /// 3. `epochs` of BPM over it, shuffled by `seed`; a non-finite or exploding loss stops the
 ///    learner.
 ///
+/// [`Components::distill`]: `learner`'s network fitted afresh (weights drawn as `train` draws
+/// them, from `seed`) on `demo_set` and every goal episode it kept, for [`DISTILL_PASSES`] row
+/// passes (epochs clamped to 100..=`sl_epochs`); its momentum starts anew.
+fn distill_learner(learner: &mut SilLearner, demo_set: &TrainSet, n_hidden: usize, sl_epochs: usize, u: &Update, seed: u64) {
+    let mut set = TrainSet::new(demo_set.n_in, demo_set.n_out);
+    set.extend(demo_set);
+    for k in learner.kept.iter().flatten() {
+        set.extend(&k.set);
+    }
+    let epochs = (DISTILL_PASSES / set.len().max(1)).clamp(100, sl_epochs.max(100));
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let mut net = vt_policy::Mlp::new(demo_set.n_in, n_hidden, demo_set.n_out, &mut rng);
+    let mut trainer = Trainer::new(&net);
+    let curve = trainer.train(&mut net, &set, epochs, u.learning_rate, u.momentum, &mut rng);
+    if !net.is_finite() || curve.last().is_some_and(|c| !c.is_finite() || *c > LOSS_LIMIT) {
+        learner.stopped = Some(format!("the final fit diverged (loss {:?})", curve.last()));
+        return;
+    }
+    learner.policy.net = net;
+    learner.trainer = trainer;
+}
+
 /// Reads only the episodes' rewards, ends, inputs and actions: nothing of the cube's pose.
 pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, demo_set: &TrainSet, eps: &[Finished], n: usize, seed: u64) {
     let (n_in, a) = (demo_set.n_in, demo_set.n_out - 1);
@@ -886,7 +1069,9 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
         }
         if cfg.components.self_imitation && goal {
             let kept = &mut learner.kept[c];
-            kept.push_back(Kept { set: goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign) });
+            kept.push_back(Kept {
+                set: goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign, cfg.components.distill && cfg.components.keys),
+            });
             while kept.len() > cfg.keep_per_cell.max(1) {
                 kept.pop_front();
             }

@@ -119,7 +119,15 @@ fn bandit(sign: f32) -> (f32, f32, f32) {
 
 #[test]
 fn components_parse_round_trips_and_names_what_is_wrong() {
-    for s in ["all", "none", "all,keys,select", "ac,adv", "all,segments", "curriculum,sil,ac,views,waypoint,keys,select,adv,segments"] {
+    for s in [
+        "all",
+        "none",
+        "all,keys,select",
+        "ac,adv",
+        "all,segments",
+        "all,keys,select,replay",
+        "curriculum,sil,ac,views,waypoint,keys,select,adv,segments,handmask,replay,distill",
+    ] {
         let c = Components::parse(s).unwrap();
         assert_eq!(Components::parse(&c.name()).unwrap(), c, "{s}");
     }
@@ -174,7 +182,8 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
 }
 
 /// Everything the learner decides (ends, kept episodes, curriculum, targets, and with
-/// `select` and `adv` the kept weights and the advantages, with `handmask` its goal check) is
+/// `select` and `adv` the kept weights and the advantages, with `handmask` its goal check, with
+/// `replay` its shifted replays, with `distill` its final fit) is
 /// view-based: the same run with the
 /// cube's true pose replaced by NaN in every recorded step gives the same weights, bit for bit,
 /// and the same logs.
@@ -183,13 +192,15 @@ fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
     let mut logs_by_segments = Vec::new();
-    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask").unwrap()] {
+    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill").unwrap()] {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
             c.components.select = extra.select;
             c.components.adv = extra.adv;
             c.components.segments = extra.segments;
             c.components.handmask = extra.handmask;
+            c.components.replay = extra.replay;
+            c.components.distill = extra.distill;
             c.check_starts.truncate(4);
             c
         };

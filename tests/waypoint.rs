@@ -44,3 +44,47 @@ fn the_waypoint_tells_a_pick_from_a_slide_by_the_views() {
     let (none, _) = play_with(&scene, &m, &[start], Some(&never));
     assert_ne!(none[0].status, EpisodeStatus::Goal);
 }
+
+/// `vsil --components replay` (`viewteach::sil::replay_keys`): a replay of the demonstration
+/// shifted by the right number of x presses picks from a start the SL policy fails from, and the
+/// view-based goal (after the waypoint) says so; the unshifted replay from there does not reach
+/// it. The schedule's x presses sum to the demonstration's, so the hand ends where it did.
+#[test]
+fn a_replay_shifted_toward_the_cube_picks_where_the_sl_policy_does_not() {
+    use bevy_ecs::prelude::*;
+    use rand::SeedableRng;
+    let scene = Scene::load("scenes/pick_place.toml").unwrap();
+    let start = scene_start(&scene);
+    let demo = scripted_demos(&scene, &[start]).remove(0);
+    let bytes = demo.to_bytes().unwrap();
+    let m = train_supervised(&scene, &[("demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
+    let w = viewteach::waypoint::from_demos(&scene, std::slice::from_ref(&demo)).unwrap();
+    let inc = &m.policy.increment;
+    let ix = m.policy.active.iter().position(|d| *d == vt_core::Dof::X).unwrap();
+    let x_sum = |k: &[[f32; vt_core::N_DOF]]| k.iter().map(|k| k[ix]).sum::<f32>();
+    let recorded = viewteach::sil::replay_keys(&demo, inc, 0);
+    for n in [-4, 3] {
+        let k = viewteach::sil::replay_keys(&demo, inc, n);
+        assert_eq!(x_sum(&k), x_sum(&recorded), "n = {n}: the hand ends at the demonstration's x");
+        assert!(k[..n.unsigned_abs() as usize].iter().all(|k| k[ix] == n.signum() as f32), "n = {n}: the shift comes first");
+    }
+    let off = CubeStart { x: start.x - 0.02, ..start };
+    let (sl, _) = play_with(&scene, &m, &[off], Some(&w));
+    assert!(!sl[0].success && sl[0].status != EpisodeStatus::Goal, "the SL policy now picks from −2 cm: re-pick the start");
+    // n = −4 presses = −2 cm; n = 0 is the demonstration as recorded.
+    let shifts = [-4, 0];
+    let mut app = viewteach::learn::build_agent_app(&scene, &m, vec![m.policy.clone()], &[off, off], &[0, 0]);
+    app.insert_resource(w);
+    let world = app.world_mut();
+    let agents: Vec<(Entity, u32)> =
+        world.query::<(Entity, &vt_core::Slot, &vt_policy::Agent)>().iter(world).map(|(e, s, _)| (e, s.0)).collect();
+    for (e, s) in agents {
+        let keys = viewteach::sil::replay_keys(&demo, inc, shifts[s as usize]);
+        let rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(0);
+        world.entity_mut(e).insert(vt_learning::explore::Exploration::start(0.0, 0.0, 3, rng).with_keys(true).with_replay(Some(keys)));
+    }
+    let r = viewteach::learn::run_episodes(&mut app, &scene);
+    assert_eq!(r[0].status, EpisodeStatus::Goal, "the shifted replay reaches the view-based goal");
+    assert!(r[0].success, "and picks: {} m off", r[0].final_distance);
+    assert!(r[1].status != EpisodeStatus::Goal && !r[1].success, "the unshifted replay misses the offset cube");
+}

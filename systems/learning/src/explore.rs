@@ -92,6 +92,9 @@ pub struct Exploration {
     /// A held key press added to one action over a stretch of the episode (not in the paper;
     /// see [`Exploration::with_segment`]).
     pub segment: Option<Segment>,
+    /// An opening key schedule that takes the place of eq. (6) for its steps (not in the paper;
+    /// see [`Exploration::with_replay`]).
+    pub replay: Option<Vec<[f32; N_DOF]>>,
 }
 
 /// Exploration in the space of key-press stretches (not in the paper): `bias` key presses added
@@ -117,7 +120,7 @@ impl Exploration {
         for r in r_e.iter_mut().take(n_act) {
             *r = gaussian(&mut rng, sigma_e);
         }
-        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0, taken: [0.0; N_DOF], keys: false, segment: None }
+        Exploration { sigma, sigma_e, r_e, rng, period: 0, steps: 0, taken: [0.0; N_DOF], keys: false, segment: None, replay: None }
     }
 
     /// R_e redrawn (with the same σ_e, from the same RNG) every `period` steps instead of once
@@ -145,10 +148,26 @@ impl Exploration {
         self
     }
 
+    /// A key schedule (per step, in the policy's action order) that the hand presses for the
+    /// episode's first steps in place of eq. (6)'s a + R_t + R_e; after it, eq. (6) as usual.
+    /// `taken` is the scheduled key, so the trajectory (and self-imitation of a goal episode)
+    /// keeps what was pressed. Not in the paper (`vsil --components replay`). A schedule step
+    /// draws nothing from the episode's RNG.
+    pub fn with_replay(mut self, replay: Option<Vec<[f32; N_DOF]>>) -> Self {
+        self.replay = replay;
+        self
+    }
+
     /// Eq. (6): a' = a + R_t + R_e for the first `a.len()` actions, drawing R_t now (and R_e
     /// anew at each multiple of a non-zero `period`), plus the [`Segment`]'s held key while
     /// the step is inside it.
     pub fn perturb(&mut self, a: &[f32], out: &mut [f32]) {
+        if let Some(keys) = self.replay.as_ref().and_then(|r| r.get(self.steps)) {
+            out[..a.len()].copy_from_slice(&keys[..a.len()]);
+            self.taken[..a.len()].copy_from_slice(&keys[..a.len()]);
+            self.steps += 1;
+            return;
+        }
         if self.period > 0 && self.steps > 0 && self.steps.is_multiple_of(self.period) {
             for r in self.r_e.iter_mut().take(a.len()) {
                 *r = gaussian(&mut self.rng, self.sigma_e);
@@ -227,6 +246,25 @@ mod tests {
                 assert_eq!(b[j], want, "step {t}, action {j}");
             }
             assert_eq!(held.taken[..3], b[..], "eq. 11 sees the executed a'");
+        }
+    }
+
+    #[test]
+    fn a_replay_presses_its_schedule_then_eq_6_continues_with_the_draws_it_would_have_made() {
+        let sched = vec![[1.0, 0.0, 0.0, 0.0, 0.0], [0.0, -1.0, 0.0, 0.0, 0.0]];
+        let mut plain = Exploration::start(0.1, 0.05, 3, Xoshiro256PlusPlus::seed_from_u64(4));
+        let mut rep = Exploration::start(0.1, 0.05, 3, Xoshiro256PlusPlus::seed_from_u64(4)).with_replay(Some(sched.clone()));
+        let (mut a, mut b) = ([0f32; 3], [0f32; 3]);
+        for (t, k) in sched.iter().enumerate() {
+            rep.perturb(&[0.3, 0.3, 0.3], &mut b);
+            assert_eq!(b[..], k[..3], "step {t}: the scheduled key, not a + R_t + R_e");
+            assert_eq!(rep.taken[..3], k[..3], "step {t}: the trajectory keeps what was pressed");
+        }
+        // After the schedule: eq. (6) from an RNG the schedule did not touch.
+        for t in 0..5 {
+            plain.perturb(&[0.3, 0.3, 0.3], &mut a);
+            rep.perturb(&[0.3, 0.3, 0.3], &mut b);
+            assert_eq!(a, b, "step {t} after the schedule");
         }
     }
 
