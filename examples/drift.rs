@@ -18,7 +18,6 @@ use viewteach::model::Model;
 use viewteach::scene::Scene;
 use vt_learning::explore::Exploration;
 use vt_physics::CubeStart;
-use vt_policy::Agent;
 
 fn main() -> Result<(), String> {
     let a: Vec<String> = std::env::args().collect();
@@ -65,16 +64,12 @@ fn main() -> Result<(), String> {
         let d = viewteach::demo::Demo::load(std::path::Path::new(path)).map_err(|e| format!("{path}: {e}"))?;
         app.insert_resource(viewteach::calibrate::hand_masked_goal(&scene, &d));
     }
-    {
-        let world = app.world_mut();
-        let agents: Vec<(Entity, u32)> = world.query::<(Entity, &vt_core::Slot, &Agent)>().iter(world).map(|(e, s, _)| (e, s.0)).collect();
-        for (e, s) in agents {
-            // σ = σ_e = 0: no random draws; R_e is set by hand.
-            let mut ex = Exploration::start(0.0, 0.0, 3, Xoshiro256PlusPlus::seed_from_u64(0));
-            ex.r_e[..3].copy_from_slice(&combos[s as usize]);
-            world.entity_mut(e).insert(ex);
-        }
-    }
+    viewteach::learn::explore_with(&mut app, |s| {
+        // σ = σ_e = 0: no random draws; R_e is set by hand.
+        let mut ex = Exploration::start(0.0, 0.0, 3, Xoshiro256PlusPlus::seed_from_u64(0));
+        ex.r_e[..3].copy_from_slice(&combos[s]);
+        ex
+    });
     let mut step = 0usize;
     while !viewteach::learn::all_done(&mut app) {
         let world = app.world_mut();

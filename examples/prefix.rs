@@ -21,7 +21,6 @@ use viewteach::model::Model;
 use viewteach::scene::Scene;
 use vt_learning::explore::Exploration;
 use vt_physics::CubeStart;
-use vt_policy::Agent;
 
 /// One opening: key vector (in the policy's active DOFs) held for a number of steps, twice.
 #[derive(Clone, Copy, Debug)]
@@ -53,14 +52,7 @@ fn main() -> Result<(), String> {
     let start = CubeStart { x: xy[0], y: xy[1], yaw: 0.0 };
     let starts = vec![start; plans.len()];
     let mut app = build_agent_app(&scene, &model, vec![model.policy.clone()], &starts, &vec![0; plans.len()]);
-    {
-        let world = app.world_mut();
-        let agents: Vec<(Entity, u32)> = world.query::<(Entity, &vt_core::Slot, &Agent)>().iter(world).map(|(e, s, _)| (e, s.0)).collect();
-        for (e, _) in agents {
-            let ex = Exploration::start(0.0, 0.0, 3, Xoshiro256PlusPlus::seed_from_u64(0)).with_keys(true);
-            world.entity_mut(e).insert(ex);
-        }
-    }
+    viewteach::learn::explore_with(&mut app, |_| Exploration::start(0.0, 0.0, 3, Xoshiro256PlusPlus::seed_from_u64(0)).with_keys(true));
     let mut step = 0usize;
     while !viewteach::learn::all_done(&mut app) {
         let world = app.world_mut();

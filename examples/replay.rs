@@ -9,7 +9,6 @@
 //!
 //! All starts × shifts run as episodes of one world (σ = σ_e = 0). Prints per start the shifts
 //! that reach the view-based goal and those that succeed.
-use bevy_ecs::prelude::*;
 use rand::SeedableRng;
 use rand::rngs::Xoshiro256PlusPlus;
 use viewteach::learn::{build_agent_app, run_episodes};
@@ -17,7 +16,6 @@ use viewteach::model::Model;
 use viewteach::scene::Scene;
 use vt_learning::explore::Exploration;
 use vt_physics::CubeStart;
-use vt_policy::Agent;
 
 fn main() -> Result<(), String> {
     let a: Vec<String> = std::env::args().collect();
@@ -43,17 +41,10 @@ fn main() -> Result<(), String> {
     if let Some(w) = viewteach::waypoint::from_demos(&scene, std::slice::from_ref(&demo)) {
         app.insert_resource(w);
     }
-    {
-        let world = app.world_mut();
-        let agents: Vec<(Entity, u32)> = world.query::<(Entity, &vt_core::Slot, &Agent)>().iter(world).map(|(e, s, _)| (e, s.0)).collect();
-        for (e, s) in agents {
-            let keys = viewteach::sil::replay_keys(&demo, &model.policy.increment, plans[s as usize].1);
-            let ex = Exploration::start(0.0, 0.0, model.policy.n_act(), Xoshiro256PlusPlus::seed_from_u64(0))
-                .with_keys(true)
-                .with_replay(Some(keys));
-            world.entity_mut(e).insert(ex);
-        }
-    }
+    viewteach::learn::explore_with(&mut app, |s| {
+        let keys = viewteach::sil::replay_keys(&demo, &model.policy.increment, plans[s].1);
+        Exploration::start(0.0, 0.0, model.policy.n_act(), Xoshiro256PlusPlus::seed_from_u64(0)).with_keys(true).with_replay(Some(keys))
+    });
     let reps = run_episodes(&mut app, &scene);
     if let Some(i) = std::env::var("TRACE").ok().and_then(|v| v.parse::<usize>().ok()) {
         let keys = viewteach::sil::replay_keys(&demo, &model.policy.increment, plans[i].1);

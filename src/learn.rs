@@ -351,6 +351,17 @@ pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, star
     app
 }
 
+/// Gives every agent of an agent world the exploration `f(slot)`: for probes and tests that
+/// drive exploration by hand (the RL loops set it per episode with [`crate::rl::reset_slots`]).
+pub fn explore_with(app: &mut App, mut f: impl FnMut(usize) -> vt_learning::explore::Exploration) {
+    let world = app.world_mut();
+    let agents: Vec<(Entity, usize)> =
+        world.query_filtered::<(Entity, &Slot), With<Agent>>().iter(world).map(|(e, s)| (e, s.index())).collect();
+    for (e, s) in agents {
+        world.entity_mut(e).insert(f(s));
+    }
+}
+
 /// Whether every agent's episode has ended.
 pub fn all_done(app: &mut App) -> bool {
     let world = app.world_mut();

@@ -51,7 +51,6 @@ fn the_waypoint_tells_a_pick_from_a_slide_by_the_views() {
 /// it. The schedule's x presses sum to the demonstration's, so the hand ends where it did.
 #[test]
 fn a_replay_shifted_toward_the_cube_picks_where_the_sl_policy_does_not() {
-    use bevy_ecs::prelude::*;
     use rand::SeedableRng;
     let scene = Scene::load("scenes/pick_place.toml").unwrap();
     let start = scene_start(&scene);
@@ -75,14 +74,11 @@ fn a_replay_shifted_toward_the_cube_picks_where_the_sl_policy_does_not() {
     let shifts = [-4, 0];
     let mut app = viewteach::learn::build_agent_app(&scene, &m, vec![m.policy.clone()], &[off, off], &[0, 0]);
     app.insert_resource(w);
-    let world = app.world_mut();
-    let agents: Vec<(Entity, u32)> =
-        world.query::<(Entity, &vt_core::Slot, &vt_policy::Agent)>().iter(world).map(|(e, s, _)| (e, s.0)).collect();
-    for (e, s) in agents {
-        let keys = viewteach::sil::replay_keys(&demo, inc, shifts[s as usize]);
+    viewteach::learn::explore_with(&mut app, |s| {
+        let keys = viewteach::sil::replay_keys(&demo, inc, shifts[s]);
         let rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(0);
-        world.entity_mut(e).insert(vt_learning::explore::Exploration::start(0.0, 0.0, 3, rng).with_keys(true).with_replay(Some(keys)));
-    }
+        vt_learning::explore::Exploration::start(0.0, 0.0, 3, rng).with_keys(true).with_replay(Some(keys))
+    });
     let r = viewteach::learn::run_episodes(&mut app, &scene);
     assert_eq!(r[0].status, EpisodeStatus::Goal, "the shifted replay reaches the view-based goal");
     assert!(r[0].success, "and picks: {} m off", r[0].final_distance);
