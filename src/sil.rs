@@ -803,21 +803,8 @@ pub fn run_sil(
         app.insert_resource(w);
     }
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
-    // `distill`'s fit treats the demonstrations like one of several (their waits relabelled, as
-    // `train` does then), since the kept episodes join them.
-    let distill_set = cfg.components.distill.then(|| {
-        let mut all = scene.clone();
-        all.learning.hesitations = crate::scene::Hesitations::All;
-        teaching_signals(&all, &model.pca, &model.policy, demos)
-    });
-    // `replay`: the first demonstration, and the region's half-width along x in presses.
-    let replay_demo = match (cfg.components.replay, demos.first(), model.policy.active.iter().position(|d| *d == vt_core::Dof::X)) {
-        (true, Some(d), Some(ix)) => {
-            let half = 0.5 * (cfg.region.x.1 - cfg.region.x.0) / model.policy.increment[ix];
-            Some((d, half.round() as i32))
-        }
-        _ => None,
-    };
+    let distill_set = cfg.components.distill.then(|| distill_signals(scene, model, demos));
+    let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
     let l = scene.learning.clone();
     let params = crate::rl::target_params(scene, model);
     let select = cfg.components.select;
@@ -844,25 +831,10 @@ pub fn run_sil(
             if lr.stopped.is_some() || s % e >= live {
                 return None;
             }
-            let prev = lr.r_max_prev[cells[s]];
-            let ep_index = (n * e + s % e) as u64;
-            let sigma = step_sigma(prev, l.r_goal, l.sigma_normal, l.sigma_goal);
-            let sigma_e = episode_sigma(prev, l.r_goal, l.c, n * e + s % e, cfg.episodes, cfg.schedule);
-            sig[s] = (sigma, sigma_e);
-            let learner_seed = cfg.seed.wrapping_add((s / e) as u64);
-            let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed, EXPLORE + ep_index));
-            let segment = if cfg.components.segments { draw_segment(learner_seed, ep_index, lr.policy.n_act(), l.t_max) } else { None };
-            let replay = match (&replay_demo, s % e) {
-                (Some((d, half)), 1..) => draw_replay(learner_seed, ep_index, d, &lr.policy.increment, *half),
-                _ => None,
-            };
-            Some(
-                Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng)
-                    .with_period(l.episode_noise_period)
-                    .with_keys(cfg.components.keys)
-                    .with_segment(segment)
-                    .with_replay(replay),
-            )
+            let replay = replay_demo.filter(|_| s % e > 0);
+            let ex = episode_exploration(&cfg, &l, lr, lr.r_max_prev[cells[s]], s / e, n * e + s % e, replay);
+            sig[s] = (ex.sigma, ex.sigma_e);
+            Some(ex)
         });
         let clock0 = *app.world().resource::<StageClock>();
         while !crate::learn::all_done(&mut app) {
@@ -870,15 +842,7 @@ pub fn run_sil(
         }
         let clock = *app.world().resource::<StageClock>();
         let pca = clock.project - clock0.project;
-        let world = app.world_mut();
-        let mut eps: Vec<(usize, Episode, Trajectory)> =
-            world.query::<(&Slot, &Episode, &Trajectory)>().iter(world).map(|(s, ep, t)| (s.index(), ep.clone(), t.clone())).collect();
-        eps.sort_by_key(|x| x.0);
-        if cfg.blind_true_state {
-            for (_, _, t) in &mut eps {
-                t.rows.iter_mut().for_each(|r| r.cube = [f32::NAN; 3]);
-            }
-        }
+        let eps = finished_episodes(&mut app, cfg.blind_true_state);
         let t_bpm = Instant::now();
         let hyper = Update { params, gamma: l.gamma, learning_rate: l.learning_rate, momentum: l.momentum, sign, r_goal: l.r_goal };
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
@@ -901,14 +865,10 @@ pub fn run_sil(
         }
         run.timing.add_round(pca, bpm, wall);
         run.rounds += 1;
-        if cfg.components.distill && run.rounds == total {
+        if let Some(set) = distill_set.as_ref().filter(|_| run.rounds == total) {
             let t_fit = Instant::now();
-            let n_hidden = run.learners.first().map_or(0, |l| l.policy.net.n_hidden);
             run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-                if learner.stopped.is_none() {
-                    let seed = derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL);
-                    distill_learner(learner, distill_set.as_ref().unwrap_or(&demo_set), n_hidden, l.sl_epochs, &hyper, seed);
-                }
+                distill_learner(learner, set, l.sl_epochs, &hyper, derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL));
             });
             run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
         }
@@ -927,6 +887,47 @@ pub fn run_sil(
         }
     }
     Ok(true)
+}
+
+/// The exploration of one episode (eqs. 6–10, 15–16 per start cell, with the opt-in
+/// `segments` and `replay`): `prev` the r_max of the learner's last episode from the same cell,
+/// `ep_index` the learner's episode index; its seed streams are the learner's.
+fn episode_exploration(
+    cfg: &SilConfig,
+    l: &crate::scene::LearningConfig,
+    lr: &SilLearner,
+    prev: f32,
+    learner: usize,
+    ep_index: usize,
+    replay: Option<(&Demo, i32)>,
+) -> Exploration {
+    let sigma = step_sigma(prev, l.r_goal, l.sigma_normal, l.sigma_goal);
+    let sigma_e = episode_sigma(prev, l.r_goal, l.c, ep_index, cfg.episodes, cfg.schedule);
+    let learner_seed = cfg.seed.wrapping_add(learner as u64);
+    let ep = ep_index as u64;
+    let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed, EXPLORE + ep));
+    let segment = if cfg.components.segments { draw_segment(learner_seed, ep, lr.policy.n_act(), l.t_max) } else { None };
+    let replay = replay.and_then(|(d, half)| draw_replay(learner_seed, ep, d, &lr.policy.increment, half));
+    Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng)
+        .with_period(l.episode_noise_period)
+        .with_keys(cfg.components.keys)
+        .with_segment(segment)
+        .with_replay(replay)
+}
+
+/// The ended episodes of a round by slot; with `blind` the cube's true pose is replaced by NaN
+/// in every recorded step ([`SilConfig::blind_true_state`]).
+fn finished_episodes(app: &mut bevy_app::App, blind: bool) -> Vec<(usize, Episode, Trajectory)> {
+    let world = app.world_mut();
+    let mut eps: Vec<(usize, Episode, Trajectory)> =
+        world.query::<(&Slot, &Episode, &Trajectory)>().iter(world).map(|(s, ep, t)| (s.index(), ep.clone(), t.clone())).collect();
+    eps.sort_by_key(|x| x.0);
+    if blind {
+        for (_, _, t) in &mut eps {
+            t.rows.iter_mut().for_each(|r| r.cube = [f32::NAN; 3]);
+        }
+    }
+    eps
 }
 
 /// [`Components::select`]'s check, in the learners' own world: every learner's noise-free
@@ -1024,10 +1025,30 @@ pub struct Update {
 /// 3. `epochs` of BPM over it, shuffled by `seed`; a non-finite or exploding loss stops the
 ///    learner.
 ///
+/// [`Components::distill`]'s teaching signals of the demonstrations: like one of several
+/// (their waits relabelled, as `train` does then), since the kept episodes join them.
+fn distill_signals(scene: &Scene, model: &Model, demos: &[Demo]) -> TrainSet {
+    let mut all = scene.clone();
+    all.learning.hesitations = crate::scene::Hesitations::All;
+    teaching_signals(&all, &model.pca, &model.policy, demos)
+}
+
+/// [`Components::replay`]'s demonstration (the first) and the region's half-width along x in
+/// key presses; None without a demonstration or an x DOF.
+fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Option<(&'a Demo, i32)> {
+    let ix = model.policy.active.iter().position(|d| *d == vt_core::Dof::X)?;
+    let half = 0.5 * (cfg.region.x.1 - cfg.region.x.0) / model.policy.increment[ix];
+    Some((demos.first()?, half.round() as i32))
+}
+
 /// [`Components::distill`]: `learner`'s network fitted afresh (weights drawn as `train` draws
 /// them, from `seed`) on `demo_set` and every goal episode it kept, for [`DISTILL_PASSES`] row
 /// passes (epochs clamped to 100..=`sl_epochs`); its momentum starts anew.
-fn distill_learner(learner: &mut SilLearner, demo_set: &TrainSet, n_hidden: usize, sl_epochs: usize, u: &Update, seed: u64) {
+fn distill_learner(learner: &mut SilLearner, demo_set: &TrainSet, sl_epochs: usize, u: &Update, seed: u64) {
+    if learner.stopped.is_some() {
+        return;
+    }
+    let n_hidden = learner.policy.net.n_hidden;
     let mut set = TrainSet::new(demo_set.n_in, demo_set.n_out);
     set.extend(demo_set);
     for k in learner.kept.iter().flatten() {
