@@ -582,7 +582,13 @@ pub fn rl_cmd(a: &RlArgs, stop: &std::sync::atomic::AtomicBool) -> Result<RlSumm
     let results: Vec<crate::run_report::LearnerResult> = run
         .learners
         .iter()
-        .map(|l| crate::run_report::LearnerResult { policy: &l.policy, log: &l.log, starts: None, stopped: l.stopped.clone() })
+        .map(|l| crate::run_report::LearnerResult {
+            policy: &l.policy,
+            distilled: None,
+            log: &l.log,
+            starts: None,
+            stopped: l.stopped.clone(),
+        })
         .collect();
     let notes = format!(
         "The paper's view-based actor-critic (eqs. 4–16), eq. 16 {:?}{}.",
@@ -756,10 +762,21 @@ fn vsil_cmd(
         m
     };
     let slots = cfg.learners * cfg.per_round;
-    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 8 * 1024 * 1024;
+    // `distill` keeps every kept goal episode's frames (up to `keep_per_cell` per cell, t_max
+    // + 1 frames each) and its PCA fit holds up to DISTILL_PCA_IMAGES f64 images; every slot
+    // records its episode's frames.
+    let px = scene.camera.pixels() as u64;
+    let (frames, fits) = if cfg.components.distill {
+        let episode = (scene.learning.t_max as u64 + 1) * px;
+        let kept = (cfg.keep_per_cell * cfg.cells() + cfg.per_round) as u64 * episode;
+        (kept, rayon::current_num_threads() as u64 * crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8)
+    } else {
+        (0, 0)
+    };
+    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 8 * 1024 * 1024 + frames;
     crate::limits::check(
         &format!("{} learners × {} episodes per round", cfg.learners, cfg.per_round),
-        crate::limits::world_bytes(scene, slots, true) + cfg.learners as u64 * per_learner,
+        crate::limits::world_bytes(scene, slots, true) + cfg.learners as u64 * per_learner + fits,
         "use fewer --learners or a smaller --per-round",
     )?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
@@ -807,7 +824,13 @@ fn vsil_cmd(
     let results: Vec<crate::run_report::LearnerResult> = run
         .learners
         .iter()
-        .map(|l| crate::run_report::LearnerResult { policy: &l.policy, log: &l.log, starts: Some(&l.starts), stopped: l.stopped.clone() })
+        .map(|l| crate::run_report::LearnerResult {
+            policy: &l.policy,
+            distilled: l.distilled.as_ref(),
+            log: &l.log,
+            starts: Some(&l.starts),
+            stopped: l.stopped.clone(),
+        })
         .collect();
     let notes = vsil_notes(&cfg, views_s, waypoint.as_ref());
     if cfg.components.select {
@@ -902,7 +925,7 @@ fn vsil_start_model(scene: &Scene, m: &Model, demos: &[Demo], cfg: &crate::sil::
 fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
     let g = cfg.region;
     format!(
-        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}{}",
+        "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}{}{}",
         cfg.components.name(),
         cfg.per_round,
         g.x.0,
@@ -937,7 +960,16 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
             ),
             None => String::new(),
         },
-        if cfg.components.select { select_note(cfg) } else { String::new() }
+        if cfg.components.select { select_note(cfg) } else { String::new() },
+        if cfg.components.distill {
+            format!(
+                " Distill: after the last round each learner's PCA basis and network were fitted afresh, as `train` fits several demonstrations, on the demonstrations and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, the scene's SL epochs of BPM); that network is the learner's result{}.",
+                crate::sil::DISTILL_PCA_IMAGES,
+                if cfg.components.select { ", whatever the checks preferred" } else { "" }
+            )
+        } else {
+            String::new()
+        }
     )
 }
 
@@ -958,6 +990,11 @@ fn select_lines(run: &crate::sil::SilRun, first: usize) -> Vec<String> {
         .iter()
         .enumerate()
         .map(|(k, l)| match &l.best {
+            Some(_) if l.distilled.is_some() => format!(
+                "select: learner {}'s checks {} (its result is the distilled network, not the best checked weights)",
+                first + k,
+                l.checks.iter().map(|s| s.goals.to_string()).collect::<Vec<_>>().join("→")
+            ),
             Some((_, b)) => format!(
                 "select: learner {} kept the weights after episode {} ({}/{n} view-based goals, mean return {:.2}); checks {}",
                 first + k,

@@ -46,15 +46,17 @@ pub fn demo_rewards(scene: &Scene, demo: &Demo) -> Vec<(f32, f32, f32)> {
         .collect()
 }
 
-/// Teaching signals of §V from demonstrations: inputs s_t = [w_t, a_{t−1}], actor targets
+/// Teaching signals of §V from demonstrations: inputs s_t = [w_t, a_{t−1}] (and the hand's
+/// DOFs x_t with [`Policy::hand_inputs`]), actor targets
 /// a_t (the recorded Δx), critic targets V(s_t) of eqs. (2)–(3).
 pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &[Demo]) -> TrainSet {
     let k = pca.n_pc;
     let a = policy.n_act();
-    let mut set = TrainSet::new(k + a, a + 1);
+    let n_in = policy.net.n_in;
+    let mut set = TrainSet::new(n_in, a + 1);
     let mut scratch = pca.scratch(1);
     let mut w = vec![0f32; k];
-    let mut x = vec![0f32; k + a];
+    let mut x = vec![0f32; n_in];
     let mut tgt = vec![0f32; a + 1];
     for d in demos {
         let rewards: Vec<f32> = demo_rewards(scene, d).iter().map(|r| r.0).collect();
@@ -64,7 +66,7 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         for t in 0..d.len() {
             pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
             let prev = if t > 0 { d.action_full(t - 1) } else { [0f32; N_DOF] };
-            policy.input(&w, &prev, &mut x);
+            policy.input(&w, &prev, &d.dof_at(t), &mut x);
             policy.to_norm(&actions[t], &mut tgt[..a]);
             tgt[a] = values[t] / policy.value_scale;
             set.push(&x, &tgt);
@@ -137,39 +139,21 @@ pub fn train_supervised(
     if demos.is_empty() {
         return Err("no demonstrations given".into());
     }
-    let np = scene.camera.pixels();
     let mut images = Vec::new();
     for (_, d, _) in demos {
         images.extend_from_slice(&d.images);
     }
-    let n = images.len() / np;
-    let fit = vt_pca::fit(&images, n, np, scene.learning.n_pc).map_err(|e| e.to_string())?;
-    let mut pca = fit.model;
-    pca.set_precision(scene.learning.pca_precision)?;
-    let l = &scene.learning;
-    let active = scene.physics.hand.active.clone();
-    let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, streams::INIT));
-    let net = Mlp::new(pca.n_pc + active.len(), l.n_hidden, active.len() + 1, &mut rng);
-    let mut policy =
-        Policy { net, active, increment, score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(), value_scale: l.r_fail.abs().max(1e-3) };
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
-    let set = teaching_signals(scene, &pca, &policy, &plain);
-    let mut trainer = Trainer::new(&policy.net);
-    let mut srng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(seed, streams::SL_SHUFFLE));
-    let mut curve = Vec::with_capacity(l.sl_epochs);
-    for e in 0..l.sl_epochs {
-        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
-        let loss = c.first().copied().unwrap_or(f32::NAN);
-        curve.push(loss);
+    let l = &scene.learning;
+    let seeds = (derive_seed(seed, streams::INIT), derive_seed(seed, streams::SL_SHUFFLE));
+    let fit = fit_supervised(scene, &plain, &images, seeds, l.sl_epochs, |e, loss| {
         progress(e, loss);
         if crate::app::stop_requested() {
             return Err(format!("interrupted at epoch {e} of {}: no model written (earlier files are untouched)", l.sl_epochs));
         }
-        if !loss.is_finite() || !policy.net.is_finite() {
-            return Err(format!("training diverged at epoch {e} (loss {loss}); lower learning.learning_rate"));
-        }
-    }
+        Ok(())
+    })?;
+    let (pca, policy, curve) = (fit.pca, fit.policy, fit.loss_curve);
     let first = &demos[0].1;
     let last = first.len() - 1;
     let g = first.dof_at(last);
@@ -193,7 +177,60 @@ pub fn train_supervised(
     };
     let mut model = model;
     model.r_goal = Some(model_r_goal(scene, &model, &plain));
-    Ok(Trained { model, pca_warning: fit.warning })
+    Ok(Trained { model, pca_warning: fit.pca_warning })
+}
+
+/// A PCA basis and a network fitted to demonstrations by [`fit_supervised`].
+pub struct Supervised {
+    /// Eq. (1)'s basis.
+    pub pca: PcaModel,
+    /// The network trained on the teaching signals in that basis.
+    pub policy: Policy,
+    /// BPM loss per epoch.
+    pub loss_curve: Vec<f32>,
+    /// Set when fewer principal components than N_PC exist.
+    pub pca_warning: Option<String>,
+}
+
+/// §V's supervised fit: PCA (eq. 1) on `images`, a network drawn from `seeds.0`, and `epochs`
+/// of BPM on the teaching signals of `demos` (eqs. 2–3) shuffled from `seeds.1`, one epoch at a
+/// time; `progress(epoch, loss)` after each may stop it with an error. `train` fits on its
+/// demonstrations' images; `vsil --components distill` on the demonstrations and the goal
+/// episodes a learner kept.
+pub fn fit_supervised(
+    scene: &Scene,
+    demos: &[Demo],
+    images: &[u8],
+    seeds: (u64, u64),
+    epochs: usize,
+    mut progress: impl FnMut(usize, f32) -> Result<(), String>,
+) -> Result<Supervised, String> {
+    let np = scene.camera.pixels();
+    let fit = vt_pca::fit(images, images.len() / np, np, scene.learning.n_pc).map_err(|e| e.to_string())?;
+    let mut pca = fit.model;
+    pca.set_precision(scene.learning.pca_precision)?;
+    let l = &scene.learning;
+    let active = scene.physics.hand.active.clone();
+    let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds.0);
+    let hand_inputs = l.hand_inputs;
+    let net = Mlp::new(pca.n_pc + Policy::n_extra(active.len(), hand_inputs), l.n_hidden, active.len() + 1, &mut rng);
+    let score_scale = 1.0 / pca.eigenvalues[0].max(1e-12).sqrt();
+    let mut policy = Policy { net, active, increment, score_scale, value_scale: l.r_fail.abs().max(1e-3), hand_inputs };
+    let set = teaching_signals(scene, &pca, &policy, demos);
+    let mut trainer = Trainer::new(&policy.net);
+    let mut srng = Xoshiro256PlusPlus::seed_from_u64(seeds.1);
+    let mut curve = Vec::with_capacity(epochs);
+    for e in 0..epochs {
+        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
+        let loss = c.first().copied().unwrap_or(f32::NAN);
+        curve.push(loss);
+        progress(e, loss)?;
+        if !loss.is_finite() || !policy.net.is_finite() {
+            return Err(format!("training diverged at epoch {e} (loss {loss}); lower learning.learning_rate"));
+        }
+    }
+    Ok(Supervised { pca, policy, loss_curve: curve, pca_warning: fit.warning })
 }
 
 /// The time limit a model's demonstrations need: ⌈[`T_MAX_PER_DEMO_STEP`] × the longest

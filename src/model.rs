@@ -151,7 +151,8 @@ impl Model {
             .meta("seed", self.seed.to_string())
             .meta("stage", self.stage.clone())
             .meta("pca_precision", self.pca.precision().as_str())
-            .meta("playback", self.playback.name());
+            .meta("playback", self.playback.name())
+            .meta("hand_inputs", p.hand_inputs.to_string());
         if let Some(g) = &self.r_goal {
             f.meta("r_goal", g.r_goal.to_string()).meta("r_goal_method", g.method.name()).meta("r_goal_margin", g.margin.to_string());
         }
@@ -199,12 +200,22 @@ impl Model {
         let (es, eigenvalues) = r.f32s("pca_eigenvalues", true)?;
         want("pca_eigenvalues", &es, &[k])?;
         let a = active.len();
+        // Models written before `hand_inputs` existed carry no field: their input is the paper's.
+        let hand_inputs = match meta.get("hand_inputs").map(String::as_str) {
+            None | Some("false") => false,
+            Some("true") => true,
+            Some(v) => return Err(format!("metadata `hand_inputs` is `{v}`, expected `true` or `false`")),
+        };
+        let extra = Policy::n_extra(a, hand_inputs);
         let (w1s, w1) = r.f32s("w1", true)?;
-        if w1s.len() != 2 || w1s[1] != k + a || w1s[0] == 0 {
-            return Err(format!("tensor `w1` has shape {w1s:?}, expected [N_hidden, {}] (N_PC {k} + {a} active DOFs)", k + a));
+        if w1s.len() != 2 || w1s[1] != k + extra || w1s[0] == 0 {
+            return Err(format!(
+                "tensor `w1` has shape {w1s:?}, expected [N_hidden, {}] (N_PC {k} + {extra} inputs of {a} active DOFs, hand_inputs {hand_inputs})",
+                k + extra
+            ));
         }
         let h = w1s[0];
-        let mut net = Mlp { n_in: k + a, n_hidden: h, n_out: a + 1, w1, b1: vec![], w2: vec![], b2: vec![] };
+        let mut net = Mlp { n_in: k + extra, n_hidden: h, n_out: a + 1, w1, b1: vec![], w2: vec![], b2: vec![] };
         let shapes = net.shapes();
         for (i, name) in vt_policy::mlp::TENSOR_NAMES.iter().enumerate().skip(1) {
             let (s, v) = r.f32s(name, true)?;
@@ -294,7 +305,7 @@ impl Model {
         };
         Ok(Model {
             pca,
-            policy: Policy { net, active, increment, score_scale, value_scale },
+            policy: Policy { net, active, increment, score_scale, value_scale, hand_inputs },
             goal_image: gb.to_vec(),
             width: gs[1],
             height: gs[0],

@@ -37,6 +37,9 @@ use crate::scene::Scene;
 pub struct LearnerResult<'a> {
     /// Its final network.
     pub policy: &'a Policy,
+    /// The basis that network reads and its fit, when it is not the model's (`vsil
+    /// --components distill`).
+    pub distilled: Option<&'a crate::sil::Distilled>,
     /// Its episodes.
     pub log: &'a [EpisodeLog],
     /// The start of each episode (None: all from the RL start).
@@ -295,8 +298,14 @@ pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[Lear
     let mut judged = Vec::new();
     for (i, l) in learners.iter().enumerate() {
         let g = f.first_learner + i;
+        let mut lm = model.clone();
+        lm.policy = l.policy.clone();
+        if let Some(d) = l.distilled {
+            lm.pca = d.pca.clone();
+            lm.loss_curve = d.loss_curve.clone();
+        }
         judged.push(if l.stopped.is_none() {
-            let r = crate::rl::run_check(scene, model, l.policy, f.start, f.waypoint);
+            let r = crate::rl::run_check(scene, &lm, l.policy, f.start, f.waypoint);
             Judged {
                 from_rl: r[0].success,
                 from_demo: r[1].success,
@@ -306,9 +315,11 @@ pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[Lear
         } else {
             Judged { from_rl: false, from_demo: false, rl_check: None, stopped: l.stopped.clone() }
         });
-        let mut lm = model.clone();
-        lm.policy = l.policy.clone();
-        lm.stage = format!("rl ({}) learner {g} after {} episodes (seed {})", f.algo, f.episodes, f.seed + g as u64);
+        let basis = match l.distilled {
+            Some(d) => format!("; network and PCA basis fitted afresh on the demonstrations and its {} kept goal episodes", d.episodes),
+            None => String::new(),
+        };
+        lm.stage = format!("rl ({}) learner {g} after {} episodes (seed {}){basis}", f.algo, f.episodes, f.seed + g as u64);
         lm.save(&out.join(format!("learner-{g}.model"))).map_err(|e| e.to_string())?;
         let mut csv = format!("{LEARNER_CSV_HEADER}\n");
         for (j, e) in l.log.iter().enumerate() {

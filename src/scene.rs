@@ -152,6 +152,12 @@ pub struct LearningConfig {
     /// demonstration"). Stored in the model by `train`; RL always runs continuous.
     #[serde(default)]
     pub playback: Playback,
+    /// Whether the network's input also holds the hand's measured active DOFs:
+    /// s_t = [w_t, a_{t−1}, x_t] instead of the paper's [w_t, a_{t−1}] (§V). Default false
+    /// (the paper). The hand's own DOFs are the robot's proprioception, not the cube's pose, so
+    /// the state stays view-based. Stored in the model by `train`.
+    #[serde(default)]
+    pub hand_inputs: bool,
     /// Which idle records of the demonstrations get the next key press as their actor target
     /// ([`crate::learn::actor_targets`]): `auto` (the default: a person's hesitations always,
     /// a scripted demonstrator's waits too when training on several demonstrations), `human`,

@@ -258,21 +258,32 @@ pub struct Components {
     /// ([`replay_keys`]). Whether a replay found the cube is the view-based goal's to say;
     /// kept goal episodes teach their keys like any other (`sil`). Opt-in.
     pub replay: bool,
-    /// At the end of the run, each learner's network is fitted afresh (new weights, as `train`
-    /// draws them) on the demonstrations' teaching signals and every goal episode it kept,
-    /// for [`DISTILL_PASSES`] row passes, like SL on several demonstrations. The per-round
-    /// retraining (a few BPM epochs on a mix of targets) moves a key policy across its rounding
-    /// threshold rather than fitting what the kept episodes show (docs/experiments.md,
-    /// seventh session); a full fit does what SL on as many demonstrations would. With
-    /// `select` the distilled weights are checked like any other. Opt-in.
+    /// At the end of the run, each learner's PCA basis and network are fitted afresh, as
+    /// `train` fits several demonstrations (eq. 1, then eqs. 2–3 and BPM for the scene's SL
+    /// epochs), on the demonstrations and every goal episode it kept, taken as
+    /// demonstrations of their own: what the camera showed, the hand's DOFs and the keys
+    /// pressed ([`distill`]). The network's input also holds the hand's DOFs
+    /// ([`DISTILL_HAND_INPUTS`]). The per-round retraining (a few BPM epochs on a mix of
+    /// targets) moves a key policy across its rounding threshold rather than fitting what the
+    /// kept episodes show (docs/experiments.md, seventh session). The distilled network is
+    /// the learner's result: `select`'s checks are still run and reported but do not replace
+    /// it. On for pick-and-place (eleventh session).
     pub distill: bool,
 }
 
-/// [`Components::distill`]: row passes (epochs × rows) of the final fit; about what `train`
-/// spends on nine demonstrations (3,000 epochs × ~900 rows), which gave pick-and-place 31 of
-/// 45 grid poses from scripted demonstrations at the nine grid columns (docs/experiments.md,
-/// tenth session). Epochs are clamped to 100..=sl_epochs.
-pub const DISTILL_PASSES: usize = 3_000_000;
+/// [`Components::distill`] fits a network whose input also holds the hand's DOFs
+/// ([`Policy::hand_inputs`]; the robot's proprioception, so the state stays view-based),
+/// whatever the scene says for SL. Measured (docs/experiments.md, eleventh session): `train`
+/// on the one demonstration and the 38 goal episodes a pick-and-place learner kept gave 7 of
+/// 45 grid poses with the paper's input and 28 with the hand's DOFs added (the one
+/// demonstration alone: 5 and 5). The replays stop their x presses within ±2 presses of the
+/// cube, and from the images alone the network could not tell where the hand was to within
+/// a press.
+pub const DISTILL_HAND_INPUTS: bool = true;
+/// [`Components::distill`]: most images its PCA is fitted on (the nine demonstrations above had
+/// 907); the kept episodes' frames are thinned to fit. Eq. (1)'s fit holds them as f64: 1,200
+/// images of 256 × 256 are 630 MB per learner while it runs.
+pub const DISTILL_PCA_IMAGES: usize = 1_200;
 
 /// [`SilConfig::adv_step`]'s default.
 pub const ADV_STEP: f32 = 0.5;
@@ -561,10 +572,58 @@ impl SilConfig {
     }
 }
 
-/// One kept goal episode: its teaching signals.
+/// One kept goal episode: its teaching signals, and with [`Components::distill`] what it
+/// showed.
 #[derive(Debug, Clone)]
 struct Kept {
     set: TrainSet,
+    seen: Option<Seen>,
+}
+
+/// What a kept goal episode showed and did, for [`Components::distill`]'s refit: the camera
+/// image, the hand's DOFs and the Δx applied (active columns, times `sign`), per row. The
+/// cube's pose is not among them.
+#[derive(Debug, Clone)]
+pub struct Seen {
+    frames: Vec<u8>,
+    dof: Vec<f32>,
+    actions: Vec<f32>,
+}
+
+impl Seen {
+    /// From a trajectory recorded with [`vt_learning::RecordFrames`] on; None without frames.
+    pub fn of(traj: &Trajectory, active: &[vt_core::Dof], sign: f32) -> Option<Seen> {
+        let n = traj.rows.len();
+        if n < 2 || traj.frames.is_empty() || traj.frames.len() % n != 0 {
+            return None;
+        }
+        let dof = traj.rows.iter().flat_map(|r| r.dof).collect();
+        let actions = traj.rows.iter().flat_map(|r| active.iter().map(move |d| sign * r.delta[d.index()])).collect();
+        Some(Seen { frames: traj.frames.clone(), dof, actions })
+    }
+
+    /// As a demonstration in `template`'s scene and action space (made by the script, so its
+    /// waits are relabelled like several demonstrations'); its cube pose and start are unknown
+    /// (NaN) and nothing reads them.
+    fn as_demo(&self, template: &Demo) -> Demo {
+        let n = self.dof.len() / vt_core::N_DOF;
+        Demo {
+            scene_text: template.scene_text.clone(),
+            scene_name: template.scene_name.clone(),
+            active: template.active.clone(),
+            control_dt: template.control_dt,
+            width: template.width,
+            height: template.height,
+            maker: crate::demo::Maker::Script,
+            cube_start: CubeStart { x: f32::NAN, y: f32::NAN, yaw: f32::NAN },
+            hand_initial: template.hand_initial,
+            images: self.frames.clone(),
+            actions: self.actions.clone(),
+            dof: self.dof.clone(),
+            cube: vec![f32::NAN; n * 7],
+            time: (0..n).map(|t| t as f32 * template.control_dt).collect(),
+        }
+    }
 }
 
 /// A learner's state between rounds.
@@ -589,7 +648,21 @@ pub struct SilLearner {
     pub best: Option<(Policy, CheckScore)>,
     /// Every check's score, in order (the first is the SL policy's).
     pub checks: Vec<CheckScore>,
+    /// With [`Components::distill`], after the run: the basis its final network reads and
+    /// how that network was fitted; None: it reads the model's basis.
+    pub distilled: Option<Distilled>,
     kept: Vec<VecDeque<Kept>>,
+}
+
+/// A learner's final fit by [`Components::distill`].
+#[derive(Debug, Clone, PartialEq)]
+pub struct Distilled {
+    /// Eq. (1)'s basis, fitted on the demonstrations' and the kept episodes' images.
+    pub pca: vt_pca::PcaModel,
+    /// BPM loss per epoch of the fit.
+    pub loss_curve: Vec<f32>,
+    /// Kept goal episodes it was fitted on (beside the demonstrations).
+    pub episodes: usize,
 }
 
 /// What one view-based check of [`Components::select`] measured for one learner.
@@ -623,6 +696,7 @@ impl SilLearner {
             stopped: None,
             best: None,
             checks: Vec::new(),
+            distilled: None,
             kept: vec![VecDeque::new(); cells],
         }
     }
@@ -726,7 +800,7 @@ pub fn cell_weights(cfg: &SilConfig, tries: &[(u32, u32)]) -> Vec<f64> {
 /// step at which it acted, input s_t, actor target the executed action a'_t (clamped to the
 /// actuator's ±1), critic target V(s_t) by eqs. (2)–(3) on the episode's rewards, V = 0 at the
 /// goal. `sign` = −1 turns it into the opposite of imitation (a broken variant for the tests).
-fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32, relabel: bool) -> TrainSet {
+fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a: usize, sign: f32) -> TrainSet {
     let n = traj.rows.len();
     let mut set = TrainSet::new(n_in, a + 1);
     if n < 2 {
@@ -735,38 +809,14 @@ fn goal_signals(traj: &Trajectory, gamma: f32, value_scale: f32, n_in: usize, a:
     let rewards: Vec<f32> = traj.rows.iter().map(|r| r.reward).collect();
     let mut values = vec![0f32; n];
     demo_values(&rewards, gamma, &mut values);
-    // With `relabel` ([`Components::distill`]), a hesitation — an idle step (no key pressed)
-    // that opens the episode or follows another idle step, before its last press — teaches
-    // the next key press instead, as `train` does for several demonstrations
-    // ([`crate::learn::actor_targets`]): a replay's settling steps and the demonstration's
-    // opening wait show the same still view first with "wait" and then with "press".
-    // With `relabel` the targets are the keys pressed (a' rounded, as the hand executed it),
-    // not a' as drawn: a key policy fitted on fractions of a press near ±½ rounds either way.
-    let taken = |t: usize, j: usize| {
-        let v = traj.taken_actions[t * a + j].clamp(-1.0, 1.0);
-        if relabel { v.round() } else { v }
-    };
-    let mut teach: Vec<usize> = (0..n - 1).collect();
-    if relabel {
-        let idle = |t: usize| (0..a).all(|j| taken(t, j).round() == 0.0);
-        let mut next = None;
-        for t in (0..n - 1).rev() {
-            if !idle(t) {
-                next = Some(t);
-            } else if let Some(nx) = next
-                && (t == 0 || idle(t - 1))
-            {
-                teach[t] = nx;
-            }
-        }
-    }
+    let taken = |t: usize, j: usize| traj.taken_actions[t * a + j].clamp(-1.0, 1.0);
     let mut tgt = vec![0f32; a + 1];
     // The last row is the goal observation, at which the agent no longer acted (its input is
     // stale): only rows 0..n−1 teach.
     for t in 0..n - 1 {
         for j in 0..a {
             let mean = traj.mean_actions[t * a + j];
-            tgt[j] = mean + sign * (taken(teach[t], j) - mean);
+            tgt[j] = mean + sign * (taken(t, j) - mean);
         }
         tgt[a] = values[t] / value_scale;
         set.push(&traj.inputs[t * n_in..(t + 1) * n_in], &tgt);
@@ -803,7 +853,8 @@ pub fn run_sil(
         app.insert_resource(w);
     }
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
-    let distill_set = cfg.components.distill.then(|| distill_signals(scene, model, demos));
+    // Distill refits on what the goal episodes saw: their frames are recorded.
+    app.insert_resource(vt_learning::RecordFrames(cfg.components.distill));
     let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
     let l = scene.learning.clone();
     let params = crate::rl::target_params(scene, model);
@@ -865,19 +916,23 @@ pub fn run_sil(
         }
         run.timing.add_round(pca, bpm, wall);
         run.rounds += 1;
-        if let Some(set) = distill_set.as_ref().filter(|_| run.rounds == total) {
-            let t_fit = Instant::now();
-            run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-                distill_learner(learner, set, l.sl_epochs, &hyper, derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL));
-            });
-            run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
-        }
         if select && (run.rounds % cfg.check_every.max(1) == 0 || run.rounds == total) {
             let t_check = Instant::now();
             check_learners(&mut app, run, run.episodes_done());
             run.timing.add_round(0.0, 0.0, t_check.elapsed().as_secs_f64());
         }
         progress(run);
+    }
+    if cfg.components.distill {
+        // The distilled network is the result: it reads a basis of its own, which the
+        // learners' world cannot show it, and it is fitted on the kept episodes whichever
+        // weights `select` preferred.
+        let t_fit = Instant::now();
+        run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+            distill_learner(learner, scene, demos, derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL), stop);
+        });
+        run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
+        return Ok(!stop.load(Ordering::SeqCst));
     }
     if select {
         for l in &mut run.learners {
@@ -919,8 +974,16 @@ fn episode_exploration(
 /// in every recorded step ([`SilConfig::blind_true_state`]).
 fn finished_episodes(app: &mut bevy_app::App, blind: bool) -> Vec<(usize, Episode, Trajectory)> {
     let world = app.world_mut();
+    // Frames (recorded for `distill`) are copied only from goal episodes, the only ones kept.
+    let copy = |ep: &Episode, t: &Trajectory| Trajectory {
+        rows: t.rows.clone(),
+        inputs: t.inputs.clone(),
+        mean_actions: t.mean_actions.clone(),
+        taken_actions: t.taken_actions.clone(),
+        frames: if ep.status == EpisodeStatus::Goal { t.frames.clone() } else { Vec::new() },
+    };
     let mut eps: Vec<(usize, Episode, Trajectory)> =
-        world.query::<(&Slot, &Episode, &Trajectory)>().iter(world).map(|(s, ep, t)| (s.index(), ep.clone(), t.clone())).collect();
+        world.query::<(&Slot, &Episode, &Trajectory)>().iter(world).map(|(s, ep, t)| (s.index(), ep.clone(), copy(ep, t))).collect();
     eps.sort_by_key(|x| x.0);
     if blind {
         for (_, _, t) in &mut eps {
@@ -1025,14 +1088,6 @@ pub struct Update {
 /// 3. `epochs` of BPM over it, shuffled by `seed`; a non-finite or exploding loss stops the
 ///    learner.
 ///
-/// [`Components::distill`]'s teaching signals of the demonstrations: like one of several
-/// (their waits relabelled, as `train` does then), since the kept episodes join them.
-fn distill_signals(scene: &Scene, model: &Model, demos: &[Demo]) -> TrainSet {
-    let mut all = scene.clone();
-    all.learning.hesitations = crate::scene::Hesitations::All;
-    teaching_signals(&all, &model.pca, &model.policy, demos)
-}
-
 /// [`Components::replay`]'s demonstration (the first) and the region's half-width along x in
 /// key presses; None without a demonstration or an x DOF.
 fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Option<(&'a Demo, i32)> {
@@ -1041,30 +1096,67 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
     Some((demos.first()?, half.round() as i32))
 }
 
-/// [`Components::distill`]: `learner`'s network fitted afresh (weights drawn as `train` draws
-/// them, from `seed`) on `demo_set` and every goal episode it kept, for [`DISTILL_PASSES`] row
-/// passes (epochs clamped to 100..=`sl_epochs`); its momentum starts anew.
-fn distill_learner(learner: &mut SilLearner, demo_set: &TrainSet, sl_epochs: usize, u: &Update, seed: u64) {
+/// [`Components::distill`]: `learner`'s PCA basis and network fitted afresh, as `train` fits
+/// several demonstrations ([`crate::learn::fit_supervised`], waits relabelled), on `demos`
+/// and every goal episode it kept, taken as demonstrations of their own ([`Seen::as_demo`]):
+/// eq. (1) on the demonstrations' images and every s-th kept frame (at most
+/// [`DISTILL_PCA_IMAGES`] in all), weights drawn from `seed`, the scene's `sl_epochs` of BPM
+/// (a third of the row passes, 3 M, gave 20, 25, 36, 8 of 45 where the full fit gave 35, 40,
+/// 38, 32: docs/experiments.md, eleventh session). The basis matters: nine scripted demonstrations at the
+/// grid columns taught pick-and-place 31 of 45 poses with their own basis and 6 of 45 with the
+/// centre one's (docs/experiments.md, eleventh session). Only images, the hand's DOFs and the
+/// keys pressed are read. Its momentum starts anew; `stop` interrupts it (the learner is then
+/// left as it was).
+fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], seed: u64, stop: &AtomicBool) {
     if learner.stopped.is_some() {
         return;
     }
-    let n_hidden = learner.policy.net.n_hidden;
-    let mut set = TrainSet::new(demo_set.n_in, demo_set.n_out);
-    set.extend(demo_set);
-    for k in learner.kept.iter().flatten() {
-        set.extend(&k.set);
+    let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
+    match distill(scene, demos, &seen, seed, stop) {
+        Ok(f) => {
+            learner.trainer = Trainer::new(&f.policy.net);
+            learner.policy = Policy {
+                net: f.policy.net,
+                score_scale: f.policy.score_scale,
+                hand_inputs: f.policy.hand_inputs,
+                ..learner.policy.clone()
+            };
+            learner.distilled = Some(Distilled { pca: f.pca, loss_curve: f.loss_curve, episodes: seen.len() });
+        }
+        Err(e) if !stop.load(Ordering::SeqCst) => learner.stopped = Some(format!("the final fit failed: {e}")),
+        Err(_) => {}
     }
-    let epochs = (DISTILL_PASSES / set.len().max(1)).clamp(100, sl_epochs.max(100));
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let mut net = vt_policy::Mlp::new(demo_set.n_in, n_hidden, demo_set.n_out, &mut rng);
-    let mut trainer = Trainer::new(&net);
-    let curve = trainer.train(&mut net, &set, epochs, u.learning_rate, u.momentum, &mut rng);
-    if !net.is_finite() || curve.last().is_some_and(|c| !c.is_finite() || *c > LOSS_LIMIT) {
-        learner.stopped = Some(format!("the final fit diverged (loss {:?})", curve.last()));
-        return;
+}
+
+/// [`Components::distill`]'s fit (see [`distill_learner`]) of `demos` (the first gives the
+/// scene and action space) and the goal episodes `seen`.
+pub fn distill(scene: &Scene, demos: &[Demo], seen: &[&Seen], seed: u64, stop: &AtomicBool) -> Result<crate::learn::Supervised, String> {
+    let template = demos.first().ok_or("distill needs the demonstrations")?;
+    let mut all: Vec<Demo> = demos.to_vec();
+    all.extend(seen.iter().map(|s| s.as_demo(template)));
+    let np = scene.camera.pixels();
+    let mut images: Vec<u8> = demos.iter().flat_map(|d| d.images.iter().copied()).collect();
+    let kept_frames: usize = seen.iter().map(|s| s.frames.len() / np).sum();
+    let room = DISTILL_PCA_IMAGES.saturating_sub(images.len() / np).max(1);
+    let stride = kept_frames.div_ceil(room).max(1);
+    for (i, f) in seen.iter().flat_map(|s| s.frames.chunks_exact(np)).enumerate() {
+        if i % stride == 0 {
+            images.extend_from_slice(f);
+        }
     }
-    learner.policy.net = net;
-    learner.trainer = trainer;
+    let mut relabelled = scene.clone();
+    relabelled.learning.hesitations = crate::scene::Hesitations::All;
+    relabelled.learning.hand_inputs |= DISTILL_HAND_INPUTS;
+    let seeds = (derive_seed(seed, 0), derive_seed(seed, 1));
+    crate::learn::fit_supervised(&relabelled, &all, &images, seeds, scene.learning.sl_epochs, |_, loss| {
+        if stop.load(Ordering::SeqCst) {
+            return Err("interrupted".into());
+        }
+        if loss > LOSS_LIMIT {
+            return Err(format!("loss {loss:.3e}"));
+        }
+        Ok(())
+    })
 }
 
 /// Reads only the episodes' rewards, ends, inputs and actions: nothing of the cube's pose.
@@ -1090,9 +1182,8 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
         }
         if cfg.components.self_imitation && goal {
             let kept = &mut learner.kept[c];
-            kept.push_back(Kept {
-                set: goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign, cfg.components.distill && cfg.components.keys),
-            });
+            let seen = if cfg.components.distill { Seen::of(traj, &learner.policy.active, u.sign) } else { None };
+            kept.push_back(Kept { set: goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign), seen });
             while kept.len() > cfg.keep_per_cell.max(1) {
                 kept.pop_front();
             }
@@ -1243,29 +1334,22 @@ fn refit_whole(
 ) -> Result<Model, String> {
     use crate::learn::streams;
     let l = &scene.learning;
-    let a = model.policy.n_act();
     progress(&format!("views: PCA of {n} images (demonstrations and views), {} components", l.n_pc));
-    let fit = vt_pca::fit(images, n, scene.camera.pixels(), l.n_pc).map_err(|e| e.to_string())?;
-    let mut pca = fit.model;
-    pca.set_precision(l.pca_precision)?;
-    let mut init = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::INIT));
-    let net = vt_policy::Mlp::new(pca.n_pc + a, l.n_hidden, a + 1, &mut init);
-    let mut policy = Policy { net, score_scale: 1.0 / pca.eigenvalues[0].max(1e-12).sqrt(), ..model.policy.clone() };
-    let set = teaching_signals(scene, &pca, &policy, demos);
-    let mut trainer = Trainer::new(&policy.net);
-    let mut srng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, streams::SL_SHUFFLE));
-    progress("views: BPM on the demonstrations in the refitted basis");
-    let mut curve = Vec::with_capacity(l.sl_epochs);
-    for _ in 0..l.sl_epochs {
-        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
-        curve.push(c.first().copied().unwrap_or(f32::NAN));
+    let seeds = (derive_seed(model.seed, streams::INIT), derive_seed(model.seed, streams::SL_SHUFFLE));
+    let mut announced = false;
+    let fit = crate::learn::fit_supervised(scene, demos, images, seeds, l.sl_epochs, |_, _| {
+        if !announced {
+            progress("views: BPM on the demonstrations in the refitted basis");
+            announced = true;
+        }
         if crate::app::stop_requested() {
             return Err("interrupted while retraining on the refitted basis".into());
         }
-    }
-    if !policy.net.is_finite() {
-        return Err("SL training on the refitted basis diverged".into());
-    }
+        Ok(())
+    })?;
+    let policy =
+        Policy { net: fit.policy.net, score_scale: fit.policy.score_scale, hand_inputs: fit.policy.hand_inputs, ..model.policy.clone() };
+    let (pca, curve) = (fit.pca, fit.loss_curve);
     Ok(Model {
         pca,
         policy,

@@ -30,7 +30,8 @@ use vt_policy::{Mlp, Policy, Scratch, TrainSet};
 fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32, f32) {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
     let net = Mlp::new(2, 16, 2, &mut rng);
-    let policy = Policy { net, active: vec![vt_core::Dof::X], increment: vec![0.003], score_scale: 1.0, value_scale: 10.0 };
+    let policy =
+        Policy { net, active: vec![vt_core::Dof::X], increment: vec![0.003], score_scale: 1.0, value_scale: 10.0, hand_inputs: false };
     let x = [0.5f32, 0.0];
     // The "demonstration": at this state, press nothing; value 0 (at the goal).
     let mut demo = TrainSet::new(2, 2);
@@ -99,6 +100,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
                 inputs: vec![x[0], x[1], x[0], x[1]],
                 mean_actions: vec![m, 0.0],
                 taken_actions: vec![taken, 0.0],
+                frames: Vec::new(),
             };
             let status = if reached { EpisodeStatus::Goal } else { EpisodeStatus::TimeLimit };
             let ep = Episode { actions: 1, status, ret: -0.01 + r1 + if reached { 0.0 } else { -10.0 }, r_max: r1, carry_distance: None };
@@ -216,6 +218,8 @@ fn the_learner_never_reads_the_cubes_true_pose() {
         for (a, b) in seeing.learners.iter().zip(&blind.learners) {
             assert!(a.stopped.is_none() && b.stopped.is_none(), "{name}: {:?} {:?}", a.stopped, b.stopped);
             assert_eq!(a.policy.net, b.policy.net, "{name}: weights differ when the true pose is hidden");
+            assert_eq!(a.distilled, b.distilled, "{name}: distill's basis differs when the true pose is hidden");
+            assert_eq!(a.distilled.is_some(), extra.distill, "{name}: distill fits a basis of its own");
             let no_wall =
                 |l: &[viewteach::rl::EpisodeLog]| l.iter().map(|e| viewteach::rl::EpisodeLog { wall: 0.0, ..*e }).collect::<Vec<_>>();
             assert_eq!(no_wall(&a.log), no_wall(&b.log), "{name}");

@@ -84,3 +84,57 @@ fn a_replay_shifted_toward_the_cube_picks_where_the_sl_policy_does_not() {
     assert!(r[0].success, "and picks: {} m off", r[0].final_distance);
     assert!(r[1].status != EpisodeStatus::Goal && !r[1].success, "the unshifted replay misses the offset cube");
 }
+
+/// `vsil --components distill` (`viewteach::sil::distill`): the goal episodes a learner kept —
+/// here two replays shifted toward cubes at −2 and +2 cm, recorded with their frames as a run
+/// records them — refit the PCA basis and the network as `train` fits several
+/// demonstrations, and the fitted policy then picks from both starts, which the SL policy does
+/// not. The controls: the same fit on the demonstration alone, and on the episodes with their
+/// keys reversed (the sign-flipped update), pick from neither.
+#[test]
+fn distill_fits_the_replays_that_picked_and_then_picks_from_their_starts() {
+    use rand::SeedableRng;
+    use std::sync::atomic::AtomicBool;
+    let scene = Scene::load("scenes/pick_place.toml").unwrap();
+    let start = scene_start(&scene);
+    let demo = scripted_demos(&scene, &[start]).remove(0);
+    let bytes = demo.to_bytes().unwrap();
+    let m = train_supervised(&scene, &[("demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
+    let w = viewteach::waypoint::from_demos(&scene, std::slice::from_ref(&demo)).unwrap();
+    let offs = [CubeStart { x: start.x - 0.02, ..start }, CubeStart { x: start.x + 0.02, ..start }];
+    let (sl, _) = play_with(&scene, &m, &offs, Some(&w));
+    assert!(sl.iter().all(|r| !r.success), "the SL policy now picks from ±2 cm: re-pick the starts");
+    let mut app = viewteach::learn::build_agent_app(&scene, &m, vec![m.policy.clone()], &offs, &[0, 0]);
+    app.insert_resource(w.clone());
+    app.insert_resource(vt_learning::RecordFrames(true));
+    let shifts = [-4, 4];
+    viewteach::learn::explore_with(&mut app, |s| {
+        let keys = viewteach::sil::replay_keys(&demo, &m.policy.increment, shifts[s]);
+        let rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(0);
+        vt_learning::explore::Exploration::start(0.0, 0.0, 3, rng).with_keys(true).with_replay(Some(keys))
+    });
+    let r = viewteach::learn::run_episodes(&mut app, &scene);
+    assert!(r.iter().all(|r| r.status == EpisodeStatus::Goal && r.success), "both replays pick: {r:?}");
+    let world = app.world_mut();
+    let mut trajs: Vec<(usize, vt_learning::Trajectory)> =
+        world.query::<(&vt_core::Slot, &vt_learning::Trajectory)>().iter(world).map(|(s, t)| (s.index(), t.clone())).collect();
+    trajs.sort_by_key(|t| t.0);
+    assert!(trajs.iter().all(|(_, t)| t.frames.len() == t.rows.len() * scene.camera.pixels()), "one frame per recorded row");
+    let stop = AtomicBool::new(false);
+    let fitted = |sign: f32, with_episodes: bool| {
+        let seen: Vec<viewteach::sil::Seen> =
+            trajs.iter().filter(|_| with_episodes).map(|(_, t)| viewteach::sil::Seen::of(t, &m.policy.active, sign).unwrap()).collect();
+        let refs: Vec<&viewteach::sil::Seen> = seen.iter().collect();
+        let f = viewteach::sil::distill(&scene, std::slice::from_ref(&demo), &refs, 7, &stop).unwrap();
+        let mut dm = m.clone();
+        dm.pca = f.pca;
+        dm.policy = f.policy;
+        play_with(&scene, &dm, &[start, offs[0], offs[1]], Some(&w)).0
+    };
+    let d = fitted(1.0, true);
+    assert!(d.iter().all(|r| r.success), "distilled: picks from the demonstration's start and both offsets: {d:?}");
+    let alone = fitted(1.0, false);
+    assert!(alone[0].success && !alone[1].success && !alone[2].success, "the demonstration alone: {alone:?}");
+    let flipped = fitted(-1.0, true);
+    assert!(!flipped[1].success && !flipped[2].success, "the reversed keys must not teach the picks: {flipped:?}");
+}

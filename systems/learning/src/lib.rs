@@ -180,6 +180,9 @@ pub struct Trajectory {
     /// Actions a'(s_t) of eq. (6), normalised, `rows × A`: as drawn (before the ±1 clamp of
     /// the actuator) when the agent explores, else as applied.
     pub taken_actions: Vec<f32>,
+    /// The camera image of every row, `rows × pixels`, when [`RecordFrames`] is on; else
+    /// empty.
+    pub frames: Vec<u8>,
 }
 
 impl Trajectory {
@@ -190,6 +193,7 @@ impl Trajectory {
             inputs: Vec::with_capacity(steps * n_in),
             mean_actions: Vec::with_capacity(steps * n_act),
             taken_actions: Vec::with_capacity(steps * n_act),
+            frames: Vec::new(),
         }
     }
     /// Clears it, keeping capacity.
@@ -198,8 +202,15 @@ impl Trajectory {
         self.inputs.clear();
         self.mean_actions.clear();
         self.taken_actions.clear();
+        self.frames.clear();
     }
 }
+
+/// Whether [`record_steps`] keeps each row's camera image in [`Trajectory::frames`] (off by
+/// default: 64 KiB per step at 256 × 256). A run that fits a new PCA basis on what its
+/// episodes saw turns it on.
+#[derive(Resource, Debug, Clone, Copy, Default, PartialEq, Eq)]
+pub struct RecordFrames(pub bool);
 
 /// Per-slot scratch of image distances (reused every tick).
 #[derive(Resource, Debug, Clone, Default)]
@@ -218,6 +229,7 @@ impl Plugin for LearningPlugin {
         app.insert_resource(self.reward.clone())
             .init_resource::<ImageDistances>()
             .init_resource::<NextExploration>()
+            .init_resource::<RecordFrames>()
             .add_systems(
                 Update,
                 (
@@ -346,20 +358,28 @@ pub struct LastReward {
 }
 
 /// Appends this tick's observation to each agent's [`Trajectory`] and counts the action the
-/// agent takes. Reads [`LastReward`], [`Agent`], [`HandCommand`], [`HandState`]; writes
-/// [`Trajectory`], [`Episode::actions`], [`Agent::prev_action`]. After [`SimSet::Act`].
+/// agent takes; with [`RecordFrames`] on, the slot's camera image too. Reads [`LastReward`],
+/// [`Agent`], [`HandCommand`], [`HandState`], [`FrameBatch`]; writes [`Trajectory`],
+/// [`Episode::actions`], [`Agent::prev_action`]. After [`SimSet::Act`].
 #[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
 pub fn record_steps(
     policies: Res<Policies>,
+    record_frames: Res<RecordFrames>,
+    frames: Res<FrameBatch>,
     hands: Query<(&HandState, &HandCommand), With<Hand>>,
     cubes: Query<&vt_physics::CubeState>,
-    mut agents: Query<(&EpisodeBodies, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory, Option<&explore::Exploration>)>,
+    mut agents: Query<(&Slot, &EpisodeBodies, &mut Agent, &mut Episode, &mut LastReward, &mut Trajectory, Option<&explore::Exploration>)>,
 ) {
-    for (bodies, mut agent, mut ep, mut last, mut traj, ex) in &mut agents {
+    let np = frames.frame_len();
+    for (slot, bodies, mut agent, mut ep, mut last, mut traj, ex) in &mut agents {
         if !last.fresh {
             continue;
         }
         last.fresh = false;
+        if record_frames.0 {
+            let s = slot.index();
+            traj.frames.extend_from_slice(&frames.pixels[s * np..(s + 1) * np]);
+        }
         let (h, cmd) = hands.get(bodies.hand).expect("an agent's EpisodeBodies names its hand entity");
         let c = cubes.get(bodies.cube).expect("an agent's EpisodeBodies names its cube entity").pose.translation;
         let (dof, delta, cube) = (h.dof, cmd.delta, [c.x, c.y, c.z]);
@@ -492,6 +512,7 @@ mod tests {
             inputs: vec![1.0, 2.0, 3.0],
             mean_actions: vec![0.1, 0.2, 0.0],
             taken_actions: vec![0.3, 0.2, 0.0],
+            frames: Vec::new(),
         }
     }
 

@@ -19,7 +19,7 @@ use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
 use vt_core::{Dof, N_DOF, SimSet, Slot};
 use vt_pca::ScoreBatch;
-use vt_physics::{EpisodeBodies, Hand, HandCommand};
+use vt_physics::{EpisodeBodies, Hand, HandCommand, HandState};
 
 pub use mlp::{Mlp, Scratch, TrainSet, Trainer};
 
@@ -36,12 +36,24 @@ pub struct Policy {
     pub score_scale: f32,
     /// Divisor of state values (|r_fail|).
     pub value_scale: f32,
+    /// Whether the input also holds the hand's measured active DOFs x_t (`[learning]
+    /// hand_inputs`): s_t = [w_t, a_{t−1}, x_t]. The paper's s_t is [w_t, a_{t−1}] (false).
+    pub hand_inputs: bool,
 }
+
+/// The hand's DOFs enter the network in units of this many key increments (x of ±10 cm
+/// with 5 mm keys is ±1).
+pub const HAND_INPUT_INCREMENTS: f32 = 20.0;
 
 impl Policy {
     /// Number of factor scores the network reads.
     pub fn n_pc(&self) -> usize {
-        self.net.n_in - self.active.len()
+        self.net.n_in - self.active.len() * (1 + self.hand_inputs as usize)
+    }
+
+    /// Network inputs besides the factor scores: a_{t−1}, and x_t with `hand_inputs`.
+    pub fn n_extra(n_act: usize, hand_inputs: bool) -> usize {
+        n_act * (1 + hand_inputs as usize)
     }
 
     /// Number of actions.
@@ -49,14 +61,20 @@ impl Policy {
         self.active.len()
     }
 
-    /// Writes the network input s_t = [w_t / √λ₁, a_{t−1} / increment] into `x`.
-    pub fn input(&self, scores: &[f32], prev_action: &[f32; N_DOF], x: &mut [f32]) {
+    /// Writes the network input s_t = [w_t / √λ₁, a_{t−1} / increment] into `x`, and with
+    /// [`Policy::hand_inputs`] the hand's DOFs `hand` / ([`HAND_INPUT_INCREMENTS`] × increment)
+    /// after them.
+    pub fn input(&self, scores: &[f32], prev_action: &[f32; N_DOF], hand: &[f32; N_DOF], x: &mut [f32]) {
         let k = self.n_pc();
+        let a = self.active.len();
         for i in 0..k {
             x[i] = scores[i] * self.score_scale;
         }
         for (j, d) in self.active.iter().enumerate() {
             x[k + j] = prev_action[d.index()] / self.increment[j];
+            if self.hand_inputs {
+                x[k + a + j] = hand[d.index()] / (HAND_INPUT_INCREMENTS * self.increment[j]);
+            }
         }
     }
 
@@ -188,28 +206,30 @@ pub fn reset_agents(plan: Res<vt_core::ResetPlan>, mut agents: Query<(&Slot, &mu
 
 /// Runs each active agent's network on its episode's factor scores and previous action, and
 /// writes the noise-free Δx into its hand's ([`EpisodeBodies::hand`]) [`HandCommand`] (zero for
-/// an inactive agent). Reads [`ScoreBatch`], [`Policies`]; writes [`Agent`], [`HandCommand`].
+/// an inactive agent). Reads [`ScoreBatch`], [`Policies`], [`HandState`]; writes [`Agent`], [`HandCommand`].
 /// After [`SimSet::Reward`].
 pub fn act_policies(
     policies: Res<Policies>,
     output: Option<Res<ActionOutput>>,
     scores: Res<ScoreBatch>,
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Agent)>,
-    mut hands: Query<&mut HandCommand, With<Hand>>,
+    mut hands: Query<(&mut HandCommand, &HandState), With<Hand>>,
 ) {
     let output = output.map(|o| *o).unwrap_or_default();
     for (slot, bodies, mut agent) in &mut agents {
-        let delta = if agent.active { act(&policies.0[agent.net], output, scores.row(slot.index()), &mut agent) } else { [0.0; N_DOF] };
-        if let Ok(mut cmd) = hands.get_mut(bodies.hand) {
-            cmd.delta = delta;
-        }
+        let Ok((mut cmd, hand)) = hands.get_mut(bodies.hand) else {
+            continue;
+        };
+        let delta =
+            if agent.active { act(&policies.0[agent.net], output, scores.row(slot.index()), &hand.dof, &mut agent) } else { [0.0; N_DOF] };
+        cmd.delta = delta;
     }
 }
 
 /// One agent's step of [`act_policies`] on its episode's factor scores: sets [`Agent::input`],
 /// [`Agent::action`] and [`Agent::value`], and returns the Δx for its hand.
-fn act(p: &Policy, output: ActionOutput, scores: &[f32], agent: &mut Agent) -> [f32; N_DOF] {
-    p.input(scores, &agent.prev_action, &mut agent.input);
+fn act(p: &Policy, output: ActionOutput, scores: &[f32], hand: &[f32; N_DOF], agent: &mut Agent) -> [f32; N_DOF] {
+    p.input(scores, &agent.prev_action, hand, &mut agent.input);
     p.net.forward(&agent.input, &mut agent.scratch);
     let a = p.n_act();
     agent.action.copy_from_slice(&agent.scratch.out[..a]);
