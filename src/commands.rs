@@ -181,8 +181,9 @@ pub fn inspect(path: &Path) -> Result<(), String> {
         100.0 * top / total
     );
     println!(
-        "  network: {} inputs → {} tanh → {} linear outputs (actions [{}] + V)",
+        "  network: {} inputs ({}) → {} tanh → {} linear outputs (actions [{}] + V)",
         m.policy.net.n_in,
+        if m.policy.hand_inputs { "factor scores, a_{t−1} and the hand's DOFs" } else { "factor scores and a_{t−1}" },
         m.policy.net.n_hidden,
         m.policy.net.n_out,
         m.policy.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(", ")
