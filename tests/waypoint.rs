@@ -12,14 +12,31 @@ use viewteach::teach::scripted_demos;
 use vt_learning::EpisodeStatus;
 use vt_physics::CubeStart;
 
-#[test]
-fn the_waypoint_tells_a_pick_from_a_slide_by_the_views() {
+/// The bundled pick-and-place scene, its start, the scripted demonstration from there, the SL
+/// model trained on it and its carry waypoint.
+fn one_demonstration() -> (Scene, CubeStart, viewteach::demo::Demo, viewteach::model::Model, vt_learning::Waypoint) {
     let scene = Scene::load("scenes/pick_place.toml").unwrap();
     let start = scene_start(&scene);
     let demo = scripted_demos(&scene, &[start]).remove(0);
     let bytes = demo.to_bytes().unwrap();
     let m = train_supervised(&scene, &[("demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
     let w = viewteach::waypoint::from_demos(&scene, std::slice::from_ref(&demo)).expect("the demonstration lifts the cube");
+    (scene, start, demo, m, w)
+}
+
+/// Slot s of `app` replays `demo` shifted by `shifts[s]` x presses, noise-free, in keys.
+fn replay_shifts(app: &mut bevy_app::App, demo: &viewteach::demo::Demo, m: &viewteach::model::Model, shifts: &[i32]) {
+    use rand::SeedableRng;
+    viewteach::learn::explore_with(app, |s| {
+        let keys = viewteach::sil::replay_keys(demo, &m.policy.increment, shifts[s]);
+        let rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(0);
+        vt_learning::explore::Exploration::start(0.0, 0.0, 3, rng).with_keys(true).with_replay(Some(keys))
+    });
+}
+
+#[test]
+fn the_waypoint_tells_a_pick_from_a_slide_by_the_views() {
+    let (scene, start, _demo, m, w) = one_demonstration();
     // The demonstration's views with the hand lifted while holding: its carry, not its approach.
     let n = scene.camera.pixels();
     assert!((20..60).contains(&(w.images.len() / n)), "{} carrying views", w.images.len() / n);
@@ -51,13 +68,7 @@ fn the_waypoint_tells_a_pick_from_a_slide_by_the_views() {
 /// it. The schedule's x presses sum to the demonstration's, so the hand ends where it did.
 #[test]
 fn a_replay_shifted_toward_the_cube_picks_where_the_sl_policy_does_not() {
-    use rand::SeedableRng;
-    let scene = Scene::load("scenes/pick_place.toml").unwrap();
-    let start = scene_start(&scene);
-    let demo = scripted_demos(&scene, &[start]).remove(0);
-    let bytes = demo.to_bytes().unwrap();
-    let m = train_supervised(&scene, &[("demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
-    let w = viewteach::waypoint::from_demos(&scene, std::slice::from_ref(&demo)).unwrap();
+    let (scene, start, demo, m, w) = one_demonstration();
     let inc = &m.policy.increment;
     let ix = m.policy.active.iter().position(|d| *d == vt_core::Dof::X).unwrap();
     let x_sum = |k: &[[f32; vt_core::N_DOF]]| k.iter().map(|k| k[ix]).sum::<f32>();
@@ -74,11 +85,7 @@ fn a_replay_shifted_toward_the_cube_picks_where_the_sl_policy_does_not() {
     let shifts = [-4, 0];
     let mut app = viewteach::learn::build_agent_app(&scene, &m, vec![m.policy.clone()], &[off, off], &[0, 0]);
     app.insert_resource(w);
-    viewteach::learn::explore_with(&mut app, |s| {
-        let keys = viewteach::sil::replay_keys(&demo, inc, shifts[s]);
-        let rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(0);
-        vt_learning::explore::Exploration::start(0.0, 0.0, 3, rng).with_keys(true).with_replay(Some(keys))
-    });
+    replay_shifts(&mut app, &demo, &m, &shifts);
     let r = viewteach::learn::run_episodes(&mut app, &scene);
     assert_eq!(r[0].status, EpisodeStatus::Goal, "the shifted replay reaches the view-based goal");
     assert!(r[0].success, "and picks: {} m off", r[0].final_distance);
@@ -93,14 +100,8 @@ fn a_replay_shifted_toward_the_cube_picks_where_the_sl_policy_does_not() {
 /// keys reversed (the sign-flipped update), pick from neither.
 #[test]
 fn distill_fits_the_replays_that_picked_and_then_picks_from_their_starts() {
-    use rand::SeedableRng;
     use std::sync::atomic::AtomicBool;
-    let scene = Scene::load("scenes/pick_place.toml").unwrap();
-    let start = scene_start(&scene);
-    let demo = scripted_demos(&scene, &[start]).remove(0);
-    let bytes = demo.to_bytes().unwrap();
-    let m = train_supervised(&scene, &[("demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
-    let w = viewteach::waypoint::from_demos(&scene, std::slice::from_ref(&demo)).unwrap();
+    let (scene, start, demo, m, w) = one_demonstration();
     let offs = [CubeStart { x: start.x - 0.02, ..start }, CubeStart { x: start.x + 0.02, ..start }];
     let (sl, _) = play_with(&scene, &m, &offs, Some(&w));
     assert!(sl.iter().all(|r| !r.success), "the SL policy now picks from ±2 cm: re-pick the starts");
@@ -108,11 +109,7 @@ fn distill_fits_the_replays_that_picked_and_then_picks_from_their_starts() {
     app.insert_resource(w.clone());
     app.insert_resource(vt_learning::RecordFrames(true));
     let shifts = [-4, 4];
-    viewteach::learn::explore_with(&mut app, |s| {
-        let keys = viewteach::sil::replay_keys(&demo, &m.policy.increment, shifts[s]);
-        let rng = rand::rngs::Xoshiro256PlusPlus::seed_from_u64(0);
-        vt_learning::explore::Exploration::start(0.0, 0.0, 3, rng).with_keys(true).with_replay(Some(keys))
-    });
+    replay_shifts(&mut app, &demo, &m, &shifts);
     let r = viewteach::learn::run_episodes(&mut app, &scene);
     assert!(r.iter().all(|r| r.status == EpisodeStatus::Goal && r.success), "both replays pick: {r:?}");
     let world = app.world_mut();
