@@ -1102,7 +1102,8 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 /// eq. (1) on the demonstrations' images and every s-th kept frame (at most
 /// [`DISTILL_PCA_IMAGES`] in all), weights drawn from `seed`, the scene's `sl_epochs` of BPM
 /// (a third of the row passes, 3 M, gave 20, 25, 36, 8 of 45 where the full fit gave 35, 40,
-/// 38, 32: docs/experiments.md, eleventh session). The basis matters: nine scripted demonstrations at the
+/// 38, 32, both with each cell's episodes newest first; this order, oldest first, gave 41,
+/// 28, 38, 15: docs/experiments.md, eleventh session). The basis matters: nine scripted demonstrations at the
 /// grid columns taught pick-and-place 31 of 45 poses with their own basis and 6 of 45 with the
 /// centre one's (docs/experiments.md, eleventh session). Only images, the hand's DOFs and the
 /// keys pressed are read. Its momentum starts anew; `stop` interrupts it (the learner is then
