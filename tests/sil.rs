@@ -226,6 +226,11 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             assert_eq!(a.tries, b.tries, "{name}");
             assert_eq!(a.checks, b.checks, "{name}");
         }
+        if extra.distill {
+            // The comparison covered the kept episodes' frames, not only the demonstration.
+            let kept = seeing.learners.iter().filter_map(|l| l.distilled.as_ref()).map(|d| d.episodes).max();
+            assert!(kept.is_some_and(|k| k > 0), "{name}: no learner distilled a kept goal episode ({kept:?})");
+        }
         // The runs did something: two rounds of four episodes per learner, from several starts.
         assert_eq!(seeing.learners[0].log.len(), 8);
         let distinct: std::collections::HashSet<(u32, u32)> =
