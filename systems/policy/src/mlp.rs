@@ -231,21 +231,100 @@ impl TrainSet {
     }
 }
 
-/// Reusable training state: momentum velocities, gradient and per-sample scratch, and the
-/// shuffle order.
+/// Reusable training state: momentum velocities, per-sample scratch, the shuffle order, and
+/// the transposed input weights [`Trainer::train`] works on.
 #[derive(Debug, Clone)]
 pub struct Trainer {
-    /// Momentum velocities (kept across calls, as BPM keeps them across epochs).
+    /// Momentum velocities (kept across calls, as BPM keeps them across epochs), laid out as
+    /// [`Mlp`]'s tensors.
     pub vel: Grads,
-    grad: Grads,
     scratch: Scratch,
     order: Vec<usize>,
+    /// `w1` and its velocity transposed to `[n_in × n_hidden]` during [`Trainer::train`].
+    w1t: Vec<f32>,
+    v1t: Vec<f32>,
+}
+
+/// `src` (`[rows × cols]` row-major) transposed into `dst` (`[cols × rows]`).
+fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
+    dst.clear();
+    dst.resize(rows * cols, 0.0);
+    for r in 0..rows {
+        for c in 0..cols {
+            dst[c * rows + r] = src[r * cols + c];
+        }
+    }
 }
 
 impl Trainer {
     /// A trainer for `net`.
     pub fn new(net: &Mlp) -> Self {
-        Trainer { vel: Grads::zeros(net), grad: Grads::zeros(net), scratch: Scratch::new(net), order: Vec::new() }
+        Trainer { vel: Grads::zeros(net), scratch: Scratch::new(net), order: Vec::new(), w1t: Vec::new(), v1t: Vec::new() }
+    }
+
+    /// One sample of BPM: [`Mlp::forward`], [`Mlp::backward`] and [`bpm_step`] fused, the same
+    /// arithmetic in the same order, so the same bits. What differs is the layout: the hidden
+    /// layer reads the transposed `w1t` so each unit's sum Σ_i w_hi x_i (in order of i) runs
+    /// in a SIMD lane beside the other units', and each weight's gradient (0 + its product, as
+    /// the cleared gradient held) goes straight into its momentum step instead of through a
+    /// gradient buffer. Returns the sample's loss.
+    fn step(&mut self, net: &mut Mlp, x: &[f32], t: &[f32], lr: f32, momentum: f32) -> f32 {
+        let (nh, no) = (net.n_hidden, net.n_out);
+        let s = &mut self.scratch;
+        // Forward, hidden layer: Mlp::forward's `Σ_i w_hi x_i` (a fold from −0.0) + b_h.
+        s.hidden.fill(-0.0);
+        for (col, &xi) in self.w1t.chunks_exact(nh).zip(x) {
+            for (z, w) in s.hidden.iter_mut().zip(col) {
+                *z += w * xi;
+            }
+        }
+        for (z, b) in s.hidden.iter_mut().zip(&net.b1) {
+            *z = (*z + b).tanh();
+        }
+        // Output layer: each output's sum in order of h.
+        s.out.fill(-0.0);
+        for (h, &hv) in s.hidden.iter().enumerate() {
+            for (o, out) in s.out.iter_mut().enumerate() {
+                *out += net.w2[o * nh + h] * hv;
+            }
+        }
+        for (out, b) in s.out.iter_mut().zip(&net.b2) {
+            *out += b;
+        }
+        // Backward, with the old w2 (as Mlp::backward runs before bpm_step), then the step.
+        let upd = |p: &mut f32, v: &mut f32, g: f32| {
+            let g = 0.0 + g;
+            *v = momentum * *v - lr * g;
+            *p += *v;
+        };
+        let mut loss = 0.0;
+        s.dhidden.fill(0.0);
+        for o in 0..no {
+            let e = s.out[o] - t[o];
+            loss += 0.5 * e * e;
+            let row = &net.w2[o * nh..(o + 1) * nh];
+            for (dh, w) in s.dhidden.iter_mut().zip(row) {
+                *dh += e * w;
+            }
+        }
+        for o in 0..no {
+            let e = s.out[o] - t[o];
+            upd(&mut net.b2[o], &mut self.vel.b2[o], e);
+            let (row, vrow) = (&mut net.w2[o * nh..(o + 1) * nh], &mut self.vel.w2[o * nh..(o + 1) * nh]);
+            for ((p, v), hv) in row.iter_mut().zip(vrow.iter_mut()).zip(&s.hidden) {
+                upd(p, v, e * hv);
+            }
+        }
+        for ((dh, hv), (b, vb)) in s.dhidden.iter_mut().zip(&s.hidden).zip(net.b1.iter_mut().zip(self.vel.b1.iter_mut())) {
+            *dh *= 1.0 - hv * hv;
+            upd(b, vb, *dh);
+        }
+        for ((col, vcol), &xi) in self.w1t.chunks_exact_mut(nh).zip(self.v1t.chunks_exact_mut(nh)).zip(x) {
+            for ((p, v), d) in col.iter_mut().zip(vcol.iter_mut()).zip(&s.dhidden) {
+                upd(p, v, d * xi);
+            }
+        }
+        loss
     }
 
     /// `epochs` passes of per-sample BPM over `data` in an order shuffled by `rng` each epoch.
@@ -259,18 +338,19 @@ impl Trainer {
         }
         self.order.clear();
         self.order.extend(0..n);
+        transpose(&net.w1, net.n_hidden, net.n_in, &mut self.w1t);
+        transpose(&self.vel.w1, net.n_hidden, net.n_in, &mut self.v1t);
         for _ in 0..epochs {
             for i in (1..n).rev() {
                 let j = rng.random_range(0..=i);
                 self.order.swap(i, j);
             }
             let mut total = 0.0;
-            for &r in &self.order {
+            for k in 0..n {
+                let r = self.order[k];
                 let x = &data.inputs[r * data.n_in..(r + 1) * data.n_in];
                 let t = &data.targets[r * data.n_out..(r + 1) * data.n_out];
-                net.forward(x, &mut self.scratch);
-                total += net.backward(x, t, &mut self.scratch, &mut self.grad);
-                bpm_step(net, &mut self.grad, &mut self.vel, lr, momentum);
+                total += self.step(net, x, t, lr, momentum);
             }
             let mean = total / n as f32;
             curve.push(mean);
@@ -278,6 +358,8 @@ impl Trainer {
                 break;
             }
         }
+        transpose(&self.w1t, net.n_in, net.n_hidden, &mut net.w1);
+        transpose(&self.v1t, net.n_in, net.n_hidden, &mut self.vel.w1);
         curve
     }
 }
@@ -333,6 +415,52 @@ mod tests {
         check("b1", &|n| &mut n.b1, &g.b1);
         check("w2", &|n| &mut n.w2, &g.w2);
         check("b2", &|n| &mut n.b2, &g.b2);
+    }
+
+    #[test]
+    fn the_fused_trainer_gives_forward_backward_and_bpm_steps_bits() {
+        // The reference: Mlp::forward, Mlp::backward and bpm_step per sample, in the same
+        // shuffled order; momentum carried across calls, as fit_supervised calls epoch by epoch.
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(21);
+        let mut data = TrainSet::new(9, 3);
+        for _ in 0..200 {
+            let x: Vec<f32> = (0..9).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+            let t: Vec<f32> = (0..3).map(|_| rng.random::<f32>() - 0.5).collect();
+            data.push(&x, &t);
+        }
+        let start = Mlp::new(9, 37, 3, &mut rng);
+        let (mut fused, mut reference) = (start.clone(), start.clone());
+        let mut tr = Trainer::new(&fused);
+        let (mut vel, mut grad, mut s) = (Grads::zeros(&start), Grads::zeros(&start), Scratch::new(&start));
+        let (mut rf, mut rr) = (Xoshiro256PlusPlus::seed_from_u64(4), Xoshiro256PlusPlus::seed_from_u64(4));
+        for _ in 0..3 {
+            let cf = tr.train(&mut fused, &data, 2, 0.01, 0.9, &mut rf);
+            let mut cr = Vec::new();
+            let mut order: Vec<usize> = (0..data.len()).collect();
+            for _ in 0..2 {
+                for i in (1..order.len()).rev() {
+                    let j = rr.random_range(0..=i);
+                    order.swap(i, j);
+                }
+                let mut total = 0.0;
+                for &r in &order {
+                    let (x, t) = (&data.inputs[r * 9..(r + 1) * 9], &data.targets[r * 3..(r + 1) * 3]);
+                    reference.forward(x, &mut s);
+                    total += reference.backward(x, t, &mut s, &mut grad);
+                    bpm_step(&mut reference, &mut grad, &mut vel, 0.01, 0.9);
+                }
+                cr.push(total / data.len() as f32);
+            }
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            assert_eq!(bits(&cf), bits(&cr), "losses");
+            for (a, b) in fused.tensors().iter().zip(reference.tensors()) {
+                assert_eq!(bits(a.2), bits(b.2), "weights {}", a.0);
+            }
+            for (a, b) in tr.vel.tensors(&fused).iter().zip(vel.tensors(&reference)) {
+                assert_eq!(bits(a.2), bits(b.2), "velocities {}", a.0);
+            }
+        }
+        assert_ne!(fused, start, "it trained");
     }
 
     #[test]
