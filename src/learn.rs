@@ -196,33 +196,60 @@ pub struct Supervised {
 /// of BPM on the teaching signals of `demos` (eqs. 2–3) shuffled from `seeds.1`, one epoch at a
 /// time; `progress(epoch, loss)` after each may stop it with an error. `train` fits on its
 /// demonstrations' images; `vsil --components distill` on the demonstrations and the goal
-/// episodes a learner kept.
+/// episodes a learner kept ([`fit_basis`], then [`fit_network`] once per candidate).
 pub fn fit_supervised(
     scene: &Scene,
     demos: &[Demo],
     images: &[u8],
     seeds: (u64, u64),
     epochs: usize,
-    mut progress: impl FnMut(usize, f32) -> Result<(), String>,
+    progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<Supervised, String> {
+    let (pca, pca_warning) = fit_basis(scene, images)?;
+    let policy = untrained_policy(scene, &pca, seeds.0);
+    let set = teaching_signals(scene, &pca, &policy, demos);
+    let (policy, loss_curve) = fit_network(scene, policy, &set, seeds.1, epochs, progress)?;
+    Ok(Supervised { pca, policy, loss_curve, pca_warning })
+}
+
+/// Eq. (1)'s basis of [`fit_supervised`]: N_PC components of `images` at the scene's
+/// projection precision, and the warning when fewer exist.
+pub fn fit_basis(scene: &Scene, images: &[u8]) -> Result<(PcaModel, Option<String>), String> {
     let np = scene.camera.pixels();
     let fit = vt_pca::fit(images, images.len() / np, np, scene.learning.n_pc).map_err(|e| e.to_string())?;
     let mut pca = fit.model;
     pca.set_precision(scene.learning.pca_precision)?;
+    Ok((pca, fit.warning))
+}
+
+/// The scene's policy over basis `pca` with weights drawn from `seed` ([`Mlp::new`]): the
+/// inputs of [`Policy::input`], N_hidden tanh units, the active DOFs' actions and V.
+pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
     let l = &scene.learning;
     let active = scene.physics.hand.active.clone();
     let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
-    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seeds.0);
-    let hand_inputs = l.hand_inputs;
-    let net = Mlp::new(pca.n_pc + Policy::n_extra(active.len(), hand_inputs), l.n_hidden, active.len() + 1, &mut rng);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
+    let net = Mlp::new(pca.n_pc + Policy::n_extra(active.len(), l.hand_inputs), l.n_hidden, active.len() + 1, &mut rng);
     let score_scale = 1.0 / pca.eigenvalues[0].max(1e-12).sqrt();
-    let mut policy = Policy { net, active, increment, score_scale, value_scale: l.r_fail.abs().max(1e-3), hand_inputs };
-    let set = teaching_signals(scene, &pca, &policy, demos);
+    Policy { net, active, increment, score_scale, value_scale: l.r_fail.abs().max(1e-3), hand_inputs: l.hand_inputs }
+}
+
+/// [`fit_supervised`]'s BPM: `epochs` over the teaching signals `set` (built for `policy`'s
+/// inputs), shuffled from `seed`, one epoch at a time; returns the network and its loss curve.
+pub fn fit_network(
+    scene: &Scene,
+    mut policy: Policy,
+    set: &TrainSet,
+    seed: u64,
+    epochs: usize,
+    mut progress: impl FnMut(usize, f32) -> Result<(), String>,
+) -> Result<(Policy, Vec<f32>), String> {
+    let l = &scene.learning;
     let mut trainer = Trainer::new(&policy.net);
-    let mut srng = Xoshiro256PlusPlus::seed_from_u64(seeds.1);
+    let mut srng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut curve = Vec::with_capacity(epochs);
     for e in 0..epochs {
-        let c = trainer.train(&mut policy.net, &set, 1, l.learning_rate, l.momentum, &mut srng);
+        let c = trainer.train(&mut policy.net, set, 1, l.learning_rate, l.momentum, &mut srng);
         let loss = c.first().copied().unwrap_or(f32::NAN);
         curve.push(loss);
         progress(e, loss)?;
@@ -230,7 +257,7 @@ pub fn fit_supervised(
             return Err(format!("training diverged at epoch {e} (loss {loss}); lower learning.learning_rate"));
         }
     }
-    Ok(Supervised { pca, policy, loss_curve: curve, pca_warning: fit.warning })
+    Ok((policy, curve))
 }
 
 /// The time limit a model's demonstrations need: ⌈[`T_MAX_PER_DEMO_STEP`] × the longest

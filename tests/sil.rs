@@ -220,6 +220,11 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             assert_eq!(a.policy.net, b.policy.net, "{name}: weights differ when the true pose is hidden");
             assert_eq!(a.distilled, b.distilled, "{name}: distill's basis differs when the true pose is hidden");
             assert_eq!(a.distilled.is_some(), extra.distill, "{name}: distill fits a basis of its own");
+            if let Some(d) = &a.distilled {
+                // With `select`, the result is the candidate the view-based check scored best.
+                assert_eq!(d.candidates.len(), if extra.select { viewteach::sil::DISTILL_CANDIDATES } else { 0 }, "{name}");
+                assert!(d.candidates.iter().all(|c| !c.beats(&d.candidates[d.chosen])), "{name}: chose {} of {:?}", d.chosen, d.candidates);
+            }
             let no_wall =
                 |l: &[viewteach::rl::EpisodeLog]| l.iter().map(|e| viewteach::rl::EpisodeLog { wall: 0.0, ..*e }).collect::<Vec<_>>();
             assert_eq!(no_wall(&a.log), no_wall(&b.log), "{name}");

@@ -134,6 +134,32 @@ impl Mlp {
         Mlp { n_in, w1, ..self.clone() }
     }
 
+    /// The mean of `nets` (same inputs and outputs) as one network: their hidden units side
+    /// by side, each output the mean of theirs (w2 rows scaled by 1/K, b2 averaged), so its
+    /// outputs are the members' mean up to rounding.
+    pub fn average(nets: &[Mlp]) -> Mlp {
+        let first = &nets[0];
+        let (n_in, n_out, k) = (first.n_in, first.n_out, nets.len());
+        assert!(nets.iter().all(|n| n.n_in == n_in && n.n_out == n_out), "members share inputs and outputs");
+        let n_hidden = nets.iter().map(|n| n.n_hidden).sum();
+        let inv = 1.0 / k as f32;
+        let mut w2 = Vec::with_capacity(n_out * n_hidden);
+        for o in 0..n_out {
+            for n in nets {
+                w2.extend(n.w2[o * n.n_hidden..(o + 1) * n.n_hidden].iter().map(|w| w * inv));
+            }
+        }
+        Mlp {
+            n_in,
+            n_hidden,
+            n_out,
+            w1: nets.iter().flat_map(|n| n.w1.iter().copied()).collect(),
+            b1: nets.iter().flat_map(|n| n.b1.iter().copied()).collect(),
+            w2,
+            b2: (0..n_out).map(|o| nets.iter().map(|n| n.b2[o]).sum::<f32>() * inv).collect(),
+        }
+    }
+
     /// Forward pass: fills `s.hidden` and `s.out` from input `x`.
     pub fn forward(&self, x: &[f32], s: &mut Scratch) {
         assert_eq!(x.len(), self.n_in, "input size");
@@ -383,6 +409,29 @@ mod tests {
         assert_eq!(&wide.w1[..2], &net.w1[..2]);
         assert_eq!(&wide.w1[2..5], &[0.0; 3]);
         assert_eq!(&wide.w1[5..7], &net.w1[2..4]);
+    }
+
+    #[test]
+    fn the_average_network_outputs_the_members_mean() {
+        let mut rng = Xoshiro256PlusPlus::seed_from_u64(8);
+        let nets: Vec<Mlp> = (0..3).map(|_| Mlp::new(6, 10, 3, &mut rng)).collect();
+        let mean = Mlp::average(&nets);
+        assert_eq!((mean.n_in, mean.n_hidden, mean.n_out), (6, 30, 3));
+        for _ in 0..20 {
+            let x: Vec<f32> = (0..6).map(|_| rng.random::<f32>() * 4.0 - 2.0).collect();
+            let mut want = [0f32; 3];
+            for n in &nets {
+                let mut s = Scratch::new(n);
+                n.forward(&x, &mut s);
+                want.iter_mut().zip(&s.out).for_each(|(w, o)| *w += o / 3.0);
+            }
+            let mut s = Scratch::new(&mean);
+            mean.forward(&x, &mut s);
+            for (a, b) in s.out.iter().zip(want) {
+                assert!((a - b).abs() < 1e-5, "{a} vs {b}");
+            }
+            assert!(want.iter().any(|w| w.abs() > 0.05), "outputs not trivially zero: {want:?}");
+        }
     }
 
     #[test]
