@@ -770,9 +770,7 @@ fn vsil_cmd(
     let (frames, fits) = if cfg.components.distill {
         let episode = (scene.learning.t_max as u64 + 1) * px;
         let kept = (cfg.keep_per_cell * cfg.cells() + cfg.per_round) as u64 * episode;
-        // Per thread: a basis fit, or the candidates' check world.
-        let check = crate::limits::world_bytes(scene, cfg.check_starts.len(), true);
-        (kept, rayon::current_num_threads() as u64 * (crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8).max(check))
+        (kept, rayon::current_num_threads() as u64 * crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8)
     } else {
         (0, 0)
     };
@@ -968,18 +966,14 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
             format!(
                 " Distill: after the last round each learner's PCA basis and network were fitted afresh, as `train` fits several demonstrations, on the demonstrations and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, the scene's SL epochs of BPM); that network is the learner's result{}.",
                 crate::sil::DISTILL_PCA_IMAGES,
-                if cfg.components.ensemble {
-                    format!(
-                        ": the mean of {} networks fitted in that basis from different seeds (`ensemble`: their hidden units side by side, their outputs averaged)",
-                        crate::sil::DISTILL_CANDIDATES
-                    )
-                } else if cfg.components.select {
-                    format!(
-                        ": with `select`, the best of {} networks fitted in that basis from different seeds, by the most view-based goals on the check starts (ties: higher mean return), whatever the checks during the run preferred",
-                        crate::sil::DISTILL_CANDIDATES
-                    )
-                } else {
-                    String::new()
+                match (cfg.components.ensemble, cfg.components.select) {
+                    (true, _) => format!(
+                        ": the mean of {} networks fitted in that basis from different seeds (`ensemble`: their hidden units side by side, their outputs averaged){}",
+                        crate::sil::DISTILL_MEMBERS,
+                        if cfg.components.select { ", whatever the checks preferred" } else { "" }
+                    ),
+                    (false, true) => ", whatever the checks preferred".to_string(),
+                    (false, false) => String::new(),
                 }
             )
         } else {
@@ -1005,20 +999,11 @@ fn select_lines(run: &crate::sil::SilRun, first: usize) -> Vec<String> {
         .iter()
         .enumerate()
         .map(|(k, l)| match &l.best {
-            Some(_) if let Some(d) = l.distilled.as_ref().filter(|d| d.members > 1) => format!(
-                "select: learner {}'s checks {}; its result is the mean of distill's {} networks",
-                first + k,
-                l.checks.iter().map(|s| s.goals.to_string()).collect::<Vec<_>>().join("→"),
-                d.members
-            ),
             Some(_) if let Some(d) = &l.distilled => format!(
-                "select: learner {}'s checks {}; its result is distill's candidate {} of {} by the view-based check ({}/{n} goals; candidates {})",
+                "select: learner {}'s checks {} (its result is the distilled network{}, not the best checked weights)",
                 first + k,
                 l.checks.iter().map(|s| s.goals.to_string()).collect::<Vec<_>>().join("→"),
-                d.chosen,
-                d.candidates.len().max(1),
-                d.candidates.get(d.chosen).map_or(0, |s| s.goals),
-                d.candidates.iter().map(|s| format!("{} ({:.2})", s.goals, s.mean_return)).collect::<Vec<_>>().join(", ")
+                if d.members > 1 { format!(", the mean of {} fits", d.members) } else { String::new() }
             ),
             Some((_, b)) => format!(
                 "select: learner {} kept the weights after episode {} ({}/{n} view-based goals, mean return {:.2}); checks {}",

@@ -267,18 +267,15 @@ pub struct Components {
     /// ([`DISTILL_HAND_INPUTS`]). The per-round retraining (a few BPM epochs on a mix of
     /// targets) moves a key policy across its rounding threshold rather than fitting what the
     /// kept episodes show (docs/experiments.md, seventh session). The distilled network is
-    /// the learner's result. With `select` as well, [`DISTILL_CANDIDATES`] networks are
-    /// fitted in that basis from different seeds and the one with the most view-based goals
-    /// on the check starts is the result ([`distill_learner`]); `select`'s checks during the
-    /// run are still run and reported but do not replace it. On for pick-and-place (eleventh
-    /// session).
+    /// the learner's result: `select`'s checks are still run and reported but do not replace
+    /// it. On for pick-and-place (eleventh session).
     pub distill: bool,
-    /// `distill` fits [`DISTILL_CANDIDATES`] networks in its basis from different seeds and
-    /// the result is their average: one network with their hidden units side by side and
-    /// the mean of their outputs ([`vt_policy::mlp::Mlp::average`]), so a model file, `eval`
-    /// and `play` read it like any other. One fit's spread over seeds and orders is wide
-    /// (docs/experiments.md, eleventh session); a mean of fits varies less. Needs `distill`;
-    /// it takes the place of `select`'s choice among the candidates.
+    /// `distill` fits [`DISTILL_MEMBERS`] networks in its basis, on the same teaching signals,
+    /// from different seeds (weights and shuffle), and the result is their mean: one network
+    /// with their hidden units side by side and the mean of their outputs
+    /// ([`vt_policy::mlp::Mlp::average`]), so a model file, `eval` and `play` read it like
+    /// any other. One fit's spread over seeds and episode orders is wide (docs/experiments.md,
+    /// eleventh session); the mean of three varies less (twelfth session). Needs `distill`.
     pub ensemble: bool,
 }
 
@@ -295,12 +292,11 @@ pub const DISTILL_HAND_INPUTS: bool = true;
 /// 907); the kept episodes' frames are thinned to fit. Eq. (1)'s fit holds them as f64: 1,200
 /// images of 256 × 256 are 630 MB per learner while it runs.
 pub const DISTILL_PCA_IMAGES: usize = 1_200;
-/// [`Components::distill`] with `select`: networks fitted on the same basis and teaching
-/// signals from different seeds (weights and shuffle), of which the view-based check keeps
-/// one. The fit's spread over seeds and orders is wide (the same episodes in another order
-/// gave 35, 40, 38, 32 and 41, 28, 38, 15 of 45: docs/experiments.md, eleventh session), and
-/// a failed fit shows in the check: it is the best of three, at three fits' BPM.
-pub const DISTILL_CANDIDATES: usize = 3;
+/// [`Components::ensemble`]: networks fitted and averaged. Choosing one of three by the
+/// view-based check instead (a build of commit 90a394c) gave no better fits: seeds 1–8, 29, 28,
+/// 38, 18, 39, 29, 24, 20 of 45 against one fit's 41, 28, 38, 15, 39, 30, 29, 20
+/// (docs/experiments.md, twelfth session).
+pub const DISTILL_MEMBERS: usize = 3;
 
 /// [`SilConfig::adv_step`]'s default.
 pub const ADV_STEP: f32 = 0.5;
@@ -689,11 +685,6 @@ pub struct Distilled {
     pub loss_curve: Vec<f32>,
     /// Kept goal episodes it was fitted on (beside the demonstrations).
     pub episodes: usize,
-    /// With `select`: each candidate network's view-based check ([`DISTILL_CANDIDATES`]),
-    /// in seed order; empty with one fit.
-    pub candidates: Vec<CheckScore>,
-    /// The candidate that is the result (0 with one fit or with `ensemble`).
-    pub chosen: usize,
     /// Networks averaged into the result ([`Components::ensemble`]; 1 without).
     pub members: usize,
 }
@@ -961,10 +952,9 @@ pub fn run_sil(
         // learners' world cannot show it, and it is fitted on the kept episodes whichever
         // weights `select` preferred.
         let t_fit = Instant::now();
-        let wp = waypoint(&cfg, scene, demos);
+        let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-            let seed = derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL);
-            distill_learner(learner, scene, model, demos, &cfg, wp.as_ref(), seed, stop);
+            distill_learner(learner, scene, demos, members, derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL), stop);
         });
         run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
         return Ok(!stop.load(Ordering::SeqCst));
@@ -1144,30 +1134,14 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 /// keys pressed are read. Its momentum starts anew; `stop` interrupts it (the learner is then
 /// left as it was).
 ///
-/// With `select`, [`DISTILL_CANDIDATES`] networks (candidate 0 is the one-fit result, bit for
-/// bit) each play the check starts noise-free in `model`'s world with the new basis and the
-/// run's carry waypoint, and the one with the most view-based goals (ties: the higher mean
-/// return, then the lower seed) is the result. The check reads only how each episode ended by
-/// the view-based goal and its return; with [`SilConfig::blind_true_state`] the true-state
-/// fields of those episodes are blanked before they are read.
-#[allow(clippy::too_many_arguments, reason = "the run's pieces a final fit reads; one call site")]
-fn distill_learner(
-    learner: &mut SilLearner,
-    scene: &Scene,
-    model: &Model,
-    demos: &[Demo],
-    cfg: &SilConfig,
-    wp: Option<&vt_learning::Waypoint>,
-    seed: u64,
-    stop: &AtomicBool,
-) {
+/// With `members` > 1 ([`Components::ensemble`]) the result is the mean of that many networks
+/// fitted in the same basis ([`distill_fits`]; member 0 is the one-fit network).
+fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], members: usize, seed: u64, stop: &AtomicBool) {
     if learner.stopped.is_some() {
         return;
     }
     let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
-    let (ensemble, select) = (cfg.components.ensemble, cfg.components.select && !cfg.components.ensemble);
-    let n = if ensemble || select { DISTILL_CANDIDATES } else { 1 };
-    let fitted = match distill_candidates(scene, demos, &seen, seed, n, stop) {
+    let (pca, nets) = match distill_fits(scene, demos, &seen, seed, members, stop) {
         Ok(f) => f,
         Err(e) if !stop.load(Ordering::SeqCst) => {
             learner.stopped = Some(format!("the final fit failed: {e}"));
@@ -1175,62 +1149,28 @@ fn distill_learner(
         }
         Err(_) => return,
     };
-    let (pca, nets) = fitted;
-    let as_learners =
-        |p: &Policy| Policy { net: p.net.clone(), score_scale: p.score_scale, hand_inputs: p.hand_inputs, ..learner.policy.clone() };
-    if ensemble {
-        let curves: Vec<&[f32]> = nets.iter().map(|(_, c)| c.as_slice()).collect();
-        let loss_curve = (0..curves[0].len()).map(|e| curves.iter().map(|c| c[e]).sum::<f32>() / n as f32).collect();
-        let members: Vec<Mlp> = nets.iter().map(|(p, _)| p.net.clone()).collect();
-        let policy = Policy { net: Mlp::average(&members), ..as_learners(&nets[0].0) };
-        learner.trainer = Trainer::new(&policy.net);
-        learner.policy = policy;
-        learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), candidates: Vec::new(), chosen: 0, members: n });
-        return;
-    }
-    let mut candidates = Vec::new();
-    if select {
-        let mut m = model.clone();
-        m.pca = pca.clone();
-        for (p, _) in &nets {
-            m.policy = as_learners(p);
-            let (mut reports, _) = crate::learn::play_with(scene, &m, &cfg.check_starts, wp);
-            if cfg.blind_true_state {
-                for r in &mut reports {
-                    (r.success, r.final_distance) = (false, f32::NAN);
-                    r.rows.iter_mut().for_each(|row| row.cube = [f32::NAN; 3]);
-                }
-            }
-            let goals = reports.iter().filter(|r| r.reached_goal()).count() as u32;
-            let mean_return = reports.iter().map(|r| r.ret as f64).sum::<f64>() / reports.len().max(1) as f64;
-            candidates.push(CheckScore { episode: cfg.episodes, goals, mean_return: mean_return as f32 });
-        }
-    }
-    let mut chosen = 0;
-    for (c, s) in candidates.iter().enumerate() {
-        if s.beats(&candidates[chosen]) {
-            chosen = c;
-        }
-    }
-    let (policy, loss_curve) = nets.into_iter().nth(chosen).expect("a candidate per seed");
-    learner.trainer = Trainer::new(&policy.net);
-    learner.policy = as_learners(&policy);
-    learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), candidates, chosen, members: 1 });
+    let n = nets.len();
+    let loss_curve = (0..nets[0].1.len()).map(|e| nets.iter().map(|(_, c)| c[e]).sum::<f32>() / n as f32).collect();
+    let net = if n == 1 { nets[0].0.net.clone() } else { Mlp::average(&nets.iter().map(|(p, _)| p.net.clone()).collect::<Vec<_>>()) };
+    let fitted = &nets[0].0;
+    learner.trainer = Trainer::new(&net);
+    learner.policy = Policy { net, score_scale: fitted.score_scale, hand_inputs: fitted.hand_inputs, ..learner.policy.clone() };
+    learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), members: n });
 }
 
 /// [`Components::distill`]'s fit (see [`distill_learner`]) of `demos` (the first gives the
-/// scene and action space) and the goal episodes `seen`: one candidate of
-/// [`distill_candidates`].
+/// scene and action space) and the goal episodes `seen`: the one fit of
+/// [`distill_fits`].
 pub fn distill(scene: &Scene, demos: &[Demo], seen: &[&Seen], seed: u64, stop: &AtomicBool) -> Result<crate::learn::Supervised, String> {
-    let (pca, mut nets) = distill_candidates(scene, demos, seen, seed, 1, stop)?;
-    let (policy, loss_curve) = nets.pop().ok_or("no candidate")?;
+    let (pca, mut nets) = distill_fits(scene, demos, seen, seed, 1, stop)?;
+    let (policy, loss_curve) = nets.pop().ok_or("no fit")?;
     Ok(crate::learn::Supervised { pca, policy, loss_curve, pca_warning: None })
 }
 
 /// The basis of [`distill`] and `n` networks fitted in it on the same teaching signals,
-/// candidate c's weights and shuffle drawn from `derive_seed(seed, 2c)` and
-/// `derive_seed(seed, 2c + 1)` (candidate 0: the seeds of one fit).
-pub fn distill_candidates(
+/// fit c's weights and shuffle drawn from `derive_seed(seed, 2c)` and
+/// `derive_seed(seed, 2c + 1)` (fit 0: the seeds of one fit).
+pub fn distill_fits(
     scene: &Scene,
     demos: &[Demo],
     seen: &[&Seen],

@@ -194,7 +194,8 @@ fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
     let mut logs_by_segments = Vec::new();
-    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill").unwrap()] {
+    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill,ensemble").unwrap()]
+    {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
             c.components.select = extra.select;
@@ -203,6 +204,7 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             c.components.handmask = extra.handmask;
             c.components.replay = extra.replay;
             c.components.distill = extra.distill;
+            c.components.ensemble = extra.ensemble;
             c.check_starts.truncate(4);
             c
         };
@@ -221,9 +223,9 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             assert_eq!(a.distilled, b.distilled, "{name}: distill's basis differs when the true pose is hidden");
             assert_eq!(a.distilled.is_some(), extra.distill, "{name}: distill fits a basis of its own");
             if let Some(d) = &a.distilled {
-                // With `select`, the result is the candidate the view-based check scored best.
-                assert_eq!(d.candidates.len(), if extra.select { viewteach::sil::DISTILL_CANDIDATES } else { 0 }, "{name}");
-                assert!(d.candidates.iter().all(|c| !c.beats(&d.candidates[d.chosen])), "{name}: chose {} of {:?}", d.chosen, d.candidates);
+                // `ensemble`: the mean of the fits, their hidden units side by side.
+                assert_eq!(d.members, viewteach::sil::DISTILL_MEMBERS, "{name}");
+                assert_eq!(a.policy.net.n_hidden, d.members * m.policy.net.n_hidden, "{name}");
             }
             let no_wall =
                 |l: &[viewteach::rl::EpisodeLog]| l.iter().map(|e| viewteach::rl::EpisodeLog { wall: 0.0, ..*e }).collect::<Vec<_>>();
