@@ -769,8 +769,7 @@ fn vsil_cmd(
     let px = scene.camera.pixels() as u64;
     let (frames, fits) = if cfg.components.distill {
         let episode = (scene.learning.t_max as u64 + 1) * px;
-        let per_learner = if cfg.components.archive { crate::sil::DISTILL_ARCHIVE } else { cfg.keep_per_cell * cfg.cells() };
-        let kept = (per_learner + cfg.per_round) as u64 * episode;
+        let kept = (cfg.keep_per_cell * cfg.cells() + cfg.per_round) as u64 * episode;
         (kept, rayon::current_num_threads() as u64 * crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8)
     } else {
         (0, 0)
@@ -965,12 +964,7 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
         if cfg.components.select { select_note(cfg) } else { String::new() },
         if cfg.components.distill {
             format!(
-                " Distill: after the last round each learner's PCA basis and network were fitted afresh, as `train` fits several demonstrations, on the demonstrations and {} (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, the scene's SL epochs of BPM); that network is the learner's result{}.",
-                if cfg.components.archive {
-                    format!("every goal episode it found (`archive`: the newest {} at most)", crate::sil::DISTILL_ARCHIVE)
-                } else {
-                    "every goal episode it kept".to_string()
-                },
+                " Distill: after the last round each learner's PCA basis and network were fitted afresh, as `train` fits several demonstrations, on the demonstrations and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, the scene's SL epochs of BPM); that network is the learner's result{}.",
                 crate::sil::DISTILL_PCA_IMAGES,
                 match (cfg.components.ensemble, cfg.components.select) {
                     (true, _) => format!(

@@ -277,11 +277,6 @@ pub struct Components {
     /// any other. One fit's spread over seeds and episode orders is wide (docs/experiments.md,
     /// eleventh session); the mean of three varies less (twelfth session). Needs `distill`.
     pub ensemble: bool,
-    /// `distill` fits every goal episode the learner's exploration found (up to the newest
-    /// [`DISTILL_ARCHIVE`]), not only those the per-round retraining keeps (the newest
-    /// `keep_per_cell` per start cell): about 50–58 instead of 33–38 in a 1,000-episode
-    /// pick-and-place run. Needs `distill`.
-    pub archive: bool,
 }
 
 /// [`Components::distill`] fits a network whose input also holds the hand's DOFs
@@ -302,9 +297,6 @@ pub const DISTILL_PCA_IMAGES: usize = 1_200;
 /// 38, 18, 39, 29, 24, 20 of 45 against one fit's 41, 28, 38, 15, 39, 30, 29, 20
 /// (docs/experiments.md, twelfth session).
 pub const DISTILL_MEMBERS: usize = 3;
-/// [`Components::archive`]: most goal episodes a learner keeps for `distill` (each holds its
-/// t_max + 1 frames, 7.9 MB at 120 steps of 256 × 256).
-pub const DISTILL_ARCHIVE: usize = 64;
 
 /// [`SilConfig::adv_step`]'s default.
 pub const ADV_STEP: f32 = 0.5;
@@ -328,7 +320,6 @@ impl Components {
         replay: false,
         distill: false,
         ensemble: false,
-        archive: false,
     };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
@@ -354,7 +345,6 @@ impl Components {
             replay: false,
             distill: false,
             ensemble: false,
-            archive: false,
         };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
@@ -373,16 +363,15 @@ impl Components {
                 "replay" => c.replay = true,
                 "distill" => c.distill = true,
                 "ensemble" => c.ensemble = true,
-                "archive" => c.archive = true,
                 o => {
                     return Err(format!(
-                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, archive, all, none"
+                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, all, none"
                     ));
                 }
             }
         }
-        if (c.ensemble || c.archive) && !c.distill {
-            return Err("--components: `ensemble` and `archive` change distill's final fit, so they need `distill`".into());
+        if c.ensemble && !c.distill {
+            return Err("--components: `ensemble` averages distill's final fits, so it needs `distill`".into());
         }
         if c.adv && !c.actor_critic {
             return Err("--components: `adv` scales eq. 11's actor targets, so it needs `ac` (or `all`)".into());
@@ -431,9 +420,6 @@ impl Components {
         }
         if self.ensemble {
             v.push("ensemble");
-        }
-        if self.archive {
-            v.push("archive");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -688,9 +674,6 @@ pub struct SilLearner {
     /// how that network was fitted; None: it reads the model's basis.
     pub distilled: Option<Distilled>,
     kept: Vec<VecDeque<Kept>>,
-    /// With [`Components::archive`]: every goal episode found, oldest first (at most
-    /// [`DISTILL_ARCHIVE`]).
-    archive: VecDeque<Seen>,
 }
 
 /// A learner's final fit by [`Components::distill`].
@@ -739,7 +722,6 @@ impl SilLearner {
             checks: Vec::new(),
             distilled: None,
             kept: vec![VecDeque::new(); cells],
-            archive: VecDeque::new(),
         }
     }
 
@@ -1158,7 +1140,7 @@ fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], memb
     if learner.stopped.is_some() {
         return;
     }
-    let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).chain(&learner.archive).collect();
+    let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
     let (pca, nets) = match distill_fits(scene, demos, &seen, seed, members, stop) {
         Ok(f) => f,
         Err(e) if !stop.load(Ordering::SeqCst) => {
@@ -1263,13 +1245,7 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
         }
         if cfg.components.self_imitation && goal {
             let kept = &mut learner.kept[c];
-            let mut seen = if cfg.components.distill { Seen::of(traj, &learner.policy.active, u.sign) } else { None };
-            if cfg.components.archive {
-                learner.archive.extend(seen.take());
-                while learner.archive.len() > DISTILL_ARCHIVE {
-                    learner.archive.pop_front();
-                }
-            }
+            let seen = if cfg.components.distill { Seen::of(traj, &learner.policy.active, u.sign) } else { None };
             kept.push_back(Kept { set: goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign), seen });
             while kept.len() > cfg.keep_per_cell.max(1) {
                 kept.pop_front();

@@ -194,8 +194,7 @@ fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
     let mut logs_by_segments = Vec::new();
-    for extra in
-        [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill,ensemble,archive").unwrap()]
+    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill,ensemble").unwrap()]
     {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
@@ -206,7 +205,6 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             c.components.replay = extra.replay;
             c.components.distill = extra.distill;
             c.components.ensemble = extra.ensemble;
-            c.components.archive = extra.archive;
             c.check_starts.truncate(4);
             c
         };
