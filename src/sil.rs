@@ -275,7 +275,9 @@ pub struct Components {
     /// with their hidden units side by side and the mean of their outputs
     /// ([`vt_policy::mlp::Mlp::average`]), so a model file, `eval` and `play` read it like
     /// any other. One fit's spread over seeds and episode orders is wide (docs/experiments.md,
-    /// eleventh session); the mean of three varies less (twelfth session). Needs `distill`.
+    /// eleventh session); over 16 pick-and-place learners the mean of three gave 17 / 31.5 / 43
+    /// of 45 (min / median / max) against one fit's 15 / 29.5 / 45, a difference within the
+    /// noise for ~40 % more wall time (twelfth session), so it is opt-in. Needs `distill`.
     pub ensemble: bool,
 }
 

@@ -1,6 +1,8 @@
 //! The three-layer feed-forward network of Fig. 4 and its training by backpropagation with
 //! momentum (BPM, paper §V). Plain functions over caller-owned buffers; no allocation in
-//! `forward`, `backward` or `bpm_step`.
+//! `forward`, `backward` or `bpm_step`. [`Trainer::train`] runs the three fused per sample over
+//! its own transposed copy of w1 (the same arithmetic in the same order, so the same bits:
+//! tested against them), 2–3× faster (`cargo bench --bench bpm`).
 //!
 //! Layout: input s = [w̃, ã_{t−1}] (scaled factor scores and previous action), hidden layer of
 //! N_hidden tanh units, output [ã_t, Ṽ] all linear. Choices (the paper is silent):
