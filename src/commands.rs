@@ -966,15 +966,18 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
             format!(
                 " Distill: after the last round each learner's PCA basis and network were fitted afresh, as `train` fits several demonstrations, on the demonstrations and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, the scene's SL epochs of BPM); that network is the learner's result{}.",
                 crate::sil::DISTILL_PCA_IMAGES,
-                match (cfg.components.ensemble, cfg.components.select) {
-                    (true, _) => format!(
-                        ": the mean of {} networks fitted in that basis from different seeds (`ensemble`: their hidden units side by side, their outputs averaged){}",
-                        crate::sil::DISTILL_MEMBERS,
-                        if cfg.components.select { ", whatever the checks preferred" } else { "" }
-                    ),
-                    (false, true) => ", whatever the checks preferred".to_string(),
-                    (false, false) => String::new(),
-                }
+                format!(
+                    "{}{}",
+                    if cfg.components.ensemble {
+                        format!(
+                            ": the mean of {} networks fitted in that basis from different seeds (`ensemble`: their hidden units side by side, their outputs averaged)",
+                            crate::sil::DISTILL_MEMBERS
+                        )
+                    } else {
+                        String::new()
+                    },
+                    if cfg.components.select { ", whatever the checks preferred" } else { "" }
+                )
             )
         } else {
             String::new()

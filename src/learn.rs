@@ -196,7 +196,7 @@ pub struct Supervised {
 /// of BPM on the teaching signals of `demos` (eqs. 2–3) shuffled from `seeds.1`, one epoch at a
 /// time; `progress(epoch, loss)` after each may stop it with an error. `train` fits on its
 /// demonstrations' images; `vsil --components distill` on the demonstrations and the goal
-/// episodes a learner kept ([`fit_basis`], then [`fit_network`] once per candidate).
+/// episodes a learner kept ([`fit_basis`], then [`fit_network`] once per member with `ensemble`).
 pub fn fit_supervised(
     scene: &Scene,
     demos: &[Demo],

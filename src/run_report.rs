@@ -316,11 +316,11 @@ pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[Lear
             Judged { from_rl: false, from_demo: false, rl_check: None, stopped: l.stopped.clone() }
         });
         let basis = match l.distilled {
-            Some(d) if d.members > 1 => format!(
-                "; network (the mean of {} fits) and PCA basis fitted afresh on the demonstrations and its {} kept goal episodes",
-                d.members, d.episodes
+            Some(d) => format!(
+                "; network{} and PCA basis fitted afresh on the demonstrations and its {} kept goal episodes",
+                if d.members > 1 { format!(" (the mean of {} fits)", d.members) } else { String::new() },
+                d.episodes
             ),
-            Some(d) => format!("; network and PCA basis fitted afresh on the demonstrations and its {} kept goal episodes", d.episodes),
             None => String::new(),
         };
         lm.stage = format!("rl ({}) learner {g} after {} episodes (seed {}){basis}", f.algo, f.episodes, f.seed + g as u64);

@@ -1143,7 +1143,7 @@ fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], memb
         return;
     }
     let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
-    let (pca, nets) = match distill_fits(scene, demos, &seen, seed, members, stop) {
+    let (pca, _, nets) = match distill_fits(scene, demos, &seen, seed, members, stop) {
         Ok(f) => f,
         Err(e) if !stop.load(Ordering::SeqCst) => {
             learner.stopped = Some(format!("the final fit failed: {e}"));
@@ -1164,12 +1164,13 @@ fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], memb
 /// scene and action space) and the goal episodes `seen`: the one fit of
 /// [`distill_fits`].
 pub fn distill(scene: &Scene, demos: &[Demo], seen: &[&Seen], seed: u64, stop: &AtomicBool) -> Result<crate::learn::Supervised, String> {
-    let (pca, mut nets) = distill_fits(scene, demos, seen, seed, 1, stop)?;
+    let (pca, pca_warning, mut nets) = distill_fits(scene, demos, seen, seed, 1, stop)?;
     let (policy, loss_curve) = nets.pop().ok_or("no fit")?;
-    Ok(crate::learn::Supervised { pca, policy, loss_curve, pca_warning: None })
+    Ok(crate::learn::Supervised { pca, policy, loss_curve, pca_warning })
 }
 
-/// The basis of [`distill`] and `n` networks fitted in it on the same teaching signals,
+/// The basis of [`distill`] (with eq. 1's warning when fewer components exist) and `n`
+/// networks fitted in it on the same teaching signals,
 /// fit c's weights and shuffle drawn from `derive_seed(seed, 2c)` and
 /// `derive_seed(seed, 2c + 1)` (fit 0: the seeds of one fit).
 pub fn distill_fits(
@@ -1179,7 +1180,7 @@ pub fn distill_fits(
     seed: u64,
     n: usize,
     stop: &AtomicBool,
-) -> Result<(vt_pca::PcaModel, Vec<(Policy, Vec<f32>)>), String> {
+) -> Result<(vt_pca::PcaModel, Option<String>, Vec<(Policy, Vec<f32>)>), String> {
     let template = demos.first().ok_or("distill needs the demonstrations")?;
     let mut all: Vec<Demo> = demos.to_vec();
     all.extend(seen.iter().map(|s| s.as_demo(template)));
@@ -1196,7 +1197,7 @@ pub fn distill_fits(
     let mut relabelled = scene.clone();
     relabelled.learning.hesitations = crate::scene::Hesitations::All;
     relabelled.learning.hand_inputs |= DISTILL_HAND_INPUTS;
-    let (pca, _) = crate::learn::fit_basis(&relabelled, &images)?;
+    let (pca, warning) = crate::learn::fit_basis(&relabelled, &images)?;
     drop(images);
     let mut set = None;
     let mut nets = Vec::with_capacity(n);
@@ -1221,7 +1222,7 @@ pub fn distill_fits(
             },
         )?);
     }
-    Ok((pca, nets))
+    Ok((pca, warning, nets))
 }
 
 /// Reads only the episodes' rewards, ends, inputs and actions: nothing of the cube's pose.
