@@ -9,14 +9,16 @@
 //!
 //! where the middle sum is an integer computed exactly. Integer addition is associative, so a
 //! frame's scores do not depend on the batch it runs in, the thread count, the tiling, or which
-//! kernel ran (AVX-512 VNNI, AVX-512 BW or portable): every path gives the same bits.
+//! kernel ran (AVX-512 VNNI, AVX-512 BW, AVX2 or portable): every path gives the same bits.
 //!
 //! The AVX-512 BW kernel (CPUs with AVX-512 but no VNNI, e.g. Skylake-SP Xeons) emulates
 //! `vpdpbusd` exactly: `vpmaddubsw` sums two u8 × i8 products into a *saturating* i16, which
 //! 255 · 127 · 2 would overflow, so each pixel byte is split as x = 2 (x >> 1) + (x & 1) and both
 //! halves go through `vpmaddubsw` (|127 · 127 · 2| and |1 · 127 · 2| fit in i16) and `vpmaddwd`
 //! (by 2 and by 1) into i32. Six instructions instead of one, measured in `viewteach bench
-//! --stages pca` (README, "Speed").
+//! --stages pca` (README, "Speed"). The AVX2 kernel (CPUs without AVX-512, e.g. AMD Zen 3) is
+//! the same emulation on 256-bit registers: a block of 16 components is two registers of 8
+//! lanes, so it runs twice the instructions of the BW kernel per quad.
 //!
 //! Packing: quads of 4 consecutive pixels × blocks of 16 components, 64 bytes per (quad, block):
 //! `packed[((q * kb + j) * 16 + l) * 4 + t]` is q_{16j+l}(4q + t). One `vpdpbusd` multiplies a
@@ -54,6 +56,8 @@ const TILE_QUADS: usize = 256;
 const ROWS: usize = 4;
 /// Component blocks of 16 accumulated together (ROWS × GROUP = 16 accumulator registers).
 const GROUP: usize = 4;
+/// The same on AVX2, whose block is two registers (ROWS × GROUP_AVX2 × 2 = 8 of its 16).
+const GROUP_AVX2: usize = 1;
 /// Frames whose bands are found before one kernel pass over the basis tiles (their bands stay on
 /// the stack; the basis is streamed once per block, which costs nothing measurable next to the
 /// block's arithmetic).
@@ -213,7 +217,6 @@ impl QuantBasis {
         assert_eq!(bands.len(), frames.len() / p, "one band per frame");
         #[cfg(target_arch = "x86_64")]
         if kern != Kernel::Portable {
-            let bw = kern == Kernel::Avx512Bw;
             let filled = || bands.iter().filter(|b| b.0 < b.1);
             let (lo, hi) = (filled().map(|b| b.0).min().unwrap_or(0), filled().map(|b| b.1).max().unwrap_or(0));
             let per_frame = !grouped(kern);
@@ -224,7 +227,7 @@ impl QuantBasis {
                     for (t, &(b0, b1)) in bands.iter().enumerate() {
                         let (q0, q1) = (b0.max(t0), b1.min(t1));
                         if q0 < q1 {
-                            vnni::rows(self, &frames[t * p..(t + 1) * p], &mut acc[t * lanes..(t + 1) * lanes], 1, q0, q1, bw);
+                            vnni::rows(self, &frames[t * p..(t + 1) * p], &mut acc[t * lanes..(t + 1) * lanes], 1, q0, q1, kern);
                         }
                     }
                 } else {
@@ -233,7 +236,7 @@ impl QuantBasis {
                         debug_assert!(group.iter().all(|b| b == &group[0]), "one band per group");
                         let (q0, q1) = (group[0].0.max(t0), group[0].1.min(t1));
                         if q0 < q1 {
-                            vnni::rows(self, &frames[r * p..(r + n) * p], &mut acc[r * lanes..(r + n) * lanes], n, q0, q1, bw);
+                            vnni::rows(self, &frames[r * p..(r + n) * p], &mut acc[r * lanes..(r + n) * lanes], n, q0, q1, kern);
                         }
                     }
                 }
@@ -378,11 +381,13 @@ pub enum Kernel {
     Vnni,
     /// AVX-512 BW without VNNI (`vpmaddubsw` + `vpmaddwd` on split pixel bytes).
     Avx512Bw,
+    /// AVX2 without AVX-512: the BW kernel's emulation on 256-bit registers.
+    Avx2,
     /// Plain Rust.
     Portable,
 }
 
-/// The kernel this CPU runs (checked once). `VT_PCA_KERNEL=portable|avx512bw|vnni` picks a
+/// The kernel this CPU runs (checked once). `VT_PCA_KERNEL=portable|avx2|avx512bw|vnni` picks a
 /// slower one, for tests and comparisons (a faster one than the CPU has is never used);
 /// `VT_PCA_PORTABLE=1` is the older spelling of `portable`.
 pub fn kernel() -> Kernel {
@@ -393,14 +398,16 @@ pub fn kernel() -> Kernel {
         let set = |v: Option<std::ffi::OsString>| v.filter(|v| !v.is_empty() && v != "0");
         let want = match set(std::env::var_os("VT_PCA_KERNEL")).as_deref().and_then(|v| v.to_str()) {
             Some("portable") => Kernel::Portable,
+            Some("avx2") => Kernel::Avx2,
             Some("avx512bw") => Kernel::Avx512Bw,
             _ if set(std::env::var_os("VT_PCA_PORTABLE")).is_some() => Kernel::Portable,
             _ => best,
         };
         // Order by speed: never pick one faster than the CPU supports.
         let rank = |k: Kernel| match k {
-            Kernel::Vnni => 2,
-            Kernel::Avx512Bw => 1,
+            Kernel::Vnni => 3,
+            Kernel::Avx512Bw => 2,
+            Kernel::Avx2 => 1,
             Kernel::Portable => 0,
         };
         if rank(want) <= rank(best) { want } else { best }
@@ -417,6 +424,9 @@ fn best_kernel() -> Kernel {
         if bw {
             return Kernel::Avx512Bw;
         }
+        if std::arch::is_x86_feature_detected!("avx2") {
+            return Kernel::Avx2;
+        }
     }
     Kernel::Portable
 }
@@ -431,71 +441,67 @@ pub fn kernel_name() -> &'static str {
     match kernel() {
         Kernel::Vnni => "u8×i8 AVX-512 VNNI",
         Kernel::Avx512Bw => "u8×i8 AVX-512 BW (no VNNI on this CPU)",
+        Kernel::Avx2 => "u8×i8 AVX2 (no AVX-512 on this CPU)",
         Kernel::Portable => "u8×i8 portable",
     }
 }
 
 #[cfg(target_arch = "x86_64")]
-#[allow(unsafe_code, reason = "AVX-512 intrinsics behind runtime feature detection (module docs)")]
+#[allow(unsafe_code, reason = "AVX-512 and AVX2 intrinsics behind runtime feature detection (module docs)")]
 mod vnni {
-    //! The AVX-512 VNNI kernel. The only `unsafe` in the project outside FFI-free std calls:
-    //! unaligned 64-byte loads and stores at offsets checked against the slice lengths below,
-    //! and calls of `#[target_feature]` functions after [`super::vnni_available`] said yes.
-    use super::{GROUP, QuantBasis, ROWS};
+    //! The SIMD kernels (AVX-512 VNNI, AVX-512 BW, AVX2). The only `unsafe` in the project
+    //! outside FFI-free std calls: unaligned 64- and 32-byte loads and stores at offsets checked
+    //! against the slice lengths below, and calls of `#[target_feature]` functions after
+    //! [`super::kernel`] found the features on this CPU.
+    use super::{GROUP, GROUP_AVX2, Kernel, QuantBasis, ROWS};
     use std::arch::x86_64::*;
 
-    /// Quads `q0..q1` of `n ≤ ROWS` frames, all component blocks, into their accumulators.
-    /// `bw`: the AVX-512 BW kernel instead of VNNI (the caller checked which the CPU has).
-    pub(super) fn rows(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], n: usize, q0: usize, q1: usize, bw: bool) {
+    /// Calls `$f::<R, G>` for the run-time frame count `$n` (1..=4) and block count `$g` (1..=4).
+    macro_rules! dispatch {
+        ($f:ident, $n:expr, $g:expr, $($arg:expr),*) => {
+            match ($n, $g) {
+                (4, 4) => $f::<4, 4>($($arg),*),
+                (4, 3) => $f::<4, 3>($($arg),*),
+                (4, 2) => $f::<4, 2>($($arg),*),
+                (4, 1) => $f::<4, 1>($($arg),*),
+                (3, 4) => $f::<3, 4>($($arg),*),
+                (3, 3) => $f::<3, 3>($($arg),*),
+                (3, 2) => $f::<3, 2>($($arg),*),
+                (3, 1) => $f::<3, 1>($($arg),*),
+                (2, 4) => $f::<2, 4>($($arg),*),
+                (2, 3) => $f::<2, 3>($($arg),*),
+                (2, 2) => $f::<2, 2>($($arg),*),
+                (2, 1) => $f::<2, 1>($($arg),*),
+                (1, 4) => $f::<1, 4>($($arg),*),
+                (1, 3) => $f::<1, 3>($($arg),*),
+                (1, 2) => $f::<1, 2>($($arg),*),
+                _ => $f::<1, 1>($($arg),*),
+            }
+        };
+    }
+
+    /// Quads `q0..q1` of `n ≤ ROWS` frames, all component blocks, into their accumulators, on
+    /// `kern` (a SIMD kernel the caller checked this CPU has, through [`super::kernel`]).
+    pub(super) fn rows(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], n: usize, q0: usize, q1: usize, kern: Kernel) {
         assert!((1..=ROWS).contains(&n) && frames.len() == n * qb.n_pixel && acc.len() == n * qb.lanes());
         assert!(4 * q1 <= qb.n_pixel && q1 <= qb.nq && q0 <= q1);
+        // AVX2 holds a block in two registers: half the blocks per pass keep R·G·2 accumulators
+        // within its 16 registers.
+        let group = if kern == Kernel::Avx2 { GROUP_AVX2 } else { GROUP };
         let mut j = 0;
         while j < qb.kb {
-            let g = (qb.kb - j).min(GROUP);
-            // SAFETY: the CPU has avx512f/bw, and vnni unless `bw` (checked by the caller through
-            // `kernel()`);
-            // every pointer offset the kernel forms is bounded by the asserts above: frame bytes
-            // r·P + 4q + 3 < n·P for q < q1 ≤ P/4, weights ((q·kb + j + g')·64 + 63) < nq·kb·64,
-            // and accumulator lanes (r·lanes + (j + g')·16 + 15) < n·lanes.
+            let g = (qb.kb - j).min(group);
+            // SAFETY: the CPU has the features `kern` names (avx512f/bw and vnni, avx512f/bw, or
+            // avx2; checked by the caller through `kernel()`); every pointer offset the kernels
+            // form is bounded by the asserts above: frame bytes r·P + 4q + 3 < n·P for
+            // q < q1 ≤ P/4, weights ((q·kb + j + g')·64 + 63) < nq·kb·64, and accumulator lanes
+            // (r·lanes + (j + g')·16 + 15) < n·lanes.
             unsafe {
-                if bw {
-                    match (n, g) {
-                        (4, 4) => block_bw::<4, 4>(qb, frames, acc, j, q0, q1),
-                        (4, 3) => block_bw::<4, 3>(qb, frames, acc, j, q0, q1),
-                        (4, 2) => block_bw::<4, 2>(qb, frames, acc, j, q0, q1),
-                        (4, 1) => block_bw::<4, 1>(qb, frames, acc, j, q0, q1),
-                        (3, 4) => block_bw::<3, 4>(qb, frames, acc, j, q0, q1),
-                        (3, 3) => block_bw::<3, 3>(qb, frames, acc, j, q0, q1),
-                        (3, 2) => block_bw::<3, 2>(qb, frames, acc, j, q0, q1),
-                        (3, 1) => block_bw::<3, 1>(qb, frames, acc, j, q0, q1),
-                        (2, 4) => block_bw::<2, 4>(qb, frames, acc, j, q0, q1),
-                        (2, 3) => block_bw::<2, 3>(qb, frames, acc, j, q0, q1),
-                        (2, 2) => block_bw::<2, 2>(qb, frames, acc, j, q0, q1),
-                        (2, 1) => block_bw::<2, 1>(qb, frames, acc, j, q0, q1),
-                        (1, 4) => block_bw::<1, 4>(qb, frames, acc, j, q0, q1),
-                        (1, 3) => block_bw::<1, 3>(qb, frames, acc, j, q0, q1),
-                        (1, 2) => block_bw::<1, 2>(qb, frames, acc, j, q0, q1),
-                        _ => block_bw::<1, 1>(qb, frames, acc, j, q0, q1),
-                    }
-                } else {
-                    match (n, g) {
-                        (4, 4) => block::<4, 4>(qb, frames, acc, j, q0, q1),
-                        (4, 3) => block::<4, 3>(qb, frames, acc, j, q0, q1),
-                        (4, 2) => block::<4, 2>(qb, frames, acc, j, q0, q1),
-                        (4, 1) => block::<4, 1>(qb, frames, acc, j, q0, q1),
-                        (3, 4) => block::<3, 4>(qb, frames, acc, j, q0, q1),
-                        (3, 3) => block::<3, 3>(qb, frames, acc, j, q0, q1),
-                        (3, 2) => block::<3, 2>(qb, frames, acc, j, q0, q1),
-                        (3, 1) => block::<3, 1>(qb, frames, acc, j, q0, q1),
-                        (2, 4) => block::<2, 4>(qb, frames, acc, j, q0, q1),
-                        (2, 3) => block::<2, 3>(qb, frames, acc, j, q0, q1),
-                        (2, 2) => block::<2, 2>(qb, frames, acc, j, q0, q1),
-                        (2, 1) => block::<2, 1>(qb, frames, acc, j, q0, q1),
-                        (1, 4) => block::<1, 4>(qb, frames, acc, j, q0, q1),
-                        (1, 3) => block::<1, 3>(qb, frames, acc, j, q0, q1),
-                        (1, 2) => block::<1, 2>(qb, frames, acc, j, q0, q1),
-                        _ => block::<1, 1>(qb, frames, acc, j, q0, q1),
-                    }
+                match kern {
+                    Kernel::Vnni => dispatch!(block, n, g, qb, frames, acc, j, q0, q1),
+                    Kernel::Avx512Bw => dispatch!(block_bw, n, g, qb, frames, acc, j, q0, q1),
+                    Kernel::Avx2 => dispatch!(block_avx2, n, g, qb, frames, acc, j, q0, q1),
+                    Kernel::Portable => unreachable!("the portable kernel has no SIMD rows"),
                 }
             }
             j += g;
@@ -578,6 +584,55 @@ mod vnni {
             }
         }
     }
+
+    /// [`block_bw`] on AVX2: each 16-component block is two 8-lane registers (weights bytes
+    /// 0..32 and 32..64 of the block), the same split of the pixel bytes, the same bits.
+    #[target_feature(enable = "avx2")]
+    #[allow(clippy::needless_range_loop, reason = "register arrays indexed by row and block, unrolled")]
+    unsafe fn block_avx2<const R: usize, const G: usize>(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], j: usize, q0: usize, q1: usize) {
+        let (p, kb, lanes) = (qb.n_pixel, qb.kb, qb.lanes());
+        let fp = frames.as_ptr();
+        let wp = qb.packed.as_ptr();
+        let ap = acc.as_mut_ptr();
+        let ones = _mm256_set1_epi16(1);
+        let twos = _mm256_set1_epi16(2);
+        let mut a = [[[_mm256_setzero_si256(); 2]; G]; R];
+        for r in 0..R {
+            for g in 0..G {
+                for h in 0..2 {
+                    a[r][g][h] = unsafe { _mm256_loadu_si256(ap.add(r * lanes + (j + g) * 16 + h * 8) as *const __m256i) };
+                }
+            }
+        }
+        for q in q0..q1 {
+            let mut hi = [_mm256_setzero_si256(); R];
+            let mut lo = [_mm256_setzero_si256(); R];
+            for r in 0..R {
+                let v = unsafe { (fp.add(r * p + 4 * q) as *const u32).read_unaligned() };
+                // x = 2 (x >> 1) + (x & 1), byte by byte.
+                hi[r] = _mm256_set1_epi32(((v >> 1) & 0x7f7f_7f7f) as i32);
+                lo[r] = _mm256_set1_epi32((v & 0x0101_0101) as i32);
+            }
+            let base = unsafe { wp.add((q * kb + j) * 64) };
+            for g in 0..G {
+                for h in 0..2 {
+                    let w = unsafe { _mm256_loadu_si256(base.add(g * 64 + h * 32) as *const __m256i) };
+                    for r in 0..R {
+                        let x2 = _mm256_madd_epi16(_mm256_maddubs_epi16(hi[r], w), twos);
+                        let x1 = _mm256_madd_epi16(_mm256_maddubs_epi16(lo[r], w), ones);
+                        a[r][g][h] = _mm256_add_epi32(a[r][g][h], _mm256_add_epi32(x2, x1));
+                    }
+                }
+            }
+        }
+        for r in 0..R {
+            for g in 0..G {
+                for h in 0..2 {
+                    unsafe { _mm256_storeu_si256(ap.add(r * lanes + (j + g) * 16 + h * 8) as *mut __m256i, a[r][g][h]) };
+                }
+            }
+        }
+    }
 }
 
 #[cfg(test)]
@@ -631,14 +686,17 @@ mod tests {
         }
     }
 
-    /// The AVX-512 BW kernel against the portable one on every CPU that has AVX-512 BW, also
-    /// where `project` would choose VNNI; the largest pixel and weight values are included, where
-    /// an unsplit `vpmaddubsw` would saturate.
+    /// Each emulating SIMD kernel (AVX-512 BW, AVX2) against the portable one on every CPU that
+    /// has it, also where `project` would choose a faster one; the largest pixel and weight
+    /// values are included, where an unsplit `vpmaddubsw` would saturate.
     #[cfg(target_arch = "x86_64")]
     #[test]
-    fn the_avx512_bw_kernel_gives_the_portable_bits() {
-        if !(std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw")) {
-            eprintln!("no AVX-512 BW on this CPU: nothing to compare");
+    fn the_emulating_kernels_give_the_portable_bits() {
+        let has_bw = std::arch::is_x86_feature_detected!("avx512f") && std::arch::is_x86_feature_detected!("avx512bw");
+        let has_avx2 = std::arch::is_x86_feature_detected!("avx2");
+        let kerns: Vec<Kernel> = [(Kernel::Avx512Bw, has_bw), (Kernel::Avx2, has_avx2)].into_iter().filter(|k| k.1).map(|k| k.0).collect();
+        if kerns.is_empty() {
+            eprintln!("neither AVX-512 BW nor AVX2 on this CPU: nothing to compare");
             return;
         }
         for (p, k) in [(1024usize, 21usize), (4096, 100), (64, 1)] {
@@ -655,9 +713,11 @@ mod tests {
                 for r in 0..n {
                     portable_quads(&qb, &frames[r * p..(r + 1) * p], &mut want[r * qb.lanes()..(r + 1) * qb.lanes()], 0, p / 4);
                 }
-                let mut got = vec![0i32; n * qb.lanes()];
-                vnni::rows(&qb, &frames, &mut got, n, 0, p / 4, true);
-                assert_eq!(got, want, "p={p} k={k} rows={n}");
+                for &kern in &kerns {
+                    let mut got = vec![0i32; n * qb.lanes()];
+                    vnni::rows(&qb, &frames, &mut got, n, 0, p / 4, kern);
+                    assert_eq!(got, want, "{kern:?} p={p} k={k} rows={n}");
+                }
             }
         }
     }
@@ -679,6 +739,9 @@ mod tests {
         let mut k = vec![Kernel::Portable];
         #[cfg(target_arch = "x86_64")]
         {
+            if std::arch::is_x86_feature_detected!("avx2") {
+                k.push(Kernel::Avx2);
+            }
             if matches!(best_kernel(), Kernel::Avx512Bw | Kernel::Vnni) {
                 k.push(Kernel::Avx512Bw);
             }
