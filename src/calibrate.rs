@@ -90,20 +90,11 @@ pub fn hand_masked_check(
     goal_dof: &[f32; vt_core::N_DOF],
     r_goal: f32,
 ) -> vt_learning::masked::HandMaskedGoal {
-    use vt_physics::kinematic::{HAND_BOXES, KinematicParams};
-    use vt_physics::world::{PALM_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
-    let shapes = scene_shapes(&scene.physics);
-    let hand: [vt_core::BoxShape; HAND_BOXES] = std::array::from_fn(|i| shapes.shapes[PALM_SHAPE + i]);
-    // The empty table: the scene's fixed boxes alone (the table's pose from any episode world).
-    let ep = build_episode_world(&scene.physics, CubeStart { x: 0.0, y: 0.0, yaw: 0.0 }, *goal_dof);
-    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
-    write_poses(&ep, &mut poses);
-    let background = vt_camera::StaticLayer::new(&scene.camera.intrinsics(), &shapes, &poses).image;
-    let cam = scene.camera.intrinsics();
+    let (hand, background) = hand_and_empty_table(scene);
     let mut g = vt_learning::masked::HandMaskedGoal::new(
-        cam,
+        scene.camera.intrinsics(),
         hand,
-        KinematicParams::new(&scene.physics),
+        vt_physics::kinematic::KinematicParams::new(&scene.physics),
         goal_image.to_vec(),
         &background,
         goal_dof,
@@ -111,6 +102,30 @@ pub fn hand_masked_check(
     );
     g.r_goal = r_goal;
     g
+}
+
+/// The scene's hand boxes (palm and links, in `hand_poses` order) and the empty table as its
+/// camera draws it (the fixed boxes alone, the table's pose from any episode world).
+fn hand_and_empty_table(scene: &Scene) -> ([vt_core::BoxShape; vt_physics::kinematic::HAND_BOXES], Vec<u8>) {
+    use vt_physics::world::{PALM_SHAPE, SHAPES_PER_EPISODE, build_episode_world, scene_shapes, write_poses};
+    let shapes = scene_shapes(&scene.physics);
+    let hand = std::array::from_fn(|i| shapes.shapes[PALM_SHAPE + i]);
+    let ep = build_episode_world(&scene.physics, CubeStart { x: 0.0, y: 0.0, yaw: 0.0 }, [0.0; vt_core::N_DOF]);
+    let mut poses = vec![vt_core::Pose::default(); SHAPES_PER_EPISODE];
+    write_poses(&ep, &mut poses);
+    (hand, vt_camera::StaticLayer::new(&scene.camera.intrinsics(), &shapes, &poses).image)
+}
+
+/// What `cube_inputs` networks read beside the frames ([`vt_learning::cube_view`]), in
+/// `scene`'s camera and hand.
+pub fn cube_view(scene: &Scene) -> vt_learning::cube_view::CubeView {
+    let (hand, background) = hand_and_empty_table(scene);
+    vt_learning::cube_view::CubeView {
+        cam: scene.camera.intrinsics(),
+        hand,
+        kin: vt_physics::kinematic::KinematicParams::new(&scene.physics),
+        background,
+    }
 }
 
 /// The hand-masked goal of `--components handmask` for demonstration `d`'s goal (its last

@@ -183,7 +183,12 @@ pub fn inspect(path: &Path) -> Result<(), String> {
     println!(
         "  network: {} inputs ({}) → {} tanh → {} linear outputs (actions [{}] + V)",
         m.policy.net.n_in,
-        if m.policy.hand_inputs { "factor scores, a_{t−1} and the hand's DOFs" } else { "factor scores and a_{t−1}" },
+        match (m.policy.hand_inputs, m.policy.cube_inputs) {
+            (false, false) => "factor scores and a_{t−1}",
+            (true, false) => "factor scores, a_{t−1} and the hand's DOFs",
+            (false, true) => "factor scores, a_{t−1} and where the camera shows the cube",
+            (true, true) => "factor scores, a_{t−1}, the hand's DOFs and where the camera shows the cube",
+        },
         m.policy.net.n_hidden,
         m.policy.net.n_out,
         m.policy.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(", ")

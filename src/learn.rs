@@ -58,6 +58,8 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
     let mut w = vec![0f32; k];
     let mut x = vec![0f32; n_in];
     let mut tgt = vec![0f32; a + 1];
+    let view = policy.cube_inputs.then(|| crate::calibrate::cube_view(scene));
+    let mut cube = [0f32; vt_core::CUBE_VIEW_INPUTS];
     for d in demos {
         let rewards: Vec<f32> = demo_rewards(scene, d).iter().map(|r| r.0).collect();
         let mut values = vec![0f32; d.len()];
@@ -66,7 +68,10 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         for t in 0..d.len() {
             pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
             let prev = if t > 0 { d.action_full(t - 1) } else { [0f32; N_DOF] };
-            policy.input(&w, &prev, &d.dof_at(t), &mut x);
+            if let Some(v) = &view {
+                cube = v.inputs(d.frame(t), &d.dof_at(t));
+            }
+            policy.input(&w, &prev, &d.dof_at(t), &cube, &mut x);
             policy.to_norm(&actions[t], &mut tgt[..a]);
             tgt[a] = values[t] / policy.value_scale;
             set.push(&x, &tgt);
@@ -229,9 +234,17 @@ pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
     let active = scene.physics.hand.active.clone();
     let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let net = Mlp::new(pca.n_pc + Policy::n_extra(active.len(), l.hand_inputs), l.n_hidden, active.len() + 1, &mut rng);
+    let net = Mlp::new(pca.n_pc + Policy::n_extra(active.len(), l.hand_inputs, l.cube_inputs), l.n_hidden, active.len() + 1, &mut rng);
     let score_scale = 1.0 / pca.eigenvalues[0].max(1e-12).sqrt();
-    Policy { net, active, increment, score_scale, value_scale: l.r_fail.abs().max(1e-3), hand_inputs: l.hand_inputs }
+    Policy {
+        net,
+        active,
+        increment,
+        score_scale,
+        value_scale: l.r_fail.abs().max(1e-3),
+        hand_inputs: l.hand_inputs,
+        cube_inputs: l.cube_inputs,
+    }
 }
 
 /// [`fit_supervised`]'s BPM: `epochs` over the teaching signals `set` (built for `policy`'s
@@ -396,6 +409,9 @@ pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, star
         .add_plugins(LearningPlugin { reward: reward_model(scene, model) });
     if let Some(h) = &model.hand_masked {
         app.insert_resource(crate::calibrate::hand_masked_check(scene, &model.goal_image, &h.goal_dof, h.r_goal));
+    }
+    if policies.iter().any(|p| p.cube_inputs) {
+        app.insert_resource(crate::calibrate::cube_view(scene));
     }
     app.insert_resource(Policies(policies));
     app.insert_resource(model.playback);

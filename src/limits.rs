@@ -14,7 +14,7 @@ pub fn world_bytes(scene: &Scene, episodes: usize, agents: bool) -> u64 {
     let px = scene.camera.pixels() as u64;
     let l = &scene.learning;
     let scratch = if l.pca_precision == vt_pca::Precision::F32 { 4 * px } else { 4 * 128 };
-    let n_in = (l.n_pc + vt_policy::Policy::n_extra(scene.physics.hand.active.len(), l.hand_inputs)) as u64;
+    let n_in = (l.n_pc + vt_policy::Policy::n_extra(scene.physics.hand.active.len(), l.hand_inputs, l.cube_inputs)) as u64;
     let traj = if agents { (l.t_max as u64 + 1) * (n_in + 16) * 4 } else { 0 };
     episodes as u64 * (PHYSICS_BYTES_PER_EPISODE + px + scratch + traj)
 }

@@ -213,8 +213,9 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = AlgoArg::Paper)]
         algo: AlgoArg,
         /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views,
-        /// waypoint, keys, select, adv (or all = every one but keys, select and adv, none) — for
-        /// ablations. Default: the scene's `learning.vsil_components`, else all.
+        /// waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview
+        /// (or all = curriculum, sil, ac, views and waypoint; none) — for ablations. Default: the
+        /// scene's `learning.vsil_components`, else all.
         #[arg(long)]
         components: Option<String>,
         /// vsil only: episodes per learner per update.

@@ -152,7 +152,8 @@ impl Model {
             .meta("stage", self.stage.clone())
             .meta("pca_precision", self.pca.precision().as_str())
             .meta("playback", self.playback.name())
-            .meta("hand_inputs", p.hand_inputs.to_string());
+            .meta("hand_inputs", p.hand_inputs.to_string())
+            .meta("cube_inputs", p.cube_inputs.to_string());
         if let Some(g) = &self.r_goal {
             f.meta("r_goal", g.r_goal.to_string()).meta("r_goal_method", g.method.name()).meta("r_goal_margin", g.margin.to_string());
         }
@@ -206,11 +207,17 @@ impl Model {
             Some("true") => true,
             Some(v) => return Err(format!("metadata `hand_inputs` is `{v}`, expected `true` or `false`")),
         };
-        let extra = Policy::n_extra(a, hand_inputs);
+        // Likewise `cube_inputs`.
+        let cube_inputs = match meta.get("cube_inputs").map(String::as_str) {
+            None | Some("false") => false,
+            Some("true") => true,
+            Some(v) => return Err(format!("metadata `cube_inputs` is `{v}`, expected `true` or `false`")),
+        };
+        let extra = Policy::n_extra(a, hand_inputs, cube_inputs);
         let (w1s, w1) = r.f32s("w1", true)?;
         if w1s.len() != 2 || w1s[1] != k + extra || w1s[0] == 0 {
             return Err(format!(
-                "tensor `w1` has shape {w1s:?}, expected [N_hidden, {}] (N_PC {k} + {extra} inputs of {a} active DOFs, hand_inputs {hand_inputs})",
+                "tensor `w1` has shape {w1s:?}, expected [N_hidden, {}] (N_PC {k} + {extra} inputs of {a} active DOFs, hand_inputs {hand_inputs}, cube_inputs {cube_inputs})",
                 k + extra
             ));
         }
@@ -305,7 +312,7 @@ impl Model {
         };
         Ok(Model {
             pca,
-            policy: Policy { net, active, increment, score_scale, value_scale, hand_inputs },
+            policy: Policy { net, active, increment, score_scale, value_scale, hand_inputs, cube_inputs },
             goal_image: gb.to_vec(),
             width: gs[1],
             height: gs[0],

@@ -158,6 +158,13 @@ pub struct LearningConfig {
     /// the state stays view-based. Stored in the model by `train`.
     #[serde(default)]
     pub hand_inputs: bool,
+    /// Whether the network's input also holds where the camera shows the cube (the centroid
+    /// and area of the view apart from the empty table and the hand drawn from its DOFs;
+    /// `vt_learning::cube_view`), after the hand's DOFs. Default false (the paper). Computed
+    /// from the image and the hand's DOFs only, so the state stays view-based. Stored in the
+    /// model by `train`; `--components cubeview` turns it on for distill's fit.
+    #[serde(default)]
+    pub cube_inputs: bool,
     /// Which idle records of the demonstrations get the next key press as their actor target
     /// ([`crate::learn::actor_targets`]): `auto` (the default: a person's hesitations always,
     /// a scripted demonstrator's waits too when training on several demonstrations), `human`,

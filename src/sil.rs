@@ -279,6 +279,12 @@ pub struct Components {
     /// of 45 (min / median / max) against one fit's 15 / 29.5 / 45, a difference within the
     /// noise for ~40 % more wall time (twelfth session), so it is opt-in. Needs `distill`.
     pub ensemble: bool,
+    /// `distill`'s network also reads where the camera shows the cube
+    /// ([`Policy::cube_inputs`], `vt_learning::cube_view`: the centroid and area of the view
+    /// apart from the empty table and the hand drawn from its own DOFs), so that it can tell
+    /// when the hand is above the cube. View-based: the frame and the hand's DOFs only. Needs
+    /// `distill` (thirteenth session).
+    pub cubeview: bool,
 }
 
 /// [`Components::distill`] fits a network whose input also holds the hand's DOFs
@@ -322,6 +328,7 @@ impl Components {
         replay: false,
         distill: false,
         ensemble: false,
+        cubeview: false,
     };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
@@ -347,6 +354,7 @@ impl Components {
             replay: false,
             distill: false,
             ensemble: false,
+            cubeview: false,
         };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
@@ -365,15 +373,19 @@ impl Components {
                 "replay" => c.replay = true,
                 "distill" => c.distill = true,
                 "ensemble" => c.ensemble = true,
+                "cubeview" => c.cubeview = true,
                 o => {
                     return Err(format!(
-                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, all, none"
+                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview, all, none"
                     ));
                 }
             }
         }
         if c.ensemble && !c.distill {
             return Err("--components: `ensemble` averages distill's final fits, so it needs `distill`".into());
+        }
+        if c.cubeview && !c.distill {
+            return Err("--components: `cubeview` is an input of distill's network, so it needs `distill`".into());
         }
         if c.adv && !c.actor_critic {
             return Err("--components: `adv` scales eq. 11's actor targets, so it needs `ac` (or `all`)".into());
@@ -422,6 +434,9 @@ impl Components {
         }
         if self.ensemble {
             v.push("ensemble");
+        }
+        if self.cubeview {
+            v.push("cubeview");
         }
 
         if v.is_empty() { "none".into() } else { v.join(",") }
@@ -955,8 +970,10 @@ pub fn run_sil(
         // weights `select` preferred.
         let t_fit = Instant::now();
         let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
+        let mut fit_scene = scene.clone();
+        fit_scene.learning.cube_inputs |= cfg.components.cubeview;
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-            distill_learner(learner, scene, demos, members, derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL), stop);
+            distill_learner(learner, &fit_scene, demos, members, derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL), stop);
         });
         run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
         return Ok(!stop.load(Ordering::SeqCst));
@@ -1156,7 +1173,13 @@ fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], memb
     let net = if n == 1 { nets[0].0.net.clone() } else { Mlp::average(&nets.iter().map(|(p, _)| p.net.clone()).collect::<Vec<_>>()) };
     let fitted = &nets[0].0;
     learner.trainer = Trainer::new(&net);
-    learner.policy = Policy { net, score_scale: fitted.score_scale, hand_inputs: fitted.hand_inputs, ..learner.policy.clone() };
+    learner.policy = Policy {
+        net,
+        score_scale: fitted.score_scale,
+        hand_inputs: fitted.hand_inputs,
+        cube_inputs: fitted.cube_inputs,
+        ..learner.policy.clone()
+    };
     learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), members: n });
 }
 
@@ -1413,8 +1436,13 @@ fn refit_whole(
         }
         Ok(())
     })?;
-    let policy =
-        Policy { net: fit.policy.net, score_scale: fit.policy.score_scale, hand_inputs: fit.policy.hand_inputs, ..model.policy.clone() };
+    let policy = Policy {
+        net: fit.policy.net,
+        score_scale: fit.policy.score_scale,
+        hand_inputs: fit.policy.hand_inputs,
+        cube_inputs: fit.policy.cube_inputs,
+        ..model.policy.clone()
+    };
     let (pca, curve) = (fit.pca, fit.loss_curve);
     Ok(Model {
         pca,

@@ -30,8 +30,15 @@ use vt_policy::{Mlp, Policy, Scratch, TrainSet};
 fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32, f32) {
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(11);
     let net = Mlp::new(2, 16, 2, &mut rng);
-    let policy =
-        Policy { net, active: vec![vt_core::Dof::X], increment: vec![0.003], score_scale: 1.0, value_scale: 10.0, hand_inputs: false };
+    let policy = Policy {
+        net,
+        active: vec![vt_core::Dof::X],
+        increment: vec![0.003],
+        score_scale: 1.0,
+        value_scale: 10.0,
+        hand_inputs: false,
+        cube_inputs: false,
+    };
     let x = [0.5f32, 0.0];
     // The "demonstration": at this state, press nothing; value 0 (at the goal).
     let mut demo = TrainSet::new(2, 2);
@@ -185,7 +192,8 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
 
 /// Everything the learner decides (ends, kept episodes, curriculum, targets, and with
 /// `select` and `adv` the kept weights and the advantages, with `handmask` its goal check, with
-/// `replay` its shifted replays, with `distill` its final fit) is
+/// `replay` its shifted replays, with `distill` its final fit, with `cubeview` that fit's view
+/// inputs) is
 /// view-based: the same run with the
 /// cube's true pose replaced by NaN in every recorded step gives the same weights, bit for bit,
 /// and the same logs.
@@ -194,7 +202,8 @@ fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
     let mut logs_by_segments = Vec::new();
-    for extra in [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill,ensemble").unwrap()]
+    for extra in
+        [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill,ensemble,cubeview").unwrap()]
     {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
@@ -205,6 +214,7 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             c.components.replay = extra.replay;
             c.components.distill = extra.distill;
             c.components.ensemble = extra.ensemble;
+            c.components.cubeview = extra.cubeview;
             c.check_starts.truncate(4);
             c
         };
@@ -226,6 +236,8 @@ fn the_learner_never_reads_the_cubes_true_pose() {
                 // `ensemble`: the mean of the fits, their hidden units side by side.
                 assert_eq!(d.members, viewteach::sil::DISTILL_MEMBERS, "{name}");
                 assert_eq!(a.policy.net.n_hidden, d.members * m.policy.net.n_hidden, "{name}");
+                // `cubeview`: the fit reads where the camera shows the cube.
+                assert!(a.policy.cube_inputs, "{name}");
             }
             let no_wall =
                 |l: &[viewteach::rl::EpisodeLog]| l.iter().map(|e| viewteach::rl::EpisodeLog { wall: 0.0, ..*e }).collect::<Vec<_>>();

@@ -266,6 +266,20 @@ impl PoseBatch {
     }
 }
 
+/// Numbers per slot in [`CubeViewBatch`].
+pub const CUBE_VIEW_INPUTS: usize = 5;
+
+/// Per slot, where the camera shows something that is neither the empty table nor the hand as
+/// its own DOFs draw it (the cube, seen): the centroid's column and row, each in [−1, 1] of the
+/// image, the share of the image it covers (× 50), and the centroid's column and row minus
+/// those of the palm's centre projected by the camera (same units). Zeros where nothing is
+/// seen. Written by
+/// the learning plugin's `cube_view_inputs` when its `CubeView` exists, read by the policy
+/// plugin for networks with `cube_inputs`. Computed from the frame and the hand's DOFs only:
+/// view-based.
+#[derive(Resource, Debug, Clone, Default, PartialEq)]
+pub struct CubeViewBatch(pub Vec<[f32; CUBE_VIEW_INPUTS]>);
+
 /// Derives the seed of one stream from a run seed and a stream id (episode, learner, ...), with
 /// the SplitMix64 finaliser, so that nearby ids give unrelated streams. Every random draw in the
 /// engine comes from an RNG seeded through this function.

@@ -3,8 +3,9 @@
 //!
 //! Owns: [`RewardModel`] (goal image I_G, hand goal x_G, Table I weights and thresholds), the
 //! optional [`Waypoint`] that gates the view-based goal and the optional
-//! [`masked::HandMaskedGoal`] that replaces its image check (both not in the paper), the agents'
-//! [`Episode`] and [`Trajectory`] components. Reads [`vt_camera::FrameBatch`],
+//! [`masked::HandMaskedGoal`] that replaces its image check (both not in the paper), the
+//! optional [`cube_view::CubeView`] that fills [`vt_core::CubeViewBatch`] (not in the paper),
+//! the agents' [`Episode`] and [`Trajectory`] components. Reads [`vt_camera::FrameBatch`],
 //! [`vt_physics::HandState`], [`vt_physics::PhysicsHealth`], [`vt_policy::Agent`]; an agent's
 //! hand and cube are the entities its [`vt_physics::EpisodeBodies`] names.
 //!
@@ -12,6 +13,7 @@
 //! Reward) scores it as r_t and decides whether the episode ended at s_t; the actor then picks
 //! a_t (stage Act); [`record_steps`] (stage Learn) keeps (s_t, a(s_t), a'(s_t), V(s_t), r_t).
 
+pub mod cube_view;
 pub mod explore;
 pub mod masked;
 pub mod reward;
@@ -216,7 +218,8 @@ pub struct RecordFrames(pub bool);
 #[derive(Resource, Debug, Clone, Default)]
 pub struct ImageDistances(pub Vec<f32>);
 
-/// Adds [`compute_rewards`] in [`SimSet::Reward`], [`explore::explore_actions`] in
+/// Adds [`cube_view::cube_view_inputs`] in [`SimSet::Project`] (a no-op without a
+/// [`cube_view::CubeView`]), [`compute_rewards`] in [`SimSet::Reward`], [`explore::explore_actions`] in
 /// [`SimSet::Act`] (after the actor; a no-op for agents without an
 /// [`explore::Exploration`]) and [`record_steps`] in [`SimSet::Learn`].
 pub struct LearningPlugin {
@@ -230,15 +233,17 @@ impl Plugin for LearningPlugin {
             .init_resource::<ImageDistances>()
             .init_resource::<NextExploration>()
             .init_resource::<RecordFrames>()
+            .init_resource::<vt_core::CubeViewBatch>()
             .add_systems(
                 Update,
                 (
+                    cube_view::cube_view_inputs.in_set(SimSet::Project),
                     compute_rewards.in_set(SimSet::Reward),
                     explore::explore_actions.in_set(SimSet::Act).after(vt_policy::act_policies),
                     record_steps.in_set(SimSet::Learn),
                 ),
             )
-            .add_systems(vt_core::Reset, reset_episodes.in_set(SimSet::Learn));
+            .add_systems(vt_core::Reset, (cube_view::cube_view_inputs.in_set(SimSet::Project), reset_episodes.in_set(SimSet::Learn)));
     }
 }
 

@@ -48,6 +48,23 @@ pub struct HandMaskedGoal {
     pub r_goal: f32,
 }
 
+/// Draws the hand alone at `dof` (forward kinematics of `kin`, boxes `hand`) in camera `cam`:
+/// `mask` its gray image, `depth` its z-buffer, finite exactly where the hand covers a pixel.
+pub fn draw_hand(
+    cam: &Intrinsics,
+    hand: &[BoxShape; HAND_BOXES],
+    kin: &KinematicParams,
+    dof: &[f32; N_DOF],
+    mask: &mut [u8],
+    depth: &mut [f32],
+) {
+    let mut poses = [Pose::IDENTITY; HAND_BOXES];
+    hand_poses(kin, &[dof[0], dof[1], dof[2], dof[3]], &[dof[4], dof[4]], &mut poses);
+    mask.fill(0);
+    depth.fill(f32::INFINITY);
+    raster::draw_boxes(cam, hand, &poses, mask, depth);
+}
+
 /// The largest share of I_G's cube pixels the current hand may cover for a view to count as
 /// the goal. Chosen, not tuned: a tenth lets a hand that turned while pushing touch the cube's
 /// outline; the first version had no such bound and counted views in which the hand stood in
@@ -98,11 +115,7 @@ impl HandMaskedGoal {
     /// Draws the hand at `dof` alone (`mask` is its gray image, `depth` its z-buffer: finite
     /// exactly where the hand covers a pixel, whatever its shade); both are `width × height`.
     pub fn silhouette(&self, dof: &[f32; N_DOF], mask: &mut [u8], depth: &mut [f32]) {
-        let mut poses = [Pose::IDENTITY; HAND_BOXES];
-        hand_poses(&self.kin, &[dof[0], dof[1], dof[2], dof[3]], &[dof[4], dof[4]], &mut poses);
-        mask.fill(0);
-        depth.fill(f32::INFINITY);
-        raster::draw_boxes(&self.cam, &self.hand, &poses, mask, depth);
+        draw_hand(&self.cam, &self.hand, &self.kin, dof, mask, depth);
     }
 
     /// Eq. (12)'s D_I between `img` (seen with the hand at `dof`) and I_G over the pixels that

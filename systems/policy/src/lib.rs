@@ -17,7 +17,7 @@ pub mod mlp;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
-use vt_core::{Dof, N_DOF, SimSet, Slot};
+use vt_core::{CUBE_VIEW_INPUTS, CubeViewBatch, Dof, N_DOF, SimSet, Slot};
 use vt_pca::ScoreBatch;
 use vt_physics::{EpisodeBodies, Hand, HandCommand, HandState};
 
@@ -39,6 +39,10 @@ pub struct Policy {
     /// Whether the input also holds the hand's measured active DOFs x_t (`[learning]
     /// hand_inputs`): s_t = [w_t, a_{t−1}, x_t]. The paper's s_t is [w_t, a_{t−1}] (false).
     pub hand_inputs: bool,
+    /// Whether the input also holds where the camera shows the cube ([`vt_core::CubeViewBatch`]:
+    /// centroid and area of the view apart from the table and the hand; `--components
+    /// cubeview`), after the hand's DOFs. Not in the paper; view-based.
+    pub cube_inputs: bool,
 }
 
 /// The hand's DOFs enter the network in units of this many key increments (x of ±10 cm
@@ -48,12 +52,13 @@ pub const HAND_INPUT_INCREMENTS: f32 = 20.0;
 impl Policy {
     /// Number of factor scores the network reads.
     pub fn n_pc(&self) -> usize {
-        self.net.n_in - self.active.len() * (1 + self.hand_inputs as usize)
+        self.net.n_in - Self::n_extra(self.active.len(), self.hand_inputs, self.cube_inputs)
     }
 
-    /// Network inputs besides the factor scores: a_{t−1}, and x_t with `hand_inputs`.
-    pub fn n_extra(n_act: usize, hand_inputs: bool) -> usize {
-        n_act * (1 + hand_inputs as usize)
+    /// Network inputs besides the factor scores: a_{t−1}, x_t with `hand_inputs`, and the cube's
+    /// view inputs with `cube_inputs`.
+    pub fn n_extra(n_act: usize, hand_inputs: bool, cube_inputs: bool) -> usize {
+        n_act * (1 + hand_inputs as usize) + if cube_inputs { CUBE_VIEW_INPUTS } else { 0 }
     }
 
     /// Number of actions.
@@ -63,8 +68,8 @@ impl Policy {
 
     /// Writes the network input s_t = [w_t / √λ₁, a_{t−1} / increment] into `x`, and with
     /// [`Policy::hand_inputs`] the hand's DOFs `hand` / ([`HAND_INPUT_INCREMENTS`] × increment)
-    /// after them.
-    pub fn input(&self, scores: &[f32], prev_action: &[f32; N_DOF], hand: &[f32; N_DOF], x: &mut [f32]) {
+    /// after them, and with [`Policy::cube_inputs`] the `cube` view inputs last (as they are).
+    pub fn input(&self, scores: &[f32], prev_action: &[f32; N_DOF], hand: &[f32; N_DOF], cube: &[f32; CUBE_VIEW_INPUTS], x: &mut [f32]) {
         let k = self.n_pc();
         let a = self.active.len();
         for i in 0..k {
@@ -75,6 +80,10 @@ impl Policy {
             if self.hand_inputs {
                 x[k + a + j] = hand[d.index()] / (HAND_INPUT_INCREMENTS * self.increment[j]);
             }
+        }
+        if self.cube_inputs {
+            let at = k + a * (1 + self.hand_inputs as usize);
+            x[at..at + CUBE_VIEW_INPUTS].copy_from_slice(cube);
         }
     }
 
@@ -206,12 +215,14 @@ pub fn reset_agents(plan: Res<vt_core::ResetPlan>, mut agents: Query<(&Slot, &mu
 
 /// Runs each active agent's network on its episode's factor scores and previous action, and
 /// writes the noise-free Δx into its hand's ([`EpisodeBodies::hand`]) [`HandCommand`] (zero for
-/// an inactive agent). Reads [`ScoreBatch`], [`Policies`], [`HandState`]; writes [`Agent`], [`HandCommand`].
+/// an inactive agent). Reads [`ScoreBatch`], [`Policies`], [`HandState`], [`CubeViewBatch`] (when
+/// present); writes [`Agent`], [`HandCommand`].
 /// After [`SimSet::Reward`].
 pub fn act_policies(
     policies: Res<Policies>,
     output: Option<Res<ActionOutput>>,
     scores: Res<ScoreBatch>,
+    cube: Option<Res<CubeViewBatch>>,
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Agent)>,
     mut hands: Query<(&mut HandCommand, &HandState), With<Hand>>,
 ) {
@@ -220,16 +231,27 @@ pub fn act_policies(
         let Ok((mut cmd, hand)) = hands.get_mut(bodies.hand) else {
             continue;
         };
-        let delta =
-            if agent.active { act(&policies.0[agent.net], output, scores.row(slot.index()), &hand.dof, &mut agent) } else { [0.0; N_DOF] };
+        let seen = cube.as_deref().and_then(|c| c.0.get(slot.index()).copied()).unwrap_or([0.0; CUBE_VIEW_INPUTS]);
+        let delta = if agent.active {
+            act(&policies.0[agent.net], output, scores.row(slot.index()), &hand.dof, &seen, &mut agent)
+        } else {
+            [0.0; N_DOF]
+        };
         cmd.delta = delta;
     }
 }
 
 /// One agent's step of [`act_policies`] on its episode's factor scores: sets [`Agent::input`],
 /// [`Agent::action`] and [`Agent::value`], and returns the Δx for its hand.
-fn act(p: &Policy, output: ActionOutput, scores: &[f32], hand: &[f32; N_DOF], agent: &mut Agent) -> [f32; N_DOF] {
-    p.input(scores, &agent.prev_action, hand, &mut agent.input);
+fn act(
+    p: &Policy,
+    output: ActionOutput,
+    scores: &[f32],
+    hand: &[f32; N_DOF],
+    cube: &[f32; CUBE_VIEW_INPUTS],
+    agent: &mut Agent,
+) -> [f32; N_DOF] {
+    p.input(scores, &agent.prev_action, hand, cube, &mut agent.input);
     p.net.forward(&agent.input, &mut agent.scratch);
     let a = p.n_act();
     agent.action.copy_from_slice(&agent.scratch.out[..a]);
