@@ -136,12 +136,15 @@ fn components_parse_round_trips_and_names_what_is_wrong() {
         "all,segments",
         "all,keys,select,replay",
         "curriculum,sil,ac,views,waypoint,keys,select,adv,segments,handmask,replay,distill",
+        "all,keys,select,replay,distill,ensemble,cubeview",
     ] {
         let c = Components::parse(s).unwrap();
         assert_eq!(Components::parse(&c.name()).unwrap(), c, "{s}");
     }
     let e = Components::parse("sil,adv").unwrap_err();
     assert!(e.contains("`adv`") && e.contains("`ac`"), "{e}");
+    let e = Components::parse("all,cubeview").unwrap_err();
+    assert!(e.contains("`cubeview`") && e.contains("`distill`"), "{e}");
     let e = Components::parse("all,fast").unwrap_err();
     assert!(e.contains("`fast`"), "{e}");
 }
