@@ -221,6 +221,10 @@ enum Cmd {
         /// vsil only: episodes per learner per update.
         #[arg(long, default_value_t = 8)]
         per_round: usize,
+        /// vsil with distill only: how many times the demonstrations' rows enter the final fit
+        /// beside the kept goal episodes. Default: the scene's `learning.vsil_demo_copies`, else 1.
+        #[arg(long, value_parser = parse_count)]
+        demo_copies: Option<usize>,
         /// Run only shard I of N (0-based) of the --learners: a contiguous block of learners,
         /// the same as in the whole run (learner k uses seed + k); combine the shards' folders
         /// with `viewteach merge`.
@@ -498,6 +502,7 @@ fn run(cli: Cli) -> Result<(), String> {
             algo,
             components,
             per_round,
+            demo_copies,
             shard,
             out,
         } => {
@@ -526,6 +531,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 },
                 components: components.as_deref().map(viewteach::sil::Components::parse).transpose()?,
                 per_round,
+                demo_copies,
                 shard,
             };
             commands::rl_cmd(&args, &STOP).map(|_| ())

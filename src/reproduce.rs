@@ -103,6 +103,7 @@ fn rl_and_score(
         algo,
         components: Some(components),
         per_round: 8,
+        demo_copies: None,
         shard: None,
     };
     let sum = commands::rl_cmd(&args, stop)?;

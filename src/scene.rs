@@ -209,6 +209,10 @@ pub struct LearningConfig {
     /// and views, SL retrained in it); see `sil::ViewsMode`. Optional; default `extend`.
     #[serde(default)]
     pub vsil_views: Option<String>,
+    /// `vsil`'s `distill`: how many times the demonstrations' rows enter the final fit beside
+    /// the kept goal episodes (see `sil::SilConfig::demo_copies`). Optional; default 1.
+    #[serde(default)]
+    pub vsil_demo_copies: Option<usize>,
 }
 
 /// `[learning] hesitations`: see [`LearningConfig::hesitations`] and
@@ -588,6 +592,11 @@ impl Scene {
         if let Some(v) = &l.vsil_views {
             if let Err(e) = crate::sil::ViewsMode::parse(v) {
                 return bad("learning.vsil_views", e);
+            }
+        }
+        if let Some(c) = l.vsil_demo_copies {
+            if !(1..=1000).contains(&c) {
+                return bad("learning.vsil_demo_copies", format!("{c}: must be 1 to 1000"));
             }
         }
         if !(0.0..=1.0).contains(&l.td_lambda) {

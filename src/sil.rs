@@ -544,6 +544,12 @@ pub struct SilConfig {
     /// With [`Components::adv`]: ρ_A, the actor's step toward a' per standard deviation of
     /// advantage.
     pub adv_step: f32,
+    /// With [`Components::distill`]: how many times the demonstrations' rows enter the final
+    /// fit beside the kept goal episodes (`[learning] vsil_demo_copies`, `--demo-copies`;
+    /// default 1). The demonstration is ~1 % of the fit's rows; with one copy 2 of 16
+    /// pick-and-place learners lost its start (the network pressed no key there), with 8 none
+    /// did (docs/experiments.md, fourteenth session).
+    pub demo_copies: usize,
 }
 
 impl SilConfig {
@@ -570,6 +576,7 @@ impl SilConfig {
             check_every: CHECK_EVERY,
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
             adv_step: ADV_STEP,
+            demo_copies: scene.learning.vsil_demo_copies.unwrap_or(1),
         }
     }
 
@@ -704,6 +711,8 @@ pub struct Distilled {
     pub episodes: usize,
     /// Networks averaged into the result ([`Components::ensemble`]; 1 without).
     pub members: usize,
+    /// Times the demonstrations' rows entered the fit ([`SilConfig::demo_copies`]).
+    pub demo_copies: usize,
 }
 
 /// What one view-based check of [`Components::select`] measured for one learner.
@@ -973,7 +982,15 @@ pub fn run_sil(
         let mut fit_scene = scene.clone();
         fit_scene.learning.cube_inputs |= cfg.components.cubeview;
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-            distill_learner(learner, &fit_scene, demos, members, derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL), stop);
+            distill_learner(
+                learner,
+                &fit_scene,
+                demos,
+                cfg.demo_copies,
+                members,
+                derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL),
+                stop,
+            );
         });
         run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
         return Ok(!stop.load(Ordering::SeqCst));
@@ -1155,12 +1172,20 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 ///
 /// With `members` > 1 ([`Components::ensemble`]) the result is the mean of that many networks
 /// fitted in the same basis ([`distill_fits`]; member 0 is the one-fit network).
-fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], members: usize, seed: u64, stop: &AtomicBool) {
+fn distill_learner(
+    learner: &mut SilLearner,
+    scene: &Scene,
+    demos: &[Demo],
+    demo_copies: usize,
+    members: usize,
+    seed: u64,
+    stop: &AtomicBool,
+) {
     if learner.stopped.is_some() {
         return;
     }
     let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
-    let (pca, _, nets) = match distill_fits(scene, demos, &seen, seed, members, stop) {
+    let (pca, _, nets) = match distill_fits(scene, demos, demo_copies, &seen, seed, members, stop) {
         Ok(f) => f,
         Err(e) if !stop.load(Ordering::SeqCst) => {
             learner.stopped = Some(format!("the final fit failed: {e}"));
@@ -1180,32 +1205,41 @@ fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], memb
         cube_inputs: fitted.cube_inputs,
         ..learner.policy.clone()
     };
-    learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), members: n });
+    learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), members: n, demo_copies });
 }
 
 /// [`Components::distill`]'s fit (see [`distill_learner`]) of `demos` (the first gives the
 /// scene and action space) and the goal episodes `seen`: the one fit of
-/// [`distill_fits`].
-pub fn distill(scene: &Scene, demos: &[Demo], seen: &[&Seen], seed: u64, stop: &AtomicBool) -> Result<crate::learn::Supervised, String> {
-    let (pca, pca_warning, mut nets) = distill_fits(scene, demos, seen, seed, 1, stop)?;
+/// [`distill_fits`], the demonstrations' rows entering `demo_copies` times.
+pub fn distill(
+    scene: &Scene,
+    demos: &[Demo],
+    demo_copies: usize,
+    seen: &[&Seen],
+    seed: u64,
+    stop: &AtomicBool,
+) -> Result<crate::learn::Supervised, String> {
+    let (pca, pca_warning, mut nets) = distill_fits(scene, demos, demo_copies, seen, seed, 1, stop)?;
     let (policy, loss_curve) = nets.pop().ok_or("no fit")?;
     Ok(crate::learn::Supervised { pca, policy, loss_curve, pca_warning })
 }
 
 /// The basis of [`distill`] (with eq. 1's warning when fewer components exist) and `n`
-/// networks fitted in it on the same teaching signals,
+/// networks fitted in it on the same teaching signals (the demonstrations' rows `demo_copies`
+/// times, the goal episodes' once; the basis sees each demonstration frame once),
 /// fit c's weights and shuffle drawn from `derive_seed(seed, 2c)` and
 /// `derive_seed(seed, 2c + 1)` (fit 0: the seeds of one fit).
 pub fn distill_fits(
     scene: &Scene,
     demos: &[Demo],
+    demo_copies: usize,
     seen: &[&Seen],
     seed: u64,
     n: usize,
     stop: &AtomicBool,
 ) -> Result<(vt_pca::PcaModel, Option<String>, Vec<(Policy, Vec<f32>)>), String> {
     let template = demos.first().ok_or("distill needs the demonstrations")?;
-    let mut all: Vec<Demo> = demos.to_vec();
+    let mut all: Vec<Demo> = (0..demo_copies.max(1)).flat_map(|_| demos.iter().cloned()).collect();
     all.extend(seen.iter().map(|s| s.as_demo(template)));
     let np = scene.camera.pixels();
     let mut images: Vec<u8> = demos.iter().flat_map(|d| d.images.iter().copied()).collect();

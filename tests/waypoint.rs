@@ -122,7 +122,7 @@ fn distill_fits_the_replays_that_picked_and_then_picks_from_their_starts() {
         let seen: Vec<viewteach::sil::Seen> =
             trajs.iter().filter(|_| with_episodes).map(|(_, t)| viewteach::sil::Seen::of(t, &m.policy.active, sign).unwrap()).collect();
         let refs: Vec<&viewteach::sil::Seen> = seen.iter().collect();
-        let f = viewteach::sil::distill(&scene, std::slice::from_ref(&demo), &refs, 7, &stop).unwrap();
+        let f = viewteach::sil::distill(&scene, std::slice::from_ref(&demo), 1, &refs, 7, &stop).unwrap();
         let mut dm = m.clone();
         dm.pca = f.pca;
         dm.policy = f.policy;
