@@ -493,9 +493,9 @@ pub struct RlArgs {
     pub components: Option<crate::sil::Components>,
     /// For [`Algo::Vsil`]: episodes per learner per update.
     pub per_round: usize,
-    /// For [`Algo::Vsil`] with `distill`: times the demonstrations' rows enter the final fit
-    /// (None: the scene's `vsil_demo_copies`, else 1).
-    pub demo_copies: Option<usize>,
+    /// For [`Algo::Vsil`] with `distill`: the demonstrations' rows in the final fit as a share
+    /// of the kept goal episodes' (None: the scene's `vsil_demo_share`, else 0).
+    pub demo_share: Option<f32>,
     /// Run only this shard's learners of the `learners` ([`crate::shard::Shard::learners`]).
     pub shard: Option<crate::shard::Shard>,
 }
@@ -881,11 +881,11 @@ fn vsil_config(a: &RlArgs, range: &std::ops::Range<usize>, scene: &Scene) -> Res
     // a learner is checked on the same starts in a shard as in the whole run.
     cfg.check_starts = crate::sil::check_starts(scene, start, &cfg.region, a.seed);
     cfg.per_round = a.per_round.max(1);
-    if let Some(c) = a.demo_copies {
-        if !(1..=1000).contains(&c) {
-            return Err(format!("--demo-copies {c}: must be 1 to 1000"));
+    if let Some(c) = a.demo_share {
+        if !(0.0..=10.0).contains(&c) {
+            return Err(format!("--demo-share {c}: must be 0 to 10"));
         }
-        cfg.demo_copies = c;
+        cfg.demo_share = c;
     }
     cfg.schedule = a.schedule;
     Ok(cfg)
@@ -979,7 +979,11 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
         if cfg.components.distill {
             format!(
                 " Distill: after the last round each learner's PCA basis and network were fitted afresh, as `train` fits several demonstrations, on the demonstrations{} and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, the scene's SL epochs of BPM); that network is the learner's result{}.",
-                if cfg.demo_copies > 1 { format!(" (their rows {} times)", cfg.demo_copies) } else { String::new() },
+                if cfg.demo_share > 0.0 {
+                    format!(" (their rows repeated to make {} of the kept episodes' rows, at least once)", cfg.demo_share)
+                } else {
+                    String::new()
+                },
                 crate::sil::DISTILL_PCA_IMAGES,
                 format!(
                     "{}{}",

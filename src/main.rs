@@ -221,10 +221,11 @@ enum Cmd {
         /// vsil only: episodes per learner per update.
         #[arg(long, default_value_t = 8)]
         per_round: usize,
-        /// vsil with distill only: how many times the demonstrations' rows enter the final fit
-        /// beside the kept goal episodes. Default: the scene's `learning.vsil_demo_copies`, else 1.
-        #[arg(long, value_parser = parse_count)]
-        demo_copies: Option<usize>,
+        /// vsil with distill only: the demonstrations' rows in the final fit as a share of the
+        /// kept goal episodes' rows (repeated as often as that takes, at least once). Default:
+        /// the scene's `learning.vsil_demo_share`, else 0 (once).
+        #[arg(long)]
+        demo_share: Option<f32>,
         /// Run only shard I of N (0-based) of the --learners: a contiguous block of learners,
         /// the same as in the whole run (learner k uses seed + k); combine the shards' folders
         /// with `viewteach merge`.
@@ -502,7 +503,7 @@ fn run(cli: Cli) -> Result<(), String> {
             algo,
             components,
             per_round,
-            demo_copies,
+            demo_share,
             shard,
             out,
         } => {
@@ -531,7 +532,7 @@ fn run(cli: Cli) -> Result<(), String> {
                 },
                 components: components.as_deref().map(viewteach::sil::Components::parse).transpose()?,
                 per_round,
-                demo_copies,
+                demo_share,
                 shard,
             };
             commands::rl_cmd(&args, &STOP).map(|_| ())

@@ -103,7 +103,7 @@ fn rl_and_score(
         algo,
         components: Some(components),
         per_round: 8,
-        demo_copies: None,
+        demo_share: None,
         shard: None,
     };
     let sum = commands::rl_cmd(&args, stop)?;

@@ -317,8 +317,9 @@ pub fn write_learners(scene: &Scene, model: &Model, out: &Path, learners: &[Lear
         });
         let basis = match l.distilled {
             Some(d) => format!(
-                "; network{} and PCA basis fitted afresh on the demonstrations and its {} kept goal episodes",
+                "; network{} and PCA basis fitted afresh on the demonstrations{} and its {} kept goal episodes",
                 if d.members > 1 { format!(" (the mean of {} fits)", d.members) } else { String::new() },
+                if d.demo_copies > 1 { format!(" (their rows {} times)", d.demo_copies) } else { String::new() },
                 d.episodes
             ),
             None => String::new(),

@@ -209,10 +209,10 @@ pub struct LearningConfig {
     /// and views, SL retrained in it); see `sil::ViewsMode`. Optional; default `extend`.
     #[serde(default)]
     pub vsil_views: Option<String>,
-    /// `vsil`'s `distill`: how many times the demonstrations' rows enter the final fit beside
-    /// the kept goal episodes (see `sil::SilConfig::demo_copies`). Optional; default 1.
+    /// `vsil`'s `distill`: the demonstrations' rows in the final fit as a share of the kept
+    /// goal episodes' rows (see `sil::SilConfig::demo_share`). Optional; default 0 (once).
     #[serde(default)]
-    pub vsil_demo_copies: Option<usize>,
+    pub vsil_demo_share: Option<f32>,
 }
 
 /// `[learning] hesitations`: see [`LearningConfig::hesitations`] and
@@ -594,9 +594,9 @@ impl Scene {
                 return bad("learning.vsil_views", e);
             }
         }
-        if let Some(c) = l.vsil_demo_copies {
-            if !(1..=1000).contains(&c) {
-                return bad("learning.vsil_demo_copies", format!("{c}: must be 1 to 1000"));
+        if let Some(c) = l.vsil_demo_share {
+            if !(0.0..=10.0).contains(&c) {
+                return bad("learning.vsil_demo_share", format!("{c}: must be 0 to 10"));
             }
         }
         if !(0.0..=1.0).contains(&l.td_lambda) {

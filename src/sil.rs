@@ -544,12 +544,13 @@ pub struct SilConfig {
     /// With [`Components::adv`]: ρ_A, the actor's step toward a' per standard deviation of
     /// advantage.
     pub adv_step: f32,
-    /// With [`Components::distill`]: how many times the demonstrations' rows enter the final
-    /// fit beside the kept goal episodes (`[learning] vsil_demo_copies`, `--demo-copies`;
-    /// default 1). The demonstration is ~1 % of the fit's rows; with one copy 2 of 16
-    /// pick-and-place learners lost its start (the network pressed no key there), with 8 none
-    /// did (docs/experiments.md, fourteenth session).
-    pub demo_copies: usize,
+    /// With [`Components::distill`]: the demonstrations' rows in the final fit as a share of
+    /// the kept goal episodes' rows (`[learning] vsil_demo_share`, `--demo-share`; default 0):
+    /// they enter max(1, round(share × kept rows / demonstration rows)) times
+    /// ([`demo_copies`]). With one copy the demonstration is ~1 % of a 1,000-episode
+    /// learner's fit and 2 of 16 pick-and-place learners lost its start (the network pressed
+    /// no key there); docs/experiments.md, fourteenth session.
+    pub demo_share: f32,
 }
 
 impl SilConfig {
@@ -576,7 +577,7 @@ impl SilConfig {
             check_every: CHECK_EVERY,
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
             adv_step: ADV_STEP,
-            demo_copies: scene.learning.vsil_demo_copies.unwrap_or(1),
+            demo_share: scene.learning.vsil_demo_share.unwrap_or(0.0),
         }
     }
 
@@ -711,7 +712,7 @@ pub struct Distilled {
     pub episodes: usize,
     /// Networks averaged into the result ([`Components::ensemble`]; 1 without).
     pub members: usize,
-    /// Times the demonstrations' rows entered the fit ([`SilConfig::demo_copies`]).
+    /// Times the demonstrations' rows entered the fit ([`demo_copies`] of [`SilConfig::demo_share`]).
     pub demo_copies: usize,
 }
 
@@ -986,7 +987,7 @@ pub fn run_sil(
                 learner,
                 &fit_scene,
                 demos,
-                cfg.demo_copies,
+                cfg.demo_share,
                 members,
                 derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL),
                 stop,
@@ -1172,19 +1173,14 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 ///
 /// With `members` > 1 ([`Components::ensemble`]) the result is the mean of that many networks
 /// fitted in the same basis ([`distill_fits`]; member 0 is the one-fit network).
-fn distill_learner(
-    learner: &mut SilLearner,
-    scene: &Scene,
-    demos: &[Demo],
-    demo_copies: usize,
-    members: usize,
-    seed: u64,
-    stop: &AtomicBool,
-) {
+fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], demo_share: f32, members: usize, seed: u64, stop: &AtomicBool) {
     if learner.stopped.is_some() {
         return;
     }
     let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
+    let np = scene.camera.pixels();
+    let demo_copies =
+        demo_copies(demo_share, demos.iter().map(|d| d.images.len() / np).sum(), seen.iter().map(|s| s.frames.len() / np).sum());
     let (pca, _, nets) = match distill_fits(scene, demos, demo_copies, &seen, seed, members, stop) {
         Ok(f) => f,
         Err(e) if !stop.load(Ordering::SeqCst) => {
@@ -1206,6 +1202,16 @@ fn distill_learner(
         ..learner.policy.clone()
     };
     learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), members: n, demo_copies });
+}
+
+/// How many times [`distill_fits`] takes the demonstrations' `demo_rows` beside `kept_rows`
+/// of goal episodes so that they make `share` of the latter: max(1, round(share × kept_rows /
+/// demo_rows)), at most 1,000.
+pub fn demo_copies(share: f32, demo_rows: usize, kept_rows: usize) -> usize {
+    if demo_rows == 0 || share.is_nan() || share <= 0.0 {
+        return 1;
+    }
+    ((share as f64 * kept_rows as f64 / demo_rows as f64).round() as usize).clamp(1, 1000)
 }
 
 /// [`Components::distill`]'s fit (see [`distill_learner`]) of `demos` (the first gives the

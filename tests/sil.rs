@@ -308,3 +308,17 @@ fn select_keeps_the_best_weights_by_the_view_based_check() {
         assert!(b.best.is_none() && b.checks.is_empty());
     }
 }
+
+/// `distill`'s demonstration weight: the copies that make the demonstrations `share` of the
+/// kept rows, at least one, at most 1,000, one when the share is 0 or not a number.
+#[test]
+fn demo_copies_make_the_share_of_the_kept_rows() {
+    use viewteach::sil::demo_copies;
+    assert_eq!(demo_copies(0.25, 91, 3276), 9);
+    assert_eq!(demo_copies(0.25, 91, 910), 3);
+    assert_eq!(demo_copies(0.25, 91, 100), 1);
+    assert_eq!(demo_copies(0.0, 91, 3276), 1);
+    assert_eq!(demo_copies(f32::NAN, 91, 3276), 1);
+    assert_eq!(demo_copies(10.0, 1, 1_000_000), 1000);
+    assert_eq!(demo_copies(0.25, 0, 3276), 1);
+}

@@ -111,9 +111,9 @@ fn malformed_scene_files_name_file_line_and_key() {
     assert!(shown.starts_with("bad.toml:") && shown.contains("cube.mass"), "{shown}");
 
     // A learner setting out of range names its key.
-    let t = good.replace("vsil_components = ", "vsil_demo_copies = 0\nvsil_components = ");
+    let t = good.replace("vsil_components = ", "vsil_demo_share = -0.5\nvsil_components = ");
     let e = parse_err(&t);
-    assert_eq!(e.key.as_deref(), Some("learning.vsil_demo_copies"), "{e}");
+    assert_eq!(e.key.as_deref(), Some("learning.vsil_demo_share"), "{e}");
 
     // An unknown DOF name and a truncated file are errors too, not panics.
     let e = parse_err(&good.replace("active = [\"x\", \"y\", \"theta\"]", "active = [\"x\", \"w\"]"));
