@@ -115,7 +115,7 @@ fn the_engine_hot_kernels_allocate_nothing() {
         let mut total = 0.0;
         for k in 0..b {
             total += vt_learning::reward::image_distance(&frames[k * np..(k + 1) * np], &goal);
-            m.policy.input(&scores[k * m.pca.n_pc..(k + 1) * m.pca.n_pc], &[0.0; 5], &[0.0; 5], &mut x);
+            m.policy.input(&scores[k * m.pca.n_pc..(k + 1) * m.pca.n_pc], &[0.0; 5], &[0.0; 5], &[0.0; vt_core::CUBE_VIEW_INPUTS], &mut x);
             m.policy.net.forward(&x, &mut agent_scratch);
             ex.perturb(&agent_scratch.out[..3], &mut noisy);
         }

@@ -125,9 +125,9 @@ fn int8_projection_costs_little_accuracy_against_f32() {
                 worst_score = worst_score.max((a - b).abs() * p.score_scale);
             }
             let prev = if t > 0 { demo.action_full(t - 1) } else { [0.0; 5] };
-            p.input(&w8, &prev, &[0.0; 5], &mut x);
+            p.input(&w8, &prev, &[0.0; 5], &[0.0; vt_core::CUBE_VIEW_INPUTS], &mut x);
             p.net.forward(&x, &mut s8);
-            p.input(&w32, &prev, &[0.0; 5], &mut x);
+            p.input(&w32, &prev, &[0.0; 5], &[0.0; vt_core::CUBE_VIEW_INPUTS], &mut x);
             p.net.forward(&x, &mut s32);
             for j in 0..p.n_act() {
                 let d = (s8.out[j] - s32.out[j]).abs();
