@@ -476,7 +476,7 @@ fn evaluate<'py>(
 #[pyfunction]
 #[pyo3(signature = (model, out, *, scene=None, start=None, episodes=None, learners=16, seed=1, schedule="normalised",
                     until_success=false, resume=false, demos=None, checkpoint_every=50, threads=None,
-                    algo="paper", components=None, per_round=8, shard=None))]
+                    algo="paper", components=None, per_round=8, shard=None, demo_share=None))]
 #[allow(clippy::too_many_arguments, reason = "mirrors the Python keyword arguments one to one")]
 fn rl<'py>(
     py: Python<'py>,
@@ -497,6 +497,7 @@ fn rl<'py>(
     components: Option<&str>,
     per_round: usize,
     shard: Option<&str>,
+    demo_share: Option<f32>,
 ) -> PyResult<Bound<'py, PyDict>> {
     let algo = match algo {
         "paper" => viewteach::commands::Algo::Paper,
@@ -525,6 +526,7 @@ fn rl<'py>(
         algo,
         components,
         per_round,
+        demo_share,
         shard: shard.map(viewteach::shard::Shard::parse).transpose().map_err(err)?,
     };
     let pool = pool(threads)?;

@@ -127,5 +127,6 @@ def rl(
     components: str | None = None,
     per_round: int = 8,
     shard: str | None = None,
+    demo_share: float | None = None,
 ) -> dict[str, Any]: ...
 def merge(parts: list[str], out: str) -> str: ...
