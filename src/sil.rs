@@ -1245,8 +1245,7 @@ pub fn distill_fits(
     stop: &AtomicBool,
 ) -> Result<(vt_pca::PcaModel, Option<String>, Vec<(Policy, Vec<f32>)>), String> {
     let template = demos.first().ok_or("distill needs the demonstrations")?;
-    let mut all: Vec<Demo> = (0..demo_copies.max(1)).flat_map(|_| demos.iter().cloned()).collect();
-    all.extend(seen.iter().map(|s| s.as_demo(template)));
+    let kept: Vec<Demo> = seen.iter().map(|s| s.as_demo(template)).collect();
     let np = scene.camera.pixels();
     let mut images: Vec<u8> = demos.iter().flat_map(|d| d.images.iter().copied()).collect();
     let kept_frames: usize = seen.iter().map(|s| s.frames.len() / np).sum();
@@ -1267,7 +1266,17 @@ pub fn distill_fits(
     for c in 0..n as u64 {
         let policy = crate::learn::untrained_policy(&relabelled, &pca, derive_seed(seed, 2 * c));
         // The teaching signals depend on the policy's scales, not its weights: built once.
-        let set = set.get_or_insert_with(|| crate::learn::teaching_signals(&relabelled, &pca, &policy, &all));
+        // The demonstrations' rows are projected once and repeated `demo_copies` times (every
+        // wait relabelled, so a demonstration's rows do not depend on what else is fitted).
+        let set = set.get_or_insert_with(|| {
+            let demo_rows = crate::learn::teaching_signals(&relabelled, &pca, &policy, demos);
+            let mut rows = TrainSet::new(demo_rows.n_in, demo_rows.n_out);
+            for _ in 0..demo_copies.max(1) {
+                rows.extend(&demo_rows);
+            }
+            rows.extend(&crate::learn::teaching_signals(&relabelled, &pca, &policy, &kept));
+            rows
+        });
         nets.push(crate::learn::fit_network(
             &relabelled,
             policy,
