@@ -213,7 +213,8 @@ enum Cmd {
         #[arg(long, value_enum, default_value_t = AlgoArg::Paper)]
         algo: AlgoArg,
         /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views,
-        /// waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview
+        /// waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview,
+        /// iterate
         /// (or all = curriculum, sil, ac, views and waypoint; none) — for ablations. Default: the
         /// scene's `learning.vsil_components`, else all.
         #[arg(long)]

@@ -213,6 +213,10 @@ pub struct LearningConfig {
     /// goal episodes' rows (see `sil::SilConfig::demo_share`). Optional; default 0 (once).
     #[serde(default)]
     pub vsil_demo_share: Option<f32>,
+    /// `vsil`'s `iterate`: episodes per learner between the refits during the run (see
+    /// `sil::SilConfig::refit_every`). Optional; default 250.
+    #[serde(default)]
+    pub vsil_refit_every: Option<usize>,
 }
 
 /// `[learning] hesitations`: see [`LearningConfig::hesitations`] and
@@ -598,6 +602,9 @@ impl Scene {
             if !(0.0..=10.0).contains(&c) {
                 return bad("learning.vsil_demo_share", format!("{c}: must be 0 to 10"));
             }
+        }
+        if l.vsil_refit_every == Some(0) {
+            return bad("learning.vsil_refit_every", "must be at least 1 episode".to_string());
         }
         if !(0.0..=1.0).contains(&l.td_lambda) {
             return bad("learning.td_lambda", format!("must be in [0, 1], got {}", l.td_lambda));

@@ -285,6 +285,16 @@ pub struct Components {
     /// when the hand is above the cube. View-based: the frame and the hand's DOFs only. Needs
     /// `distill` (thirteenth session).
     pub cubeview: bool,
+    /// `distill` also runs during the run, every [`SilConfig::refit_every`] episodes per
+    /// learner, and the network it fits acts from then on: it reads its own basis
+    /// ([`vt_pca::ActorBases`]; the reward and goal check keep the world's), so the episodes
+    /// it explores, the checks and the learning curve are those of what the learner has
+    /// learnt so far, not of the SL network retrained in the demonstration's basis (whose
+    /// noise-free checks fell from 2 to 0 view-based goals over 1,000 pick-and-place
+    /// episodes while only the final fit improved: docs/experiments.md, fifteenth session).
+    /// Between refits the acting network is not retrained; the next refit starts afresh on
+    /// all kept episodes. Needs `distill`.
+    pub iterate: bool,
 }
 
 /// [`Components::distill`] fits a network whose input also holds the hand's DOFs
@@ -329,6 +339,7 @@ impl Components {
         distill: false,
         ensemble: false,
         cubeview: false,
+        iterate: false,
     };
 
     /// The scene's choice (`[learning] vsil_components`), else all.
@@ -355,6 +366,7 @@ impl Components {
             distill: false,
             ensemble: false,
             cubeview: false,
+            iterate: false,
         };
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
@@ -374,15 +386,19 @@ impl Components {
                 "distill" => c.distill = true,
                 "ensemble" => c.ensemble = true,
                 "cubeview" => c.cubeview = true,
+                "iterate" => c.iterate = true,
                 o => {
                     return Err(format!(
-                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview, all, none"
+                        "--components: `{o}` is not one of curriculum, sil, ac, views, waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview, iterate, all, none"
                     ));
                 }
             }
         }
         if c.ensemble && !c.distill {
             return Err("--components: `ensemble` averages distill's final fits, so it needs `distill`".into());
+        }
+        if c.iterate && !c.distill {
+            return Err("--components: `iterate` runs distill's fit during the run, so it needs `distill`".into());
         }
         if c.cubeview && !c.distill {
             return Err("--components: `cubeview` is an input of distill's network, so it needs `distill`".into());
@@ -438,7 +454,9 @@ impl Components {
         if self.cubeview {
             v.push("cubeview");
         }
-
+        if self.iterate {
+            v.push("iterate");
+        }
         if v.is_empty() { "none".into() } else { v.join(",") }
     }
 }
@@ -551,7 +569,14 @@ pub struct SilConfig {
     /// learner's fit and 2 of 16 pick-and-place learners lost its start (the network pressed
     /// no key there); docs/experiments.md, fourteenth session.
     pub demo_share: f32,
+    /// With [`Components::iterate`]: episodes per learner between the refits during the run
+    /// (`[learning] vsil_refit_every`; default [`REFIT_EVERY`]). Rounded to whole rounds.
+    pub refit_every: usize,
 }
+
+/// [`SilConfig::refit_every`]'s default: a quarter of Table I's N_max, so a 1,000-episode
+/// learner refits three times before the final fit.
+pub const REFIT_EVERY: usize = 250;
 
 impl SilConfig {
     /// The defaults for a scene: Table I's N_max, 8 episodes per round over the scene's default
@@ -578,6 +603,7 @@ impl SilConfig {
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
             adv_step: ADV_STEP,
             demo_share: scene.learning.vsil_demo_share.unwrap_or(0.0),
+            refit_every: scene.learning.vsil_refit_every.unwrap_or(REFIT_EVERY),
         }
     }
 
@@ -695,8 +721,9 @@ pub struct SilLearner {
     pub best: Option<(Policy, CheckScore)>,
     /// Every check's score, in order (the first is the SL policy's).
     pub checks: Vec<CheckScore>,
-    /// With [`Components::distill`], after the run: the basis its final network reads and
-    /// how that network was fitted; None: it reads the model's basis.
+    /// With [`Components::distill`], after the run (with [`Components::iterate`], after each
+    /// refit during it): the basis its network reads and how that network was fitted; None:
+    /// it reads the model's basis.
     pub distilled: Option<Distilled>,
     kept: Vec<VecDeque<Kept>>,
 }
@@ -898,14 +925,11 @@ pub fn run_sil(
     let total = run.total_rounds();
     let slots = k * e;
     let nets: Vec<usize> = (0..slots).map(|s| s / e).collect();
-    let mut app =
-        crate::rl::learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; slots], &nets);
-    if let Some(w) = waypoint(&cfg, scene, demos) {
-        app.insert_resource(w);
-    }
+    let mut app = sil_world(scene, model, demos, &cfg, &run.learners, &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
-    // Distill refits on what the goal episodes saw: their frames are recorded.
-    app.insert_resource(vt_learning::RecordFrames(cfg.components.distill));
+    let mut fit_scene = scene.clone();
+    fit_scene.learning.cube_inputs |= cfg.components.cubeview;
+    let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
     let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
     let l = scene.learning.clone();
     let params = crate::rl::target_params(scene, model);
@@ -958,6 +982,27 @@ pub fn run_sil(
             let seed = derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + n as u64);
             update_learner(learner, &cfg, &hyper, &demo_set, &mine, n, seed);
         });
+        let refit = cfg.components.iterate && run.rounds + 1 < total && refit_due(&cfg, run.rounds + 1);
+        if refit {
+            // `iterate`: the fit distill makes at the end, now, and the fitted network acts
+            // from the next round on in its own basis (a world rebuilt around it).
+            let r = ((run.rounds + 1) * e) as u64;
+            run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+                distill_learner(
+                    learner,
+                    &fit_scene,
+                    demos,
+                    cfg.demo_share,
+                    members,
+                    derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL + r),
+                    stop,
+                );
+            });
+            if stop.load(Ordering::SeqCst) {
+                return Ok(false);
+            }
+            app = sil_world(scene, model, demos, &cfg, &run.learners, &nets);
+        }
         let bpm = t_bpm.elapsed().as_secs_f64();
         let wall = t_round.elapsed().as_secs_f64();
         for learner in &mut run.learners {
@@ -979,9 +1024,6 @@ pub fn run_sil(
         // learners' world cannot show it, and it is fitted on the kept episodes whichever
         // weights `select` preferred.
         let t_fit = Instant::now();
-        let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
-        let mut fit_scene = scene.clone();
-        fit_scene.learning.cube_inputs |= cfg.components.cubeview;
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
             distill_learner(
                 learner,
@@ -1004,6 +1046,42 @@ pub fn run_sil(
         }
     }
     Ok(true)
+}
+
+/// Whether [`Components::iterate`] refits after round `rounds_done` (counted from 1): when the
+/// learner's episode count crosses a multiple of [`SilConfig::refit_every`] in that round.
+fn refit_due(cfg: &SilConfig, rounds_done: usize) -> bool {
+    let (e, every) = (cfg.per_round.max(1), cfg.refit_every.max(1));
+    (rounds_done * e) / every > ((rounds_done - 1) * e) / every
+}
+
+/// The learners' world: one slot per (learner, episode of the round), `nets` naming each
+/// slot's learner, with the carry waypoint, frames recorded for `distill`, and the learners
+/// whose network a refit made ([`Components::iterate`]) reading their own basis
+/// ([`vt_pca::ActorBases`]).
+fn sil_world(scene: &Scene, model: &Model, demos: &[Demo], cfg: &SilConfig, learners: &[SilLearner], nets: &[usize]) -> bevy_app::App {
+    let mut app =
+        crate::rl::learner_world(scene, model, learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; nets.len()], nets);
+    if let Some(w) = waypoint(cfg, scene, demos) {
+        app.insert_resource(w);
+    }
+    // Distill refits on what the goal episodes saw: their frames are recorded.
+    app.insert_resource(vt_learning::RecordFrames(cfg.components.distill));
+    let mut bases = Vec::new();
+    let index: Vec<Option<usize>> = learners
+        .iter()
+        .map(|l| {
+            l.distilled.as_ref().map(|d| {
+                bases.push(d.pca.clone());
+                bases.len() - 1
+            })
+        })
+        .collect();
+    if !bases.is_empty() {
+        let slot_basis = nets.iter().map(|&n| index[n]).collect();
+        app.insert_resource(vt_pca::ActorBases::new(bases, slot_basis).expect("one basis per refitted learner"));
+    }
+    app
 }
 
 /// The exploration of one episode (eqs. 6–10, 15–16 per start cell, with the opt-in
@@ -1300,6 +1378,9 @@ pub fn distill_fits(
 /// Reads only the episodes' rewards, ends, inputs and actions: nothing of the cube's pose.
 pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, demo_set: &TrainSet, eps: &[Finished], n: usize, seed: u64) {
     let (n_in, a) = (demo_set.n_in, demo_set.n_out - 1);
+    // After a refit ([`Components::iterate`]) the acting network reads its own basis and is
+    // not retrained until the next refit: the round only keeps its episodes and rates.
+    let trains = learner.distilled.is_none();
     let mut set = TrainSet::new(n_in, a + 1);
     for (j, f) in eps.iter().enumerate() {
         let (c, ep, traj) = (f.cell, f.episode, f.trajectory);
@@ -1315,13 +1396,14 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             // an r_max to r_goal (σ_goal after every goal) is untried.
             learner.r_max_prev[c] = if goal { ep.r_max } else { ep.r_max.min(u.r_goal.next_down()) };
         }
-        if cfg.components.actor_critic && !cfg.components.adv {
+        if trains && cfg.components.actor_critic && !cfg.components.adv {
             episode_targets(traj, ep.status, &u.params, &mut set);
         }
         if cfg.components.self_imitation && goal {
             let kept = &mut learner.kept[c];
             let seen = if cfg.components.distill { Seen::of(traj, &learner.policy.active, u.sign) } else { None };
-            kept.push_back(Kept { set: goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign), seen });
+            let set = if trains { goal_signals(traj, u.gamma, u.params.value_scale, n_in, a, u.sign) } else { TrainSet::new(n_in, a + 1) };
+            kept.push_back(Kept { set, seen });
             while kept.len() > cfg.keep_per_cell.max(1) {
                 kept.pop_front();
             }
@@ -1337,6 +1419,9 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             wall: 0.0,
         });
         learner.starts.push(f.start);
+    }
+    if !trains {
+        return;
     }
     if cfg.components.actor_critic && cfg.components.adv {
         advantage_targets(cfg, u, eps, &mut set);

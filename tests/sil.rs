@@ -68,6 +68,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
         check_starts: Vec::new(),
         adv_step: viewteach::sil::ADV_STEP,
         demo_share: 0.0,
+        refit_every: viewteach::sil::REFIT_EVERY,
     };
     let u = Update {
         params: TargetParams { gamma: 0.98, beta: 0.1, rho: 0.1, r_fail: -10.0, value_scale: 10.0, lambda: 0.0 },
@@ -138,6 +139,7 @@ fn components_parse_round_trips_and_names_what_is_wrong() {
         "all,keys,select,replay",
         "curriculum,sil,ac,views,waypoint,keys,select,adv,segments,handmask,replay,distill",
         "all,keys,select,replay,distill,ensemble,cubeview",
+        "all,keys,select,replay,distill,cubeview,iterate",
     ] {
         let c = Components::parse(s).unwrap();
         assert_eq!(Components::parse(&c.name()).unwrap(), c, "{s}");
@@ -146,6 +148,8 @@ fn components_parse_round_trips_and_names_what_is_wrong() {
     assert!(e.contains("`adv`") && e.contains("`ac`"), "{e}");
     let e = Components::parse("all,cubeview").unwrap_err();
     assert!(e.contains("`cubeview`") && e.contains("`distill`"), "{e}");
+    let e = Components::parse("all,iterate").unwrap_err();
+    assert!(e.contains("`iterate`") && e.contains("`distill`"), "{e}");
     let e = Components::parse("all,fast").unwrap_err();
     assert!(e.contains("`fast`"), "{e}");
 }
@@ -197,7 +201,8 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
 /// Everything the learner decides (ends, kept episodes, curriculum, targets, and with
 /// `select` and `adv` the kept weights and the advantages, with `handmask` its goal check, with
 /// `replay` its shifted replays, with `distill` its final fit, with `cubeview` that fit's view
-/// inputs) is
+/// inputs, with `iterate` the fit after the first round and the episodes its network acts in,
+/// in its own basis) is
 /// view-based: the same run with the
 /// cube's true pose replaced by NaN in every recorded step gives the same weights, bit for bit,
 /// and the same logs.
@@ -206,9 +211,10 @@ fn the_learner_never_reads_the_cubes_true_pose() {
     let (scene, m, demos) = setup();
     let stop = AtomicBool::new(false);
     let mut logs_by_segments = Vec::new();
-    for extra in
-        [Components::parse("none").unwrap(), Components::parse("ac,select,adv,segments,handmask,replay,distill,ensemble,cubeview").unwrap()]
-    {
+    for extra in [
+        Components::parse("none").unwrap(),
+        Components::parse("ac,select,adv,segments,handmask,replay,distill,ensemble,cubeview,iterate").unwrap(),
+    ] {
         let cfg = |blind: bool| {
             let mut c = small(&scene, blind);
             c.components.select = extra.select;
@@ -219,6 +225,9 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             c.components.distill = extra.distill;
             c.components.ensemble = extra.ensemble;
             c.components.cubeview = extra.cubeview;
+            c.components.iterate = extra.iterate;
+            // Two rounds of four: `iterate` refits after the first.
+            c.refit_every = 4;
             c.check_starts.truncate(4);
             c
         };
@@ -271,6 +280,18 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             run_sil(&scene, &m, &demos, &mut plain, &stop, 1.0, |_| {}).unwrap();
             logs_by_segments.push(plain.learners[0].log.iter().map(|e| e.ret).collect::<Vec<_>>());
             logs_by_segments.push(seeing.learners[0].log.iter().map(|e| e.ret).collect::<Vec<_>>());
+        }
+        if extra.iterate {
+            // The control: without `iterate` the first round is the same and the second is
+            // not, so the refitted network (in its own basis) acted in the second round.
+            let mut once = SilRun::new(&m, SilConfig { components: Components { iterate: false, ..cfg(false).components }, ..cfg(false) });
+            run_sil(&scene, &m, &demos, &mut once, &stop, 1.0, |_| {}).unwrap();
+            let ret = |r: &SilRun| r.learners.iter().map(|l| l.log.iter().map(|e| e.ret.to_bits()).collect::<Vec<_>>()).collect::<Vec<_>>();
+            let (a, b) = (ret(&seeing), ret(&once));
+            for (x, y) in a.iter().zip(&b) {
+                assert_eq!(x[..4], y[..4], "{name}: the first round is the same");
+            }
+            assert_ne!(a, b, "{name}: the refitted network acted in the second round");
         }
     }
     assert_ne!(logs_by_segments[0], logs_by_segments[1], "segments change the exploring episodes");

@@ -1,8 +1,8 @@
 //! PCA plugin: view-based image compression (paper §V, eq. 1).
 //!
-//! Owns: [`PcaModel`] (mean image I_avg, principal components u_i, eigenvalues) and
+//! Owns: [`PcaModel`] (mean image I_avg, principal components u_i, eigenvalues),
 //! [`ScoreBatch`] (every episode's factor scores w_t, plus the f32 pixel scratch the projection
-//! reads). Reads [`vt_camera::FrameBatch`]. The projection runs once per tick for all episodes
+//! reads) and, where some actor reads a basis of its own, [`ActorBases`]. Reads [`vt_camera::FrameBatch`]. The projection runs once per tick for all episodes
 //! as one batched matrix product.
 //!
 //! Two projections, chosen by [`Precision`] (the scene's `[learning] pca_precision`):
@@ -473,6 +473,95 @@ impl ScoreBatch {
     }
 }
 
+/// Bases of the actors' own (not in the paper): per slot, the basis its network reads when that
+/// is not the world's [`PcaModel`], and the scores under it. The reward (eqs. 12–14) and every
+/// check keep reading [`ScoreBatch`]; only the actor's input changes. The engine's `vsil`
+/// learner uses it when its `iterate` component lets a network fitted in a basis of its own
+/// act during the run. Present in a world only when some slot has such a basis.
+#[derive(Resource, Debug, Clone)]
+pub struct ActorBases {
+    bases: Vec<PcaModel>,
+    /// Per slot: the index into `bases` its actor reads, or `None` for the world's basis.
+    slot_basis: Vec<Option<usize>>,
+    /// Scores per slot, `stride` apart (a slot reads the first `n_pc` of its basis).
+    scores: Vec<f32>,
+    stride: usize,
+    scratch: Vec<Scratch>,
+    /// One run's scores before they are spread to their slots' rows.
+    run: Vec<f32>,
+}
+
+impl ActorBases {
+    /// `bases` and, per slot of the world, which of them its actor reads.
+    pub fn new(bases: Vec<PcaModel>, slot_basis: Vec<Option<usize>>) -> Result<Self, String> {
+        if let Some(i) = slot_basis.iter().flatten().find(|&&i| i >= bases.len()) {
+            return Err(format!("actor basis {i} of {} bases", bases.len()));
+        }
+        let stride = bases.iter().map(|m| m.n_pc).max().unwrap_or(0);
+        let b = slot_basis.len();
+        let scratch = bases.iter().map(|m| m.scratch(b)).collect();
+        Ok(ActorBases { bases, scores: vec![0.0; b * stride], slot_basis, stride, scratch, run: vec![0.0; b * stride] })
+    }
+
+    /// The scores slot `slot`'s actor reads, when it has a basis of its own.
+    pub fn row(&self, slot: usize) -> Option<&[f32]> {
+        let i = (*self.slot_basis.get(slot)?)?;
+        let start = slot * self.stride;
+        Some(&self.scores[start..start + self.bases[i].n_pc])
+    }
+
+    /// Projects `frames` (one per slot, `width` pixels per row, drawn over `background` when
+    /// given) for every slot with a basis of its own, each run of neighbouring slots with the
+    /// same basis in one product.
+    pub fn project(&mut self, frames: &[u8], width: usize, background: Option<&[u8]>) {
+        let split = rayon::current_num_threads() >= 2;
+        let mut s = 0;
+        while s < self.slot_basis.len() {
+            let Some(i) = self.slot_basis[s] else {
+                s += 1;
+                continue;
+            };
+            let mut e = s + 1;
+            while e < self.slot_basis.len() && self.slot_basis[e] == Some(i) {
+                e += 1;
+            }
+            let m = &self.bases[i];
+            let np = m.n_pixel;
+            if frames.len() < e * np {
+                break;
+            }
+            let out = &mut self.run[..(e - s) * m.n_pc];
+            m.use_background(&mut self.scratch[i], background, width);
+            m.project_frames_u8(&frames[s * np..e * np], e - s, out, &mut self.scratch[i], split);
+            for (k, row) in out.chunks_exact(m.n_pc).enumerate() {
+                let at = (s + k) * self.stride;
+                self.scores[at..at + m.n_pc].copy_from_slice(row);
+            }
+            s = e;
+        }
+    }
+}
+
+/// Projects the frames of every slot that has a basis of its own ([`ActorBases`]) onto it, each
+/// run of neighbouring slots with the same basis in one product (a row's scores do not depend
+/// on the batch it is projected in). Reads [`FrameBatch`], [`StaticLayer`]; writes
+/// [`ActorBases`]. After [`SimSet::Render`], beside [`project_frames`].
+pub fn project_actor_bases(
+    actor: Option<ResMut<ActorBases>>,
+    frames: Res<FrameBatch>,
+    layer: Option<Res<StaticLayer>>,
+    clock: Option<ResMut<vt_core::StageClock>>,
+) {
+    let Some(mut actor) = actor else {
+        return;
+    };
+    let t0 = std::time::Instant::now();
+    actor.project(&frames.pixels, frames.width, layer.as_deref().map(|l| l.image.as_slice()));
+    if let Some(mut c) = clock {
+        c.project += t0.elapsed().as_secs_f64();
+    }
+}
+
 /// Adds [`project_frames`] in [`SimSet::Project`] with the given model.
 pub struct PcaPlugin {
     /// The fitted model.
@@ -485,9 +574,9 @@ impl Plugin for PcaPlugin {
         let m = self.model.clone();
         app.insert_resource(ScoreBatch { n_pc: m.n_pc, scores: vec![0.0; n * m.n_pc], scratch: m.scratch(n) })
             .insert_resource(m)
-            .add_systems(Update, project_frames.in_set(SimSet::Project))
+            .add_systems(Update, (project_frames, project_actor_bases).in_set(SimSet::Project))
             // A reset episode's first view is projected like every other (vt_core::Reset).
-            .add_systems(vt_core::Reset, project_frames.in_set(SimSet::Project));
+            .add_systems(vt_core::Reset, (project_frames, project_actor_bases).in_set(SimSet::Project));
         let _ = app.world_mut().run_system_cached(project_frames);
     }
 }
@@ -530,6 +619,26 @@ mod tests {
             }
         }
         v
+    }
+
+    #[test]
+    fn actor_bases_give_each_slot_its_own_bases_scores() {
+        let (n, side) = (24, 32);
+        let imgs = images(n, side);
+        let np = side * side;
+        let a = fit(&imgs[..12 * np], 12, np, 5).unwrap().model;
+        let b = fit(&imgs[12 * np..], 12, np, 3).unwrap().model;
+        // Slots 0, 1: basis 1; slot 2: the world's; slots 3, 4: basis 0.
+        let mut ab = ActorBases::new(vec![a.clone(), b.clone()], vec![Some(1), Some(1), None, Some(0), Some(0)]).unwrap();
+        ab.project(&imgs[..5 * np], side, None);
+        for (slot, m) in [(0, Some(&b)), (1, Some(&b)), (2, None), (3, Some(&a)), (4, Some(&a))] {
+            let frame = &imgs[slot * np..(slot + 1) * np];
+            match m {
+                Some(m) => assert_eq!(ab.row(slot).unwrap(), m.project_image(frame).as_slice(), "slot {slot}"),
+                None => assert!(ab.row(slot).is_none()),
+            }
+        }
+        assert!(ActorBases::new(vec![a], vec![Some(1)]).is_err(), "a basis index out of range is refused");
     }
 
     #[test]

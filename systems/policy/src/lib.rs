@@ -215,13 +215,15 @@ pub fn reset_agents(plan: Res<vt_core::ResetPlan>, mut agents: Query<(&Slot, &mu
 
 /// Runs each active agent's network on its episode's factor scores and previous action, and
 /// writes the noise-free Δx into its hand's ([`EpisodeBodies::hand`]) [`HandCommand`] (zero for
-/// an inactive agent). Reads [`ScoreBatch`], [`Policies`], [`HandState`], [`CubeViewBatch`] (when
+/// an inactive agent). Reads [`ScoreBatch`] (or the slot's row of [`vt_pca::ActorBases`] where
+/// its actor has a basis of its own), [`Policies`], [`HandState`], [`CubeViewBatch`] (when
 /// present); writes [`Agent`], [`HandCommand`].
 /// After [`SimSet::Reward`].
 pub fn act_policies(
     policies: Res<Policies>,
     output: Option<Res<ActionOutput>>,
     scores: Res<ScoreBatch>,
+    actor_bases: Option<Res<vt_pca::ActorBases>>,
     cube: Option<Res<CubeViewBatch>>,
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Agent)>,
     mut hands: Query<(&mut HandCommand, &HandState), With<Hand>>,
@@ -233,7 +235,8 @@ pub fn act_policies(
         };
         let seen = cube.as_deref().and_then(|c| c.0.get(slot.index()).copied()).unwrap_or([0.0; CUBE_VIEW_INPUTS]);
         let delta = if agent.active {
-            act(&policies.0[agent.net], output, scores.row(slot.index()), &hand.dof, &seen, &mut agent)
+            let w = actor_bases.as_deref().and_then(|a| a.row(slot.index())).unwrap_or_else(|| scores.row(slot.index()));
+            act(&policies.0[agent.net], output, w, &hand.dof, &seen, &mut agent)
         } else {
             [0.0; N_DOF]
         };
