@@ -217,6 +217,10 @@ pub struct LearningConfig {
     /// `sil::SilConfig::refit_every`). Optional; default 250.
     #[serde(default)]
     pub vsil_refit_every: Option<usize>,
+    /// `vsil`'s `iterate`: BPM epochs of each refit during the run (see
+    /// `sil::SilConfig::refit_epochs`). Optional; default `sl_epochs`.
+    #[serde(default)]
+    pub vsil_refit_epochs: Option<usize>,
 }
 
 /// `[learning] hesitations`: see [`LearningConfig::hesitations`] and
@@ -605,6 +609,9 @@ impl Scene {
         }
         if l.vsil_refit_every == Some(0) {
             return bad("learning.vsil_refit_every", "must be at least 1 episode".to_string());
+        }
+        if l.vsil_refit_epochs == Some(0) {
+            return bad("learning.vsil_refit_epochs", "must be at least 1 epoch".to_string());
         }
         if !(0.0..=1.0).contains(&l.td_lambda) {
             return bad("learning.td_lambda", format!("must be in [0, 1], got {}", l.td_lambda));

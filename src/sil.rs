@@ -572,6 +572,9 @@ pub struct SilConfig {
     /// With [`Components::iterate`]: episodes per learner between the refits during the run
     /// (`[learning] vsil_refit_every`; default [`REFIT_EVERY`]). Rounded to whole rounds.
     pub refit_every: usize,
+    /// With [`Components::iterate`]: BPM epochs of each refit during the run
+    /// (`[learning] vsil_refit_epochs`; default the scene's `sl_epochs`, as the final fit).
+    pub refit_epochs: usize,
 }
 
 /// [`SilConfig::refit_every`]'s default: a quarter of Table I's N_max, so a 1,000-episode
@@ -604,6 +607,7 @@ impl SilConfig {
             adv_step: ADV_STEP,
             demo_share: scene.learning.vsil_demo_share.unwrap_or(0.0),
             refit_every: scene.learning.vsil_refit_every.unwrap_or(REFIT_EVERY),
+            refit_epochs: scene.learning.vsil_refit_epochs.unwrap_or(scene.learning.sl_epochs),
         }
     }
 
@@ -930,6 +934,8 @@ pub fn run_sil(
     let mut fit_scene = scene.clone();
     fit_scene.learning.cube_inputs |= cfg.components.cubeview;
     let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
+    let mut refit_scene = fit_scene.clone();
+    refit_scene.learning.sl_epochs = cfg.refit_epochs.max(1);
     let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
     let l = scene.learning.clone();
     let params = crate::rl::target_params(scene, model);
@@ -990,7 +996,7 @@ pub fn run_sil(
             run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
                 distill_learner(
                     learner,
-                    &fit_scene,
+                    &refit_scene,
                     demos,
                     cfg.demo_share,
                     members,

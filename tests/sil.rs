@@ -69,6 +69,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
         adv_step: viewteach::sil::ADV_STEP,
         demo_share: 0.0,
         refit_every: viewteach::sil::REFIT_EVERY,
+        refit_epochs: 1,
     };
     let u = Update {
         params: TargetParams { gamma: 0.98, beta: 0.1, rho: 0.1, r_fail: -10.0, value_scale: 10.0, lambda: 0.0 },
