@@ -522,6 +522,15 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         ("all + handmask".into(), commands::Algo::Vsil, Components { handmask: true, ..Components::ALL }),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
+    // `iterate` refits distill's network during the run: a row only where the scene distills.
+    let default = Components::for_scene(&scene);
+    if default.distill && !default.iterate {
+        variants.push((
+            "scene default + iterate (the fitted network explores)".into(),
+            commands::Algo::Vsil,
+            Components { iterate: true, ..default },
+        ));
+    }
     // Pushing carries nothing: its waypoint rows would repeat others.
     if scene.meta.task != crate::scene::Task::PickPlace {
         variants.retain(|v| !v.0.contains("waypoint"));
