@@ -41,7 +41,10 @@
 //! number of x presses, [`replay_keys`]: a pick from a start the one-demonstration SL policy
 //! never picks from needs a whole new approach, descent and grasp, which eq. 6's noise around
 //! the policy does not find; a shifted replay is such a trajectory, and the view-based goal
-//! says which shifts found the cube, `examples/replay.rs`).
+//! says which shifts found the cube, `examples/replay.rs`) and `iterate` (distill's fit
+//! also every [`SilConfig::refit_every`] episodes, the fitted network exploring from then on in
+//! its own basis; pick-and-place seeds 9–16: 8 of 8 learners succeed instead of 5 and the return
+//! from the RL start rises, for about five times the wall time).
 //!
 //! Measured and rejected (docs/experiments.md): a σ_e floor for the region's slots, imitating
 //! each cell's closest non-goal episode, looser r_goal, whitened factor scores.

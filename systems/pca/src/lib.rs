@@ -2,7 +2,8 @@
 //!
 //! Owns: [`PcaModel`] (mean image I_avg, principal components u_i, eigenvalues),
 //! [`ScoreBatch`] (every episode's factor scores w_t, plus the f32 pixel scratch the projection
-//! reads) and, where some actor reads a basis of its own, [`ActorBases`]. Reads [`vt_camera::FrameBatch`]. The projection runs once per tick for all episodes
+//! reads) and, where some actor reads a basis of its own, [`ActorBases`]. Reads
+//! [`vt_camera::FrameBatch`]. The projection runs once per tick for all episodes
 //! as one batched matrix product.
 //!
 //! Two projections, chosen by [`Precision`] (the scene's `[learning] pca_precision`):
