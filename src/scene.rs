@@ -221,6 +221,10 @@ pub struct LearningConfig {
     /// `sil::SilConfig::refit_epochs`). Optional; default `sl_epochs`.
     #[serde(default)]
     pub vsil_refit_epochs: Option<usize>,
+    /// `vsil`'s `iterate`: whether each refit during the run starts from the acting network
+    /// carried into the new basis (see `sil::SilConfig::refit_warm`). Optional; default false.
+    #[serde(default)]
+    pub vsil_refit_warm: Option<bool>,
 }
 
 /// `[learning] hesitations`: see [`LearningConfig::hesitations`] and

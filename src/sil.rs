@@ -578,6 +578,10 @@ pub struct SilConfig {
     /// With [`Components::iterate`]: BPM epochs of each refit during the run
     /// (`[learning] vsil_refit_epochs`; default the scene's `sl_epochs`, as the final fit).
     pub refit_epochs: usize,
+    /// With [`Components::iterate`]: each refit during the run starts from the acting network
+    /// carried into the refit's basis ([`carry_network`]) instead of fresh weights
+    /// (`[learning] vsil_refit_warm`; default false). The final fit always starts fresh.
+    pub refit_warm: bool,
 }
 
 /// [`SilConfig::refit_every`]'s default: a quarter of Table I's N_max, so a 1,000-episode
@@ -611,6 +615,7 @@ impl SilConfig {
             demo_share: scene.learning.vsil_demo_share.unwrap_or(0.0),
             refit_every: scene.learning.vsil_refit_every.unwrap_or(REFIT_EVERY),
             refit_epochs: scene.learning.vsil_refit_epochs.unwrap_or(scene.learning.sl_epochs),
+            refit_warm: scene.learning.vsil_refit_warm.unwrap_or(false),
         }
     }
 
@@ -997,6 +1002,8 @@ pub fn run_sil(
             // from the next round on in its own basis (a world rebuilt around it).
             let r = ((run.rounds + 1) * e) as u64;
             run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+                // `refit_warm`: the fit starts from the network acting now, in the basis it reads.
+                let warm = cfg.refit_warm.then(|| learner.distilled.as_ref().map_or(&model.pca, |d| &d.pca).clone());
                 distill_learner(
                     learner,
                     &refit_scene,
@@ -1004,6 +1011,7 @@ pub fn run_sil(
                     cfg.demo_share,
                     members,
                     derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL + r),
+                    warm.as_ref(),
                     stop,
                 );
             });
@@ -1041,6 +1049,7 @@ pub fn run_sil(
                 cfg.demo_share,
                 members,
                 derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL),
+                None,
                 stop,
             );
         });
@@ -1260,15 +1269,29 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 ///
 /// With `members` > 1 ([`Components::ensemble`]) the result is the mean of that many networks
 /// fitted in the same basis ([`distill_fits`]; member 0 is the one-fit network).
-fn distill_learner(learner: &mut SilLearner, scene: &Scene, demos: &[Demo], demo_share: f32, members: usize, seed: u64, stop: &AtomicBool) {
+///
+/// With `warm` (the basis the learner's acting network reads; [`SilConfig::refit_warm`]) the
+/// fit starts from that network carried into the new basis ([`carry_network`]).
+#[allow(clippy::too_many_arguments)]
+fn distill_learner(
+    learner: &mut SilLearner,
+    scene: &Scene,
+    demos: &[Demo],
+    demo_share: f32,
+    members: usize,
+    seed: u64,
+    warm: Option<&vt_pca::PcaModel>,
+    stop: &AtomicBool,
+) {
     if learner.stopped.is_some() {
         return;
     }
+    let start = warm.map(|pca| (pca, &learner.policy));
     let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
     let np = scene.camera.pixels();
     let demo_copies =
         demo_copies(demo_share, demos.iter().map(|d| d.images.len() / np).sum(), seen.iter().map(|s| s.frames.len() / np).sum());
-    let (pca, _, nets) = match distill_fits(scene, demos, demo_copies, &seen, seed, members, stop) {
+    let (pca, _, nets) = match distill_fits(scene, demos, demo_copies, &seen, seed, members, start, stop) {
         Ok(f) => f,
         Err(e) if !stop.load(Ordering::SeqCst) => {
             learner.stopped = Some(format!("the final fit failed: {e}"));
@@ -1301,6 +1324,68 @@ pub fn demo_copies(share: f32, demo_rows: usize, kept_rows: usize) -> usize {
     ((share as f64 * kept_rows as f64 / demo_rows as f64).round() as usize).clamp(1, 1000)
 }
 
+/// `from`'s network carried into `to`'s inputs: a network with `to`'s layout (its basis
+/// `to_pca`, score scale, hand and cube inputs) that outputs what `from` outputs, reading
+/// `from_pca`, for every image in the span of `to_pca`'s components (up to rounding).
+///
+/// `from` reads u = σ_f U_fᵀ(I − Ī_f) (eq. 1's scores, scaled). For I = Ī_t + U_t w,
+/// u = σ_f U_fᵀU_t w + σ_f U_fᵀ(Ī_t − Ī_f), and `to` reads u' = σ_t w, so the score columns
+/// of the first layer become W₁ (σ_f/σ_t) U_fᵀU_t and its biases b₁ + W₁ σ_f U_fᵀ(Ī_t − Ī_f).
+/// The other inputs (a_{t−1}, the hand's DOFs, the cube's view) keep their weights; those
+/// `to` reads and `from` did not get zero weights. None when the two cannot be matched
+/// (other actions or outputs, other hidden width, or inputs `to` lacks).
+pub fn carry_network(from: &Policy, from_pca: &vt_pca::PcaModel, to: &Policy, to_pca: &vt_pca::PcaModel) -> Option<Mlp> {
+    let (kf, kt, np) = (from.n_pc(), to.n_pc(), from_pca.n_pixel);
+    let fits = from.active == to.active
+        && from.increment == to.increment
+        && from.value_scale == to.value_scale
+        && from.net.n_out == to.net.n_out
+        && from.net.n_hidden == to.net.n_hidden
+        && kf == from_pca.n_pc
+        && kt == to_pca.n_pc
+        && np == to_pca.n_pixel
+        && (to.hand_inputs || !from.hand_inputs)
+        && (to.cube_inputs || !from.cube_inputs);
+    if !fits {
+        return None;
+    }
+    // M = U_fᵀU_t (kf × kt) and c = U_fᵀ(Ī_t − Ī_f), summed in f64 over the pixels.
+    let (mut m, mut c) = (vec![0f64; kf * kt], vec![0f64; kf]);
+    for p in 0..np {
+        let (uf, ut) = (&from_pca.basis[p * kf..(p + 1) * kf], &to_pca.basis[p * kt..(p + 1) * kt]);
+        let d = (to_pca.mean[p] - from_pca.mean[p]) as f64;
+        for (i, &a) in uf.iter().enumerate() {
+            c[i] += a as f64 * d;
+            for (j, &b) in ut.iter().enumerate() {
+                m[i * kt + j] += a as f64 * b as f64;
+            }
+        }
+    }
+    let (nh, a) = (from.net.n_hidden, from.n_act());
+    let ratio = from.score_scale as f64 / to.score_scale as f64;
+    // The old network with zero weights on the inputs `to` adds, then its score columns remapped.
+    let mut net = from.net.clone();
+    if to.hand_inputs && !from.hand_inputs {
+        net = net.with_inputs_inserted(kf + a, a);
+    }
+    if to.cube_inputs && !from.cube_inputs {
+        net = net.with_inputs_inserted(net.n_in, vt_core::CUBE_VIEW_INPUTS);
+    }
+    let rest = net.n_in - kf;
+    let n_in = kt + rest;
+    let mut w1 = Vec::with_capacity(nh * n_in);
+    for h in 0..nh {
+        let row = &net.w1[h * net.n_in..(h + 1) * net.n_in];
+        for j in 0..kt {
+            w1.push((0..kf).map(|i| row[i] as f64 * m[i * kt + j]).sum::<f64>() as f32 * ratio as f32);
+        }
+        w1.extend_from_slice(&row[kf..]);
+        let shift: f64 = (0..kf).map(|i| row[i] as f64 * from.score_scale as f64 * c[i]).sum();
+        net.b1[h] += shift as f32;
+    }
+    Some(Mlp { n_in, w1, ..net })
+}
+
 /// [`Components::distill`]'s fit (see [`distill_learner`]) of `demos` (the first gives the
 /// scene and action space) and the goal episodes `seen`: the one fit of
 /// [`distill_fits`], the demonstrations' rows entering `demo_copies` times.
@@ -1312,7 +1397,7 @@ pub fn distill(
     seed: u64,
     stop: &AtomicBool,
 ) -> Result<crate::learn::Supervised, String> {
-    let (pca, pca_warning, mut nets) = distill_fits(scene, demos, demo_copies, seen, seed, 1, stop)?;
+    let (pca, pca_warning, mut nets) = distill_fits(scene, demos, demo_copies, seen, seed, 1, None, stop)?;
     let (policy, loss_curve) = nets.pop().ok_or("no fit")?;
     Ok(crate::learn::Supervised { pca, policy, loss_curve, pca_warning })
 }
@@ -1321,7 +1406,10 @@ pub fn distill(
 /// networks fitted in it on the same teaching signals (the demonstrations' rows `demo_copies`
 /// times, the goal episodes' once; the basis sees each demonstration frame once),
 /// fit c's weights and shuffle drawn from `derive_seed(seed, 2c)` and
-/// `derive_seed(seed, 2c + 1)` (fit 0: the seeds of one fit).
+/// `derive_seed(seed, 2c + 1)` (fit 0: the seeds of one fit). With `start` (a network and the
+/// basis it reads) every fit starts from that network carried into the new basis
+/// ([`carry_network`]) instead of fresh weights, where it can be carried.
+#[allow(clippy::too_many_arguments)]
 pub fn distill_fits(
     scene: &Scene,
     demos: &[Demo],
@@ -1329,6 +1417,7 @@ pub fn distill_fits(
     seen: &[&Seen],
     seed: u64,
     n: usize,
+    start: Option<(&vt_pca::PcaModel, &Policy)>,
     stop: &AtomicBool,
 ) -> Result<(vt_pca::PcaModel, Option<String>, Vec<(Policy, Vec<f32>)>), String> {
     let template = demos.first().ok_or("distill needs the demonstrations")?;
@@ -1351,7 +1440,10 @@ pub fn distill_fits(
     let mut set = None;
     let mut nets = Vec::with_capacity(n);
     for c in 0..n as u64 {
-        let policy = crate::learn::untrained_policy(&relabelled, &pca, derive_seed(seed, 2 * c));
+        let mut policy = crate::learn::untrained_policy(&relabelled, &pca, derive_seed(seed, 2 * c));
+        if let Some(net) = start.and_then(|(from_pca, from)| carry_network(from, from_pca, &policy, &pca)) {
+            policy.net = net;
+        }
         // The teaching signals depend on the policy's scales, not its weights: built once.
         // The demonstrations' rows are projected once and repeated `demo_copies` times (every
         // wait relabelled, so a demonstration's rows do not depend on what else is fitted).

@@ -70,6 +70,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
         demo_share: 0.0,
         refit_every: viewteach::sil::REFIT_EVERY,
         refit_epochs: 1,
+        refit_warm: false,
     };
     let u = Update {
         params: TargetParams { gamma: 0.98, beta: 0.1, rho: 0.1, r_fail: -10.0, value_scale: 10.0, lambda: 0.0 },
@@ -344,4 +345,77 @@ fn demo_copies_make_the_share_of_the_kept_rows() {
     assert_eq!(demo_copies(f32::NAN, 91, 3276), 1);
     assert_eq!(demo_copies(10.0, 1, 1_000_000), 1000);
     assert_eq!(demo_copies(0.25, 0, 3276), 1);
+}
+
+/// `vsil_refit_warm`'s start ([`viewteach::sil::carry_network`]): the carried network, reading
+/// the new basis's scores (and zero-weighted new inputs), outputs what the old one outputs
+/// reading the old basis's, for images in the new basis's span, even when the new basis
+/// orders, flips and rescales the components and has another mean. Control: the old weights
+/// read as they are (no carrying) give other outputs.
+#[test]
+fn a_carried_network_outputs_what_it_did_in_the_old_basis() {
+    use viewteach::sil::carry_network;
+    let (n, np, k) = (12, 48, 4);
+    let mut rng = Xoshiro256PlusPlus::seed_from_u64(21);
+    let images: Vec<u8> = (0..n * np).map(|_| (gaussian(&mut rng, 40.0) + 128.0).clamp(0.0, 255.0) as u8).collect();
+    let from_pca = vt_pca::fit(&images, n, np, k).unwrap().model;
+    // The new basis: components in another order, one flipped; the mean moved along u_2.
+    let mut to_pca = from_pca.clone();
+    let order = [2usize, 0, 3, 1];
+    for p in 0..np {
+        for (j, &i) in order.iter().enumerate() {
+            to_pca.basis[p * k + j] = from_pca.basis[p * k + i] * if j == 1 { -1.0 } else { 1.0 };
+        }
+        to_pca.mean[p] = from_pca.mean[p] + 0.3 * from_pca.basis[p * k + 1];
+    }
+    to_pca.eigenvalues = order.iter().map(|&i| from_pca.eigenvalues[i] * 2.0).collect();
+    let policy = |hand: bool, cube: bool, scale: f32, seed: u64| {
+        let extra = Policy::n_extra(2, hand, cube);
+        Policy {
+            net: Mlp::new(k + extra, 9, 3, &mut Xoshiro256PlusPlus::seed_from_u64(seed)),
+            active: vec![vt_core::Dof::X, vt_core::Dof::Z],
+            increment: vec![0.005, 0.005],
+            score_scale: scale,
+            value_scale: 10.0,
+            hand_inputs: hand,
+            cube_inputs: cube,
+        }
+    };
+    let from = policy(false, false, 0.4, 1);
+    let to = policy(true, true, 0.15, 2);
+    let carried = carry_network(&from, &from_pca, &to, &to_pca).expect("same actions and width");
+    assert_eq!((carried.n_in, carried.n_hidden, carried.n_out), (to.net.n_in, 9, 3));
+    let scores = |pca: &vt_pca::PcaModel, img: &[f32]| -> Vec<f32> {
+        (0..k).map(|i| (0..np).map(|p| pca.basis[p * k + i] * (img[p] - pca.mean[p])).sum()).collect()
+    };
+    let out = |net: &Mlp, x: &[f32]| {
+        let mut s = Scratch::new(net);
+        net.forward(x, &mut s);
+        s.out.clone()
+    };
+    let (prev, hand, cube) = ([0.004f32, 0.0, -0.002, 0.0, 0.0], [0.03f32, 0.0, 0.1, 0.0, 0.0], [0.2f32, -0.1, 0.05, 0.3, 0.01]);
+    let mut worst_uncarried = 0f32;
+    for t in 0..10 {
+        let w: Vec<f32> = (0..k).map(|_| gaussian(&mut rng, 2.0)).collect();
+        let img: Vec<f32> = (0..np).map(|p| to_pca.mean[p] + (0..k).map(|j| to_pca.basis[p * k + j] * w[j]).sum::<f32>()).collect();
+        let mut x_from = vec![0f32; from.net.n_in];
+        from.input(&scores(&from_pca, &img), &prev, &hand, &cube, &mut x_from);
+        let mut x_to = vec![0f32; to.net.n_in];
+        to.input(&scores(&to_pca, &img), &prev, &hand, &cube, &mut x_to);
+        let (want, got) = (out(&from.net, &x_from), out(&carried, &x_to));
+        for (a, b) in want.iter().zip(&got) {
+            assert!((a - b).abs() < 1e-4, "image {t}: {want:?} vs {got:?}");
+        }
+        // Without carrying, the old weights read the new inputs (the cube's and the hand's
+        // dropped so the widths match) and miss.
+        let mut x_plain = vec![0f32; from.net.n_in];
+        from.input(&scores(&to_pca, &img), &prev, &hand, &cube, &mut x_plain);
+        worst_uncarried = worst_uncarried.max(out(&from.net, &x_plain).iter().zip(&want).map(|(a, b)| (a - b).abs()).fold(0.0, f32::max));
+    }
+    assert!(worst_uncarried > 0.05, "the control differs: {worst_uncarried}");
+    // What cannot be carried is refused: another hidden width, or inputs the target lacks.
+    let mut narrow = to.clone();
+    narrow.net = Mlp::new(to.net.n_in, 5, 3, &mut rng);
+    assert!(carry_network(&from, &from_pca, &narrow, &to_pca).is_none());
+    assert!(carry_network(&to, &to_pca, &from, &from_pca).is_none());
 }

@@ -119,6 +119,8 @@ fn malformed_scene_files_name_file_line_and_key() {
         let e = parse_err(&t);
         assert_eq!(e.key.as_deref(), Some(format!("learning.{key}").as_str()), "{e}");
     }
+    let t = good.replace("vsil_components = ", "vsil_refit_warm = 3\nvsil_components = ");
+    assert_eq!(parse_err(&t).key.as_deref(), Some("learning.vsil_refit_warm"));
 
     // An unknown DOF name and a truncated file are errors too, not panics.
     let e = parse_err(&good.replace("active = [\"x\", \"y\", \"theta\"]", "active = [\"x\", \"w\"]"));
