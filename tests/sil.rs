@@ -203,8 +203,8 @@ fn small(scene: &Scene, blind: bool) -> SilConfig {
 /// Everything the learner decides (ends, kept episodes, curriculum, targets, and with
 /// `select` and `adv` the kept weights and the advantages, with `handmask` its goal check, with
 /// `replay` its shifted replays, with `distill` its final fit, with `cubeview` that fit's view
-/// inputs, with `iterate` the fit after the first round and the episodes its network acts in,
-/// in its own basis) is
+/// inputs, with `iterate` the fit after the first round, started from the acting network
+/// (`refit_warm`), and the episodes its network acts in, in its own basis) is
 /// view-based: the same run with the
 /// cube's true pose replaced by NaN in every recorded step gives the same weights, bit for bit,
 /// and the same logs.
@@ -228,8 +228,9 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             c.components.ensemble = extra.ensemble;
             c.components.cubeview = extra.cubeview;
             c.components.iterate = extra.iterate;
-            // Two rounds of four: `iterate` refits after the first.
+            // Two rounds of four: `iterate` refits after the first, from the acting network.
             c.refit_every = 4;
+            c.refit_warm = extra.iterate;
             c.check_starts.truncate(4);
             c
         };
@@ -294,6 +295,12 @@ fn the_learner_never_reads_the_cubes_true_pose() {
                 assert_eq!(x[..4], y[..4], "{name}: the first round is the same");
             }
             assert_ne!(a, b, "{name}: the refitted network acted in the second round");
+            // `refit_warm`: the refit started from the acting network, not from fresh weights.
+            let mut cold = SilRun::new(&m, SilConfig { refit_warm: false, ..cfg(false) });
+            run_sil(&scene, &m, &demos, &mut cold, &stop, 1.0, |_| {}).unwrap();
+            let c = ret(&cold);
+            assert_eq!(c.iter().map(|x| &x[..4]).collect::<Vec<_>>(), a.iter().map(|x| &x[..4]).collect::<Vec<_>>());
+            assert_ne!(a, c, "{name}: a warm refit acts otherwise than a fresh one");
         }
     }
     assert_ne!(logs_by_segments[0], logs_by_segments[1], "segments change the exploring episodes");
