@@ -841,7 +841,7 @@ fn vsil_cmd(
             stopped: l.stopped.clone(),
         })
         .collect();
-    let notes = vsil_notes(&cfg, views_s, waypoint.as_ref());
+    let notes = vsil_notes(&cfg, scene.learning.sl_epochs, views_s, waypoint.as_ref());
     if cfg.components.select {
         // Per learner (the global index), on stdout: the notes are the run's, equal in every shard.
         for line in select_lines(&run, range.start) {
@@ -937,7 +937,7 @@ fn vsil_start_model(scene: &Scene, m: &Model, demos: &[Demo], cfg: &crate::sil::
 }
 
 /// The run report's notes on vsil's settings.
-fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
+fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
     let g = cfg.region;
     format!(
         "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}{}{}",
@@ -978,7 +978,7 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
         if cfg.components.select { select_note(cfg) } else { String::new() },
         if cfg.components.distill {
             format!(
-                " Distill: after the last round{} each learner's PCA basis and network were fitted afresh, as `train` fits several demonstrations, on the demonstrations{} and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, the scene's SL epochs of BPM); that network is the learner's result{}.",
+                " Distill: after the last round{} each learner's PCA basis and network were fitted {}, as `train` fits several demonstrations, on the demonstrations{} and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, {} epochs of BPM); that network is the learner's result{}.",
                 if cfg.components.iterate {
                     format!(
                         " (and, `iterate`, every {} episodes per learner during the run with {} epochs of BPM{}, the fitted network acting from then on in its own basis, not retrained between fits)",
@@ -993,12 +993,18 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
                 } else {
                     String::new()
                 },
+                if cfg.components.iterate && cfg.final_warm {
+                    "anew from the acting network carried into the new basis (`vsil_final_warm`)"
+                } else {
+                    "afresh"
+                },
                 if cfg.demo_share > 0.0 {
                     format!(" (their rows repeated to make {} of the kept episodes' rows, at least once)", cfg.demo_share)
                 } else {
                     String::new()
                 },
                 crate::sil::DISTILL_PCA_IMAGES,
+                if cfg.components.iterate && cfg.final_warm { cfg.refit_epochs } else { sl_epochs },
                 format!(
                     "{}{}",
                     if cfg.components.ensemble {

@@ -225,6 +225,10 @@ pub struct LearningConfig {
     /// carried into the new basis (see `sil::SilConfig::refit_warm`). Optional; default false.
     #[serde(default)]
     pub vsil_refit_warm: Option<bool>,
+    /// `vsil`'s `iterate`: whether the final fit too starts from the acting network, with
+    /// `vsil_refit_epochs` (see `sil::SilConfig::final_warm`). Optional; default false.
+    #[serde(default)]
+    pub vsil_final_warm: Option<bool>,
 }
 
 /// `[learning] hesitations`: see [`LearningConfig::hesitations`] and

@@ -582,6 +582,10 @@ pub struct SilConfig {
     /// carried into the refit's basis ([`carry_network`]) instead of fresh weights
     /// (`[learning] vsil_refit_warm`; default false). The final fit always starts fresh.
     pub refit_warm: bool,
+    /// With [`Components::iterate`]: the final fit too starts from the acting network carried
+    /// into its basis, with [`SilConfig::refit_epochs`] (`[learning] vsil_final_warm`; default
+    /// false: the final fit starts fresh, with the scene's `sl_epochs`).
+    pub final_warm: bool,
 }
 
 /// [`SilConfig::refit_every`]'s default: a quarter of Table I's N_max, so a 1,000-episode
@@ -616,6 +620,7 @@ impl SilConfig {
             refit_every: scene.learning.vsil_refit_every.unwrap_or(REFIT_EVERY),
             refit_epochs: scene.learning.vsil_refit_epochs.unwrap_or(scene.learning.sl_epochs),
             refit_warm: scene.learning.vsil_refit_warm.unwrap_or(false),
+            final_warm: scene.learning.vsil_final_warm.unwrap_or(false),
         }
     }
 
@@ -1041,15 +1046,17 @@ pub fn run_sil(
         // learners' world cannot show it, and it is fitted on the kept episodes whichever
         // weights `select` preferred.
         let t_fit = Instant::now();
+        let final_warm = cfg.components.iterate && cfg.final_warm;
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+            let warm = final_warm.then(|| learner.distilled.as_ref().map_or(&model.pca, |d| &d.pca).clone());
             distill_learner(
                 learner,
-                &fit_scene,
+                if final_warm { &refit_scene } else { &fit_scene },
                 demos,
                 cfg.demo_share,
                 members,
                 derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL),
-                None,
+                warm.as_ref(),
                 stop,
             );
         });

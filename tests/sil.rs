@@ -71,6 +71,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
         refit_every: viewteach::sil::REFIT_EVERY,
         refit_epochs: 1,
         refit_warm: false,
+        final_warm: false,
     };
     let u = Update {
         params: TargetParams { gamma: 0.98, beta: 0.1, rho: 0.1, r_fail: -10.0, value_scale: 10.0, lambda: 0.0 },
