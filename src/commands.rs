@@ -981,8 +981,12 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypo
                 " Distill: after the last round{} each learner's PCA basis and network were fitted {}, as `train` fits several demonstrations, on the demonstrations{} and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, {} epochs of BPM); that network is the learner's result{}.",
                 if cfg.components.iterate {
                     format!(
-                        " (and, `iterate`, every {} episodes per learner during the run with {} epochs of BPM{}, the fitted network acting from then on in its own basis, not retrained between fits)",
+                        " (and, `iterate`, every {} episodes per learner during the run — {} — with {} epochs of BPM{}, the fitted network acting from then on in its own basis, not retrained between fits)",
                         cfg.refit_every,
+                        match cfg.refits() {
+                            r if r.is_empty() => format!("none in a run of {} episodes", cfg.episodes),
+                            r => format!("after episodes {}", r.iter().map(|e| e.to_string()).collect::<Vec<_>>().join(", ")),
+                        },
                         cfg.refit_epochs,
                         if cfg.refit_warm {
                             " starting from the acting network carried into the new basis (`vsil_refit_warm`)"

@@ -522,14 +522,19 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
         ("all + handmask".into(), commands::Algo::Vsil, Components { handmask: true, ..Components::ALL }),
         ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
     ];
-    // `iterate` refits distill's network during the run: a row only where the scene distills.
+    // `iterate` refits distill's network during the run: a row beside the default only where
+    // the scene distills (with it, or without it where the default iterates).
     let default = Components::for_scene(&scene);
-    if default.distill && !default.iterate {
-        variants.push((
-            "scene default + iterate (the fitted network explores)".into(),
-            commands::Algo::Vsil,
-            Components { iterate: true, ..default },
-        ));
+    if default.distill {
+        variants.push(if default.iterate {
+            (
+                "scene default without iterate (only the final fit learns)".into(),
+                commands::Algo::Vsil,
+                Components { iterate: false, ..default },
+            )
+        } else {
+            ("scene default + iterate (the fitted network explores)".into(), commands::Algo::Vsil, Components { iterate: true, ..default })
+        });
     }
     // Pushing carries nothing: its waypoint rows would repeat others.
     if scene.meta.task != crate::scene::Task::PickPlace {

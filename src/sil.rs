@@ -624,6 +624,17 @@ impl SilConfig {
         }
     }
 
+    /// With [`Components::iterate`]: the refits a run of [`SilConfig::episodes`] makes before
+    /// its final fit, as the number of episodes per learner after each (none when the run is
+    /// shorter than [`SilConfig::refit_every`], as `reproduce --quick`'s 160 episodes).
+    pub fn refits(&self) -> Vec<usize> {
+        let total = self.episodes.div_ceil(self.per_round.max(1));
+        if !self.components.iterate {
+            return Vec::new();
+        }
+        (1..total).filter(|&r| refit_due(self, r)).map(|r| r * self.per_round.max(1)).collect()
+    }
+
     /// Cells of the region.
     pub fn cells(&self) -> usize {
         self.region.x.2 * self.region.s.2
