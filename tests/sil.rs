@@ -313,6 +313,22 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             let c = ret(&cold);
             assert_eq!(c.iter().map(|x| &x[..4]).collect::<Vec<_>>(), a.iter().map(|x| &x[..4]).collect::<Vec<_>>());
             assert_ne!(a, c, "{name}: a warm refit acts otherwise than a fresh one");
+            // `final_warm` (without `ensemble`, whose averaged network is wider than a fit's and
+            // so cannot be carried): the same episodes, and a final fit started from the acting
+            // network ends elsewhere than a fresh one.
+            let single = Components { ensemble: false, ..cfg(false).components };
+            let runs: Vec<SilRun> = [false, true]
+                .into_iter()
+                .map(|final_warm| {
+                    let mut r = SilRun::new(&m, SilConfig { components: single, final_warm, ..cfg(false) });
+                    run_sil(&scene, &m, &demos, &mut r, &stop, 1.0, |_| {}).unwrap();
+                    r
+                })
+                .collect();
+            assert_eq!(ret(&runs[0]), ret(&runs[1]), "{name}: the final fit comes after the episodes");
+            for (f, w) in runs[0].learners.iter().zip(&runs[1].learners) {
+                assert_ne!(f.policy.net, w.policy.net, "{name}: a warm final fit ends elsewhere than a fresh one");
+            }
         }
     }
     assert_ne!(logs_by_segments[0], logs_by_segments[1], "segments change the exploring episodes");
