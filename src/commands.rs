@@ -989,7 +989,7 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypo
                         },
                         cfg.refit_epochs,
                         if cfg.refit_warm {
-                            " starting from the acting network carried into the new basis (`vsil_refit_warm`)"
+                            " starting from the acting network carried into the new basis where it can be carried (`vsil_refit_warm`)"
                         } else {
                             ""
                         }
@@ -998,7 +998,7 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypo
                     String::new()
                 },
                 if cfg.components.iterate && cfg.final_warm {
-                    "anew from the acting network carried into the new basis (`vsil_final_warm`)"
+                    "anew from the acting network carried into the new basis where it can be carried (`vsil_final_warm`)"
                 } else {
                     "afresh"
                 },

@@ -628,11 +628,11 @@ impl SilConfig {
     /// its final fit, as the number of episodes per learner after each (none when the run is
     /// shorter than [`SilConfig::refit_every`], as `reproduce --quick`'s 160 episodes).
     pub fn refits(&self) -> Vec<usize> {
-        let total = self.episodes.div_ceil(self.per_round.max(1));
         if !self.components.iterate {
             return Vec::new();
         }
-        (1..total).filter(|&r| refit_due(self, r)).map(|r| r * self.per_round.max(1)).collect()
+        let e = self.per_round.max(1);
+        (1..self.episodes.div_ceil(e)).filter(|&r| refit_due(self, r)).map(|r| r * e).collect()
     }
 
     /// Cells of the region.
@@ -958,6 +958,7 @@ pub fn run_sil(
     let mut fit_scene = scene.clone();
     fit_scene.learning.cube_inputs |= cfg.components.cubeview;
     let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
+    let refits = cfg.refits();
     let mut refit_scene = fit_scene.clone();
     refit_scene.learning.sl_epochs = cfg.refit_epochs.max(1);
     let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
@@ -1012,14 +1013,12 @@ pub fn run_sil(
             let seed = derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + n as u64);
             update_learner(learner, &cfg, &hyper, &demo_set, &mine, n, seed);
         });
-        let refit = cfg.components.iterate && run.rounds + 1 < total && refit_due(&cfg, run.rounds + 1);
+        let refit = refits.contains(&((run.rounds + 1) * e));
         if refit {
             // `iterate`: the fit distill makes at the end, now, and the fitted network acts
             // from the next round on in its own basis (a world rebuilt around it).
             let r = ((run.rounds + 1) * e) as u64;
             run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-                // `refit_warm`: the fit starts from the network acting now, in the basis it reads.
-                let warm = cfg.refit_warm.then(|| learner.distilled.as_ref().map_or(&model.pca, |d| &d.pca).clone());
                 distill_learner(
                     learner,
                     &refit_scene,
@@ -1027,7 +1026,7 @@ pub fn run_sil(
                     cfg.demo_share,
                     members,
                     derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL + r),
-                    warm.as_ref(),
+                    cfg.refit_warm.then_some(&model.pca),
                     stop,
                 );
             });
@@ -1059,7 +1058,6 @@ pub fn run_sil(
         let t_fit = Instant::now();
         let final_warm = cfg.components.iterate && cfg.final_warm;
         run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-            let warm = final_warm.then(|| learner.distilled.as_ref().map_or(&model.pca, |d| &d.pca).clone());
             distill_learner(
                 learner,
                 if final_warm { &refit_scene } else { &fit_scene },
@@ -1067,7 +1065,7 @@ pub fn run_sil(
                 cfg.demo_share,
                 members,
                 derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL),
-                warm.as_ref(),
+                final_warm.then_some(&model.pca),
                 stop,
             );
         });
@@ -1288,8 +1286,9 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 /// With `members` > 1 ([`Components::ensemble`]) the result is the mean of that many networks
 /// fitted in the same basis ([`distill_fits`]; member 0 is the one-fit network).
 ///
-/// With `warm` (the basis the learner's acting network reads; [`SilConfig::refit_warm`]) the
-/// fit starts from that network carried into the new basis ([`carry_network`]).
+/// With `warm` (the world's basis, [`SilConfig::refit_warm`]) the fit starts from the acting
+/// network carried into the new basis ([`carry_network`]) from the basis it reads: its own
+/// after a refit, else the world's.
 #[allow(clippy::too_many_arguments)]
 fn distill_learner(
     learner: &mut SilLearner,
@@ -1304,7 +1303,7 @@ fn distill_learner(
     if learner.stopped.is_some() {
         return;
     }
-    let start = warm.map(|pca| (pca, &learner.policy));
+    let start = warm.map(|world| (learner.distilled.as_ref().map_or(world, |d| &d.pca), &learner.policy));
     let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
     let np = scene.camera.pixels();
     let demo_copies =
