@@ -14,6 +14,7 @@
 //! - the value is divided by `value_scale` = |r_fail| so a failed episode is about −1.
 
 pub mod mlp;
+pub mod tanh;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;

@@ -2,7 +2,9 @@
 //! momentum (BPM, paper §V). Plain functions over caller-owned buffers; no allocation in
 //! `forward`, `backward` or `bpm_step`. [`Trainer::train`] runs the three fused per sample over
 //! its own transposed copy of w1 (the same arithmetic in the same order, so the same bits:
-//! tested against them), 2–3× faster (`cargo bench --bench bpm`).
+//! tested against them), 2–3× faster (`cargo bench --bench bpm`); the hidden units' tanh is
+//! [`crate::tanh`]'s, glibc's `tanhf` bit for bit in SIMD lanes, and on AVX2 CPUs the trainer's
+//! loop runs as an AVX2 build of itself (another 1.8–2.1×, the same bits).
 //!
 //! Layout: input s = [w̃, ã_{t−1}] (scaled factor scores and previous action), hidden layer of
 //! N_hidden tanh units, output [ã_t, Ṽ] all linear. Choices (the paper is silent):
@@ -167,9 +169,9 @@ impl Mlp {
         assert_eq!(x.len(), self.n_in, "input size");
         for h in 0..self.n_hidden {
             let row = &self.w1[h * self.n_in..(h + 1) * self.n_in];
-            let z: f32 = row.iter().zip(x).map(|(w, v)| w * v).sum::<f32>() + self.b1[h];
-            s.hidden[h] = z.tanh();
+            s.hidden[h] = row.iter().zip(x).map(|(w, v)| w * v).sum::<f32>() + self.b1[h];
         }
+        crate::tanh::tanh_in_place(&mut s.hidden);
         for o in 0..self.n_out {
             let row = &self.w2[o * self.n_hidden..(o + 1) * self.n_hidden];
             s.out[o] = row.iter().zip(&s.hidden).map(|(w, v)| w * v).sum::<f32>() + self.b2[o];
@@ -296,6 +298,7 @@ impl Trainer {
     /// in a SIMD lane beside the other units', and each weight's gradient (0 + its product, as
     /// the cleared gradient held) goes straight into its momentum step instead of through a
     /// gradient buffer. Returns the sample's loss.
+    #[inline(always)]
     fn step(&mut self, net: &mut Mlp, x: &[f32], t: &[f32], lr: f32, momentum: f32) -> f32 {
         let (nh, no) = (net.n_hidden, net.n_out);
         let s = &mut self.scratch;
@@ -307,8 +310,9 @@ impl Trainer {
             }
         }
         for (z, b) in s.hidden.iter_mut().zip(&net.b1) {
-            *z = (*z + b).tanh();
+            *z += b;
         }
+        crate::tanh::tanh_lanes(&mut s.hidden);
         // Output layer: each output's sum in order of h.
         s.out.fill(-0.0);
         for (h, &hv) in s.hidden.iter().enumerate() {
@@ -358,7 +362,20 @@ impl Trainer {
     /// `epochs` passes of per-sample BPM over `data` in an order shuffled by `rng` each epoch.
     /// Returns the mean loss of each epoch. A non-finite loss stops training early and is
     /// returned as the last entry, so the caller can reject the weights.
+    ///
+    /// On a CPU with AVX2 the loop runs as an AVX2 build of itself (eight hidden units per
+    /// register, [`crate::tanh`]'s eight-lane tanh): the same bits, since Rust neither fuses
+    /// nor reorders f32 arithmetic.
     pub fn train(&mut self, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::tanh::simd::avx2() {
+            return avx2::train(self, net, data, epochs, lr, momentum, rng);
+        }
+        self.train_body(net, data, epochs, lr, momentum, rng)
+    }
+
+    #[inline(always)]
+    fn train_body(&mut self, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
         let n = data.len();
         let mut curve = Vec::with_capacity(epochs);
         if n == 0 {
@@ -389,6 +406,26 @@ impl Trainer {
         transpose(&self.w1t, net.n_in, net.n_hidden, &mut net.w1);
         transpose(&self.v1t, net.n_in, net.n_hidden, &mut self.vel.w1);
         curve
+    }
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code, reason = "a #[target_feature] function called after run-time feature detection")]
+mod avx2 {
+    //! [`Trainer::train`]'s loop compiled for AVX2, called only after
+    //! [`crate::tanh::simd::avx2`] found it (the only `unsafe` here).
+    use super::*;
+
+    /// [`Trainer::train_body`] on AVX2.
+    pub(super) fn train(tr: &mut Trainer, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
+        assert!(crate::tanh::simd::avx2());
+        // SAFETY: AVX2 is present (checked above).
+        unsafe { inner(tr, net, data, epochs, lr, momentum, rng) }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn inner(tr: &mut Trainer, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
+        tr.train_body(net, data, epochs, lr, momentum, rng)
     }
 }
 
