@@ -82,22 +82,32 @@ impl EpisodeEnd {
     /// Every end, in the order of their checkpoint codes.
     pub const ALL: [EpisodeEnd; 3] = [EpisodeEnd::Goal, EpisodeEnd::TimeLimit, EpisodeEnd::Aborted];
 
-    /// The end of a finished episode's status.
+    /// The end of a finished episode's status. Only finished episodes are logged (a stopped
+    /// learner's idle slot logs nothing), so `Running` and `Idle` never reach here.
     pub fn of(status: EpisodeStatus) -> EpisodeEnd {
         match status {
             EpisodeStatus::Goal => EpisodeEnd::Goal,
             EpisodeStatus::TimeLimit => EpisodeEnd::TimeLimit,
-            _ => EpisodeEnd::Aborted,
+            EpisodeStatus::Aborted(_) => EpisodeEnd::Aborted,
+            EpisodeStatus::Running | EpisodeStatus::Idle => {
+                debug_assert!(false, "an unfinished episode ({}) logged", status.name());
+                EpisodeEnd::Aborted
+            }
         }
     }
 
-    /// Name in CSV files (as [`EpisodeStatus::name`]).
-    pub fn name(self) -> &'static str {
+    /// The status this end names.
+    fn status(self) -> EpisodeStatus {
         match self {
-            EpisodeEnd::Goal => "goal",
-            EpisodeEnd::TimeLimit => "time_limit",
-            EpisodeEnd::Aborted => "aborted",
+            EpisodeEnd::Goal => EpisodeStatus::Goal,
+            EpisodeEnd::TimeLimit => EpisodeStatus::TimeLimit,
+            EpisodeEnd::Aborted => EpisodeStatus::Aborted(""),
         }
+    }
+
+    /// Name in CSV files: [`EpisodeStatus::name`].
+    pub fn name(self) -> &'static str {
+        self.status().name()
     }
 
     /// Parses [`EpisodeEnd::name`].

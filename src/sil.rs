@@ -1289,7 +1289,7 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 /// With `warm` (the world's basis, [`SilConfig::refit_warm`]) the fit starts from the acting
 /// network carried into the new basis ([`carry_network`]) from the basis it reads: its own
 /// after a refit, else the world's.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "the fit's inputs, each a separate choice of the run (its config is not in scope here)")]
 fn distill_learner(
     learner: &mut SilLearner,
     scene: &Scene,
@@ -1426,7 +1426,7 @@ pub fn distill(
 /// `derive_seed(seed, 2c + 1)` (fit 0: the seeds of one fit). With `start` (a network and the
 /// basis it reads) every fit starts from that network carried into the new basis
 /// ([`carry_network`]) instead of fresh weights, where it can be carried.
-#[allow(clippy::too_many_arguments)]
+#[allow(clippy::too_many_arguments, reason = "called by distill, distill_learner and the examples, which hold different parts of a run")]
 pub fn distill_fits(
     scene: &Scene,
     demos: &[Demo],

@@ -5,7 +5,7 @@
 #![no_main]
 use libfuzzer_sys::fuzz_target;
 
-#[allow(dead_code, unused_imports, missing_docs, clippy::all)]
+#[allow(dead_code, unused_imports, missing_docs, clippy::all, reason = "the binary's source included whole; only its argument parsing and checks run here")]
 #[path = "../../src/main.rs"]
 mod cli;
 

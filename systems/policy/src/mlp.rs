@@ -53,6 +53,12 @@ pub struct Grads {
 /// The names of a network's four tensors, in the order of [`Mlp::tensors`].
 pub const TENSOR_NAMES: [&str; 4] = ["w1", "b1", "w2", "b2"];
 
+/// [`TENSOR_NAMES`] beside `shapes` and `values`, in that order.
+fn named<'a>(shapes: [Vec<usize>; 4], values: [&'a [f32]; 4]) -> [(&'static str, Vec<usize>, &'a [f32]); 4] {
+    let mut shapes = shapes.into_iter();
+    std::array::from_fn(|i| (TENSOR_NAMES[i], shapes.next().unwrap_or_default(), values[i]))
+}
+
 impl Grads {
     /// Zeros shaped like `net`.
     pub fn zeros(net: &Mlp) -> Self {
@@ -61,8 +67,7 @@ impl Grads {
 
     /// The four tensors shaped like `net`'s ([`Mlp::tensors`]), for files.
     pub fn tensors(&self, net: &Mlp) -> [(&'static str, Vec<usize>, &[f32]); 4] {
-        let s = net.shapes();
-        [("w1", s[0].clone(), &self.w1), ("b1", s[1].clone(), &self.b1), ("w2", s[2].clone(), &self.w2), ("b2", s[3].clone(), &self.b2)]
+        named(net.shapes(), [&self.w1, &self.b1, &self.w2, &self.b2])
     }
 
     /// The four tensors to fill, in [`TENSOR_NAMES`] order.
@@ -97,8 +102,7 @@ impl Mlp {
 
     /// The four tensors as files store them: (name, shape, values), in [`TENSOR_NAMES`] order.
     pub fn tensors(&self) -> [(&'static str, Vec<usize>, &[f32]); 4] {
-        let s = self.shapes();
-        [("w1", s[0].clone(), &self.w1), ("b1", s[1].clone(), &self.b1), ("w2", s[2].clone(), &self.w2), ("b2", s[3].clone(), &self.b2)]
+        named(self.shapes(), [&self.w1, &self.b1, &self.w2, &self.b2])
     }
 
     /// The four tensors to fill, in [`TENSOR_NAMES`] order.
@@ -275,6 +279,22 @@ pub struct Trainer {
     v1t: Vec<f32>,
 }
 
+/// The output layer's N sums Σ_h w2[o, h] · hidden[h], each in order of h from −0.0, kept in
+/// N registers side by side (the bundled networks have 4 and 5 outputs): the same bits as one
+/// sum per output, without a store and reload of each partial sum per term.
+#[inline(always)]
+fn output_sums<const N: usize>(w2: &[f32], hidden: &[f32], out: &mut [f32]) {
+    let nh = hidden.len();
+    let rows: [&[f32]; N] = std::array::from_fn(|o| &w2[o * nh..(o + 1) * nh]);
+    let mut acc = [-0.0f32; N];
+    for (h, &hv) in hidden.iter().enumerate() {
+        for (a, row) in acc.iter_mut().zip(&rows) {
+            *a += row[h] * hv;
+        }
+    }
+    out.copy_from_slice(&acc);
+}
+
 /// `src` (`[rows × cols]` row-major) transposed into `dst` (`[cols × rows]`).
 fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
     dst.clear();
@@ -313,11 +333,17 @@ impl Trainer {
             *z += b;
         }
         crate::tanh::tanh_lanes(&mut s.hidden);
-        // Output layer: each output's sum in order of h.
-        s.out.fill(-0.0);
-        for (h, &hv) in s.hidden.iter().enumerate() {
-            for (o, out) in s.out.iter_mut().enumerate() {
-                *out += net.w2[o * nh + h] * hv;
+        // Output layer: each output's sum in order of h (from −0.0, as Mlp::forward's fold).
+        match no {
+            4 => output_sums::<4>(&net.w2, &s.hidden, &mut s.out),
+            5 => output_sums::<5>(&net.w2, &s.hidden, &mut s.out),
+            _ => {
+                s.out.fill(-0.0);
+                for (h, &hv) in s.hidden.iter().enumerate() {
+                    for (o, out) in s.out.iter_mut().enumerate() {
+                        *out += net.w2[o * nh + h] * hv;
+                    }
+                }
             }
         }
         for (out, b) in s.out.iter_mut().zip(&net.b2) {
@@ -509,14 +535,21 @@ mod tests {
     fn the_fused_trainer_gives_forward_backward_and_bpm_steps_bits() {
         // The reference: Mlp::forward, Mlp::backward and bpm_step per sample, in the same
         // shuffled order; momentum carried across calls, as fit_supervised calls epoch by epoch.
+        // Output counts 4 and 5 take the trainer's unrolled output layer, 3 the general one.
+        for (ni, nh, no) in [(9, 37, 3), (9, 37, 4), (23, 100, 5)] {
+            fused_matches_reference(ni, nh, no);
+        }
+    }
+
+    fn fused_matches_reference(ni: usize, nh: usize, no: usize) {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(21);
-        let mut data = TrainSet::new(9, 3);
+        let mut data = TrainSet::new(ni, no);
         for _ in 0..200 {
-            let x: Vec<f32> = (0..9).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
-            let t: Vec<f32> = (0..3).map(|_| rng.random::<f32>() - 0.5).collect();
+            let x: Vec<f32> = (0..ni).map(|_| rng.random::<f32>() * 2.0 - 1.0).collect();
+            let t: Vec<f32> = (0..no).map(|_| rng.random::<f32>() - 0.5).collect();
             data.push(&x, &t);
         }
-        let start = Mlp::new(9, 37, 3, &mut rng);
+        let start = Mlp::new(ni, nh, no, &mut rng);
         let (mut fused, mut reference) = (start.clone(), start.clone());
         let mut tr = Trainer::new(&fused);
         let (mut vel, mut grad, mut s) = (Grads::zeros(&start), Grads::zeros(&start), Scratch::new(&start));
@@ -532,7 +565,7 @@ mod tests {
                 }
                 let mut total = 0.0;
                 for &r in &order {
-                    let (x, t) = (&data.inputs[r * 9..(r + 1) * 9], &data.targets[r * 3..(r + 1) * 3]);
+                    let (x, t) = (&data.inputs[r * ni..(r + 1) * ni], &data.targets[r * no..(r + 1) * no]);
                     reference.forward(x, &mut s);
                     total += reference.backward(x, t, &mut s, &mut grad);
                     bpm_step(&mut reference, &mut grad, &mut vel, 0.01, 0.9);

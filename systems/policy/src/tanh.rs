@@ -198,8 +198,8 @@ fn lane(x: f32) -> f32 {
     if ix < 0x2400_0000 { x * (1.0 + x) } else { z }
 }
 
-/// [`tanh`] of every value of `v`, in blocks of [`LANES`]; a block holding an infinity or a
-/// NaN, and the tail, go through the scalar function. Inlined into its caller, so a caller
+/// [`tanh`] of every value of `v`, in blocks of [`LANES`] (the tail padded to one); a block
+/// holding an infinity or a NaN goes through the scalar function. Inlined into its caller, so a caller
 /// compiled for AVX2 gets eight-lane code.
 #[inline(always)]
 pub fn tanh_lanes(v: &mut [f32]) {
@@ -215,7 +215,19 @@ pub fn tanh_lanes(v: &mut [f32]) {
         }
         b.copy_from_slice(&out);
     }
-    blocks.into_remainder().iter_mut().for_each(|x| *x = tanh(*x));
+    // The tail (100 hidden units are 12 blocks and 4) as one block padded with zeros.
+    let tail = blocks.into_remainder();
+    if tail.iter().any(|x| x.to_bits() & 0x7fff_ffff >= 0x7f80_0000) {
+        tail.iter_mut().for_each(|x| *x = tanh(*x));
+        return;
+    }
+    let mut pad = [0f32; LANES];
+    pad[..tail.len()].copy_from_slice(tail);
+    let mut out = [0f32; LANES];
+    for (o, x) in out.iter_mut().zip(pad.iter()) {
+        *o = lane(*x);
+    }
+    tail.copy_from_slice(&out[..tail.len()]);
 }
 
 /// [`tanh`] of every value of `v`: [`tanh_lanes`] compiled for AVX2 when the CPU has it
@@ -286,6 +298,14 @@ mod tests {
         let xs = sample(997);
         assert_eq!(check_blocks(&xs, tanh_lanes), 0);
         assert_eq!(check_blocks(&xs, tanh_in_place), 0);
+        // Every tail length, padded to a block.
+        for len in 1..=2 * LANES + 3 {
+            for c in xs.chunks_exact(len).take(3000) {
+                let mut v = c.to_vec();
+                tanh_in_place(&mut v);
+                assert!(c.iter().zip(&v).all(|(x, y)| same(tanh(*x), *y)), "a slice of {len}");
+            }
+        }
         // A NaN or an infinity in a block sends only that block to the scalar path.
         let mut v: Vec<f32> = (0..20).map(|i| i as f32 * 0.3 - 3.0).collect();
         v[9] = f32::NAN;
