@@ -489,55 +489,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::play_cmd(&model, scene.as_deref(), cube, yaw, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
         Cmd::Calibrate { scene, demos, method, margin, write } => commands::calibrate(&scene, &demos, method, margin, write).map(|_| ()),
-        Cmd::Rl {
-            model,
-            scene,
-            start,
-            episodes,
-            learners,
-            seed,
-            schedule,
-            until_success,
-            resume,
-            demos,
-            checkpoint_every,
-            algo,
-            components,
-            per_round,
-            demo_share,
-            shard,
-            out,
-        } => {
-            guard::mark_out_dir(&out, guard::OutDir::Rl)?;
-            init_threads(threads);
-            let schedule = match schedule {
-                ScheduleArg::Normalised => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
-                ScheduleArg::Printed => vt_learning::explore::EpisodeNoiseSchedule::Printed,
-            };
-            let args = commands::RlArgs {
-                model,
-                scene,
-                start,
-                episodes,
-                learners,
-                seed,
-                schedule,
-                until_success,
-                resume,
-                out,
-                demos,
-                checkpoint_every,
-                algo: match algo {
-                    AlgoArg::Paper => commands::Algo::Paper,
-                    AlgoArg::Vsil => commands::Algo::Vsil,
-                },
-                components: components.as_deref().map(viewteach::sil::Components::parse).transpose()?,
-                per_round,
-                demo_share,
-                shard,
-            };
-            commands::rl_cmd(&args, &STOP).map(|_| ())
-        }
+        c @ Cmd::Rl { .. } => rl(c, threads),
         Cmd::Eval { model, scene, grid, compare, rl_start, shard, out } => {
             guard::mark_out_dir(&out, guard::OutDir::Eval)?;
             init_threads(threads);
@@ -562,28 +514,98 @@ fn run(cli: Cli) -> Result<(), String> {
             viewteach::reproduce::ablate(&scene, &out, size, seed, &STOP).map(|_| ())
         }
         Cmd::Reproduce { task, quick, learners, episodes, seed, algo, out } => {
-            let algo = match algo {
-                AlgosArg::Paper => viewteach::reproduce::Algos::Paper,
-                AlgosArg::Vsil => viewteach::reproduce::Algos::Vsil,
-                AlgosArg::Both => viewteach::reproduce::Algos::Both,
-            };
-            guard::mark_out_dir(&out, guard::OutDir::Reproduce)?;
-            init_threads(threads);
-            let which = match task {
-                TaskArg::Push => viewteach::reproduce::Which::Push,
-                TaskArg::PickPlace => viewteach::reproduce::Which::PickPlace,
-                TaskArg::All => viewteach::reproduce::Which::All,
-            };
-            let size = if quick {
-                viewteach::reproduce::Size { learners: learners.unwrap_or(4), episodes: Some(episodes.unwrap_or(160)), grid: Some(5), algo }
-            } else {
-                viewteach::reproduce::Size { learners: learners.unwrap_or(16), episodes, grid: None, algo }
-            };
-            viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
+            reproduce(task, quick, learners, episodes, seed, algo, out, threads)
         }
         Cmd::Soak(a) => soak(a, threads),
         Cmd::Bench { scene, episodes, seconds, stages: only, hand } => bench(scene, episodes, seconds, only, hand, threads),
     }
+}
+
+/// `viewteach rl`.
+fn rl(cmd: Cmd, threads: Option<usize>) -> Result<(), String> {
+    let Cmd::Rl {
+        model,
+        scene,
+        start,
+        episodes,
+        learners,
+        seed,
+        schedule,
+        until_success,
+        resume,
+        demos,
+        checkpoint_every,
+        algo,
+        components,
+        per_round,
+        demo_share,
+        shard,
+        out,
+    } = cmd
+    else {
+        return Err("internal: rl called with another command".into());
+    };
+    guard::mark_out_dir(&out, guard::OutDir::Rl)?;
+    init_threads(threads);
+    let schedule = match schedule {
+        ScheduleArg::Normalised => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
+        ScheduleArg::Printed => vt_learning::explore::EpisodeNoiseSchedule::Printed,
+    };
+    let args = commands::RlArgs {
+        model,
+        scene,
+        start,
+        episodes,
+        learners,
+        seed,
+        schedule,
+        until_success,
+        resume,
+        out,
+        demos,
+        checkpoint_every,
+        algo: match algo {
+            AlgoArg::Paper => commands::Algo::Paper,
+            AlgoArg::Vsil => commands::Algo::Vsil,
+        },
+        components: components.as_deref().map(viewteach::sil::Components::parse).transpose()?,
+        per_round,
+        demo_share,
+        shard,
+    };
+    commands::rl_cmd(&args, &STOP).map(|_| ())
+}
+
+/// `viewteach reproduce`.
+#[allow(clippy::too_many_arguments, reason = "the command's flags as clap parsed them")]
+fn reproduce(
+    task: TaskArg,
+    quick: bool,
+    learners: Option<usize>,
+    episodes: Option<usize>,
+    seed: u64,
+    algo: AlgosArg,
+    out: PathBuf,
+    threads: Option<usize>,
+) -> Result<(), String> {
+    let algo = match algo {
+        AlgosArg::Paper => viewteach::reproduce::Algos::Paper,
+        AlgosArg::Vsil => viewteach::reproduce::Algos::Vsil,
+        AlgosArg::Both => viewteach::reproduce::Algos::Both,
+    };
+    guard::mark_out_dir(&out, guard::OutDir::Reproduce)?;
+    init_threads(threads);
+    let which = match task {
+        TaskArg::Push => viewteach::reproduce::Which::Push,
+        TaskArg::PickPlace => viewteach::reproduce::Which::PickPlace,
+        TaskArg::All => viewteach::reproduce::Which::All,
+    };
+    let size = if quick {
+        viewteach::reproduce::Size { learners: learners.unwrap_or(4), episodes: Some(episodes.unwrap_or(160)), grid: Some(5), algo }
+    } else {
+        viewteach::reproduce::Size { learners: learners.unwrap_or(16), episodes, grid: None, algo }
+    };
+    viewteach::reproduce::reproduce(which, quick, size, &out, seed, &STOP).map(|_| ())
 }
 
 /// `viewteach render`.

@@ -201,18 +201,10 @@ impl Model {
         let (es, eigenvalues) = r.f32s("pca_eigenvalues", true)?;
         want("pca_eigenvalues", &es, &[k])?;
         let a = active.len();
-        // Models written before `hand_inputs` existed carry no field: their input is the paper's.
-        let hand_inputs = match meta.get("hand_inputs").map(String::as_str) {
-            None | Some("false") => false,
-            Some("true") => true,
-            Some(v) => return Err(format!("metadata `hand_inputs` is `{v}`, expected `true` or `false`")),
-        };
-        // Likewise `cube_inputs`.
-        let cube_inputs = match meta.get("cube_inputs").map(String::as_str) {
-            None | Some("false") => false,
-            Some("true") => true,
-            Some(v) => return Err(format!("metadata `cube_inputs` is `{v}`, expected `true` or `false`")),
-        };
+        // Models written before `hand_inputs` (`cube_inputs`) existed carry no field: their
+        // input is the paper's.
+        let hand_inputs = flag(meta, "hand_inputs")?;
+        let cube_inputs = flag(meta, "cube_inputs")?;
         let extra = Policy::n_extra(a, hand_inputs, cube_inputs);
         let (w1s, w1) = r.f32s("w1", true)?;
         if w1s.len() != 2 || w1s[1] != k + extra || w1s[0] == 0 {
@@ -263,6 +255,73 @@ impl Model {
                 (p.to_string(), h.to_string())
             })
             .collect();
+        let Limits { r_goal, demo_t_max, playback, hand_masked } = Limits::read(&r)?;
+        Ok(Model {
+            pca,
+            policy: Policy { net, active, increment, score_scale, value_scale, hand_inputs, cube_inputs },
+            goal_image: gb.to_vec(),
+            width: gs[1],
+            height: gs[0],
+            hand_goal: [hg[0], hg[1], hg[2]],
+            scene_name: get("scene_name")?,
+            scene_text,
+            demos,
+            seed: get("seed")?.parse().map_err(|_| "metadata `seed` is not an integer".to_string())?,
+            loss_curve,
+            stage: get("stage").unwrap_or_default(),
+            r_goal,
+            demo_t_max,
+            playback,
+            hand_masked,
+        })
+    }
+
+    /// The scene embedded in the file.
+    pub fn scene(&self, file: &Path) -> Result<Scene, ModelError> {
+        Scene::parse(file, &self.scene_text)
+            .map_err(|e| ModelError { file: file.to_path_buf(), message: format!("embedded scene is invalid: {e}") })
+    }
+
+    /// Checks that the model can run in `scene`: same active DOFs, image size, and the same
+    /// scene apart from `[learning]` (whose Table I values the run then takes from `scene`; r_goal
+    /// and t_max as [`crate::learn::EpisodeLimits::resolve`] says).
+    pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), ModelError> {
+        match crate::demo::scene_mismatch(
+            "trained with",
+            &self.policy.active,
+            (self.width, self.height),
+            &self.scene_name,
+            &self.scene_text,
+            scene,
+        ) {
+            Some(m) => Err(ModelError { file: file.to_path_buf(), message: m }),
+            None => Ok(()),
+        }
+    }
+}
+
+/// A metadata flag written as `true` or `false`; a file without the field (written before
+/// it existed) reads false.
+fn flag(meta: &std::collections::HashMap<String, String>, key: &str) -> Result<bool, String> {
+    match meta.get(key).map(String::as_str) {
+        None | Some("false") => Ok(false),
+        Some("true") => Ok(true),
+        Some(v) => Err(format!("metadata `{key}` is `{v}`, expected `true` or `false`")),
+    }
+}
+
+/// The model's own episode limits and playback, each optional in older files.
+struct Limits {
+    r_goal: Option<GoalCalibration>,
+    demo_t_max: Option<usize>,
+    playback: vt_policy::ActionOutput,
+    hand_masked: Option<HandMaskedSpec>,
+}
+
+impl Limits {
+    fn read(r: &crate::io::TensorReader) -> Result<Limits, String> {
+        let (meta, get) = (&r.meta, |k: &str| r.get(k));
+        let num = |k: &str| r.num::<f32>(k);
         // Files written before models carried their own r_goal and time limit have neither
         // field: they run with the scene's (README, "The view-based goal belongs to the model").
         let r_goal = match meta.get("r_goal") {
@@ -310,46 +369,6 @@ impl Model {
                 Some(HandMaskedSpec { goal_dof, r_goal: r })
             }
         };
-        Ok(Model {
-            pca,
-            policy: Policy { net, active, increment, score_scale, value_scale, hand_inputs, cube_inputs },
-            goal_image: gb.to_vec(),
-            width: gs[1],
-            height: gs[0],
-            hand_goal: [hg[0], hg[1], hg[2]],
-            scene_name: get("scene_name")?,
-            scene_text,
-            demos,
-            seed: get("seed")?.parse().map_err(|_| "metadata `seed` is not an integer".to_string())?,
-            loss_curve,
-            stage: get("stage").unwrap_or_default(),
-            r_goal,
-            demo_t_max,
-            playback,
-            hand_masked,
-        })
-    }
-
-    /// The scene embedded in the file.
-    pub fn scene(&self, file: &Path) -> Result<Scene, ModelError> {
-        Scene::parse(file, &self.scene_text)
-            .map_err(|e| ModelError { file: file.to_path_buf(), message: format!("embedded scene is invalid: {e}") })
-    }
-
-    /// Checks that the model can run in `scene`: same active DOFs, image size, and the same
-    /// scene apart from `[learning]` (whose Table I values the run then takes from `scene`; r_goal
-    /// and t_max as [`crate::learn::EpisodeLimits::resolve`] says).
-    pub fn check_matches(&self, scene: &Scene, file: &Path) -> Result<(), ModelError> {
-        match crate::demo::scene_mismatch(
-            "trained with",
-            &self.policy.active,
-            (self.width, self.height),
-            &self.scene_name,
-            &self.scene_text,
-            scene,
-        ) {
-            Some(m) => Err(ModelError { file: file.to_path_buf(), message: m }),
-            None => Ok(()),
-        }
+        Ok(Limits { r_goal, demo_t_max, playback, hand_masked })
     }
 }

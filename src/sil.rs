@@ -1018,18 +1018,7 @@ pub fn run_sil(
             // `iterate`: the fit distill makes at the end, now, and the fitted network acts
             // from the next round on in its own basis (a world rebuilt around it).
             let r = ((run.rounds + 1) * e) as u64;
-            run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-                distill_learner(
-                    learner,
-                    &refit_scene,
-                    demos,
-                    cfg.demo_share,
-                    members,
-                    derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL + r),
-                    cfg.refit_warm.then_some(&model.pca),
-                    stop,
-                );
-            });
+            distill_all(&mut run.learners, &refit_scene, demos, &cfg, members, DISTILL + r, cfg.refit_warm.then_some(&model.pca), stop);
             if stop.load(Ordering::SeqCst) {
                 return Ok(false);
             }
@@ -1057,18 +1046,8 @@ pub fn run_sil(
         // weights `select` preferred.
         let t_fit = Instant::now();
         let final_warm = cfg.components.iterate && cfg.final_warm;
-        run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-            distill_learner(
-                learner,
-                if final_warm { &refit_scene } else { &fit_scene },
-                demos,
-                cfg.demo_share,
-                members,
-                derive_seed(cfg.seed.wrapping_add(i as u64), DISTILL),
-                final_warm.then_some(&model.pca),
-                stop,
-            );
-        });
+        let scene = if final_warm { &refit_scene } else { &fit_scene };
+        distill_all(&mut run.learners, scene, demos, &cfg, members, DISTILL, final_warm.then_some(&model.pca), stop);
         run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
         return Ok(!stop.load(Ordering::SeqCst));
     }
@@ -1080,6 +1059,26 @@ pub fn run_sil(
         }
     }
     Ok(true)
+}
+
+/// [`distill_learner`] for every learner in parallel, learner i's fit seeded from
+/// `derive_seed(seed + i, stream)` (the final fit's stream [`DISTILL`], a refit's `DISTILL` +
+/// the episodes done).
+#[allow(clippy::too_many_arguments, reason = "the fit's inputs as run_sil holds them")]
+fn distill_all(
+    learners: &mut [SilLearner],
+    scene: &Scene,
+    demos: &[Demo],
+    cfg: &SilConfig,
+    members: usize,
+    stream: u64,
+    warm: Option<&vt_pca::PcaModel>,
+    stop: &AtomicBool,
+) {
+    learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+        let seed = derive_seed(cfg.seed.wrapping_add(i as u64), stream);
+        distill_learner(learner, scene, demos, cfg.demo_share, members, seed, warm, stop);
+    });
 }
 
 /// Whether [`Components::iterate`] refits after round `rounds_done` (counted from 1): when the

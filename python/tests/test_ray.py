@@ -114,3 +114,13 @@ def test_ray_driver_refuses_a_bad_model_with_its_message(cluster, tmp_path):
     bad.write_bytes(b"not a model")
     with pytest.raises(ValueError, match="bad.model"):
         vray.run_eval(str(bad), str(tmp_path / "out"), 2, grid="0:0.01:2,0:0.01:1", progress=lambda _: None)
+
+
+def test_ray_cli_passes_demo_share_to_the_engine(cluster, trained, tmp_path, capsys):
+    # An out-of-range share reaches the engine's own check through the Ray task: the flag is
+    # parsed and forwarded (a share the engine accepts would only change the fit's rows).
+    _, demo, model = trained
+    argv = ["rl", str(model), "--shards", "1", "--out", str(tmp_path / "o"), "--learners", "1", "--episodes", "1"]
+    argv += ["--algo", "vsil", "--demos", str(demo), "--demo-share", "11"]
+    assert vray.main(argv) == 1
+    assert "--demo-share 11: must be 0 to 10" in capsys.readouterr().err

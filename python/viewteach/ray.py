@@ -233,6 +233,7 @@ def main(argv: list[str] | None = None) -> int:
             p.add_argument("--algo", default="paper", choices=["paper", "vsil"])
             p.add_argument("--components")
             p.add_argument("--per-round", type=int, default=8)
+            p.add_argument("--demo-share", type=float, help="vsil's demonstration share in distill's fit (default: the scene's)")
             p.add_argument("--schedule", default="normalised", choices=["normalised", "printed"])
             p.add_argument("--demos", nargs="+")
     a = ap.parse_args(argv)
@@ -255,6 +256,7 @@ def main(argv: list[str] | None = None) -> int:
                 algo=a.algo,
                 components=a.components,
                 per_round=a.per_round,
+                demo_share=a.demo_share,
                 schedule=a.schedule,
                 **common,
             )

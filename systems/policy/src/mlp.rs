@@ -54,7 +54,7 @@ pub struct Grads {
 pub const TENSOR_NAMES: [&str; 4] = ["w1", "b1", "w2", "b2"];
 
 /// [`TENSOR_NAMES`] beside `shapes` and `values`, in that order.
-fn named<'a>(shapes: [Vec<usize>; 4], values: [&'a [f32]; 4]) -> [(&'static str, Vec<usize>, &'a [f32]); 4] {
+fn named(shapes: [Vec<usize>; 4], values: [&[f32]; 4]) -> [(&'static str, Vec<usize>, &[f32]); 4] {
     let mut shapes = shapes.into_iter();
     std::array::from_fn(|i| (TENSOR_NAMES[i], shapes.next().unwrap_or_default(), values[i]))
 }
@@ -443,14 +443,30 @@ mod avx2 {
     use super::*;
 
     /// [`Trainer::train_body`] on AVX2.
-    pub(super) fn train(tr: &mut Trainer, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
+    pub(super) fn train(
+        tr: &mut Trainer,
+        net: &mut Mlp,
+        data: &TrainSet,
+        epochs: usize,
+        lr: f32,
+        momentum: f32,
+        rng: &mut impl Rng,
+    ) -> Vec<f32> {
         assert!(crate::tanh::simd::avx2());
         // SAFETY: AVX2 is present (checked above).
         unsafe { inner(tr, net, data, epochs, lr, momentum, rng) }
     }
 
     #[target_feature(enable = "avx2")]
-    unsafe fn inner(tr: &mut Trainer, net: &mut Mlp, data: &TrainSet, epochs: usize, lr: f32, momentum: f32, rng: &mut impl Rng) -> Vec<f32> {
+    unsafe fn inner(
+        tr: &mut Trainer,
+        net: &mut Mlp,
+        data: &TrainSet,
+        epochs: usize,
+        lr: f32,
+        momentum: f32,
+        rng: &mut impl Rng,
+    ) -> Vec<f32> {
         tr.train_body(net, data, epochs, lr, momentum, rng)
     }
 }

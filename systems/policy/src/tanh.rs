@@ -342,7 +342,8 @@ mod tests {
     /// macOS round differently): it agrees with [`tanh`] at 50 inputs where [`tanh`] is not
     /// the correctly rounded value.
     fn system_tanhf_is_fdlibms() -> bool {
-        let off: Vec<f32> = (0x3c00_0000u32..0x4100_0000).step_by(4093).map(f32::from_bits).filter(|x| tanh(*x) != x.tanh_f64()).take(50).collect();
+        let off: Vec<f32> =
+            (0x3c00_0000u32..0x4100_0000).step_by(4093).map(f32::from_bits).filter(|x| tanh(*x) != x.tanh_f64()).take(50).collect();
         assert_eq!(off.len(), 50, "fdlibm's tanhf is not correctly rounded everywhere");
         off.iter().all(|x| same(tanh(*x), x.tanh()))
     }
