@@ -1288,7 +1288,7 @@ fn replay_source<'a>(cfg: &SilConfig, model: &Model, demos: &'a [Demo]) -> Optio
 /// With `warm` (the world's basis, [`SilConfig::refit_warm`]) the fit starts from the acting
 /// network carried into the new basis ([`carry_network`]) from the basis it reads: its own
 /// after a refit, else the world's.
-#[allow(clippy::too_many_arguments, reason = "the fit's inputs, each a separate choice of the run (its config is not in scope here)")]
+#[allow(clippy::too_many_arguments, reason = "the fit's inputs; distill_all and the final fit pass different scenes and warm starts")]
 fn distill_learner(
     learner: &mut SilLearner,
     scene: &Scene,

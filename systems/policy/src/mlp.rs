@@ -4,7 +4,7 @@
 //! its own transposed copy of w1 (the same arithmetic in the same order, so the same bits:
 //! tested against them), 2–3× faster (`cargo bench --bench bpm`); the hidden units' tanh is
 //! [`crate::tanh`]'s, glibc's `tanhf` bit for bit in SIMD lanes, and on AVX2 CPUs the trainer's
-//! loop runs as an AVX2 build of itself (another 1.8–2.1×, the same bits).
+//! loop runs as an AVX2 build of itself (with the new tanh 1.8–2.0×, the same bits).
 //!
 //! Layout: input s = [w̃, ã_{t−1}] (scaled factor scores and previous action), hidden layer of
 //! N_hidden tanh units, output [ã_t, Ṽ] all linear. Choices (the paper is silent):
@@ -566,12 +566,16 @@ mod tests {
             data.push(&x, &t);
         }
         let start = Mlp::new(ni, nh, no, &mut rng);
-        let (mut fused, mut reference) = (start.clone(), start.clone());
-        let mut tr = Trainer::new(&fused);
+        // `portable`: the loop as built for any CPU (train_body; `train` takes the AVX2 build
+        // where the CPU has it).
+        let (mut fused, mut reference, mut portable) = (start.clone(), start.clone(), start.clone());
+        let (mut tr, mut trp) = (Trainer::new(&fused), Trainer::new(&portable));
         let (mut vel, mut grad, mut s) = (Grads::zeros(&start), Grads::zeros(&start), Scratch::new(&start));
-        let (mut rf, mut rr) = (Xoshiro256PlusPlus::seed_from_u64(4), Xoshiro256PlusPlus::seed_from_u64(4));
+        let (mut rf, mut rr, mut rp) =
+            (Xoshiro256PlusPlus::seed_from_u64(4), Xoshiro256PlusPlus::seed_from_u64(4), Xoshiro256PlusPlus::seed_from_u64(4));
         for _ in 0..3 {
             let cf = tr.train(&mut fused, &data, 2, 0.01, 0.9, &mut rf);
+            let cp = trp.train_body(&mut portable, &data, 2, 0.01, 0.9, &mut rp);
             let mut cr = Vec::new();
             let mut order: Vec<usize> = (0..data.len()).collect();
             for _ in 0..2 {
@@ -590,6 +594,10 @@ mod tests {
             }
             let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
             assert_eq!(bits(&cf), bits(&cr), "losses");
+            assert_eq!(bits(&cp), bits(&cr), "losses of the portable build");
+            for (a, b) in portable.tensors().iter().zip(reference.tensors()) {
+                assert_eq!(bits(a.2), bits(b.2), "weights {} of the portable build", a.0);
+            }
             for (a, b) in fused.tensors().iter().zip(reference.tensors()) {
                 assert_eq!(bits(a.2), bits(b.2), "weights {}", a.0);
             }

@@ -217,6 +217,9 @@ pub fn tanh_lanes(v: &mut [f32]) {
     }
     // The tail (100 hidden units are 12 blocks and 4) as one block padded with zeros.
     let tail = blocks.into_remainder();
+    if tail.is_empty() {
+        return;
+    }
     if tail.iter().any(|x| x.to_bits() & 0x7fff_ffff >= 0x7f80_0000) {
         tail.iter_mut().for_each(|x| *x = tanh(*x));
         return;
@@ -322,7 +325,9 @@ mod tests {
         // fdlibm's two-coefficient expm1f (FreeBSD's) gives 1.6767224e-2 here, and differs
         // from glibc 2.36 on 742 of the 2³² inputs: this pin would catch that change.
         assert_eq!(tanh(f32::from_bits(0x3c89_5eb7)).to_bits(), 0x3c89_5b6c);
-        if system_tanhf_is_fdlibms() {
+        if !system_tanhf_is_fdlibms() {
+            eprintln!("the system's tanhf is not fdlibm's (glibc 2.41+, musl, macOS): not compared");
+        } else {
             let xs = sample(4099);
             assert_eq!(xs.iter().filter(|x| !same(tanh(**x), x.tanh())).count(), 0);
         }
@@ -354,6 +359,9 @@ mod tests {
     #[ignore = "exhaustive: cargo test --release -p vt_policy -- --ignored every_f32"]
     fn every_f32_input_gives_the_scalar_functions_bits_and_glibcs() {
         let fdlibm = system_tanhf_is_fdlibms();
+        if !fdlibm {
+            eprintln!("the system's tanhf is not fdlibm's: compared with the reference only");
+        }
         let mut bad = [0usize; 3];
         let mut buf = vec![0f32; 1 << 16];
         for start in (0..1u64 << 32).step_by(1 << 16) {
