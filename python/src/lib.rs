@@ -505,11 +505,8 @@ fn rl<'py>(
         other => return Err(PyValueError::new_err(format!("algo: `{other}` is not `paper` or `vsil`"))),
     };
     let components = components.map(viewteach::sil::Components::parse).transpose().map_err(PyValueError::new_err)?;
-    let schedule = match schedule {
-        "normalised" => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
-        "printed" => vt_learning::explore::EpisodeNoiseSchedule::Printed,
-        other => return Err(PyValueError::new_err(format!("schedule: `{other}` is not `normalised` or `printed`"))),
-    };
+    let schedule = vt_learning::explore::EpisodeNoiseSchedule::parse(schedule)
+        .ok_or_else(|| PyValueError::new_err(format!("schedule: `{schedule}` is not `normalised` or `printed`")))?;
     let args = viewteach::commands::RlArgs {
         model,
         scene,
