@@ -134,7 +134,8 @@ pub struct Trained {
 }
 
 /// Fits PCA on every demonstration image, builds the teaching signals and trains the network
-/// by BPM for `sl_epochs`, calling `progress(epoch, loss)` after each epoch.
+/// by BPM for `sl_epochs` (at `several_learning_rate` when there are several demonstrations
+/// and the scene sets it), calling `progress(epoch, loss)` after each epoch.
 pub fn train_supervised(
     scene: &Scene,
     demos: &[(String, Demo, String)],
@@ -149,6 +150,15 @@ pub fn train_supervised(
         images.extend_from_slice(&d.images);
     }
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
+    // Several demonstrations fit at `several_learning_rate` (scene.rs says why).
+    let several;
+    let scene = match scene.learning.several_learning_rate {
+        Some(r) if demos.len() > 1 => {
+            several = Scene { learning: crate::scene::LearningConfig { learning_rate: r, ..scene.learning.clone() }, ..scene.clone() };
+            &several
+        }
+        _ => scene,
+    };
     let l = &scene.learning;
     let seeds = (derive_seed(seed, streams::INIT), derive_seed(seed, streams::SL_SHUFFLE));
     let fit = fit_supervised(scene, &plain, &images, seeds, l.sl_epochs, |e, loss| {

@@ -77,6 +77,11 @@ enum Cmd {
         /// Seed of the human-style demonstrator.
         #[arg(long, default_value_t = 1)]
         seed: u64,
+        /// Pushing: `forward-first` (straight to the goal's x, then sideways) or
+        /// `sideways-first` (to the goal's y, then forward). Default: the scene's `[demo]
+        /// push_order`, else forward-first.
+        #[arg(long, value_enum)]
+        push_order: Option<PushOrderArg>,
     },
     /// Summarize a demo file; optionally write an animated GIF and a filmstrip PNG.
     Show {
@@ -390,6 +395,32 @@ enum DemoStyle {
     Human,
 }
 
+/// Pushing demonstrator's order (`demo --push-order`, [`vt_teaching::script::PushOrder`]).
+#[derive(Clone, Copy, Debug, clap::ValueEnum)]
+enum PushOrderArg {
+    /// Straight in +x to the goal's x, then sideways.
+    ForwardFirst,
+    /// Sideways to the goal's y, then forward.
+    SidewaysFirst,
+}
+
+impl From<PushOrderArg> for vt_teaching::script::PushOrder {
+    fn from(a: PushOrderArg) -> Self {
+        match a {
+            PushOrderArg::ForwardFirst => vt_teaching::script::PushOrder::ForwardFirst,
+            PushOrderArg::SidewaysFirst => vt_teaching::script::PushOrder::SidewaysFirst,
+        }
+    }
+}
+
+/// Who demonstrates in `viewteach demo`: `--style`, `--seed`, `--push-order`.
+#[derive(Clone, Copy, Debug)]
+struct Demonstrator {
+    style: DemoStyle,
+    seed: u64,
+    push_order: Option<PushOrderArg>,
+}
+
 /// Reading of eq. 16 (`--schedule`).
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum ScheduleArg {
@@ -468,7 +499,9 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Scenes { write } => guard::scenes(write.as_deref(), cli.force),
         Cmd::Render { scene, cube, hand, out } => render(scene, cube, hand, out, threads),
         Cmd::Check { scenes } => check(scenes),
-        Cmd::Demo { scene, cube, yaw, out, style, seed } => demo(scene, cube, yaw, out, style, seed, threads),
+        Cmd::Demo { scene, cube, yaw, out, style, seed, push_order } => {
+            demo(scene, cube, yaw, out, Demonstrator { style, seed, push_order }, threads)
+        }
         Cmd::Show { demo, gif, strip, frames } => show(demo, gif, strip, frames),
         Cmd::Replay { demo } => replay(demo, threads),
         Cmd::Teach { scene, cube, out, scale } => {
@@ -661,11 +694,13 @@ fn demo(
     cube: Option<[f32; 2]>,
     yaw: Option<f32>,
     out: PathBuf,
-    style: DemoStyle,
-    seed: u64,
+    who: Demonstrator,
     threads: Option<usize>,
 ) -> Result<(), String> {
-    let scene = load(scene)?;
+    let mut scene = load(scene)?;
+    if let Some(o) = who.push_order {
+        scene.demo.push_order = o.into();
+    }
     let mut start = start_at(&scene, cube);
     if let Some(y) = yaw {
         start.yaw = y;
@@ -673,9 +708,9 @@ fn demo(
     commands::check_start_clear(&scene, start, "--cube")?;
     init_threads(threads);
     let t0 = std::time::Instant::now();
-    let demo = match style {
+    let demo = match who.style {
         DemoStyle::Script => teach::scripted_demos(&scene, &[start]).remove(0),
-        DemoStyle::Human => teach::human_demos(&scene, &[start], &[seed]).remove(0),
+        DemoStyle::Human => teach::human_demos(&scene, &[start], &[who.seed]).remove(0),
     };
     let secs = t0.elapsed().as_secs_f64();
     let out = commands::demo_out_path(&out, &scene.meta.name)?;

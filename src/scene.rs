@@ -54,6 +54,12 @@ pub struct DemoRegion {
     /// Optional; default: 3 cm from the demonstration start in x.
     #[serde(default)]
     pub rl_start: Option<[f32; 2]>,
+    /// Pushing: in which order the scripted demonstrator corrects the cube's offsets,
+    /// `"forward_first"` (the default: straight to the goal's x, then sideways) or
+    /// `"sideways_first"` ([`vt_teaching::script::PushOrder`]). `viewteach demo --push-order`
+    /// overrides it.
+    #[serde(default)]
+    pub push_order: vt_teaching::script::PushOrder,
 }
 
 /// The second axis a grid over the demonstration region varies.
@@ -174,6 +180,14 @@ pub struct LearningConfig {
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
     pub learning_rate: f32,
+    /// BPM learning rate of `train` when it fits several demonstrations. Optional; default
+    /// `learning_rate`, which one demonstration and RL's retrainings keep. Pushing sets 0.0007:
+    /// five demonstrations hold several times the rows of one, and 1,500 epochs at 0.002 fitted
+    /// their records rather than what they share (README, "Several demonstrations"), while a
+    /// single long demonstration needs 0.002 to be reproduced (a human-style one failed at
+    /// 0.0007). The same split as `hesitations = "auto"`.
+    #[serde(default)]
+    pub several_learning_rate: Option<f32>,
     /// BPM momentum μ. Not in Table I; default 0.9.
     #[serde(default = "default_momentum")]
     pub momentum: f32,
@@ -590,6 +604,11 @@ impl Scene {
             if !(v.is_finite() && v >= 0.0) {
                 return bad(k, format!("must be a finite number ≥ 0, got {v}"));
             }
+        }
+        if let Some(r) = l.several_learning_rate
+            && !(r.is_finite() && r > 0.0 && r < 1.0)
+        {
+            return bad("learning.several_learning_rate", format!("must be in (0, 1), got {r}"));
         }
         if !(l.learning_rate.is_finite() && l.learning_rate > 0.0 && l.learning_rate < 1.0) {
             return bad("learning.learning_rate", format!("must be in (0, 1), got {}", l.learning_rate));

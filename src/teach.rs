@@ -62,7 +62,11 @@ pub fn human_demos(scene: &Scene, starts: &[CubeStart], seeds: &[u64]) -> Vec<De
     assert_eq!(starts.len(), seeds.len());
     let task = scene.meta.task;
     let mut app = build_teach_app_with(scene, starts, |k| {
-        Teacher::Human(Human::new(Script::new(task), HumanTiming::default(), vt_core::derive_seed(seeds[k], HUMAN_STREAM)))
+        Teacher::Human(Human::new(
+            Script::new(task).with_push_order(scene.demo.push_order),
+            HumanTiming::default(),
+            vt_core::derive_seed(seeds[k], HUMAN_STREAM),
+        ))
     });
     while !all_finished(&mut app) {
         app.update();
@@ -92,7 +96,7 @@ pub fn all_finished(app: &mut App) -> bool {
 
 /// Runs the scripted demonstrator from every start, in one world; one demo per start.
 pub fn scripted_demos(scene: &Scene, starts: &[CubeStart]) -> Vec<Demo> {
-    let mut app = build_teach_app(scene, starts, Teacher::Script(Script::new(scene.meta.task)));
+    let mut app = build_teach_app(scene, starts, Teacher::Script(Script::new(scene.meta.task).with_push_order(scene.demo.push_order)));
     while !all_finished(&mut app) {
         app.update();
     }

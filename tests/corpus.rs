@@ -23,6 +23,8 @@ const EXPECTED: &[(&str, &str)] = &[
     ("scene/bad_dof.toml", "unknown variant"),
     ("scene/duplicate_table.toml", "duplicate"),
     ("scene/bad_lambda.toml", "learning.td_lambda"),
+    ("scene/bad_push_order.toml", "unknown variant"),
+    ("scene/bad_several_lr.toml", "learning.several_learning_rate"),
     ("demo/empty.demo", "truncated or corrupt"),
     ("demo/garbage.demo", "truncated or corrupt"),
     ("demo/truncated.demo", "truncated or corrupt"),
@@ -106,6 +108,8 @@ fn regenerate() {
     w("scene/nan_size.toml", tiny_text.replace("size = 0.05", "size = nan").as_bytes());
     w("scene/negative_mass.toml", tiny_text.replace("mass = 0.1", "mass = -0.1").as_bytes());
     w("scene/huge_camera.toml", tiny_text.replace("width = 16", "width = 4000000000").as_bytes());
+    w("scene/bad_push_order.toml", tiny_text.replace("[demo]\n", "[demo]\npush_order = \"diagonal\"\n").as_bytes());
+    w("scene/bad_several_lr.toml", tiny_text.replace("[learning]\n", "[learning]\nseveral_learning_rate = 2.0\n").as_bytes());
     w("scene/bad_dof.toml", tiny_text.replace("active = [\"x\", \"y\", \"theta\"]", "active = [\"x\", \"q\"]").as_bytes());
     w("scene/duplicate_table.toml", format!("{tiny_text}\n[cube]\nsize = 0.05\n").as_bytes());
     // Demos from the tiny scene.

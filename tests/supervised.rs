@@ -231,26 +231,39 @@ fn own_start_playbacks(
 
 #[test]
 fn playback_from_its_own_start_reproduces_sideways_and_human_style_demonstrations() {
-    // The fast version: for pushing the two opposite corners of the demo region (sideways, then
-    // forward) and a human-style demonstration from a third corner; for pick-and-place a corner
-    // (+3 cm, yaw −0.1) and a human-style one. The whole 3 × 3 grid + 3 human-style demonstrations per
-    // task is the ignored test below (about 3 minutes).
+    // The fast version: for pushing the two opposite corners of the demo region (forward, then
+    // sideways: the scene's push order), one of them also demonstrated sideways-first, and a
+    // human-style demonstration from a third corner; for pick-and-place a corner (+3 cm, yaw
+    // −0.1) and a human-style one. The whole 3 × 3 grid + 3 human-style demonstrations per task,
+    // in both push orders, is the ignored test below (about a minute).
     let push = Scene::load("scenes/push.toml").unwrap();
     let g = push.demo.grid(3, 3, 0.0);
     let pick = Scene::load("scenes/pick_place.toml").unwrap();
     let gp = pick.demo.grid(3, 3, 0.0);
     let mut all = own_start_playbacks(&push, &[g[0], g[8]], &[(g[6], 3)]);
+    all.extend(own_start_playbacks(&sideways_first(&push), &[g[8]], &[]));
     all.extend(own_start_playbacks(&pick, &[gp[2]], &[(gp[4], 2)]));
     for (label, goal, success) in &all {
         assert!(*goal && *success, "{label}: view-based goal {goal}, true success {success}");
     }
 }
 
+/// The scene with its pushing demonstrator correcting y before x (the earlier script).
+fn sideways_first(scene: &Scene) -> Scene {
+    let mut s = scene.clone();
+    s.demo.push_order = vt_teaching::script::PushOrder::SidewaysFirst;
+    s
+}
+
 #[test]
-#[ignore = "about 3 minutes in release: cargo test --release --test supervised -- --ignored"]
+#[ignore = "about a minute in release: cargo test --release --test supervised -- --ignored"]
 fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstration() {
-    for name in ["push", "pick_place"] {
-        let scene = Scene::load(format!("scenes/{name}.toml")).unwrap();
+    let push = Scene::load("scenes/push.toml").unwrap();
+    for (name, scene) in [
+        ("push", push.clone()),
+        ("push sideways-first", sideways_first(&push)),
+        ("pick_place", Scene::load("scenes/pick_place.toml").unwrap()),
+    ] {
         let g = scene.demo.grid(3, 3, scene.physics.cube.yaw);
         let r = own_start_playbacks(&scene, &g, &[(g[2], 1), (g[4], 2), (g[6], 3)]);
         for (label, goal, success) in &r {
@@ -300,4 +313,43 @@ fn several_scripted_pick_and_place_demonstrations_train_one_model_that_reproduce
     assert_eq!(ends(&scene), vec![true; 3], "one model, three demonstrations, each reproduced");
     scene.learning.hesitations = viewteach::scene::Hesitations::Human;
     assert!(ends(&scene).contains(&false), "the waits no longer alias: this test no longer shows why `auto` relabels them");
+}
+
+/// Five scripted pushing demonstrations spread over the demo region (two corners, the centre,
+/// and (±1.5, ±1.5) cm: five different y offsets and five x) train one model whose SL region on
+/// the scene's default grid (81 poses) is at least 3× the one bundled demonstration's (measured:
+/// 37 against 9; README, "Several demonstrations"). The control: the same starts demonstrated
+/// sideways-first (the earlier script) stay near the one-demonstration region (measured: 10–14),
+/// so the forward-first order, not the number of demonstrations alone, is what widens it.
+#[test]
+fn five_pushing_demonstrations_over_the_demo_region_triple_the_sl_region() {
+    let mut scene = Scene::load("scenes/push.toml").unwrap();
+    assert_eq!(scene.demo.push_order, vt_teaching::script::PushOrder::ForwardFirst);
+    let grid = viewteach::eval::Grid::default_for(&scene);
+    let starts: Vec<vt_physics::CubeStart> = [(-0.03, 0.03), (-0.015, -0.015), (0.0, 0.0), (0.015, 0.015), (0.03, -0.03)]
+        .iter()
+        .map(|&(x, y)| vt_physics::CubeStart { x, y, yaw: 0.0 })
+        .collect();
+    let region = |scene: &Scene, starts: &[vt_physics::CubeStart]| {
+        let demos: Vec<(String, Demo, String)> = scripted_demos(scene, starts)
+            .into_iter()
+            .enumerate()
+            .map(|(i, d)| (format!("push-{i}"), d.clone(), bytes_hash(&d.to_bytes().unwrap())))
+            .collect();
+        let m = train_supervised(scene, &demos, 1, |_, _| {}).unwrap().model;
+        let r = viewteach::eval::evaluate(scene, &m, &grid.starts(scene), "model");
+        r.iter().filter(|r| r.success).count()
+    };
+    let one = region(&scene, &[scene_start(&scene)]);
+    let five = region(&scene, &starts);
+    println!("SL region: one demonstration {one}, five forward-first {five} of 81");
+    assert!(one > 0, "the bundled demonstration's model succeeds nowhere");
+    assert!(five >= 3 * one, "five demonstrations: {five} of 81, one: {one}");
+    scene.demo.push_order = vt_teaching::script::PushOrder::SidewaysFirst;
+    let sideways = region(&scene, &starts);
+    println!("five sideways-first {sideways} of 81");
+    assert!(
+        sideways < 3 * one,
+        "sideways-first demonstrations now widen the region too ({sideways}): this test no longer shows why forward-first is the default"
+    );
 }

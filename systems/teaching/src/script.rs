@@ -71,6 +71,48 @@ pub enum Phase {
     Done,
 }
 
+/// In which order the pushing script corrects the cube's two offsets from the goal.
+///
+/// A cube pushed on a face moves along that face's normal, so the script pushes in y and in x
+/// separately. `ForwardFirst` pushes the cube straight in +x (from behind it, at its own y)
+/// until it is level with the goal, then sideways in y at the goal; `SidewaysFirst` pushes it
+/// sideways to the goal's y where it starts, then forward. Both reach the goal from every start
+/// of the demo region. Forward-first is the default because what it shows generalises: its
+/// forward push is the same key press from every x (the one-demonstration policy already
+/// succeeds along the whole y = 0 row), and its sideways correction always happens with the
+/// cube at the goal's x, so five demonstrations over the demo region train one network that
+/// interpolates it between their y offsets; sideways-first's correction happens wherever the
+/// cube starts, and the same five demonstrations gave 9–12 of 81 grid poses (README, "Several
+/// demonstrations").
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
+#[serde(rename_all = "snake_case")]
+pub enum PushOrder {
+    /// Forward in +x to the goal's x, then sideways (the default).
+    #[default]
+    ForwardFirst,
+    /// Sideways to the goal's y, then forward in +x.
+    SidewaysFirst,
+}
+
+impl PushOrder {
+    /// The name used in scene files and on the command line.
+    pub fn name(self) -> &'static str {
+        match self {
+            PushOrder::ForwardFirst => "forward_first",
+            PushOrder::SidewaysFirst => "sideways_first",
+        }
+    }
+
+    /// Parses [`PushOrder::name`] (`-` accepted for `_`).
+    pub fn parse(s: &str) -> Option<PushOrder> {
+        match s.replace('-', "_").as_str() {
+            "forward_first" => Some(PushOrder::ForwardFirst),
+            "sideways_first" => Some(PushOrder::SidewaysFirst),
+            _ => None,
+        }
+    }
+}
+
 /// A scripted demonstrator's state.
 #[derive(Debug, Clone, Copy, PartialEq)]
 pub struct Script {
@@ -81,6 +123,8 @@ pub struct Script {
     /// Pushing: the side (+1: from −y toward +y) of the sideways push in progress, fixed
     /// when it starts so that an overshoot does not flip the retreat into the cube.
     pub side: f32,
+    /// Pushing: which offset is corrected first.
+    pub push_order: PushOrder,
 }
 
 /// Steps of stillness at the end of a demonstration.
@@ -109,7 +153,12 @@ impl Script {
             Task::Push => Phase::Approach,
             Task::PickPlace => Phase::AlignX,
         };
-        Script { phase, in_phase: 0, side: 1.0 }
+        Script { phase, in_phase: 0, side: 1.0, push_order: PushOrder::default() }
+    }
+
+    /// The same script, pushing in `order` ([`PushOrder`]).
+    pub fn with_push_order(self, order: PushOrder) -> Self {
+        Script { push_order: order, ..self }
     }
 
     fn go(&mut self, p: Phase) {
@@ -126,10 +175,11 @@ impl Script {
         }
     }
 
-    /// Pushing. A cube pushed on a face moves along that face's normal, so the script first
-    /// pushes it sideways (in y, with the index finger on its side face) until it is level with
-    /// the goal, then pushes it in +x with the index finger on its back face. Every lateral
-    /// move happens behind the cube, so the hand never sweeps through it.
+    /// Pushing. A cube pushed on a face moves along that face's normal, so the script pushes it
+    /// sideways (in y, with the index finger on its side face) until it is level with the
+    /// goal's y, and in +x with the index finger on its back face until it is level with the
+    /// goal's x, in the order of [`Script::push_order`]. Every lateral move happens behind the
+    /// cube, so the hand never sweeps through it.
     fn push_keys(&mut self, spec: &ScriptSpec, v: &ScriptView) -> [i8; N_DOF] {
         let mut k = [0i8; N_DOF];
         let inc = spec.increment;
@@ -142,6 +192,7 @@ impl Script {
         let (finger_x, finger_hw, finger_ht) =
             (spec.push_face - spec.finger_half_thickness, spec.finger_half_width, spec.finger_half_thickness);
         let dy = spec.goal.y - cube.y;
+        let forward_first = self.push_order == PushOrder::ForwardFirst;
         if self.phase == Phase::Approach {
             self.side = if dy >= 0.0 { 1.0 } else { -1.0 };
         }
@@ -158,8 +209,9 @@ impl Script {
         let mut goal_point = None;
         match self.phase {
             Phase::Approach => {
-                // Choose the stage: sideways while the cube is off the goal's y, else forward.
-                if dy.abs() > 0.004 {
+                // Choose the stage: sideways while the cube is off the goal's y (forward-first:
+                // once it is level with the goal's x), else forward.
+                if dy.abs() > 0.004 && !(forward_first && spec.goal.x - cube.x > 0.004) {
                     let p = Vec2::new(cube.x - finger_x, cube.y - side * (half + finger_hw + 0.012));
                     goal_point = Some(via_behind(p));
                     if hand.distance(p) < 0.004 && t.distance(p) < inc[0] {
@@ -191,9 +243,12 @@ impl Script {
             }
             Phase::Push => {
                 let dist = spec.goal.distance(cube);
-                if spec.goal.x - cube.x < 0.002 || dist < 0.002 {
+                if forward_first && spec.goal.x - cube.x < 0.002 && dy.abs() > 0.004 {
+                    // Level with the goal's x: now the sideways correction.
+                    self.go(Phase::Approach);
+                } else if spec.goal.x - cube.x < 0.002 || dist < 0.002 {
                     self.go(Phase::Settle);
-                } else if dy.abs() > 0.008 || (hand.y - cube.y).abs() > 0.01 {
+                } else if (!forward_first && dy.abs() > 0.008) || (hand.y - cube.y).abs() > 0.01 {
                     self.go(Phase::Approach);
                 } else {
                     goal_point = Some(Vec2::new(cube.x - half - spec.push_face + 0.008, cube.y));
