@@ -246,8 +246,6 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
         Some(t) if t > 1024 => return Err(usage(format!("--threads {t}: at most 1024"))),
         _ => {}
     }
-    let scene_in =
-        |arg: &Option<PathBuf>| -> Vec<(&'static str, PathBuf)> { scene_file(arg.as_deref()).map(|p| ("SCENE", p)).into_iter().collect() };
     match &cli.cmd {
         Cmd::Scenes { .. } | Cmd::Check { .. } | Cmd::Replay { .. } | Cmd::Inspect { .. } | Cmd::Soak(_) | Cmd::Bench { .. } => {}
         Cmd::Render { scene, cube, out, .. } => {
@@ -269,51 +267,9 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             let s = load_scene(scene.as_deref())?;
             start(&s, *cube, "--cube")?;
         }
-        Cmd::Show { demo, gif, strip, .. } => {
-            let inputs = [("DEMO", demo.clone())];
-            if let Some(g) = gif {
-                output("--gif", g, FileKind::Gif, &inputs, force)?;
-            }
-            if let Some(s) = strip {
-                output("--strip", s, FileKind::Png, &inputs, force)?;
-            }
-            if let (Some(g), Some(s)) = (gif, strip) {
-                distinct(&[("--gif", g), ("--strip", s)])?;
-            }
-        }
-        Cmd::Train { scene, demos, out, .. } => {
-            load_scene(scene.as_deref())?;
-            let mut inputs = scene_in(scene);
-            inputs.extend(demos.iter().map(|d| ("--demos", d.clone())));
-            output("--out", out, FileKind::Model, &inputs, force)?;
-            let stem = out.with_extension("");
-            let mut outs: Vec<(&str, PathBuf)> = vec![("--out", out.clone())];
-            for suffix in ["eigen", "recon", "loss"] {
-                let p = PathBuf::from(format!("{}-{suffix}.png", stem.display()));
-                output("--out (its image)", &p, FileKind::Png, &inputs, force)?;
-                outs.push(("--out (its image)", p));
-            }
-            distinct(&outs.iter().map(|(f, p)| (*f, p.as_path())).collect::<Vec<_>>())?;
-        }
-        Cmd::Play { model, scene, cube, gif, strip, csv, yaw } => {
-            let _ = yaw; // checked by the command itself
-            let (_, s) = commands::model_and_scene(model, scene.as_deref())?;
-            start(&s, *cube, "--cube")?;
-            let mut inputs = vec![("MODEL", model.clone())];
-            inputs.extend(scene.as_ref().and_then(|p| scene_file(Some(p))).map(|p| ("SCENE", p)));
-            let csv = csv.clone().unwrap_or_else(|| commands::default_play_csv(model));
-            output("--csv", &csv, FileKind::Csv, &inputs, force)?;
-            let mut outs = vec![("--csv", csv.as_path())];
-            if let Some(g) = gif {
-                output("--gif", g, FileKind::Gif, &inputs, force)?;
-                outs.push(("--gif", g));
-            }
-            if let Some(st) = strip {
-                output("--strip", st, FileKind::Png, &inputs, force)?;
-                outs.push(("--strip", st));
-            }
-            distinct(&outs)?;
-        }
+        Cmd::Show { demo, gif, strip, .. } => check_show(demo, gif, strip, force)?,
+        Cmd::Train { scene, demos, out, .. } => check_train(scene, demos, out, force)?,
+        Cmd::Play { model, scene, cube, gif, strip, csv, yaw: _ } => check_play(model, scene, *cube, [gif, strip, csv], force)?,
         Cmd::Calibrate { scene, demos, write, .. } => {
             if *write && matches!(resolve(scene), SceneSource::Bundled(_)) {
                 return Err(usage(format!(
@@ -327,24 +283,7 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
                 }
             }
         }
-        Cmd::Rl { model, scene, start: st, resume, demos, out, .. } => {
-            let (m, s) = commands::model_and_scene(model, scene.as_deref())?;
-            // The demonstrations are read here too, so that a bad one is refused before the run
-            // folder is made.
-            let paths: Vec<PathBuf> =
-                if demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { demos.clone() };
-            commands::load_demos(&s, &paths).map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?;
-            if !resume {
-                start(&s, *st, "--start")?;
-            }
-            let mut inputs = vec![("MODEL", model.clone())];
-            inputs.extend(scene.as_ref().and_then(|p| scene_file(Some(p))).map(|p| ("SCENE", p)));
-            inputs.extend(demos.iter().map(|d| ("--demos", d.clone())));
-            out_dir(out, OutDir::Rl, &inputs, force)?;
-            if *resume && !viewteach::rl::checkpoint_path(out).is_file() {
-                return Err(usage(format!("--resume: {} holds no checkpoint to continue", viewteach::rl::checkpoint_path(out).display())));
-            }
-        }
+        Cmd::Rl { model, scene, start: st, resume, demos, out, .. } => check_rl(model, scene, *st, *resume, demos, out, force)?,
         Cmd::Merge { parts, out } => {
             let kind = merge_kind(parts)?;
             if kind == OutDir::Rl
@@ -354,22 +293,7 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             }
             out_dir(out, kind, &[], force)?;
         }
-        Cmd::Eval { model, scene, grid, compare, out, .. } => {
-            let (_, s) = commands::model_and_scene(model, scene.as_deref())?;
-            if let Some(g) = grid {
-                let g = viewteach::eval::Grid::parse(g, s.demo.second_axis()).map_err(usage)?;
-                for st in g.starts(&s) {
-                    commands::check_start(&s, st, "--grid").map_err(usage)?;
-                }
-            }
-            let mut inputs = vec![("MODEL", model.clone())];
-            inputs.extend(scene.as_ref().and_then(|p| scene_file(Some(p))).map(|p| ("SCENE", p)));
-            inputs.extend(compare.iter().map(|c| ("--compare", c.clone())));
-            if let Some(c) = compare {
-                commands::model_and_scene(c, Some(&s.path)).or_else(|_| commands::model_and_scene(c, None))?;
-            }
-            out_dir(out, OutDir::Eval, &inputs, force)?;
-        }
+        Cmd::Eval { model, scene, grid, compare, out, .. } => check_eval(model, scene, grid, compare, out, force)?,
         Cmd::DistancePlot { scene, out } => {
             load_scene(scene.as_deref())?;
             let csv = out.with_extension("csv");
@@ -387,6 +311,125 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             out_dir(out, OutDir::Reproduce, &inputs, force)?;
         }
     }
+    Ok(())
+}
+
+/// The scene file among a command's inputs (none for a bundled scene).
+fn scene_in(arg: &Option<PathBuf>) -> Vec<(&'static str, PathBuf)> {
+    scene_file(arg.as_deref()).map(|p| ("SCENE", p)).into_iter().collect()
+}
+
+/// `show`: the GIF and the filmstrip are new files, not the demonstration, not each other.
+fn check_show(demo: &Path, gif: &Option<PathBuf>, strip: &Option<PathBuf>, force: bool) -> Result<(), Fail> {
+    let inputs = [("DEMO", demo.to_path_buf())];
+    if let Some(g) = gif {
+        output("--gif", g, FileKind::Gif, &inputs, force)?;
+    }
+    if let Some(s) = strip {
+        output("--strip", s, FileKind::Png, &inputs, force)?;
+    }
+    if let (Some(g), Some(s)) = (gif, strip) {
+        distinct(&[("--gif", g), ("--strip", s)])?;
+    }
+    Ok(())
+}
+
+/// `train`: the scene loads; the model and its three images are new files, not an input.
+fn check_train(scene: &Option<PathBuf>, demos: &[PathBuf], out: &Path, force: bool) -> Result<(), Fail> {
+    load_scene(scene.as_deref())?;
+    let mut inputs = scene_in(scene);
+    inputs.extend(demos.iter().map(|d| ("--demos", d.clone())));
+    output("--out", out, FileKind::Model, &inputs, force)?;
+    let stem = out.with_extension("");
+    let mut outs: Vec<(&str, PathBuf)> = vec![("--out", out.to_path_buf())];
+    for suffix in ["eigen", "recon", "loss"] {
+        let p = PathBuf::from(format!("{}-{suffix}.png", stem.display()));
+        output("--out (its image)", &p, FileKind::Png, &inputs, force)?;
+        outs.push(("--out (its image)", p));
+    }
+    distinct(&outs.iter().map(|(f, p)| (*f, p.as_path())).collect::<Vec<_>>())?;
+    Ok(())
+}
+
+/// `play`: the model and scene load, the start is clear of the hand, the outputs are new files.
+fn check_play(
+    model: &Path,
+    scene: &Option<PathBuf>,
+    cube: Option<[f32; 2]>,
+    files: [&Option<PathBuf>; 3],
+    force: bool,
+) -> Result<(), Fail> {
+    let [gif, strip, csv] = files;
+    let (_, s) = commands::model_and_scene(model, scene.as_deref())?;
+    start(&s, cube, "--cube")?;
+    let mut inputs = vec![("MODEL", model.to_path_buf())];
+    inputs.extend(scene.as_ref().and_then(|p| scene_file(Some(p))).map(|p| ("SCENE", p)));
+    let csv = csv.clone().unwrap_or_else(|| commands::default_play_csv(model));
+    output("--csv", &csv, FileKind::Csv, &inputs, force)?;
+    let mut outs = vec![("--csv", csv.as_path())];
+    if let Some(g) = gif {
+        output("--gif", g, FileKind::Gif, &inputs, force)?;
+        outs.push(("--gif", g));
+    }
+    if let Some(st) = strip {
+        output("--strip", st, FileKind::Png, &inputs, force)?;
+        outs.push(("--strip", st));
+    }
+    distinct(&outs)?;
+    Ok(())
+}
+
+/// `rl`: the model, scene and demonstrations load, the start is clear, the run folder is ours.
+fn check_rl(
+    model: &Path,
+    scene: &Option<PathBuf>,
+    st: Option<[f32; 2]>,
+    resume: bool,
+    demos: &[PathBuf],
+    out: &Path,
+    force: bool,
+) -> Result<(), Fail> {
+    let (m, s) = commands::model_and_scene(model, scene.as_deref())?;
+    // The demonstrations are read here too, so that a bad one is refused before the run
+    // folder is made.
+    let paths: Vec<PathBuf> = if demos.is_empty() { m.demos.iter().map(|(p, _)| PathBuf::from(p)).collect() } else { demos.to_vec() };
+    commands::load_demos(&s, &paths).map_err(|e| format!("{e} (the RL retraining needs the demonstrations; pass --demos)"))?;
+    if !resume {
+        start(&s, st, "--start")?;
+    }
+    let mut inputs = vec![("MODEL", model.to_path_buf())];
+    inputs.extend(scene.as_ref().and_then(|p| scene_file(Some(p))).map(|p| ("SCENE", p)));
+    inputs.extend(demos.iter().map(|d| ("--demos", d.clone())));
+    out_dir(out, OutDir::Rl, &inputs, force)?;
+    if resume && !viewteach::rl::checkpoint_path(out).is_file() {
+        return Err(usage(format!("--resume: {} holds no checkpoint to continue", viewteach::rl::checkpoint_path(out).display())));
+    }
+    Ok(())
+}
+
+/// `eval`: the models and scene load, every grid pose is clear, the folder is ours.
+fn check_eval(
+    model: &Path,
+    scene: &Option<PathBuf>,
+    grid: &Option<String>,
+    compare: &Option<PathBuf>,
+    out: &Path,
+    force: bool,
+) -> Result<(), Fail> {
+    let (_, s) = commands::model_and_scene(model, scene.as_deref())?;
+    if let Some(g) = grid {
+        let g = viewteach::eval::Grid::parse(g, s.demo.second_axis()).map_err(usage)?;
+        for st in g.starts(&s) {
+            commands::check_start(&s, st, "--grid").map_err(usage)?;
+        }
+    }
+    let mut inputs = vec![("MODEL", model.to_path_buf())];
+    inputs.extend(scene.as_ref().and_then(|p| scene_file(Some(p))).map(|p| ("SCENE", p)));
+    inputs.extend(compare.iter().map(|c| ("--compare", c.clone())));
+    if let Some(c) = compare {
+        commands::model_and_scene(c, Some(&s.path)).or_else(|_| commands::model_and_scene(c, None))?;
+    }
+    out_dir(out, OutDir::Eval, &inputs, force)?;
     Ok(())
 }
 
