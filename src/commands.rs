@@ -770,24 +770,7 @@ fn vsil_cmd(
     } else {
         m
     };
-    let slots = cfg.learners * cfg.per_round;
-    // `distill` keeps every kept goal episode's frames (up to `keep_per_cell` per cell, t_max
-    // + 1 frames each) and its PCA fit holds up to DISTILL_PCA_IMAGES f64 images; every slot
-    // records its episode's frames.
-    let px = scene.camera.pixels() as u64;
-    let (frames, fits) = if cfg.components.distill {
-        let episode = (scene.learning.t_max as u64 + 1) * px;
-        let kept = (cfg.keep_per_cell * cfg.cells() + cfg.per_round) as u64 * episode;
-        (kept, rayon::current_num_threads() as u64 * crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8)
-    } else {
-        (0, 0)
-    };
-    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 8 * 1024 * 1024 + frames;
-    crate::limits::check(
-        &format!("{} learners × {} episodes per round", cfg.learners, cfg.per_round),
-        crate::limits::world_bytes(scene, slots, true) + cfg.learners as u64 * per_learner + fits,
-        "use fewer --learners or a smaller --per-round",
-    )?;
+    vsil_memory_check(scene, m, &cfg)?;
     std::fs::create_dir_all(&a.out).map_err(|e| format!("{}: {e}", a.out.display()))?;
     let t0 = std::time::Instant::now();
     let (start_model, views_s) = vsil_start_model(scene, m, demos, &cfg, &a.out)?;
@@ -807,18 +790,7 @@ fn vsil_cmd(
     bar.set_style(ProgressStyle::with_template("vsil {bar:30} {pos}/{len} rounds × {msg} ({elapsed}, eta {eta})").unwrap());
     let show = |r: &SilRun| {
         bar.set_position(r.rounds as u64);
-        let e = r.config.per_round;
-        let (mut goals, mut eps, mut kept) = (0, 0, 0);
-        for l in &r.learners {
-            let tail = &l.log[l.log.len().saturating_sub(10 * e)..];
-            goals += tail.iter().filter(|x| x.end == EpisodeEnd::Goal).count();
-            eps += tail.len();
-            kept += l.kept_episodes();
-        }
-        bar.set_message(format!(
-            "{} learners × {e} episodes; view-based goals {goals}/{eps} of the last 10 rounds; {kept} goal episodes kept",
-            r.learners.len()
-        ));
+        bar.set_message(vsil_progress_message(r));
     };
     let finished = run_sil(scene, &start_model, demos, &mut run, stop, 1.0, show)?;
     bar.finish();
@@ -864,6 +836,42 @@ fn vsil_cmd(
         waypoint: waypoint.as_ref(),
     };
     crate::run_report::write_run(scene, &start_model, &a.out, &results, &facts)
+}
+
+/// Refuses a vsil run whose worlds, learners, kept frames and fits would not fit in memory.
+fn vsil_memory_check(scene: &Scene, m: &Model, cfg: &crate::sil::SilConfig) -> Result<(), String> {
+    let slots = cfg.learners * cfg.per_round;
+    // `distill` keeps every kept goal episode's frames (up to `keep_per_cell` per cell, t_max
+    // + 1 frames each) and its PCA fit holds up to DISTILL_PCA_IMAGES f64 images; every slot
+    // records its episode's frames.
+    let px = scene.camera.pixels() as u64;
+    let (frames, fits) = if cfg.components.distill {
+        let episode = (scene.learning.t_max as u64 + 1) * px;
+        let kept = (cfg.keep_per_cell * cfg.cells() + cfg.per_round) as u64 * episode;
+        (kept, rayon::current_num_threads() as u64 * crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8)
+    } else {
+        (0, 0)
+    };
+    let per_learner = 16 * (m.policy.net.w1.len() + m.policy.net.w2.len()) as u64 + 8 * 1024 * 1024 + frames;
+    crate::limits::check(
+        &format!("{} learners × {} episodes per round", cfg.learners, cfg.per_round),
+        crate::limits::world_bytes(scene, slots, true) + cfg.learners as u64 * per_learner + fits,
+        "use fewer --learners or a smaller --per-round",
+    )?;
+    Ok(())
+}
+
+/// The vsil progress bar's message: view-based goals of the last 10 rounds and episodes kept.
+fn vsil_progress_message(r: &crate::sil::SilRun) -> String {
+    let e = r.config.per_round;
+    let (mut goals, mut eps, mut kept) = (0, 0, 0);
+    for l in &r.learners {
+        let tail = &l.log[l.log.len().saturating_sub(10 * e)..];
+        goals += tail.iter().filter(|x| x.end == EpisodeEnd::Goal).count();
+        eps += tail.len();
+        kept += l.kept_episodes();
+    }
+    format!("{} learners × {e} episodes; view-based goals {goals}/{eps} of the last 10 rounds; {kept} goal episodes kept", r.learners.len())
 }
 
 /// The vsil run's configuration from the scene and the command line (this shard's learners).

@@ -482,7 +482,6 @@ pub fn reproduce(which: Which, quick: bool, size: Size, out: &Path, seed: u64, s
 /// learner scored on the scene's evaluation grid by the true state. Writes `out/ablation.md`
 /// (and each run's folder) and returns the table.
 pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &AtomicBool) -> Result<String, String> {
-    use crate::sil::Components;
     let t0 = std::time::Instant::now();
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
     let dir = out.to_path_buf();
@@ -497,49 +496,7 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
     let starts = crate::eval::Grid::default_for(&scene).starts(&scene);
     let sl_reports = crate::eval::evaluate(&scene, &m, &starts, "SL");
     let sl_count = sl_reports.iter().filter(|e| e.success).count();
-    let none = Components { actor_critic: true, ..Components::parse("none").expect("none parses") };
-    let mut variants: Vec<(String, commands::Algo, Components)> = vec![
-        ("paper (eqs. 4–16)".into(), commands::Algo::Paper, Components::ALL),
-        ("+ starts over the region (curriculum)".into(), commands::Algo::Vsil, Components { curriculum: true, ..none }),
-        ("+ self-imitation of view-based goals".into(), commands::Algo::Vsil, Components { self_imitation: true, ..none }),
-        ("+ views in the PCA (the scene's mode: refit or extend)".into(), commands::Algo::Vsil, Components { views: true, ..none }),
-        ("+ carry waypoint before the goal".into(), commands::Algo::Vsil, Components { waypoint: true, ..none }),
-        ("all (`--algo vsil`)".into(), commands::Algo::Vsil, Components::ALL),
-        ("all but the carry waypoint".into(), commands::Algo::Vsil, Components { waypoint: false, ..Components::ALL }),
-        (
-            "all + select (best weights by the view-based check)".into(),
-            commands::Algo::Vsil,
-            Components { select: true, ..Components::ALL },
-        ),
-        ("+ normalised advantages in eq. 11 (adv)".into(), commands::Algo::Vsil, Components { adv: true, ..none }),
-        ("all + adv".into(), commands::Algo::Vsil, Components { adv: true, ..Components::ALL }),
-        (
-            "all + key-press stretches in exploration (segments)".into(),
-            commands::Algo::Vsil,
-            Components { segments: true, ..Components::ALL },
-        ),
-        ("+ hand-masked goal check (handmask)".into(), commands::Algo::Vsil, Components { handmask: true, ..none }),
-        ("all + handmask".into(), commands::Algo::Vsil, Components { handmask: true, ..Components::ALL }),
-        ("scene default".into(), commands::Algo::Vsil, Components::for_scene(&scene)),
-    ];
-    // `iterate` refits distill's network during the run: a row beside the default only where
-    // the scene distills (with it, or without it where the default iterates).
-    let default = Components::for_scene(&scene);
-    if default.distill {
-        variants.push(if default.iterate {
-            (
-                "scene default without iterate (only the final fit learns)".into(),
-                commands::Algo::Vsil,
-                Components { iterate: false, ..default },
-            )
-        } else {
-            ("scene default + iterate (the fitted network explores)".into(), commands::Algo::Vsil, Components { iterate: true, ..default })
-        });
-    }
-    // Pushing carries nothing: its waypoint rows would repeat others.
-    if scene.meta.task != crate::scene::Task::PickPlace {
-        variants.retain(|v| !v.0.contains("waypoint"));
-    }
+    let variants = ablation_variants(&scene);
     let n_max = size.episodes.unwrap_or(scene.learning.n_max);
     let mut md = format!(
         "# Ablation: {}\n\n{} learners × {n_max} episodes each, seeds {seed}..{}, from the RL start ({:.3}, {:.3}); every learner scored by the true state on the scene's {}-pose evaluation grid. SL (one demonstration, as trained: key playback) succeeds from {sl_count} of them; \"RL's start\" is the policy each variant began from (the SL network acting continuously, or in key presses where `keys` is on, in the views basis where `views` is on).\n\n| variant | components | p (after N_max) | RL's start on the grid | grid successes per learner: min / median / max | learners ≥ 3 × SL | mean return from the RL start, first → last 25 | wall time |\n|---|---|---:|---:|---|---:|---|---:|\n",
@@ -590,4 +547,54 @@ pub fn ablate(scene_path: &Path, out: &Path, size: Size, seed: u64, stop: &Atomi
     println!("{md}");
     let _ = m;
     Ok(md)
+}
+
+/// `ablate`'s rows: the paper, each vsil change alone (over `ac`) and in the whole, and the
+/// scene's default; without the waypoint rows for pushing, which carries nothing.
+fn ablation_variants(scene: &Scene) -> Vec<(String, commands::Algo, crate::sil::Components)> {
+    use crate::sil::Components;
+    let none = Components { actor_critic: true, ..Components::parse("none").expect("none parses") };
+    let mut variants: Vec<(String, commands::Algo, Components)> = vec![
+        ("paper (eqs. 4–16)".into(), commands::Algo::Paper, Components::ALL),
+        ("+ starts over the region (curriculum)".into(), commands::Algo::Vsil, Components { curriculum: true, ..none }),
+        ("+ self-imitation of view-based goals".into(), commands::Algo::Vsil, Components { self_imitation: true, ..none }),
+        ("+ views in the PCA (the scene's mode: refit or extend)".into(), commands::Algo::Vsil, Components { views: true, ..none }),
+        ("+ carry waypoint before the goal".into(), commands::Algo::Vsil, Components { waypoint: true, ..none }),
+        ("all (`--algo vsil`)".into(), commands::Algo::Vsil, Components::ALL),
+        ("all but the carry waypoint".into(), commands::Algo::Vsil, Components { waypoint: false, ..Components::ALL }),
+        (
+            "all + select (best weights by the view-based check)".into(),
+            commands::Algo::Vsil,
+            Components { select: true, ..Components::ALL },
+        ),
+        ("+ normalised advantages in eq. 11 (adv)".into(), commands::Algo::Vsil, Components { adv: true, ..none }),
+        ("all + adv".into(), commands::Algo::Vsil, Components { adv: true, ..Components::ALL }),
+        (
+            "all + key-press stretches in exploration (segments)".into(),
+            commands::Algo::Vsil,
+            Components { segments: true, ..Components::ALL },
+        ),
+        ("+ hand-masked goal check (handmask)".into(), commands::Algo::Vsil, Components { handmask: true, ..none }),
+        ("all + handmask".into(), commands::Algo::Vsil, Components { handmask: true, ..Components::ALL }),
+        ("scene default".into(), commands::Algo::Vsil, Components::for_scene(scene)),
+    ];
+    // `iterate` refits distill's network during the run: a row beside the default only where
+    // the scene distills (with it, or without it where the default iterates).
+    let default = Components::for_scene(scene);
+    if default.distill {
+        variants.push(if default.iterate {
+            (
+                "scene default without iterate (only the final fit learns)".into(),
+                commands::Algo::Vsil,
+                Components { iterate: false, ..default },
+            )
+        } else {
+            ("scene default + iterate (the fitted network explores)".into(), commands::Algo::Vsil, Components { iterate: true, ..default })
+        });
+    }
+    // Pushing carries nothing: its waypoint rows would repeat others.
+    if scene.meta.task != crate::scene::Task::PickPlace {
+        variants.retain(|v| !v.0.contains("waypoint"));
+    }
+    variants
 }

@@ -352,20 +352,7 @@ pub fn write_summary(scene: &Scene, out: &Path, learners: &[LearnerLog], judged:
     let t_run = f.timing.total;
     let (ret0, ret1) = learning_curve(scene, learners, f.start, &out.join("learning-curve.png"))?;
     let t = f.timing;
-    let mut tbl = format!(
-        "| stage | seconds per run |\n|---|---:|\n| PCA projection | {:.1} |\n| BPM | {:.1} |\n| dynamics simulation, rendering and the rest | {:.1} |\n| total | {:.1} |\n",
-        t.pca, t.bpm, t.sim_and_rest, t.total
-    );
-    if !f.shard_timings.is_empty() {
-        let _ = write!(
-            tbl,
-            "\nThe mean over {} shards (each shard's learners share its world and clock); per shard:\n\n| shard | PCA projection | BPM | simulation, rendering and the rest | total |\n|---|---:|---:|---:|---:|\n",
-            f.shard_timings.len()
-        );
-        for (name, s) in &f.shard_timings {
-            let _ = writeln!(tbl, "| {name} | {:.1} | {:.1} | {:.1} | {:.1} |", s.pca, s.bpm, s.sim_and_rest, s.total);
-        }
-    }
+    let tbl = timing_table(f);
     crate::io::write_atomic(&out.join("timing.md"), tbl.as_bytes()).map_err(|e| e.to_string())?;
     let full = f.episodes >= f.n_max;
     let expected = if p > 0.0 && full { t_run / p } else { f64::INFINITY };
@@ -386,40 +373,8 @@ pub fn write_summary(scene: &Scene, out: &Path, learners: &[LearnerLog], judged:
         f.notes
     );
     md.push_str("A run succeeds when, after its episodes, the noise-free actor reaches the goal by the true state from the RL start **and** from the demonstration's start (the true state only scores; no choice during the run read it). The view-based goal (r ≥ r_goal) and the final cube-to-goal distance from the RL start are shown beside it.\n\n| learner | from RL start | from demo start | run success | view-based goal from RL start | final distance from RL start | stopped |\n|---|---|---|---|---|---:|---|\n");
-    for (i, l) in judged.iter().enumerate() {
-        let (goal, dist) = match l.rl_check {
-            Some((g, d)) => (g.to_string(), format!("{:.2} cm", d * 100.0)),
-            None => ("–".into(), "–".into()),
-        };
-        let _ = writeln!(
-            md,
-            "| {} | {} | {} | {} | {goal} | {dist} | {} |",
-            first + i,
-            l.from_rl,
-            l.from_demo,
-            l.from_rl && l.from_demo,
-            l.stopped.clone().unwrap_or_default()
-        );
-    }
-    let eq17 = if !full {
-        format!(
-            "not given: the run stopped after {} of its {} episodes, so p is not the success rate of N_max-episode runs",
-            f.episodes, f.n_max
-        )
-    } else if expected.is_finite() {
-        format!("T / p = {expected:.1} s (paper: 28,000 s)")
-    } else {
-        "∞ (no run succeeded)".into()
-    };
-    let clock = if f.shard_timings.is_empty() {
-        format!("the {k} runs share one world and one wall clock: {:.1} s for all of them", f.wall)
-    } else {
-        format!(
-            "the mean over {} shards, each of whose runs share one world and clock; the longest shard took {:.1} s",
-            f.shard_timings.len(),
-            f.wall
-        )
-    };
+    md.push_str(&learner_rows(judged, first));
+    let (eq17, clock) = eq17_and_clock(f, k, full, expected);
     let _ = write!(
         md,
         "\n- success rate p = {p:.3} ({} of {k})\n- wall time per run T = {t_run:.1} s ({clock})\n- expected time to success, eq. (17): {eq17}\n- mean cumulative reward from the RL start over learners: first 25 episodes {ret0:.2}, last 25 {ret1:.2}\n\n{tbl}",
@@ -467,4 +422,69 @@ pub fn write_summary(scene: &Scene, out: &Path, learners: &[LearnerLog], judged:
         episodes_run: f.episodes,
         returns: (ret0, ret1),
     })
+}
+
+/// `timing.md`: the run's stage times (Table II/III's rows), and per shard when merged.
+fn timing_table(f: &RunFacts) -> String {
+    let t = f.timing;
+    let mut tbl = format!(
+        "| stage | seconds per run |\n|---|---:|\n| PCA projection | {:.1} |\n| BPM | {:.1} |\n| dynamics simulation, rendering and the rest | {:.1} |\n| total | {:.1} |\n",
+        t.pca, t.bpm, t.sim_and_rest, t.total
+    );
+    if !f.shard_timings.is_empty() {
+        let _ = write!(
+            tbl,
+            "\nThe mean over {} shards (each shard's learners share its world and clock); per shard:\n\n| shard | PCA projection | BPM | simulation, rendering and the rest | total |\n|---|---:|---:|---:|---:|\n",
+            f.shard_timings.len()
+        );
+        for (name, s) in &f.shard_timings {
+            let _ = writeln!(tbl, "| {name} | {:.1} | {:.1} | {:.1} | {:.1} |", s.pca, s.bpm, s.sim_and_rest, s.total);
+        }
+    }
+    tbl
+}
+
+/// The rows of `summary.md`'s learner table, learner i being global learner `first + i`.
+fn learner_rows(judged: &[Judged], first: usize) -> String {
+    let mut md = String::new();
+    for (i, l) in judged.iter().enumerate() {
+        let (goal, dist) = match l.rl_check {
+            Some((g, d)) => (g.to_string(), format!("{:.2} cm", d * 100.0)),
+            None => ("–".into(), "–".into()),
+        };
+        let _ = writeln!(
+            md,
+            "| {} | {} | {} | {} | {goal} | {dist} | {} |",
+            first + i,
+            l.from_rl,
+            l.from_demo,
+            l.from_rl && l.from_demo,
+            l.stopped.clone().unwrap_or_default()
+        );
+    }
+    md
+}
+
+/// Eq. (17)'s line and what the wall clock T covers, for `summary.md`.
+fn eq17_and_clock(f: &RunFacts, k: usize, full: bool, expected: f64) -> (String, String) {
+    let eq17 = if !full {
+        format!(
+            "not given: the run stopped after {} of its {} episodes, so p is not the success rate of N_max-episode runs",
+            f.episodes, f.n_max
+        )
+    } else if expected.is_finite() {
+        format!("T / p = {expected:.1} s (paper: 28,000 s)")
+    } else {
+        "∞ (no run succeeded)".into()
+    };
+    let clock = if f.shard_timings.is_empty() {
+        format!("the {k} runs share one world and one wall clock: {:.1} s for all of them", f.wall)
+    } else {
+        format!(
+            "the mean over {} shards, each of whose runs share one world and clock; the longest shard took {:.1} s",
+            f.shard_timings.len(),
+            f.wall
+        )
+    };
+    (eq17, clock)
 }

@@ -342,6 +342,99 @@ impl RGoalMethod {
 }
 
 impl LearningConfig {
+    /// Checks every `[learning]` value (N_PC against the camera's `pixels`); the error names
+    /// the key.
+    fn validate(&self, pixels: usize) -> Result<(), (String, String)> {
+        let l = self;
+        let bad = |k: &str, m: String| Err((k.to_string(), m));
+        if l.n_hidden == 0 || l.n_hidden > 100_000 {
+            return bad("learning.n_hidden", format!("must be in 1..=100000, got {}", l.n_hidden));
+        }
+        if l.n_pc == 0 || l.n_pc > pixels {
+            return bad("learning.n_pc", format!("must be in 1..=N_pixel, got {}", l.n_pc));
+        }
+        if l.t_max == 0 {
+            return bad("learning.t_max", "must be at least 1".into());
+        }
+        if !(0.0..=1.0).contains(&l.gamma) {
+            return bad("learning.gamma", format!("must be in [0, 1], got {}", l.gamma));
+        }
+        for (k, v) in [
+            ("learning.beta", l.beta),
+            ("learning.rho", l.rho),
+            ("learning.alpha_i", l.alpha_i),
+            ("learning.alpha_h", l.alpha_h),
+            ("learning.sigma_normal", l.sigma_normal),
+            ("learning.sigma_goal", l.sigma_goal),
+            ("learning.c", l.c),
+        ] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, format!("must be a finite number ≥ 0, got {v}"));
+            }
+        }
+        if let Some(r) = l.several_learning_rate
+            && !(r.is_finite() && r > 0.0 && r < 1.0)
+        {
+            return bad("learning.several_learning_rate", format!("must be in (0, 1), got {r}"));
+        }
+        if !(l.learning_rate.is_finite() && l.learning_rate > 0.0 && l.learning_rate < 1.0) {
+            return bad("learning.learning_rate", format!("must be in (0, 1), got {}", l.learning_rate));
+        }
+        if !(0.0..1.0).contains(&l.momentum) {
+            return bad("learning.momentum", format!("must be in [0, 1), got {}", l.momentum));
+        }
+        if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
+            return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
+        }
+        if let Some(c) = &l.vsil_components {
+            if let Err(e) = crate::sil::Components::parse(c) {
+                return bad("learning.vsil_components", e.replace("--components: ", ""));
+            }
+        }
+        if let Some(v) = &l.vsil_views {
+            if let Err(e) = crate::sil::ViewsMode::parse(v) {
+                return bad("learning.vsil_views", e);
+            }
+        }
+        if let Some(c) = l.vsil_demo_share {
+            if !(0.0..=10.0).contains(&c) {
+                return bad("learning.vsil_demo_share", format!("{c}: must be 0 to 10"));
+            }
+        }
+        if l.vsil_refit_every == Some(0) {
+            return bad("learning.vsil_refit_every", "must be at least 1 episode".to_string());
+        }
+        if l.vsil_refit_epochs == Some(0) {
+            return bad("learning.vsil_refit_epochs", "must be at least 1 epoch".to_string());
+        }
+        if !(0.0..=1.0).contains(&l.td_lambda) {
+            return bad("learning.td_lambda", format!("must be in [0, 1], got {}", l.td_lambda));
+        }
+        if l.episode_noise_period > 100_000 {
+            return bad("learning.episode_noise_period", format!("must be at most 100000 steps, got {}", l.episode_noise_period));
+        }
+        if l.rl_epochs > 100_000 {
+            return bad("learning.rl_epochs", format!("must be at most 100000, got {}", l.rl_epochs));
+        }
+        if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
+            return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
+        }
+        if let Some(r) = l.r_goal_override {
+            if !(r.is_finite() && r <= 0.0) {
+                return bad("learning.r_goal_override", format!("must be a finite number ≤ 0 (rewards of eq. 14 are ≤ 0), got {r}"));
+            }
+        }
+        if let Some(m) = l.r_goal_margin {
+            if !(m.is_finite() && m > -1.0 && m < 10.0) {
+                return bad("learning.r_goal_margin", format!("must be in (−1, 10), got {m}"));
+            }
+        }
+        if l.t_max_override == Some(0) {
+            return bad("learning.t_max_override", "must be at least 1".into());
+        }
+        Ok(())
+    }
+
     /// The calibration `train` uses for this scene's task: (method, margin).
     pub fn r_goal_calibration(&self, task: Task) -> (RGoalMethod, f32) {
         let m = self.r_goal_method.unwrap_or_else(|| RGoalMethod::default_for(task));
@@ -579,93 +672,7 @@ impl Scene {
                 return bad(k, "must be [low, high] with low ≤ high".into());
             }
         }
-        let l = &self.learning;
-        if l.n_hidden == 0 || l.n_hidden > 100_000 {
-            return bad("learning.n_hidden", format!("must be in 1..=100000, got {}", l.n_hidden));
-        }
-        if l.n_pc == 0 || l.n_pc > self.camera.pixels() {
-            return bad("learning.n_pc", format!("must be in 1..=N_pixel, got {}", l.n_pc));
-        }
-        if l.t_max == 0 {
-            return bad("learning.t_max", "must be at least 1".into());
-        }
-        if !(0.0..=1.0).contains(&l.gamma) {
-            return bad("learning.gamma", format!("must be in [0, 1], got {}", l.gamma));
-        }
-        for (k, v) in [
-            ("learning.beta", l.beta),
-            ("learning.rho", l.rho),
-            ("learning.alpha_i", l.alpha_i),
-            ("learning.alpha_h", l.alpha_h),
-            ("learning.sigma_normal", l.sigma_normal),
-            ("learning.sigma_goal", l.sigma_goal),
-            ("learning.c", l.c),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(k, format!("must be a finite number ≥ 0, got {v}"));
-            }
-        }
-        if let Some(r) = l.several_learning_rate
-            && !(r.is_finite() && r > 0.0 && r < 1.0)
-        {
-            return bad("learning.several_learning_rate", format!("must be in (0, 1), got {r}"));
-        }
-        if !(l.learning_rate.is_finite() && l.learning_rate > 0.0 && l.learning_rate < 1.0) {
-            return bad("learning.learning_rate", format!("must be in (0, 1), got {}", l.learning_rate));
-        }
-        if !(0.0..1.0).contains(&l.momentum) {
-            return bad("learning.momentum", format!("must be in [0, 1), got {}", l.momentum));
-        }
-        if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
-            return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
-        }
-        if let Some(c) = &l.vsil_components {
-            if let Err(e) = crate::sil::Components::parse(c) {
-                return bad("learning.vsil_components", e.replace("--components: ", ""));
-            }
-        }
-        if let Some(v) = &l.vsil_views {
-            if let Err(e) = crate::sil::ViewsMode::parse(v) {
-                return bad("learning.vsil_views", e);
-            }
-        }
-        if let Some(c) = l.vsil_demo_share {
-            if !(0.0..=10.0).contains(&c) {
-                return bad("learning.vsil_demo_share", format!("{c}: must be 0 to 10"));
-            }
-        }
-        if l.vsil_refit_every == Some(0) {
-            return bad("learning.vsil_refit_every", "must be at least 1 episode".to_string());
-        }
-        if l.vsil_refit_epochs == Some(0) {
-            return bad("learning.vsil_refit_epochs", "must be at least 1 epoch".to_string());
-        }
-        if !(0.0..=1.0).contains(&l.td_lambda) {
-            return bad("learning.td_lambda", format!("must be in [0, 1], got {}", l.td_lambda));
-        }
-        if l.episode_noise_period > 100_000 {
-            return bad("learning.episode_noise_period", format!("must be at most 100000 steps, got {}", l.episode_noise_period));
-        }
-        if l.rl_epochs > 100_000 {
-            return bad("learning.rl_epochs", format!("must be at most 100000, got {}", l.rl_epochs));
-        }
-        if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
-            return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
-        }
-        if let Some(r) = l.r_goal_override {
-            if !(r.is_finite() && r <= 0.0) {
-                return bad("learning.r_goal_override", format!("must be a finite number ≤ 0 (rewards of eq. 14 are ≤ 0), got {r}"));
-            }
-        }
-        if let Some(m) = l.r_goal_margin {
-            if !(m.is_finite() && m > -1.0 && m < 10.0) {
-                return bad("learning.r_goal_margin", format!("must be in (−1, 10), got {m}"));
-            }
-        }
-        if l.t_max_override == Some(0) {
-            return bad("learning.t_max_override", "must be at least 1".into());
-        }
-        Ok(())
+        self.learning.validate(self.camera.pixels())
     }
 
     /// One-line summary for `viewteach check`.
