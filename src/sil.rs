@@ -1002,17 +1002,8 @@ pub fn run_sil(
         let eps = finished_episodes(&mut app, cfg.blind_true_state);
         let t_bpm = Instant::now();
         let hyper = Update { params, gamma: l.gamma, learning_rate: l.learning_rate, momentum: l.momentum, sign, r_goal: l.r_goal };
-        run.learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
-            if learner.stopped.is_some() {
-                return;
-            }
-            let mine: Vec<Finished> = eps[i * e..i * e + live]
-                .iter()
-                .map(|(s, ep, traj)| Finished { cell: cells[*s], start: starts[*s], episode: ep, trajectory: traj, sigma: sig[*s] })
-                .collect();
-            let seed = derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + n as u64);
-            update_learner(learner, &cfg, &hyper, &demo_set, &mine, n, seed);
-        });
+        let round = Round { starts: &starts, cells: &cells, sig: &sig, eps: &eps, n, live };
+        update_learners(&mut run.learners, &cfg, &hyper, &demo_set, &round);
         let refit = refits.contains(&((run.rounds + 1) * e));
         if refit {
             // `iterate`: the fit distill makes at the end, now, and the fitted network acts
@@ -1040,25 +1031,69 @@ pub fn run_sil(
         }
         progress(run);
     }
+    let fit_scene = if cfg.components.iterate && cfg.final_warm { &refit_scene } else { &fit_scene };
+    Ok(finish_run(run, fit_scene, model, demos, members, stop))
+}
+
+/// One round's finished episodes, by slot, and where and how they ran.
+struct Round<'a> {
+    /// Each slot's start and its cell.
+    starts: &'a [CubeStart],
+    cells: &'a [usize],
+    /// Each slot's (σ, σ_e).
+    sig: &'a [(f32, f32)],
+    /// (slot, episode, trajectory), slot order.
+    eps: &'a [(usize, Episode, Trajectory)],
+    /// The round's index, and how many of each learner's `per_round` slots ran.
+    n: usize,
+    live: usize,
+}
+
+/// Every learner that is not stopped learns from its slots' episodes of `round` (in parallel;
+/// each from its own seed, so the result does not depend on the thread count).
+fn update_learners(learners: &mut [SilLearner], cfg: &SilConfig, hyper: &Update, demo_set: &TrainSet, round: &Round) {
+    let e = cfg.per_round.max(1);
+    learners.par_iter_mut().enumerate().for_each(|(i, learner)| {
+        if learner.stopped.is_some() {
+            return;
+        }
+        let mine: Vec<Finished> = round.eps[i * e..i * e + round.live]
+            .iter()
+            .map(|(s, ep, traj)| Finished {
+                cell: round.cells[*s],
+                start: round.starts[*s],
+                episode: ep,
+                trajectory: traj,
+                sigma: round.sig[*s],
+            })
+            .collect();
+        let seed = derive_seed(cfg.seed.wrapping_add(i as u64), RETRAIN + round.n as u64);
+        update_learner(learner, cfg, hyper, demo_set, &mine, round.n, seed);
+    });
+}
+
+/// The run's result after its last round: with `distill`, each learner's distilled network
+/// (fitted in `fit_scene`); with `select`, its best checked weights. False when stopped.
+fn finish_run(run: &mut SilRun, fit_scene: &Scene, model: &Model, demos: &[Demo], members: usize, stop: &AtomicBool) -> bool {
+    let cfg = run.config.clone();
     if cfg.components.distill {
         // The distilled network is the result: it reads a basis of its own, which the
         // learners' world cannot show it, and it is fitted on the kept episodes whichever
         // weights `select` preferred.
         let t_fit = Instant::now();
         let final_warm = cfg.components.iterate && cfg.final_warm;
-        let scene = if final_warm { &refit_scene } else { &fit_scene };
-        distill_all(&mut run.learners, scene, demos, &cfg, members, DISTILL, final_warm.then_some(&model.pca), stop);
+        distill_all(&mut run.learners, fit_scene, demos, &cfg, members, DISTILL, final_warm.then_some(&model.pca), stop);
         run.timing.add_round(0.0, t_fit.elapsed().as_secs_f64(), t_fit.elapsed().as_secs_f64());
-        return Ok(!stop.load(Ordering::SeqCst));
+        return !stop.load(Ordering::SeqCst);
     }
-    if select {
+    if cfg.components.select {
         for l in &mut run.learners {
             if let Some((p, _)) = &l.best {
                 l.policy = p.clone();
             }
         }
     }
-    Ok(true)
+    true
 }
 
 /// [`distill_learner`] for every learner in parallel, learner i's fit seeded from
