@@ -699,6 +699,9 @@ fn demo(
 ) -> Result<(), String> {
     let mut scene = load(scene)?;
     if let Some(o) = who.push_order {
+        if scene.meta.task != vt_core::Task::Push {
+            eprintln!("note: --push-order is for pushing scenes; {} is {:?}, so it is ignored", scene.meta.name, scene.meta.task);
+        }
         scene.demo.push_order = o.into();
     }
     let mut start = start_at(&scene, cube);
