@@ -719,8 +719,10 @@ fn demo(
     let out = commands::demo_out_path(&out, &scene.meta.name)?;
     demo.save(&out).map_err(|e| e.to_string())?;
     let o = teach::demo_outcome(&scene, &demo);
+    let order =
+        if scene.meta.task == vt_core::Task::Push { format!(" (push order {})", scene.demo.push_order.name()) } else { String::new() };
     println!(
-        "wrote {}: {} records in {secs:.2} s, final cube-to-goal distance {:.4} m, max lift {:.4} m: {}",
+        "wrote {}: {} records{order} in {secs:.2} s, final cube-to-goal distance {:.4} m, max lift {:.4} m: {}",
         out.display(),
         demo.len(),
         o.final_distance,

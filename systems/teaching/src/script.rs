@@ -82,7 +82,7 @@ pub enum Phase {
 /// succeeds along the whole y = 0 row), and its sideways correction always happens with the
 /// cube at the goal's x, so five demonstrations over the demo region train one network that
 /// interpolates it between their y offsets; sideways-first's correction happens wherever the
-/// cube starts, and the same five demonstrations gave 9–12 of 81 grid poses (README, "Several
+/// cube starts, and five such demonstrations gave 5–14 of 81 grid poses (README, "Several
 /// demonstrations").
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
 #[serde(rename_all = "snake_case")]
@@ -100,15 +100,6 @@ impl PushOrder {
         match self {
             PushOrder::ForwardFirst => "forward_first",
             PushOrder::SidewaysFirst => "sideways_first",
-        }
-    }
-
-    /// Parses [`PushOrder::name`] (`-` accepted for `_`).
-    pub fn parse(s: &str) -> Option<PushOrder> {
-        match s.replace('-', "_").as_str() {
-            "forward_first" => Some(PushOrder::ForwardFirst),
-            "sideways_first" => Some(PushOrder::SidewaysFirst),
-            _ => None,
         }
     }
 }
