@@ -134,8 +134,8 @@ pub struct Trained {
 }
 
 /// Fits PCA on every demonstration image, builds the teaching signals and trains the network
-/// by BPM for `sl_epochs` (at `several_learning_rate` when there are several demonstrations
-/// and the scene sets it), calling `progress(epoch, loss)` after each epoch.
+/// by BPM for `sl_epochs` at [`crate::scene::LearningConfig::demo_fit_rate`], calling
+/// `progress(epoch, loss)` after each epoch.
 pub fn train_supervised(
     scene: &Scene,
     demos: &[(String, Demo, String)],
@@ -150,18 +150,9 @@ pub fn train_supervised(
         images.extend_from_slice(&d.images);
     }
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
-    // Several demonstrations fit at `several_learning_rate` (scene.rs says why).
-    let several;
-    let scene = match scene.learning.several_learning_rate {
-        Some(r) if demos.len() > 1 => {
-            several = Scene { learning: crate::scene::LearningConfig { learning_rate: r, ..scene.learning.clone() }, ..scene.clone() };
-            &several
-        }
-        _ => scene,
-    };
     let l = &scene.learning;
     let seeds = (derive_seed(seed, streams::INIT), derive_seed(seed, streams::SL_SHUFFLE));
-    let fit = fit_supervised(scene, &plain, &images, seeds, l.sl_epochs, |e, loss| {
+    let fit = fit_supervised(scene, &plain, &images, seeds, l.sl_epochs, l.demo_fit_rate(plain.len()), |e, loss| {
         progress(e, loss);
         if crate::app::stop_requested() {
             return Err(format!("interrupted at epoch {e} of {}: no model written (earlier files are untouched)", l.sl_epochs));
@@ -218,12 +209,13 @@ pub fn fit_supervised(
     images: &[u8],
     seeds: (u64, u64),
     epochs: usize,
+    learning_rate: f32,
     progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<Supervised, String> {
     let (pca, pca_warning) = fit_basis(scene, images)?;
     let policy = untrained_policy(scene, &pca, seeds.0);
     let set = teaching_signals(scene, &pca, &policy, demos);
-    let (policy, loss_curve) = fit_network(scene, policy, &set, seeds.1, epochs, progress)?;
+    let (policy, loss_curve) = fit_network(scene, policy, &set, seeds.1, epochs, learning_rate, progress)?;
     Ok(Supervised { pca, policy, loss_curve, pca_warning })
 }
 
@@ -265,6 +257,7 @@ pub fn fit_network(
     set: &TrainSet,
     seed: u64,
     epochs: usize,
+    learning_rate: f32,
     mut progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<(Policy, Vec<f32>), String> {
     let l = &scene.learning;
@@ -272,7 +265,7 @@ pub fn fit_network(
     let mut srng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut curve = Vec::with_capacity(epochs);
     for e in 0..epochs {
-        let c = trainer.train(&mut policy.net, set, 1, l.learning_rate, l.momentum, &mut srng);
+        let c = trainer.train(&mut policy.net, set, 1, learning_rate, l.momentum, &mut srng);
         let loss = c.first().copied().unwrap_or(f32::NAN);
         curve.push(loss);
         progress(e, loss)?;

@@ -180,8 +180,9 @@ pub struct LearningConfig {
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
     pub learning_rate: f32,
-    /// BPM learning rate of `train` when it fits several demonstrations. Optional; default
-    /// `learning_rate`, which one demonstration and RL's retrainings keep. Pushing sets 0.0007:
+    /// BPM learning rate of a supervised fit on several demonstrations alone (`train`, and
+    /// `vsil`'s refit in the views basis; [`LearningConfig::demo_fit_rate`]). Optional; default
+    /// `learning_rate`, which one demonstration, RL's retrainings and distill's fits keep. Pushing sets 0.0007:
     /// five demonstrations hold several times the rows of one, and 1,500 epochs at 0.002 fitted
     /// their records rather than what they share (README, "Several demonstrations"), while a
     /// single long demonstration needs 0.002 to be reproduced (a human-style one failed at
@@ -372,13 +373,12 @@ impl LearningConfig {
                 return bad(k, format!("must be a finite number ≥ 0, got {v}"));
             }
         }
-        if let Some(r) = l.several_learning_rate
-            && !(r.is_finite() && r > 0.0 && r < 1.0)
-        {
-            return bad("learning.several_learning_rate", format!("must be in (0, 1), got {r}"));
-        }
-        if !(l.learning_rate.is_finite() && l.learning_rate > 0.0 && l.learning_rate < 1.0) {
-            return bad("learning.learning_rate", format!("must be in (0, 1), got {}", l.learning_rate));
+        for (k, v) in [("learning.learning_rate", Some(l.learning_rate)), ("learning.several_learning_rate", l.several_learning_rate)] {
+            if let Some(r) = v
+                && !(r.is_finite() && r > 0.0 && r < 1.0)
+            {
+                return bad(k, format!("must be in (0, 1), got {r}"));
+            }
         }
         if !(0.0..1.0).contains(&l.momentum) {
             return bad("learning.momentum", format!("must be in [0, 1), got {}", l.momentum));
@@ -433,6 +433,15 @@ impl LearningConfig {
             return bad("learning.t_max_override", "must be at least 1".into());
         }
         Ok(())
+    }
+
+    /// The BPM rate of a supervised fit on `n_demos` demonstrations alone:
+    /// `several_learning_rate` when there are several and it is set, else `learning_rate`.
+    pub fn demo_fit_rate(&self, n_demos: usize) -> f32 {
+        match self.several_learning_rate {
+            Some(r) if n_demos > 1 => r,
+            _ => self.learning_rate,
+        }
     }
 
     /// The calibration `train` uses for this scene's task: (method, margin).

@@ -1513,6 +1513,7 @@ pub fn distill_fits(
             set,
             derive_seed(seed, 2 * c + 1),
             scene.learning.sl_epochs,
+            scene.learning.learning_rate,
             |_, loss| {
                 if stop.load(Ordering::SeqCst) {
                     return Err("interrupted".into());
@@ -1712,7 +1713,7 @@ fn refit_whole(
     progress(&format!("views: PCA of {n} images (demonstrations and views), {} components", l.n_pc));
     let seeds = (derive_seed(model.seed, streams::INIT), derive_seed(model.seed, streams::SL_SHUFFLE));
     let mut announced = false;
-    let fit = crate::learn::fit_supervised(scene, demos, images, seeds, l.sl_epochs, |_, _| {
+    let fit = crate::learn::fit_supervised(scene, demos, images, seeds, l.sl_epochs, l.demo_fit_rate(demos.len()), |_, _| {
         if !announced {
             progress("views: BPM on the demonstrations in the refitted basis");
             announced = true;
