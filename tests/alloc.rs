@@ -102,7 +102,7 @@ fn the_engine_hot_kernels_allocate_nothing() {
             if k % 2 == 0 {
                 vt_camera::render_frame(&cam, &shapes, &poses, f);
             } else {
-                vt_camera::render_frame_over(&cam, &layer, &shapes, &poses, f);
+                let _ = vt_camera::render_frame_over(&cam, &layer, &shapes, &poses, f, vt_camera::Rows::all(cam.height));
             }
         }
         // Sequential: rayon's work-stealing deques may grow at any time.

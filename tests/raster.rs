@@ -159,28 +159,49 @@ fn moving_the_cube_one_centimetre_changes_the_image_and_rendering_repeats_exactl
 
 #[test]
 fn frames_over_the_static_layer_equal_full_renders_bit_for_bit() {
-    // The camera renders the table once and draws only the moving boxes over a copy of it; that
-    // must give exactly the pixels of drawing everything, whatever the hand and cube do.
+    // The camera renders the table once and draws only the moving boxes over it, restoring only
+    // the rows the frame's previous draw touched (image) and the rows this draw touched (the
+    // thread's depth buffer); that must give exactly the pixels of drawing everything, whatever
+    // the hand and cube do, frame after frame, with two layers taking turns on one thread, and
+    // the returned rows must hold every row that differs from the layer.
     let scene = push();
     let cam = scene.camera.intrinsics();
     let shapes = scene_shapes(&scene.physics);
-    let mut checked = 0;
-    for (i, (cx, cy)) in [(0.0f32, 0.0f32), (0.03, -0.02), (-0.05, 0.04), (0.08, 0.08)].into_iter().enumerate() {
+    let n = cam.width * cam.height;
+    let starts = [(0.0f32, 0.0f32), (0.03, -0.02), (-0.05, 0.04), (0.08, 0.08), (0.30, 0.30)];
+    let poses_of = |i: usize, j: usize| {
+        let (cx, cy) = starts[(i + j) % starts.len()];
         let mut hand = scene.physics.hand.initial;
-        hand[0] += 0.01 * i as f32;
-        hand[2] = 0.01 + 0.02 * i as f32;
+        hand[0] += 0.01 * i as f32 - 0.02 * j as f32;
+        hand[2] = 0.01 + 0.02 * i as f32 + 0.03 * j as f32;
         hand[4] = 0.1 * i as f32;
         let ep = build_episode_world(&scene.physics, CubeStart { x: cx, y: cy, yaw: 0.2 * i as f32 }, hand);
         let mut poses = [Pose::IDENTITY; SHAPES_PER_EPISODE];
         write_poses(&ep, &mut poses);
-        let layer = vt_camera::StaticLayer::new(&cam, &shapes, &poses);
-        let n = cam.width * cam.height;
-        let (mut full, mut over) = (vec![0u8; n], vec![1u8; n]);
-        vt_camera::render_frame(&cam, &shapes, &poses, &mut full);
-        vt_camera::render_frame_over(&cam, &layer, &shapes, &poses, &mut over);
-        assert_eq!(full, over, "pose {i}: layered render differs");
-        assert!(full.iter().any(|&p| p != layer.image[0]), "pose {i}: the frame shows something");
-        checked += 1;
+        poses
+    };
+    let layers = [vt_camera::StaticLayer::new(&cam, &shapes, &poses_of(0, 0)), vt_camera::StaticLayer::new(&cam, &shapes, &poses_of(0, 0))];
+    assert_ne!(layers[0].id, layers[1].id);
+    // Two frames, one per layer, each carried from draw to draw with its rows.
+    let mut over = [vec![1u8; n], vec![7u8; n]];
+    let mut rows = [vt_camera::Rows::all(cam.height); 2];
+    let mut checked = 0;
+    for i in 0..starts.len() {
+        for j in 0..3 {
+            let poses = poses_of(i, j);
+            let mut full = vec![0u8; n];
+            vt_camera::render_frame(&cam, &shapes, &poses, &mut full);
+            for k in [0, 1, 1, 0] {
+                rows[k] = vt_camera::render_frame_over(&cam, &layers[k], &shapes, &poses, &mut over[k], rows[k]);
+                assert_eq!(full, over[k], "pose {i}.{j}, layer {k}: layered render differs");
+                let w = cam.width;
+                for r in (0..cam.height).filter(|r| !rows[k].range(cam.height).contains(r)) {
+                    assert_eq!(full[r * w..(r + 1) * w], layers[k].image[r * w..(r + 1) * w], "row {r} outside the returned rows");
+                }
+            }
+            assert!(full.iter().any(|&p| p != layers[0].image[0]), "pose {i}: the frame shows something");
+            checked += 1;
+        }
     }
-    assert_eq!(checked, 4);
+    assert_eq!(checked, 15);
 }

@@ -11,6 +11,7 @@
 pub mod raster;
 
 use std::cell::RefCell;
+use std::sync::atomic::{AtomicU64, Ordering};
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
@@ -19,7 +20,7 @@ use rayon::prelude::*;
 use serde::Deserialize;
 use vt_core::{BatchSize, PoseBatch, SceneShapes, SimSet, Slot};
 
-pub use raster::Intrinsics;
+pub use raster::{Intrinsics, Rows};
 
 /// The `[camera]` table of a scene file.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
@@ -160,6 +161,14 @@ pub struct FrameBatch {
     pub height: usize,
     /// `batch × width × height` gray levels.
     pub pixels: Vec<u8>,
+    /// Per slot, rows outside which the frame equals the [`StaticLayer`]'s image (the rows the
+    /// last draw touched; all rows before the first draw and when the camera has no layer). A
+    /// superset of the rows that differ from the layer, so a consumer may skip the others
+    /// (the PCA band projection, eq. 12's D_I) and get the same sums.
+    pub rows: Vec<Rows>,
+    /// The [`StaticLayer::id`] that [`Self::rows`] refer to (0: no layer; then a consumer must
+    /// read every row).
+    pub layer: u64,
 }
 
 impl FrameBatch {
@@ -171,6 +180,11 @@ impl FrameBatch {
     pub fn frame(&self, slot: usize) -> &[u8] {
         let n = self.frame_len();
         &self.pixels[slot * n..(slot + 1) * n]
+    }
+    /// The rows of `slot`'s frame that may differ from `layer` ([`Self::rows`]; all of them
+    /// when the rows refer to another layer or none).
+    pub fn rows_over(&self, slot: usize, layer: &StaticLayer) -> Rows {
+        if self.layer == layer.id { self.rows.get(slot).copied().unwrap_or(Rows::all(self.height)) } else { Rows::all(self.height) }
     }
 }
 
@@ -190,7 +204,13 @@ impl Plugin for CameraPlugin {
         let n = app.world().resource::<BatchSize>().0;
         let intrinsics = self.config.intrinsics();
         let frames =
-            FrameBatch { width: intrinsics.width, height: intrinsics.height, pixels: vec![0; n * intrinsics.width * intrinsics.height] };
+            FrameBatch {
+                width: intrinsics.width,
+                height: intrinsics.height,
+                pixels: vec![0; n * intrinsics.width * intrinsics.height],
+                rows: vec![Rows::all(intrinsics.height); n],
+                layer: 0,
+            };
         for k in 0..n {
             app.world_mut().spawn((Camera, Slot(k as u32)));
         }
@@ -221,7 +241,14 @@ pub struct StaticLayer {
     pub depth: Vec<f32>,
     /// Boxes drawn into the layer (the first ones of [`SceneShapes`]).
     pub fixed: usize,
+    /// Tells layers apart (one number per [`StaticLayer::new`]; a clone keeps it): a thread's
+    /// depth buffer that holds this layer's depth is restored row by row instead of copied.
+    /// The fields are not changed after `new`.
+    pub id: u64,
 }
+
+/// Source of [`StaticLayer::id`] (0 is never used: "no layer").
+static NEXT_LAYER: AtomicU64 = AtomicU64::new(1);
 
 impl StaticLayer {
     /// Renders `shapes[..fixed]` at `poses[..fixed]`.
@@ -231,40 +258,70 @@ impl StaticLayer {
         let fixed = shapes.fixed.min(shapes.shapes.len());
         raster::clear(cam, &mut image, &mut depth);
         raster::draw_boxes(cam, &shapes.shapes[..fixed], &poses[..fixed], &mut image, &mut depth);
-        StaticLayer { image, depth, fixed }
+        StaticLayer { image, depth, fixed, id: NEXT_LAYER.fetch_add(1, Ordering::Relaxed) }
     }
 }
 
+/// A rayon thread's depth buffer, grown once, and the [`StaticLayer::id`] whose depth it holds
+/// between draws (0: anything).
+struct Depth {
+    buf: Vec<f32>,
+    layer: u64,
+}
+
 thread_local! {
-    /// One depth buffer per rayon thread, grown once.
-    static DEPTH: RefCell<Vec<f32>> = const { RefCell::new(Vec::new()) };
+    /// One depth buffer per rayon thread.
+    static DEPTH: RefCell<Depth> = const { RefCell::new(Depth { buf: Vec::new(), layer: 0 }) };
 }
 
-/// Renders one episode's boxes into `image`, using this thread's depth buffer.
-pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Pose], image: &mut [u8]) {
+/// Renders one episode's boxes into `image`, using this thread's depth buffer. Returns the rows
+/// it drew (the whole image: it clears everything).
+pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Pose], image: &mut [u8]) -> Rows {
     DEPTH.with(|d| {
-        let mut depth = d.borrow_mut();
+        let d = &mut *d.borrow_mut();
         let n = cam.width * cam.height;
-        if depth.len() != n {
-            depth.resize(n, f32::INFINITY);
+        if d.buf.len() != n {
+            d.buf.resize(n, f32::INFINITY);
         }
-        raster::clear(cam, image, &mut depth);
-        raster::draw_boxes(cam, &shapes.shapes, poses, image, &mut depth);
-    });
+        d.layer = 0;
+        raster::clear(cam, image, &mut d.buf);
+        raster::draw_boxes(cam, &shapes.shapes, poses, image, &mut d.buf);
+        Rows::all(cam.height)
+    })
 }
 
-/// Renders one episode's view over the [`StaticLayer`]: copies it, then draws the moving boxes.
-pub fn render_frame_over(cam: &Intrinsics, layer: &StaticLayer, shapes: &SceneShapes, poses: &[vt_core::Pose], image: &mut [u8]) {
+/// Renders one episode's view over the [`StaticLayer`]: `image` must equal the layer outside
+/// rows `prev` (what this function returned for it last time; [`Rows::all`] for an image of
+/// unknown content). Restores those rows from the layer, draws the moving boxes, and returns the
+/// rows they touched. The pixels are those of copying the whole layer and drawing (tested): a
+/// frame typically touches a third of the rows, and the depth buffer (4 bytes a pixel) was the
+/// larger copy.
+pub fn render_frame_over(
+    cam: &Intrinsics,
+    layer: &StaticLayer,
+    shapes: &SceneShapes,
+    poses: &[vt_core::Pose],
+    image: &mut [u8],
+    prev: Rows,
+) -> Rows {
+    let w = cam.width;
     DEPTH.with(|d| {
-        let mut depth = d.borrow_mut();
-        if depth.len() != layer.depth.len() {
-            depth.resize(layer.depth.len(), f32::INFINITY);
+        let d = &mut *d.borrow_mut();
+        if d.buf.len() != layer.depth.len() || d.layer != layer.id {
+            d.buf.resize(layer.depth.len(), f32::INFINITY);
+            d.buf.copy_from_slice(&layer.depth);
         }
-        image.copy_from_slice(&layer.image);
-        depth.copy_from_slice(&layer.depth);
+        // Marked "anything" while drawing, so a draw that does not return leaves no false claim.
+        d.layer = 0;
+        let r = prev.range(cam.height);
+        image[r.start * w..r.end * w].copy_from_slice(&layer.image[r.start * w..r.end * w]);
         let f = layer.fixed;
-        raster::draw_boxes(cam, &shapes.shapes[f..], &poses[f..], image, &mut depth);
-    });
+        let drawn = raster::draw_boxes(cam, &shapes.shapes[f..], &poses[f..], image, &mut d.buf);
+        let r = drawn.range(cam.height);
+        d.buf[r.start * w..r.end * w].copy_from_slice(&layer.depth[r.start * w..r.end * w]);
+        d.layer = layer.id;
+        drawn
+    })
 }
 
 /// Rasterizes every episode's view. Reads [`PoseBatch`] and [`SceneShapes`]; writes
@@ -280,14 +337,16 @@ pub fn render_views(
     let t0 = std::time::Instant::now();
     let cam = model.intrinsics;
     let n = frames.frame_len();
-    match layer {
-        Some(layer) => frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
-            render_frame_over(&cam, &layer, &shapes, poses.row(slot), image);
-        }),
-        None => frames.pixels.par_chunks_mut(n).enumerate().for_each(|(slot, image)| {
-            render_frame(&cam, &shapes, poses.row(slot), image);
-        }),
-    }
+    let frames = &mut *frames;
+    let id = layer.as_deref().map_or(0, |l| l.id);
+    let known = frames.layer == id;
+    frames.pixels.par_chunks_mut(n).zip(frames.rows.par_iter_mut()).enumerate().for_each(|(slot, (image, rows))| {
+        *rows = match layer.as_deref() {
+            Some(layer) => render_frame_over(&cam, layer, &shapes, poses.row(slot), image, if known { *rows } else { Rows::all(cam.height) }),
+            None => render_frame(&cam, &shapes, poses.row(slot), image),
+        };
+    });
+    frames.layer = id;
     if let Some(mut c) = clock {
         c.render += t0.elapsed().as_secs_f64();
     }
@@ -319,11 +378,22 @@ pub fn render_slots(world: &mut World, slots: &[bool]) {
         let poses = world.resource::<PoseBatch>();
         let layer = world.get_resource::<StaticLayer>();
         let n = frames.frame_len();
-        frames.pixels.par_chunks_mut(n).enumerate().filter(|(slot, _)| slots.get(*slot).copied().unwrap_or(false)).for_each(
-            |(slot, image)| match layer {
-                Some(layer) => render_frame_over(&cam, layer, shapes, poses.row(slot), image),
+        let frames = &mut *frames;
+        // Rows that refer to another layer say nothing about this one: "every row" holds for
+        // any layer, so the slots that are not redrawn keep a true claim.
+        let id = layer.map_or(0, |l| l.id);
+        if frames.layer != id {
+            frames.rows.fill(Rows::all(frames.height));
+            frames.layer = id;
+        }
+        frames.pixels.par_chunks_mut(n).zip(frames.rows.par_iter_mut()).enumerate().for_each(|(slot, (image, rows))| {
+            if !slots.get(slot).copied().unwrap_or(false) {
+                return;
+            }
+            *rows = match layer {
+                Some(layer) => render_frame_over(&cam, layer, shapes, poses.row(slot), image, *rows),
                 None => render_frame(&cam, shapes, poses.row(slot), image),
-            },
-        );
+            }
+        });
     });
 }

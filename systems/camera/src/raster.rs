@@ -35,6 +35,47 @@ pub struct Intrinsics {
     pub background: u8,
 }
 
+/// A range of image rows `[start, end)`: where a draw touched the image. Empty when
+/// `start >= end` ([`Rows::EMPTY`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+pub struct Rows {
+    /// First row.
+    pub start: usize,
+    /// One past the last row.
+    pub end: usize,
+}
+
+impl Rows {
+    /// No row.
+    pub const EMPTY: Rows = Rows { start: usize::MAX, end: 0 };
+
+    /// Rows `0..height`.
+    pub fn all(height: usize) -> Rows {
+        Rows { start: 0, end: height }
+    }
+
+    /// Whether no row is in the range.
+    pub fn is_empty(self) -> bool {
+        self.start >= self.end
+    }
+
+    /// The smallest range holding both.
+    pub fn union(self, o: Rows) -> Rows {
+        if self.is_empty() {
+            o
+        } else if o.is_empty() {
+            self
+        } else {
+            Rows { start: self.start.min(o.start), end: self.end.max(o.end) }
+        }
+    }
+
+    /// The rows as a `Range` (empty as `0..0`), clipped to `height`.
+    pub fn range(self, height: usize) -> std::ops::Range<usize> {
+        if self.is_empty() { 0..0 } else { self.start.min(height)..self.end.min(height) }
+    }
+}
+
 /// Unit box corner signs and the 6 faces as corner quads (counter-clockwise seen from outside).
 const CORNERS: [[f32; 3]; 8] = [
     [-1.0, -1.0, -1.0],
@@ -63,10 +104,13 @@ pub fn clear(cam: &Intrinsics, image: &mut [u8], depth: &mut [f32]) {
 
 /// Draws the boxes `shapes[i]` at `poses[i]` into `image` (8-bit gray, row-major, top row
 /// first) with z-buffer `depth`. Both buffers are `width × height` and owned by the caller.
-pub fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) {
+/// Returns the rows it wrote to (every row where a triangle covered a pixel, whether or not the
+/// depth test let it through): outside them both buffers are as they were.
+pub fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) -> Rows {
     assert_eq!(shapes.len(), poses.len(), "one pose per shape");
     assert_eq!(image.len(), cam.width * cam.height, "image size");
     assert_eq!(depth.len(), cam.width * cam.height, "depth size");
+    let mut rows = Rows::EMPTY;
     for (shape, pose) in shapes.iter().zip(poses) {
         if !pose.is_finite() {
             continue;
@@ -86,21 +130,22 @@ pub fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: 
             let shade = shape.albedo * (cam.ambient + (1.0 - cam.ambient) * lambert);
             let gray = (shade.clamp(0.0, 1.0) * 255.0).round() as u8;
             let q = [clip[quad[0]], clip[quad[1]], clip[quad[2]], clip[quad[3]]];
-            draw_clip_triangle(cam, [q[0], q[1], q[2]], gray, image, depth);
-            draw_clip_triangle(cam, [q[0], q[2], q[3]], gray, image, depth);
+            draw_clip_triangle(cam, [q[0], q[1], q[2]], gray, image, depth, &mut rows);
+            draw_clip_triangle(cam, [q[0], q[2], q[3]], gray, image, depth, &mut rows);
         }
     }
+    rows
 }
 
 /// Smallest clip-space w a drawn vertex may have (the near plane in clip space).
 const W_NEAR: f32 = 1e-3;
 
 /// Clips a clip-space triangle against w ≥ near (z ≥ −w in GL terms) and fills the result.
-fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8], depth: &mut [f32]) {
+fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8], depth: &mut [f32], rows: &mut Rows) {
     let inside = |p: Vec4| p.z >= -p.w && p.w > W_NEAR;
     let n_in = v.iter().filter(|p| inside(**p)).count();
     if n_in == 3 {
-        fill_shaded(cam, [to_screen(cam, v[0]), to_screen(cam, v[1]), to_screen(cam, v[2])], gray, image, depth);
+        fill_shaded(cam, [to_screen(cam, v[0]), to_screen(cam, v[1]), to_screen(cam, v[2])], gray, image, depth, rows);
         return;
     }
     if n_in == 0 {
@@ -126,17 +171,21 @@ fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8]
     for k in 1..n.saturating_sub(1) {
         let tri = [poly[0], poly[k], poly[k + 1]];
         if tri.iter().all(|p| p.w > W_NEAR) {
-            fill_shaded(cam, [to_screen(cam, tri[0]), to_screen(cam, tri[1]), to_screen(cam, tri[2])], gray, image, depth);
+            fill_shaded(cam, [to_screen(cam, tri[0]), to_screen(cam, tri[1]), to_screen(cam, tri[2])], gray, image, depth, rows);
         }
     }
 }
 
-/// Fills a screen-space triangle with one gray level, depth-tested.
-fn fill_shaded(cam: &Intrinsics, s: [Vec3; 3], gray: u8, image: &mut [u8], depth: &mut [f32]) {
+/// Fills a screen-space triangle with one gray level, depth-tested, adding its rows to `rows`.
+fn fill_shaded(cam: &Intrinsics, s: [Vec3; 3], gray: u8, image: &mut [u8], depth: &mut [f32], rows: &mut Rows) {
     let w = cam.width;
+    let (mut r0, mut r1) = (usize::MAX, 0);
     fill_triangle(s, w, cam.height, |row, x0, x1, z0, dzdx| {
+        r0 = r0.min(row);
+        r1 = row + 1;
         shade_span(&mut image[row * w..(row + 1) * w], &mut depth[row * w..(row + 1) * w], x0, x1, z0, dzdx, gray)
     });
+    *rows = rows.union(Rows { start: r0, end: r1 });
 }
 
 /// Clip space → screen space: x right and y down in pixels, z = z_ndc.
@@ -167,6 +216,20 @@ fn edge_x(a: Vec3, b: Vec3, yc: f32) -> f32 {
     a.x + (yc - a.y) * ((b.x - a.x) / (b.y - a.y))
 }
 
+/// `x.ceil()` for the pixel bounds above, without a libm call: the baseline x86-64 target has no
+/// SSE4.1 `roundss`, so `f32::ceil` was a call per span end (2.8 % of an evaluation's samples,
+/// 2026-12-21). The same value as `f32::ceil` for every finite x, up to the sign of a zero
+/// (−0.0 for x in (−1, 0)), which the callers' clamp to ≥ 0 and `as usize` erase; NaN gives 0
+/// and ±∞ itself, which the callers also map as they did (tested).
+#[inline]
+fn ceil(x: f32) -> f32 {
+    if x.abs() >= 8_388_608.0 || x.is_nan() {
+        return if x.is_nan() { 0.0 } else { x }; // |x| ≥ 2²³ is an integer already
+    }
+    let t = x as i32 as f32;
+    if t < x { t + 1.0 } else { t }
+}
+
 /// Scan-converts a screen-space triangle (x, y in pixels, z depth) and calls
 /// `span(row, x0, x1, z_at_x0, dz_dx)` for every non-empty row span, clipped to the image.
 /// Exposed so coverage can be tested without shading (see the shared-edge test).
@@ -184,18 +247,40 @@ pub fn fill_triangle(v: [Vec3; 3], width: usize, height: usize, mut span: impl F
     // Depth plane z = v0.z + dzdx (x − v0.x) + dzdy (y − v0.y).
     let dzdx = ((v1.z - v0.z) * (v2.y - v0.y) - (v2.z - v0.z) * (v1.y - v0.y)) / area;
     let dzdy = ((v2.z - v0.z) * (v1.x - v0.x) - (v1.z - v0.z) * (v2.x - v0.x)) / area;
-    let y_start = ((v0.y - 0.5).ceil().max(0.0)) as usize;
-    let y_end = ((v2.y - 0.5).ceil().min(height as f32)).max(0.0) as usize;
+    let y_start = (ceil(v0.y - 0.5).max(0.0)) as usize;
+    let y_end = (ceil(v2.y - 0.5).min(height as f32)).max(0.0) as usize;
     for row in y_start..y_end {
         let yc = row as f32 + 0.5;
         let xa = edge_x(v0, v2, yc);
         let xb = if yc < v1.y { edge_x(v0, v1, yc) } else { edge_x(v1, v2, yc) };
         let (xl, xr) = if xa <= xb { (xa, xb) } else { (xb, xa) };
-        let x0 = (xl - 0.5).ceil().clamp(0.0, width as f32) as usize;
-        let x1 = (xr - 0.5).ceil().clamp(0.0, width as f32) as usize;
+        let x0 = ceil(xl - 0.5).clamp(0.0, width as f32) as usize;
+        let x1 = ceil(xr - 0.5).clamp(0.0, width as f32) as usize;
         if x0 < x1 {
             let z0 = v0.z + dzdx * (x0 as f32 + 0.5 - v0.x) + dzdy * (yc - v0.y);
             span(row, x0, x1, z0, dzdx);
         }
+    }
+}
+
+#[cfg(test)]
+mod tests {
+    use super::ceil;
+
+    /// The pixel bounds use [`ceil`] as `f32::ceil` followed by the callers' clamp and cast.
+    #[test]
+    fn ceil_gives_the_pixel_bounds_of_f32_ceil() {
+        let bound = |c: f32| c.clamp(0.0, 4096.0) as usize;
+        let mut x = -3000.0f32;
+        while x < 3000.0 {
+            assert_eq!(bound(ceil(x)), bound(x.ceil()), "{x}");
+            assert_eq!(ceil(x), x.ceil(), "{x}");
+            x = if x.abs() < 1.0 { x + 1.0e-3 } else { x * (1.0 + 1e-4f32.copysign(x)) + 1.0e-2 };
+        }
+        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 1.0e-30, -1.0e-30, 8_388_607.5, 8_388_608.0, 1e20, -1e20, f32::INFINITY, f32::NEG_INFINITY] {
+            assert_eq!(bound(ceil(x)), bound(x.ceil()), "{x}");
+            assert!(ceil(x) == x.ceil(), "{x}");
+        }
+        assert_eq!(bound(ceil(f32::NAN)), bound(f32::NAN.ceil()));
     }
 }

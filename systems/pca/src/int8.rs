@@ -49,6 +49,8 @@
 //! full projection runs. A background remembers the [`QuantBasis::fingerprint`] of the basis it
 //! was summed with, and one from another basis is ignored (full projection), never misused.
 
+use vt_camera::Rows;
+
 /// Pixel quads per tile: 256 quads × 7 blocks × 64 B = 115 KB of basis stays in L2 while every
 /// row block of the chunk passes over it.
 const TILE_QUADS: usize = 256;
@@ -128,18 +130,34 @@ impl QuantBasis {
     /// using `acc` (`b × lanes()`) as scratch. With `split` the frames are cut into one
     /// contiguous chunk per rayon thread. Bit-identical for any batch, split or CPU.
     pub fn project(&self, frames: &[u8], b: usize, scores: &mut [f32], acc: &mut [i32], split: bool) {
-        self.project_over(None, frames, b, scores, acc, split);
+        self.project_over(None, None, frames, b, scores, acc, split);
     }
 
     /// [`Self::project`] with the rows that equal `background` taken from its prefix sums (module
     /// docs): the same bits, at a cost proportional to the rows that differ. A background of
     /// another basis (see [`Self::fingerprint`]) or `None` gives the full projection.
-    pub fn project_over(&self, background: Option<&Background>, frames: &[u8], b: usize, scores: &mut [f32], acc: &mut [i32], split: bool) {
+    ///
+    /// `rows`, when given with a background (one entry per frame), are rows outside which each
+    /// frame equals the background (the renderer knows them: `vt_camera::FrameBatch::rows`);
+    /// any superset of a frame's [`Background::band`] gives the same sums, so the rows are not
+    /// searched for. Empty rows: the frame is the background.
+    #[allow(clippy::too_many_arguments, reason = "the buffers are the caller's, as every kernel here")]
+    pub fn project_over(
+        &self,
+        background: Option<&Background>,
+        rows: Option<&[Rows]>,
+        frames: &[u8],
+        b: usize,
+        scores: &mut [f32],
+        acc: &mut [i32],
+        split: bool,
+    ) {
         let (p, k, lanes) = (self.n_pixel, self.n_pc, self.lanes());
         assert_eq!(frames.len(), b * p, "frames buffer");
         assert_eq!(scores.len(), b * k, "scores buffer");
         assert!(acc.len() >= b * lanes, "accumulator scratch");
         let bg = background.filter(|g| g.fingerprint == self.fingerprint && g.width * g.height == p && g.lanes == lanes);
+        let rows = rows.filter(|r| r.len() == b);
         let acc = &mut acc[..b * lanes];
         let kern = kernel();
         let threads = rayon::current_num_threads();
@@ -149,13 +167,14 @@ impl QuantBasis {
             acc.par_chunks_mut(per * lanes)
                 .zip(frames.par_chunks(per * p))
                 .zip(scores.par_chunks_mut(per * k))
-                .for_each(|((a, f), s)| self.project_chunk(kern, bg, f, s, a));
+                .enumerate()
+                .for_each(|(c, ((a, f), s))| self.project_chunk(kern, bg, rows.map(|r| &r[c * per..(c * per + f.len() / p)]), f, s, a));
         } else {
-            self.project_chunk(kern, bg, frames, scores, acc);
+            self.project_chunk(kern, bg, rows, frames, scores, acc);
         }
     }
 
-    fn project_chunk(&self, kern: Kernel, bg: Option<&Background>, frames: &[u8], scores: &mut [f32], acc: &mut [i32]) {
+    fn project_chunk(&self, kern: Kernel, bg: Option<&Background>, hint: Option<&[Rows]>, frames: &[u8], scores: &mut [f32], acc: &mut [i32]) {
         let (p, k, lanes) = (self.n_pixel, self.n_pc, self.lanes());
         let rows = frames.len() / p;
         let full = p / 4;
@@ -172,7 +191,13 @@ impl QuantBasis {
                     let h = bg.height;
                     let mut rows_of = [(h, h); BAND_BLOCK];
                     for (t, band) in rows_of.iter_mut().enumerate().take(m) {
-                        *band = bg.band(&f[t * p..(t + 1) * p]);
+                        *band = match hint {
+                            Some(hint) => match hint[r + t].range(h) {
+                                x if x.is_empty() => (h, h),
+                                x => (x.start, x.end),
+                            },
+                            None => bg.band(&f[t * p..(t + 1) * p]),
+                        };
                     }
                     if grouped(kern) {
                         // The kernel runs ROWS frames over the same quads: each takes the union
@@ -805,7 +830,7 @@ mod tests {
     fn project_on(qb: &QuantBasis, kern: Kernel, bg: Option<&Background>, frames: &[u8], n: usize) -> Vec<f32> {
         let mut s = vec![0f32; n * qb.n_pc];
         let mut acc = vec![0i32; n * qb.lanes()];
-        qb.project_chunk(kern, bg, frames, &mut s, &mut acc);
+        qb.project_chunk(kern, bg, None, frames, &mut s, &mut acc);
         s
     }
 
@@ -837,8 +862,21 @@ mod tests {
             for split in [false, true] {
                 for b in [1, 7, 8, 33, n] {
                     let mut got = vec![0f32; b * k];
-                    qb.project_over(Some(&bg), &frames[..b * p], b, &mut got, &mut acc, split);
+                    qb.project_over(Some(&bg), None, &frames[..b * p], b, &mut got, &mut acc, split);
                     assert_eq!(got, want[..b * k], "{w}×{h} k={k} batch {b} split={split}");
+                    // Rows from the renderer: any superset of each band (here: the band grown
+                    // by up to 3 rows each way, or every row) gives the same bits.
+                    let hint: Vec<Rows> = want_bands[..b]
+                        .iter()
+                        .enumerate()
+                        .map(|(t, &(r0, r1))| match t % 3 {
+                            0 => Rows::all(h),
+                            _ if r0 >= r1 => Rows::EMPTY,
+                            g => Rows { start: r0.saturating_sub(g), end: (r1 + 3 - g).min(h) },
+                        })
+                        .collect();
+                    qb.project_over(Some(&bg), Some(&hint), &frames[..b * p], b, &mut got, &mut acc, split);
+                    assert_eq!(got, want[..b * k], "{w}×{h} k={k} batch {b} split={split}, renderer's rows");
                 }
             }
         }
@@ -891,7 +929,7 @@ mod tests {
         project_portable(&qb, &frames, &mut want);
         let mut got = vec![0f32; 9 * k];
         let mut acc = vec![0i32; 9 * qb.lanes()];
-        qb.project_over(Some(&foreign), &frames, 9, &mut got, &mut acc, false);
+        qb.project_over(Some(&foreign), None, &frames, 9, &mut got, &mut acc, false);
         assert_eq!(got, want);
         // Rows that do not start on whole quads: no background.
         assert!(Background::new(&qb, &bg_img, 2).is_none());

@@ -32,7 +32,7 @@ use bevy_ecs::prelude::*;
 use faer::linalg::matmul::matmul;
 use faer::{Accum, MatMut, MatRef, Par, Side};
 use rayon::prelude::*;
-use vt_camera::{FrameBatch, StaticLayer};
+use vt_camera::{FrameBatch, Rows, StaticLayer};
 use vt_core::{BatchSize, SimSet};
 
 pub mod int8;
@@ -334,8 +334,15 @@ impl PcaModel {
     /// point every caller uses, so demonstrations, training and runs see the same scores (with
     /// or without a background in `scratch`, the same bits).
     pub fn project_frames_u8(&self, frames: &[u8], b: usize, scores: &mut [f32], scratch: &mut Scratch, split: bool) {
+        self.project_frames_over(frames, None, b, scores, scratch, split);
+    }
+
+    /// [`Self::project_frames_u8`] with, per frame, the rows outside which it equals the
+    /// background in `scratch` (`vt_camera::FrameBatch::rows`; any superset of the rows that
+    /// differ): the int8 path then does not search for them. The same bits either way.
+    pub fn project_frames_over(&self, frames: &[u8], rows: Option<&[Rows]>, b: usize, scores: &mut [f32], scratch: &mut Scratch, split: bool) {
         match &self.int8 {
-            Some(q) => q.project_over(scratch.background.as_ref(), frames, b, scores, &mut scratch.acc, split),
+            Some(q) => q.project_over(scratch.background.as_ref(), rows, frames, b, scores, &mut scratch.acc, split),
             None => {
                 let px = &mut scratch.pixels[..b * self.n_pixel];
                 if split {
@@ -598,7 +605,9 @@ pub fn project_frames(
     let b = frames.pixels.len() / model.n_pixel;
     let batch = &mut *batch;
     model.use_background(&mut batch.scratch, layer.as_deref().map(|l| l.image.as_slice()), frames.width);
-    model.project_frames_u8(&frames.pixels, b, &mut batch.scores, &mut batch.scratch, rayon::current_num_threads() >= 2);
+    // The renderer's rows refer to the layer the background was built from (checked by id).
+    let rows = layer.as_deref().filter(|l| frames.layer == l.id && frames.rows.len() == b).map(|_| frames.rows.as_slice());
+    model.project_frames_over(&frames.pixels, rows, b, &mut batch.scores, &mut batch.scratch, rayon::current_num_threads() >= 2);
     if let Some(mut c) = clock {
         c.project += t0.elapsed().as_secs_f64();
     }
