@@ -287,16 +287,29 @@ pub fn compute_rewards(
     waypoint: Option<Res<Waypoint>>,
     masked: Option<Res<masked::HandMaskedGoal>>,
     frames: Res<FrameBatch>,
+    layer: Option<Res<vt_camera::StaticLayer>>,
     mut dists: ResMut<ImageDistances>,
     hands: Query<(&HandState, &PhysicsHealth), With<Hand>>,
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Episode, &mut Agent, &mut LastReward)>,
     mut masked_hits: Local<Vec<(Option<[f32; N_DOF]>, bool)>>,
+    mut goal_rows: Local<Vec<u64>>,
 ) {
     let n = frames.frame_len();
     let b = frames.pixels.len() / n;
     dists.0.resize(b, 0.0);
     let goal = &model.goal_image;
-    dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal));
+    match layer.as_deref().filter(|l| l.id == frames.layer && l.image.len() == goal.len() && frames.rows.len() == b) {
+        // Eq. 12 over each frame's drawn rows, the goal's distance from the layer elsewhere
+        // (one pass over I_G per tick): the same integer sums.
+        Some(layer) => {
+            reward::row_prefix(&layer.image, goal, frames.width, &mut goal_rows);
+            let prefix = goal_rows.as_slice();
+            dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).zip(frames.rows.par_iter()).for_each(|((d, img), rows)| {
+                *d = reward::image_distance_over(img, goal, rows.range(frames.height), prefix)
+            });
+        }
+        None => dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal)),
+    }
     // The hand-masked check's per-slot verdicts, in parallel like D_I (the hand's DOFs per slot
     // gathered first; a slot without a running agent is not checked).
     let hits = &mut *masked_hits;

@@ -10,6 +10,33 @@ pub fn image_distance(a: &[u8], goal: &[u8]) -> f32 {
     (sad(a, goal) as f64 / (255.0 * a.len() as f64)) as f32
 }
 
+/// Running totals of the goal image's distance from the camera's static layer, row by row:
+/// `prefix[r]` = Σ over rows < r of Σ_j |layer_j − goal_j| (`height + 1` entries, `width`
+/// pixels a row). With them, [`image_distance_over`] needs only a frame's drawn rows.
+pub fn row_prefix(layer: &[u8], goal: &[u8], width: usize, prefix: &mut Vec<u64>) {
+    assert_eq!(layer.len(), goal.len(), "image sizes");
+    prefix.clear();
+    prefix.push(0);
+    let mut total = 0;
+    for (l, g) in layer.chunks(width).zip(goal.chunks(width)) {
+        total += sad(l, g);
+        prefix.push(total);
+    }
+}
+
+/// Eq. (12)'s D_I(a, goal) for a frame `a` that equals the static layer outside `rows` (the
+/// renderer's `vt_camera::FrameBatch::rows`): those rows are compared, the others come from
+/// `prefix` ([`row_prefix`] of the same layer and goal). The same integer sum as
+/// [`image_distance`], so the same bits (tested).
+pub fn image_distance_over(a: &[u8], goal: &[u8], rows: std::ops::Range<usize>, prefix: &[u64]) -> f32 {
+    assert_eq!(a.len(), goal.len(), "image sizes");
+    let h = prefix.len() - 1;
+    let w = a.len() / h;
+    let (r0, r1) = if rows.is_empty() { (h, h) } else { (rows.start.min(h), rows.end.min(h)) };
+    let total = prefix[r0] + (prefix[h] - prefix[r1]) + sad(&a[r0 * w..r1 * w], &goal[r0 * w..r1 * w]);
+    (total as f64 / (255.0 * a.len() as f64)) as f32
+}
+
 /// Σ_j |a_j − b_j| over two equal-length 8-bit slices, exactly. Written so that the compiler
 /// vectorises it on the baseline x86-64 target (SSE2): |a − b| as u8 (max − min), summed in
 /// 32 u16 lanes for at most 256 blocks of 32 (256 × 255 < 2¹⁶), then widened. The previous
@@ -59,6 +86,31 @@ mod tests {
         assert!((hand_distance([1.0, 2.0, 2.0], [0.0, 0.0, 0.0]) - 3.0).abs() < 1e-6);
         // Eq. 14: −1.0·0.5 − 0.1·3 = −0.8.
         assert!((reward(1.0, 0.1, 0.5, 3.0) - -0.8).abs() < 1e-6);
+    }
+
+    #[test]
+    fn distance_over_the_drawn_rows_is_the_full_distance() {
+        let (w, h) = (16usize, 12usize);
+        let mut s = 9u32;
+        let mut next = || {
+            s = s.wrapping_mul(1_664_525).wrapping_add(1_013_904_223);
+            (s >> 24) as u8
+        };
+        let layer: Vec<u8> = (0..w * h).map(|_| next()).collect();
+        let goal: Vec<u8> = (0..w * h).map(|_| next()).collect();
+        let mut prefix = Vec::new();
+        row_prefix(&layer, &goal, w, &mut prefix);
+        assert_eq!(prefix.len(), h + 1);
+        for (r0, r1) in [(0, h), (3, 7), (0, 1), (11, 12), (5, 5), (usize::MAX, 0)] {
+            // The frame: the layer, with other pixels inside the drawn rows.
+            let mut a = layer.clone();
+            if r0 < r1 {
+                for p in &mut a[r0 * w..r1 * w] {
+                    *p = next();
+                }
+            }
+            assert_eq!(image_distance_over(&a, &goal, r0..r1, &prefix).to_bits(), image_distance(&a, &goal).to_bits(), "rows {r0}..{r1}");
+        }
     }
 
     #[test]
