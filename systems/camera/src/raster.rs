@@ -208,12 +208,28 @@ fn shade_span(image_row: &mut [u8], depth_row: &mut [f32], x0: usize, x1: usize,
     }
 }
 
-/// x where the edge a–b crosses the horizontal line y = `yc`, with the endpoints taken in a
-/// canonical order so that every triangle sharing the edge gets the same bits.
-#[inline]
-fn edge_x(a: Vec3, b: Vec3, yc: f32) -> f32 {
-    let (a, b) = if (a.y, a.x) <= (b.y, b.x) { (a, b) } else { (b, a) };
-    a.x + (yc - a.y) * ((b.x - a.x) / (b.y - a.y))
+/// An edge a–b with its endpoints in a canonical order (sorted by y, then x), so that every
+/// triangle sharing the edge computes the same crossings, bit for bit.
+#[derive(Clone, Copy)]
+struct Edge {
+    ax: f32,
+    ay: f32,
+    slope: f32,
+}
+
+impl Edge {
+    #[inline]
+    fn new(a: Vec3, b: Vec3) -> Edge {
+        let (a, b) = if (a.y, a.x) <= (b.y, b.x) { (a, b) } else { (b, a) };
+        Edge { ax: a.x, ay: a.y, slope: (b.x - a.x) / (b.y - a.y) }
+    }
+
+    /// x where the edge crosses the horizontal line y = `yc` (the slope taken once per
+    /// triangle, not per row: the same expression, so the same bits).
+    #[inline]
+    fn x_at(self, yc: f32) -> f32 {
+        self.ax + (yc - self.ay) * self.slope
+    }
 }
 
 /// `x.ceil()` for the pixel bounds above, without a libm call: the baseline x86-64 target has no
@@ -249,10 +265,11 @@ pub fn fill_triangle(v: [Vec3; 3], width: usize, height: usize, mut span: impl F
     let dzdy = ((v2.z - v0.z) * (v1.x - v0.x) - (v1.z - v0.z) * (v2.x - v0.x)) / area;
     let y_start = (ceil(v0.y - 0.5).max(0.0)) as usize;
     let y_end = (ceil(v2.y - 0.5).min(height as f32)).max(0.0) as usize;
+    let (e02, e01, e12) = (Edge::new(v0, v2), Edge::new(v0, v1), Edge::new(v1, v2));
     for row in y_start..y_end {
         let yc = row as f32 + 0.5;
-        let xa = edge_x(v0, v2, yc);
-        let xb = if yc < v1.y { edge_x(v0, v1, yc) } else { edge_x(v1, v2, yc) };
+        let xa = e02.x_at(yc);
+        let xb = if yc < v1.y { e01.x_at(yc) } else { e12.x_at(yc) };
         let (xl, xr) = if xa <= xb { (xa, xb) } else { (xb, xa) };
         let x0 = ceil(xl - 0.5).clamp(0.0, width as f32) as usize;
         let x1 = ceil(xr - 0.5).clamp(0.0, width as f32) as usize;
