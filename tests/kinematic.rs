@@ -364,6 +364,8 @@ fn reruns_are_bit_identical_with_one_and_two_threads() {
 #[test]
 fn bad_hand_model_settings_name_the_file_and_key() {
     let text = std::fs::read_to_string("scenes/push.toml").unwrap();
+    // Without the scene's own `model` line, so that each case adds one.
+    let text: String = text.lines().filter(|l| !l.trim_start().starts_with("model =")).map(|l| format!("{l}\n")).collect();
     let bad = text.replace("[hand]\n", "[hand]\nmodel = \"rigid\"\n");
     let e = Scene::parse(Path::new("bad.toml"), &bad).expect_err("unknown model");
     let msg = e.to_string();

@@ -1,13 +1,24 @@
-//! Physics behaviour of the bundled scenes: PD control, a resting cube, pushing and grasping
-//! (issue: the virtual environment). All use the kernel functions directly, no ECS.
+//! Physics behaviour of the bundled scenes with the multibody hand (`[hand] model =
+//! "multibody"`, whatever the scene selects; tests/kinematic.rs runs the same checks on the
+//! kinematic hand): PD control, a resting cube, pushing and grasping (issue: the virtual
+//! environment). All use the kernel functions directly, no ECS.
 
 use viewteach::scene::Scene;
 use vt_core::{Dof, N_DOF};
 use vt_physics::world::{build_episode_world, cube_pose, read_hand_dofs, set_hand_targets, step_episode};
 use vt_physics::{CubeStart, EpisodeWorld, PhysicsConfig};
 
+/// The bundled scene `name` with the multibody hand.
 fn scene(name: &str) -> Scene {
-    Scene::load(format!("scenes/{name}.toml")).expect("bundled scene loads")
+    let path = format!("scenes/{name}.toml");
+    let text = std::fs::read_to_string(&path).expect("bundled scene reads");
+    let text = match text.lines().find(|l| l.trim_start().starts_with("model =")) {
+        Some(line) => text.replacen(line, "model = \"multibody\"", 1),
+        None => text,
+    };
+    let s = Scene::parse(std::path::Path::new(&path), &text).expect("bundled scene parses");
+    assert_eq!(s.physics.hand.model, vt_physics::HandModel::Multibody);
+    s
 }
 
 fn start(cfg: &PhysicsConfig) -> CubeStart {
@@ -213,7 +224,7 @@ fn closing_the_fingers_and_raising_lifts_holds_and_releases_the_cube() {
 fn soak_of_random_actions_has_no_nan_no_explosion_and_no_tunnelling() {
     // The CI-sized soak (the 10,000-episode one is `viewteach soak`; see the README).
     for name in ["push", "pick_place"] {
-        let scene = viewteach::scene::Scene::load(format!("scenes/{name}.toml")).unwrap();
+        let scene = scene(name);
         let r = viewteach::soak::soak(&scene, 256, 60, 3, 128, |_| {});
         println!("{name}: {r:?}");
         assert_eq!(r.episodes, 256);
