@@ -181,11 +181,6 @@ impl FrameBatch {
         let n = self.frame_len();
         &self.pixels[slot * n..(slot + 1) * n]
     }
-    /// The rows of `slot`'s frame that may differ from `layer` ([`Self::rows`]; all of them
-    /// when the rows refer to another layer or none).
-    pub fn rows_over(&self, slot: usize, layer: &StaticLayer) -> Rows {
-        if self.layer == layer.id { self.rows.get(slot).copied().unwrap_or(Rows::all(self.height)) } else { Rows::all(self.height) }
-    }
 }
 
 /// Marker of a camera entity (one per episode, with its [`Slot`]).
@@ -294,8 +289,8 @@ pub fn render_frame(cam: &Intrinsics, shapes: &SceneShapes, poses: &[vt_core::Po
 /// rows `prev` (what this function returned for it last time; [`Rows::all`] for an image of
 /// unknown content). Restores those rows from the layer, draws the moving boxes, and returns the
 /// rows they touched. The pixels are those of copying the whole layer and drawing (tested): a
-/// frame typically touches a third of the rows, and the depth buffer (4 bytes a pixel) was the
-/// larger copy.
+/// frame touches only the rows of the hand and the cube, and the depth buffer (4 bytes a pixel)
+/// was the larger copy.
 pub fn render_frame_over(
     cam: &Intrinsics,
     layer: &StaticLayer,
