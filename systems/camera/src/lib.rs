@@ -1,7 +1,8 @@
 //! Camera plugin: our own software rasterizer turning every episode's body poses into a
 //! 256 × 256 8-bit grayscale view (paper §IV), written into one contiguous [`FrameBatch`].
 //!
-//! Owns: [`FrameBatch`] (all episodes' images, row `slot`), the camera entities, the camera
+//! Owns: [`FrameBatch`] (all episodes' images, row `slot`, and per slot the rows its last draw
+//! touched: outside them a frame is the [`StaticLayer`]), the camera entities, the camera
 //! intrinsics; draws every tick ([`render_views`]) and the first view of a reset episode
 //! ([`render_reset_views`] in [`vt_core::Reset`]). Reads: [`vt_core::PoseBatch`] and
 //! [`vt_core::SceneShapes`]. Must not touch the physics. The batch is contiguous because the PCA projection (eq. 1) consumes it as one
