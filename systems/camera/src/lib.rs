@@ -199,14 +199,13 @@ impl Plugin for CameraPlugin {
     fn build(&self, app: &mut App) {
         let n = app.world().resource::<BatchSize>().0;
         let intrinsics = self.config.intrinsics();
-        let frames =
-            FrameBatch {
-                width: intrinsics.width,
-                height: intrinsics.height,
-                pixels: vec![0; n * intrinsics.width * intrinsics.height],
-                rows: vec![Rows::all(intrinsics.height); n],
-                layer: 0,
-            };
+        let frames = FrameBatch {
+            width: intrinsics.width,
+            height: intrinsics.height,
+            pixels: vec![0; n * intrinsics.width * intrinsics.height],
+            rows: vec![Rows::all(intrinsics.height); n],
+            layer: 0,
+        };
         for k in 0..n {
             app.world_mut().spawn((Camera, Slot(k as u32)));
         }
@@ -338,7 +337,9 @@ pub fn render_views(
     let known = frames.layer == id;
     frames.pixels.par_chunks_mut(n).zip(frames.rows.par_iter_mut()).enumerate().for_each(|(slot, (image, rows))| {
         *rows = match layer.as_deref() {
-            Some(layer) => render_frame_over(&cam, layer, &shapes, poses.row(slot), image, if known { *rows } else { Rows::all(cam.height) }),
+            Some(layer) => {
+                render_frame_over(&cam, layer, &shapes, poses.row(slot), image, if known { *rows } else { Rows::all(cam.height) })
+            }
             None => render_frame(&cam, &shapes, poses.row(slot), image),
         };
     });

@@ -294,7 +294,9 @@ mod tests {
             assert_eq!(ceil(x), x.ceil(), "{x}");
             x = if x.abs() < 1.0 { x + 1.0e-3 } else { x * (1.0 + 1e-4f32.copysign(x)) + 1.0e-2 };
         }
-        for x in [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 1.0e-30, -1.0e-30, 8_388_607.5, 8_388_608.0, 1e20, -1e20, f32::INFINITY, f32::NEG_INFINITY] {
+        for x in
+            [0.0, -0.0, 0.5, -0.5, 1.0, -1.0, 1.0e-30, -1.0e-30, 8_388_607.5, 8_388_608.0, 1e20, -1e20, f32::INFINITY, f32::NEG_INFINITY]
+        {
             assert_eq!(bound(ceil(x)), bound(x.ceil()), "{x}");
             assert!(ceil(x) == x.ceil(), "{x}");
         }

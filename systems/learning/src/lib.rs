@@ -304,9 +304,12 @@ pub fn compute_rewards(
         Some(layer) => {
             reward::row_prefix(&layer.image, goal, frames.width, &mut goal_rows);
             let prefix = goal_rows.as_slice();
-            dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).zip(frames.rows.par_iter()).for_each(|((d, img), rows)| {
-                *d = reward::image_distance_over(img, goal, rows.range(frames.height), prefix)
-            });
+            dists
+                .0
+                .par_iter_mut()
+                .zip(frames.pixels.par_chunks(n))
+                .zip(frames.rows.par_iter())
+                .for_each(|((d, img), rows)| *d = reward::image_distance_over(img, goal, rows.range(frames.height), prefix));
         }
         None => dists.0.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(d, img)| *d = reward::image_distance(img, goal)),
     }

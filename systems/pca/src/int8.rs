@@ -174,7 +174,15 @@ impl QuantBasis {
         }
     }
 
-    fn project_chunk(&self, kern: Kernel, bg: Option<&Background>, hint: Option<&[Rows]>, frames: &[u8], scores: &mut [f32], acc: &mut [i32]) {
+    fn project_chunk(
+        &self,
+        kern: Kernel,
+        bg: Option<&Background>,
+        hint: Option<&[Rows]>,
+        frames: &[u8],
+        scores: &mut [f32],
+        acc: &mut [i32],
+    ) {
         let (p, k, lanes) = (self.n_pixel, self.n_pc, self.lanes());
         let rows = frames.len() / p;
         let full = p / 4;

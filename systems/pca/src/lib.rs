@@ -340,7 +340,15 @@ impl PcaModel {
     /// [`Self::project_frames_u8`] with, per frame, the rows outside which it equals the
     /// background in `scratch` (`vt_camera::FrameBatch::rows`; any superset of the rows that
     /// differ): the int8 path then does not search for them. The same bits either way.
-    pub fn project_frames_over(&self, frames: &[u8], rows: Option<&[Rows]>, b: usize, scores: &mut [f32], scratch: &mut Scratch, split: bool) {
+    pub fn project_frames_over(
+        &self,
+        frames: &[u8],
+        rows: Option<&[Rows]>,
+        b: usize,
+        scores: &mut [f32],
+        scratch: &mut Scratch,
+        split: bool,
+    ) {
         match &self.int8 {
             Some(q) => q.project_over(scratch.background.as_ref(), rows, frames, b, scores, &mut scratch.acc, split),
             None => {
