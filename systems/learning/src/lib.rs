@@ -292,7 +292,7 @@ pub fn compute_rewards(
     hands: Query<(&HandState, &PhysicsHealth), With<Hand>>,
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Episode, &mut Agent, &mut LastReward)>,
     mut masked_hits: Local<Vec<(Option<[f32; N_DOF]>, bool)>>,
-    mut goal_rows: Local<Vec<u64>>,
+    mut goal_rows: Local<(u64, Vec<u64>)>,
 ) {
     let n = frames.frame_len();
     let b = frames.pixels.len() / n;
@@ -300,10 +300,15 @@ pub fn compute_rewards(
     let goal = &model.goal_image;
     match layer.as_deref().filter(|l| l.id == frames.layer && l.image.len() == goal.len() && frames.rows.len() == b) {
         // Eq. 12 over each frame's drawn rows, the goal's distance from the layer elsewhere
-        // (one pass over I_G per tick): the same integer sums.
+        // (row totals of I_G against the layer, taken again only when the goal or the layer
+        // changes): the same integer sums.
         Some(layer) => {
-            reward::row_prefix(&layer.image, goal, frames.width, &mut goal_rows);
-            let prefix = goal_rows.as_slice();
+            let (for_layer, prefix) = &mut *goal_rows;
+            if model.is_changed() || *for_layer != layer.id || prefix.len() != frames.height + 1 {
+                reward::row_prefix(&layer.image, goal, frames.width, prefix);
+                *for_layer = layer.id;
+            }
+            let prefix = prefix.as_slice();
             dists
                 .0
                 .par_iter_mut()
