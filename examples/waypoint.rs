@@ -1,4 +1,4 @@
-//! Measurement behind the carry waypoint (src/waypoint.rs): the SL policy of one scripted
+//! Measurement behind the carry waypoint (systems/run/src/waypoint.rs): the SL policy of one scripted
 //! pick-and-place demonstration over the scene's evaluation grid, each episode's smallest D_I
 //! to the demonstration's carrying views (hand lifted) beside the true lift, the view-based goal
 //! with and without the waypoint, and the true-state success. A second argument scores a

@@ -121,7 +121,7 @@ pub fn run_stage(app: &mut App, scene: &Scene, stage: Stage, step: usize) {
 /// A quickly trained model of `scene` (few epochs: the weights do not matter for throughput).
 pub fn bench_model(scene: &Scene) -> crate::model::Model {
     let mut s = scene.clone();
-    s.learning.sl_epochs = 20;
+    s.trainer.sl_epochs = 20;
     let start = crate::app::scene_start(&s);
     let demo = crate::teach::scripted_demos(&s, &[start]).remove(0);
     crate::learn::train_supervised(&s, &[("bench".into(), demo, String::new())], 1, |_, _| {}).expect("bench model trains").model
@@ -220,8 +220,8 @@ pub fn print_table(scene: &Scene, threads: usize, episodes: &[usize], seconds: f
     let stages = Stage::ALL;
     println!(
         "PCA projection: {} ({}); full step uses it",
-        scene.learning.pca_precision.as_str(),
-        if scene.learning.pca_precision == vt_pca::Precision::Int8 { vt_pca::int8::kernel_name() } else { "f32 fixed-order kernel" }
+        scene.pca.precision.as_str(),
+        if scene.pca.precision == vt_pca::Precision::Int8 { vt_pca::int8::kernel_name() } else { "f32 fixed-order kernel" }
     );
     println!(
         "{:>6} {:>10} {:>10} {:>15} {:>10} {:>10} {:>10} {:>10}",

@@ -86,7 +86,7 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
         crate::limits::fit_bytes(scene, n_images),
         "use fewer or shorter demonstrations, or a smaller camera",
     )?;
-    let epochs = scene.learning.sl_epochs;
+    let epochs = scene.trainer.sl_epochs;
     let bar = ProgressBar::new(epochs as u64);
     bar.set_style(ProgressStyle::with_template("training {bar:40} {pos}/{len} epochs, loss {msg} ({elapsed})").unwrap());
     let t0 = std::time::Instant::now();
@@ -233,10 +233,10 @@ pub fn limits_line_in(scene: &Scene, m: &Model, label: &str) -> String {
         "  episode limits in {label}: r_goal {:.5} from {} ({own}; scene r_goal {:.5}); t_max {} from {} ({need}; scene t_max {})",
         lim.r_goal,
         lim.r_goal_from.describe(),
-        scene.learning.r_goal,
+        scene.reward.r_goal,
         lim.t_max,
         lim.t_max_from.describe(),
-        scene.learning.t_max
+        scene.episodes.t_max
     )
 }
 
@@ -411,7 +411,7 @@ pub fn calibrate(
 ) -> Result<f32, String> {
     let scene = Scene::load(scene_path).map_err(|e| e.to_string())?;
     let demos = load_demos(&scene, demos)?;
-    let (m0, g0) = scene.learning.r_goal_calibration(scene.meta.task);
+    let (m0, g0) = scene.supervised.r_goal_calibration(scene.meta.task);
     let method = method.unwrap_or(m0);
     let margin = margin.unwrap_or(if method == m0 { g0 } else { method.default_margin() });
     let vals: Vec<f32> = demos.iter().map(|(_, d, _)| crate::calibrate::r_goal_of(&scene, d, method, margin)).collect();
@@ -429,7 +429,7 @@ pub fn calibrate(
         "r_goal ({method:?}) from {} demo(s): {:?} → {r:.5} (the scene had {}; margin {:.0}%)",
         demos.len(),
         vals,
-        scene.learning.r_goal,
+        scene.reward.r_goal,
         margin * 100.0
     );
     if write {
@@ -686,7 +686,7 @@ fn paper_run(a: &RlArgs, range: &std::ops::Range<usize>, m: &Model, scene: &Scen
     let start = a.start.map(|[x, y]| CubeStart { x, y, yaw: base.yaw }).unwrap_or(base);
     check_start(scene, start, "--start")?;
     let cfg = RlConfig {
-        episodes: a.episodes.unwrap_or(scene.learning.n_max),
+        episodes: a.episodes.unwrap_or(scene.episodes.n_max),
         learners: range.len(),
         // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
         seed: a.seed + range.start as u64,
@@ -813,7 +813,7 @@ fn vsil_cmd(
             stopped: l.stopped.clone(),
         })
         .collect();
-    let notes = vsil_notes(&cfg, scene.learning.sl_epochs, views_s, waypoint.as_ref());
+    let notes = vsil_notes(&cfg, scene.trainer.sl_epochs, views_s, waypoint.as_ref());
     if cfg.components.select {
         // Per learner (the global index), on stdout: the notes are the run's, equal in every shard.
         for line in select_lines(&run, range.start) {
@@ -846,7 +846,7 @@ fn vsil_memory_check(scene: &Scene, m: &Model, cfg: &crate::sil::SilConfig) -> R
     // records its episode's frames.
     let px = scene.camera.pixels() as u64;
     let (frames, fits) = if cfg.components.distill {
-        let episode = (scene.learning.t_max as u64 + 1) * px;
+        let episode = (scene.episodes.t_max as u64 + 1) * px;
         let kept = (cfg.keep_per_cell * cfg.cells() + cfg.per_round) as u64 * episode;
         (kept, rayon::current_num_threads() as u64 * crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8)
     } else {
@@ -883,7 +883,7 @@ fn vsil_config(a: &RlArgs, range: &std::ops::Range<usize>, scene: &Scene) -> Res
     check_start_clear(scene, start, "--start")?;
     // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
     let mut cfg = crate::sil::SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
-    cfg.episodes = a.episodes.unwrap_or(scene.learning.n_max);
+    cfg.episodes = a.episodes.unwrap_or(scene.episodes.n_max);
     cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
     // The check starts of `select` come from the run's seed, not the shard's first learner's:
     // a learner is checked on the same starts in a shard as in the whole run.

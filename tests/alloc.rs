@@ -73,7 +73,7 @@ fn steady_state_steps_allocate_nothing() {
 fn the_engine_hot_kernels_allocate_nothing() {
     use viewteach::app::scene_start;
     let mut scene = viewteach::scene::Scene::load("scenes/push.toml").unwrap();
-    scene.learning.sl_epochs = 5;
+    scene.trainer.sl_epochs = 5;
     let demo = viewteach::teach::scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
     let m = viewteach::learn::train_supervised(&scene, &[("d".into(), demo.clone(), "h".into())], 1, |_, _| {}).unwrap().model;
     let cam = scene.camera.intrinsics();
@@ -137,7 +137,7 @@ fn the_engine_hot_kernels_allocate_nothing() {
 fn a_whole_tick_of_a_64_episode_agent_world_allocates_nothing_outside_rapier(model: vt_physics::HandModel) {
     let mut scene = viewteach::scene::Scene::load("scenes/push.toml").unwrap();
     scene.physics.hand.model = model;
-    scene.learning.sl_epochs = 5;
+    scene.trainer.sl_epochs = 5;
     let start = viewteach::app::scene_start(&scene);
     let demo = viewteach::teach::scripted_demos(&scene, &[start]).remove(0);
     let m = viewteach::learn::train_supervised(&scene, &[("d".into(), demo, "h".into())], 1, |_, _| {}).unwrap().model;

@@ -57,14 +57,14 @@ fn the_inputs_follow_the_cube_and_leave_the_hand_out() {
 #[test]
 fn the_world_writes_the_inputs_of_each_slots_frame() {
     let mut scene = Scene::load("scenes/pick_place.toml").unwrap();
-    scene.learning.sl_epochs = 10;
+    scene.trainer.sl_epochs = 10;
     let s0 = scene_start(&scene);
     let demo = scripted_demos(&scene, &[s0]).remove(0);
     let b = demo.to_bytes().unwrap();
     let mut m = viewteach::learn::train_supervised(&scene, &[("d.demo".into(), demo, viewteach::model::bytes_hash(&b))], 1, |_, _| {})
         .unwrap()
         .model;
-    scene.learning.cube_inputs = true;
+    scene.network.cube_inputs = true;
     m.policy = viewteach::learn::untrained_policy(&scene, &m.pca, 3);
     assert!(m.policy.cube_inputs);
     let starts = [s0, CubeStart { x: s0.x + 0.02, ..s0 }];

@@ -31,13 +31,13 @@ fn scripted_actions_reproduce_the_demo_and_reach_the_goal() {
             break;
         }
     }
-    assert!(out.terminated[0] && out.reward[0] >= scene.learning.r_goal && out.success[0]);
+    assert!(out.terminated[0] && out.reward[0] >= scene.reward.r_goal && out.success[0]);
 }
 
 #[test]
 fn next_step_autoreset_and_masked_reset() {
     let mut scene = push();
-    scene.learning.t_max = 3;
+    scene.episodes.t_max = 3;
     let starts = vec![viewteach::app::scene_start(&scene); 2];
     let goal = Goal { image: vec![0; scene.camera.pixels()], hand: [0.0; 3] };
     let mut env = VecEnv::new(&scene, 2, goal, Starts::Fixed(starts), 0).unwrap();

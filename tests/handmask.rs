@@ -16,7 +16,7 @@ fn the_hand_masked_goal_ignores_the_hand_and_sees_the_cube() {
         let g = hand_masked_goal(&scene, &d);
         let xg = d.dof_at(d.len() - 1);
         let goal = d.frame(d.len() - 1);
-        println!("{path}: masked r_goal {:.6} (eq. 14 r_goal of the scene {:.6})", g.r_goal, scene.learning.r_goal);
+        println!("{path}: masked r_goal {:.6} (eq. 14 r_goal of the scene {:.6})", g.r_goal, scene.reward.r_goal);
         assert!(g.r_goal < 0.0, "{path}: a cube a tolerance off must score below 0");
         assert!(g.reached(goal, &xg), "{path}: I_G itself is the goal");
         // The hand elsewhere (turned, short of x_G, sideways), the cube where it ended: the full

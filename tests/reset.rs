@@ -22,7 +22,7 @@ use vt_policy::Agent;
 
 fn setup() -> (Scene, Model) {
     let mut scene = Scene::load("scenes/push.toml").unwrap();
-    scene.learning.sl_epochs = 100;
+    scene.trainer.sl_epochs = 100;
     let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
     let b = demo.to_bytes().unwrap();
     let m = train_supervised(&scene, &[("push.demo".into(), demo, bytes_hash(&b))], 1, |_, _| {}).unwrap().model;

@@ -14,9 +14,9 @@ use vt_physics::CubeStart;
 
 fn setup() -> (Scene, Model, Vec<viewteach::demo::Demo>) {
     let mut scene = Scene::load("scenes/push.toml").unwrap();
-    scene.learning.sl_epochs = 300;
-    scene.learning.rl_epochs = 3;
-    scene.learning.t_max = 90;
+    scene.trainer.sl_epochs = 300;
+    scene.trainer.rl_epochs = 3;
+    scene.episodes.t_max = 90;
     let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
     let b = demo.to_bytes().unwrap();
     let m = train_supervised(&scene, &[("push.demo".into(), demo.clone(), bytes_hash(&b))], 1, |_, _| {}).unwrap().model;
@@ -58,7 +58,7 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
     // already differ.
     assert_ne!(full.learners[0].log[0].ret, full.learners[1].log[0].ret, "exploration noise changes the first episode");
     // Episode noise (eq. 16) starts at C and decays; eq. 15 switches σ once the goal is reached.
-    assert!(full.learners.iter().all(|l| (l.log[0].sigma_e - scene.learning.c).abs() < 1e-6 || l.log[0].sigma_e == 0.0));
+    assert!(full.learners.iter().all(|l| (l.log[0].sigma_e - scene.exploration.c).abs() < 1e-6 || l.log[0].sigma_e == 0.0));
 
     // Run in chunks of 2 (as `--until-success` does): eq. 16 keeps counting towards N_max = 6,
     // so the chunked run is the straight run, bit for bit (a chunk end once stood in for N_max).

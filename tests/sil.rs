@@ -195,8 +195,8 @@ fn the_update_learns_from_goal_episodes_and_a_flipped_update_does_not() {
 
 fn setup() -> (Scene, viewteach::model::Model, Vec<viewteach::demo::Demo>) {
     let mut scene = Scene::load("scenes/push.toml").unwrap();
-    scene.learning.sl_epochs = 300;
-    scene.learning.t_max = 90;
+    scene.trainer.sl_epochs = 300;
+    scene.episodes.t_max = 90;
     let demo = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
     let b = demo.to_bytes().unwrap();
     let m = train_supervised(&scene, &[("push.demo".into(), demo.clone(), bytes_hash(&b))], 1, |_, _| {}).unwrap().model;
@@ -341,7 +341,7 @@ fn the_learner_never_reads_the_cubes_true_pose() {
 #[test]
 fn select_keeps_the_best_weights_by_the_view_based_check() {
     let (mut scene, m, demos) = setup();
-    scene.learning.learning_rate *= 30.0;
+    scene.trainer.learning_rate *= 30.0;
     let stop = AtomicBool::new(false);
     let cfg = |select: bool| {
         let mut c = small(&scene, false);

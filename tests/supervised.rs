@@ -153,16 +153,16 @@ fn a_model_carries_its_own_r_goal_equal_to_the_bundled_scenes_for_their_bundled_
     for name in ["push", "pick_place"] {
         let (scene, demo, model) = trained(name);
         let g = model.r_goal.expect("a new model carries r_goal");
-        println!("{name}: model r_goal {} ({:?}, margin {}), scene {}", g.r_goal, g.method, g.margin, scene.learning.r_goal);
-        assert!((g.r_goal - scene.learning.r_goal).abs() < 1e-5, "{name}: {} vs scene {}", g.r_goal, scene.learning.r_goal);
+        println!("{name}: model r_goal {} ({:?}, margin {}), scene {}", g.r_goal, g.method, g.margin, scene.reward.r_goal);
+        assert!((g.r_goal - scene.reward.r_goal).abs() < 1e-5, "{name}: {} vs scene {}", g.r_goal, scene.reward.r_goal);
         // The bundled demonstrations fit the scene's t_max with the 1.3 × margin: unchanged.
         let lim = EpisodeLimits::resolve(&scene, &model);
-        assert_eq!((lim.t_max, lim.t_max_from), (scene.learning.t_max, LimitSource::Scene), "{name}: {} records", demo.len());
+        assert_eq!((lim.t_max, lim.t_max_from), (scene.episodes.t_max, LimitSource::Scene), "{name}: {} records", demo.len());
         assert!(matches!(lim.r_goal_from, LimitSource::Model(..)));
         // The scene may override either.
         let mut s = scene.clone();
-        s.learning.r_goal_override = Some(-0.5);
-        s.learning.t_max_override = Some(7);
+        s.reward.r_goal_override = Some(-0.5);
+        s.episodes.t_max_override = Some(7);
         let o = EpisodeLimits::resolve(&s, &model);
         assert_eq!((o.r_goal, o.r_goal_from, o.t_max, o.t_max_from), (-0.5, LimitSource::SceneOverride, 7, LimitSource::SceneOverride));
         assert!(o.warning(&model).is_some(), "an override below the demonstrations' need warns");
@@ -174,7 +174,7 @@ fn a_model_carries_its_own_r_goal_equal_to_the_bundled_scenes_for_their_bundled_
         let back = Model::from_bytes(&old.to_bytes().unwrap()).unwrap();
         assert_eq!(back.r_goal, None);
         let f = EpisodeLimits::resolve(&scene, &back);
-        assert_eq!((f.r_goal, f.r_goal_from, f.t_max), (scene.learning.r_goal, LimitSource::Scene, scene.learning.t_max));
+        assert_eq!((f.r_goal, f.r_goal_from, f.t_max), (scene.reward.r_goal, LimitSource::Scene, scene.episodes.t_max));
     }
 }
 
@@ -187,7 +187,7 @@ fn a_demonstration_longer_than_t_max_raises_the_models_time_limit() {
     let scene = Scene::load("scenes/push.toml").unwrap();
     let start = CubeStart { x: 0.0, y: 0.02, yaw: 0.0 };
     let demo = scripted_demos(&scene, &[start]).remove(0);
-    assert!(demo.len() - 1 > scene.learning.t_max, "{} records", demo.len());
+    assert!(demo.len() - 1 > scene.episodes.t_max, "{} records", demo.len());
     let bytes = demo.to_bytes().unwrap();
     let model = train_supervised(&scene, &[("long.demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
     let need = (T_MAX_PER_DEMO_STEP * (demo.len() - 1) as f64).ceil() as usize;
@@ -198,7 +198,7 @@ fn a_demonstration_longer_than_t_max_raises_the_models_time_limit() {
     // Playback runs to the model's limit, not the scene's.
     let (r, _) = play(&scene, &model, &[start]);
     assert!(r[0].reached_goal() || r[0].steps == need, "{:?} after {} steps", r[0].status, r[0].steps);
-    assert!(r[0].reached_goal() || r[0].steps > scene.learning.t_max);
+    assert!(r[0].reached_goal() || r[0].steps > scene.episodes.t_max);
 }
 
 /// Trains one model per demonstration and plays each back from its own start; returns
@@ -315,9 +315,9 @@ fn several_scripted_pick_and_place_demonstrations_train_one_model_that_reproduce
         let m = train_supervised(scene, &demos, 1, |_, _| {}).unwrap().model;
         play(scene, &m, &starts).0.iter().map(|r| r.success).collect::<Vec<bool>>()
     };
-    assert_eq!(scene.learning.hesitations, viewteach::scene::Hesitations::Auto);
+    assert_eq!(scene.supervised.hesitations, viewteach::scene::Hesitations::Auto);
     assert_eq!(ends(&scene), vec![true; 3], "one model, three demonstrations, each reproduced");
-    scene.learning.hesitations = viewteach::scene::Hesitations::Human;
+    scene.supervised.hesitations = viewteach::scene::Hesitations::Human;
     assert!(ends(&scene).contains(&false), "the waits no longer alias: this test no longer shows why `auto` relabels them");
 }
 

@@ -335,7 +335,7 @@ fn train(
 ) -> PyResult<PyModel> {
     let mut scene = load_scene(scene)?;
     if let Some(e) = epochs {
-        scene.learning.sl_epochs = e;
+        scene.trainer.sl_epochs = e;
     }
     let mut paths = Vec::new();
     let mut objs = Vec::new();

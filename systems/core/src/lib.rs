@@ -27,7 +27,9 @@ pub enum SimSet {
     Reward,
     /// Run the actor with exploration noise (eqs. 6–10) to choose the next Δx.
     Act,
-    /// Learning bookkeeping (TD targets at episode end, eqs. 4, 5, 11).
+    /// Learning bookkeeping: each agent's step (s_t, a(s_t), a'(s_t), V(s_t), r_t) into its
+    /// trajectory. The TD targets (eqs. 4, 5, 11) and the retrainings need the whole episode,
+    /// so the run's driver (`vt_run::rl`, `vt_run::sil`) computes them between episodes.
     Learn,
 }
 

@@ -18,6 +18,39 @@ pub fn gaussian(rng: &mut impl Rng, sigma: f32) -> f32 {
     ((-2.0 * (sigma as f64).powi(2) * u1.ln()).sqrt() * (2.0 * std::f64::consts::PI * u2).sin()) as f32
 }
 
+/// Exploration as the scene sets it (`[learning] sigma_normal`, `sigma_goal`, `c`,
+/// `episode_noise_period`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct ExplorationConfig {
+    /// σ_normal,i of eq. 15.
+    pub sigma_normal: f32,
+    /// σ_goal,i of eq. 15.
+    pub sigma_goal: f32,
+    /// C_i of eq. 16.
+    pub c: f32,
+    /// Steps after which R_e (eqs. 9–10) is drawn anew within an episode. Not in the paper;
+    /// default 0: once per episode, as printed.
+    pub episode_noise_period: usize,
+}
+
+impl ExplorationConfig {
+    /// Checks every value; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        for (k, v) in [("learning.sigma_normal", self.sigma_normal), ("learning.sigma_goal", self.sigma_goal), ("learning.c", self.c)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return Err((k.to_string(), format!("must be a finite number ≥ 0, got {v}")));
+            }
+        }
+        if self.episode_noise_period > 100_000 {
+            return Err((
+                "learning.episode_noise_period".into(),
+                format!("must be at most 100000 steps, got {}", self.episode_noise_period),
+            ));
+        }
+        Ok(())
+    }
+}
+
 /// How eq. (16) is read.
 #[derive(Debug, Clone, Copy, PartialEq, Eq)]
 pub enum EpisodeNoiseSchedule {

@@ -29,6 +29,88 @@ use vt_policy::{Agent, Policies};
 
 pub use targets::StepEnd;
 
+/// The reward of eq. (14) and the goal and failure of §VI-B as the scene sets them
+/// (`[learning] alpha_i`, `alpha_h`, `r_goal`, `r_goal_override`, `r_fail`). A [`RewardModel`]
+/// is this plus a model's goal image, hand goal, r_goal and t_max.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct RewardConfig {
+    /// α_I of eq. 14 (weight of the image distance).
+    pub alpha_i: f32,
+    /// α_H of eq. 14 (weight of the hand distance).
+    pub alpha_h: f32,
+    /// r_goal: reward threshold of the goal condition (§VI-B). Since models carry their own
+    /// r_goal (calibrated from their demonstrations at training), this is the fallback for
+    /// model files written before that, and what `viewteach calibrate --write` edits.
+    pub r_goal: f32,
+    /// When set, every model run in this scene uses this r_goal instead of its own
+    /// (`viewteach inspect` and `play` say which applies).
+    pub r_goal_override: Option<f32>,
+    /// r_fail: penalty added when t_max is reached (§VI-B).
+    pub r_fail: f32,
+}
+
+impl RewardConfig {
+    /// Checks every value; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |k: &str, m: String| Err((k.to_string(), m));
+        for (k, v) in [("learning.alpha_i", self.alpha_i), ("learning.alpha_h", self.alpha_h)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, format!("must be a finite number ≥ 0, got {v}"));
+            }
+        }
+        if !self.r_goal.is_finite() || !self.r_fail.is_finite() {
+            return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
+        }
+        if let Some(r) = self.r_goal_override
+            && !(r.is_finite() && r <= 0.0)
+        {
+            return bad("learning.r_goal_override", format!("must be a finite number ≤ 0 (rewards of eq. 14 are ≤ 0), got {r}"));
+        }
+        Ok(())
+    }
+}
+
+/// The TD targets of eqs. (3)–(5) and (11) as the scene sets them (`[learning] gamma`, `beta`,
+/// `rho`, `td_lambda`). [`TargetParams`] is this plus r_fail and a network's value scale.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TargetConfig {
+    /// γ: discount factor (eqs. 3, 4).
+    pub gamma: f32,
+    /// β of eq. 5 (critic target step).
+    pub beta: f32,
+    /// ρ of eq. 11 (actor target step).
+    pub rho: f32,
+    /// λ of the TD(λ) error used in eqs. (5) and (11) instead of eq. (4)'s one-step error:
+    /// δ^λ_t = Σ_k (γλ)^k TD_error_{t+k} over the rest of the episode. Not in the paper;
+    /// default 0, which is eq. (4) exactly. With λ > 0 the goal's (or r_fail's) TD error
+    /// reaches the earlier steps of the same episode instead of one step per episode.
+    pub td_lambda: f32,
+}
+
+impl TargetConfig {
+    /// Checks every value; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |k: &str, m: String| Err((k.to_string(), m));
+        if !(0.0..=1.0).contains(&self.gamma) {
+            return bad("learning.gamma", format!("must be in [0, 1], got {}", self.gamma));
+        }
+        for (k, v) in [("learning.beta", self.beta), ("learning.rho", self.rho)] {
+            if !(v.is_finite() && v >= 0.0) {
+                return bad(k, format!("must be a finite number ≥ 0, got {v}"));
+            }
+        }
+        if !(0.0..=1.0).contains(&self.td_lambda) {
+            return bad("learning.td_lambda", format!("must be in [0, 1], got {}", self.td_lambda));
+        }
+        Ok(())
+    }
+
+    /// The parameters of [`episode_targets`]: these, with r_fail and the network's value scale.
+    pub fn params(&self, r_fail: f32, value_scale: f32) -> TargetParams {
+        TargetParams { gamma: self.gamma, beta: self.beta, rho: self.rho, r_fail, value_scale, lambda: self.td_lambda }
+    }
+}
+
 /// The reward of eq. (14) and the episode limits of §VI-B, shared by all agents of a world.
 #[derive(Resource, Debug, Clone)]
 pub struct RewardModel {

@@ -38,6 +38,28 @@ use vt_core::{BatchSize, SimSet};
 pub mod int8;
 pub use int8::{Background, QuantBasis};
 
+/// The PCA plugin's configuration: the scene's `[learning] n_pc` and `pca_precision`, which the
+/// scene loader reads out of Table I's one table.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct PcaConfig {
+    /// N_PC: principal components used as the state (eq. 1).
+    pub n_pc: usize,
+    /// Arithmetic of the projection: `int8` (u8 pixels × i8 basis, exact integer sums; the
+    /// default, 10–15× faster in `viewteach bench`) or `f32`. Not in the paper; a trained model
+    /// keeps the one it was trained with.
+    pub precision: Precision,
+}
+
+impl PcaConfig {
+    /// Checks N_PC against the camera's pixel count; the error names the scene key.
+    pub fn validate(&self, pixels: usize) -> Result<(), (String, String)> {
+        if self.n_pc == 0 || self.n_pc > pixels {
+            return Err(("learning.n_pc".into(), format!("must be in 1..=N_pixel, got {}", self.n_pc)));
+        }
+        Ok(())
+    }
+}
+
 /// Arithmetic of the projection (the scene's `[learning] pca_precision`, `"int8"` or `"f32"`).
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Default, serde::Deserialize)]
 #[serde(rename_all = "lowercase")]

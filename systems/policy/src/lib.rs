@@ -24,6 +24,90 @@ use vt_physics::{EpisodeBodies, Hand, HandCommand, HandState};
 
 pub use mlp::{Mlp, Scratch, TrainSet, Trainer};
 
+/// The network of Fig. 4 as the scene sets it up (`[learning] n_hidden`, `hand_inputs`,
+/// `cube_inputs`). `train` stores the inputs a model was trained with in the model.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct NetworkConfig {
+    /// N_hidden: hidden neurons of the 3-layer network.
+    pub n_hidden: usize,
+    /// Whether the input also holds the hand's measured active DOFs: s_t = [w_t, a_{t−1}, x_t]
+    /// instead of the paper's [w_t, a_{t−1}] (§V). Default false (the paper). The hand's own
+    /// DOFs are the robot's proprioception, not the cube's pose, so the state stays view-based.
+    pub hand_inputs: bool,
+    /// Whether the input also holds where the camera shows the cube (the centroid and area of
+    /// the view apart from the empty table and the hand drawn from its DOFs;
+    /// `vt_learning::cube_view`), after the hand's DOFs. Default false (the paper). Computed
+    /// from the image and the hand's DOFs only, so the state stays view-based.
+    pub cube_inputs: bool,
+}
+
+impl NetworkConfig {
+    /// Checks the sizes; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if self.n_hidden == 0 || self.n_hidden > 100_000 {
+            return Err(("learning.n_hidden".into(), format!("must be in 1..=100000, got {}", self.n_hidden)));
+        }
+        Ok(())
+    }
+}
+
+/// BPM (eqs. 2–3's fit and every retraining) as the scene sets it (`[learning] learning_rate`,
+/// `several_learning_rate`, `momentum`, `sl_epochs`, `rl_epochs`). Not in Table I.
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct TrainerConfig {
+    /// BPM learning rate η (per-sample updates). Default 0.002.
+    pub learning_rate: f32,
+    /// BPM learning rate of a supervised fit on several demonstrations alone (`train`, and
+    /// `vsil`'s refit in the views basis; [`TrainerConfig::demo_fit_rate`]). Optional; default
+    /// `learning_rate`, which one demonstration, RL's retrainings and distill's fits keep.
+    /// Pushing sets 0.0007: five demonstrations hold several times the rows of one, and 1,500
+    /// epochs at 0.002 fitted their records rather than what they share (README, "Several
+    /// demonstrations"), while a single long demonstration needs 0.002 to be reproduced (a
+    /// human-style one failed at 0.0007).
+    pub several_learning_rate: Option<f32>,
+    /// BPM momentum μ. Default 0.9.
+    pub momentum: f32,
+    /// Epochs of supervised training on the demonstrations. Default 1500.
+    pub sl_epochs: usize,
+    /// Epochs of the retraining after each RL episode (on its targets plus the
+    /// demonstrations, §VI-A). Default 10.
+    pub rl_epochs: usize,
+}
+
+impl TrainerConfig {
+    /// The BPM rate of a supervised fit on `n_demos` demonstrations alone:
+    /// `several_learning_rate` when there are several and it is set, else `learning_rate`.
+    pub fn demo_fit_rate(&self, n_demos: usize) -> f32 {
+        match self.several_learning_rate {
+            Some(r) if n_demos > 1 => r,
+            _ => self.learning_rate,
+        }
+    }
+
+    /// Checks every value; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |k: &str, m: String| Err((k.to_string(), m));
+        for (k, v) in [("learning.learning_rate", Some(self.learning_rate)), ("learning.several_learning_rate", self.several_learning_rate)]
+        {
+            if let Some(r) = v
+                && !(r.is_finite() && r > 0.0 && r < 1.0)
+            {
+                return bad(k, format!("must be in (0, 1), got {r}"));
+            }
+        }
+        if !(0.0..1.0).contains(&self.momentum) {
+            return bad("learning.momentum", format!("must be in [0, 1), got {}", self.momentum));
+        }
+        if self.sl_epochs == 0 || self.sl_epochs > 1_000_000 {
+            return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", self.sl_epochs));
+        }
+        if self.rl_epochs > 100_000 {
+            return bad("learning.rl_epochs", format!("must be at most 100000, got {}", self.rl_epochs));
+        }
+        Ok(())
+    }
+}
+
 /// A network with its scaling: everything needed to map factor scores to Δx and V.
 #[derive(Debug, Clone, PartialEq)]
 pub struct Policy {

@@ -12,7 +12,11 @@ use std::path::{Path, PathBuf};
 
 use serde::Deserialize;
 use vt_camera::CameraConfig;
+use vt_learning::explore::ExplorationConfig;
+use vt_learning::{RewardConfig, TargetConfig};
+use vt_pca::PcaConfig;
 use vt_physics::{CubeConfig, HandConfig, PhysicsConfig, SimConfig, TableConfig};
+use vt_policy::{NetworkConfig, TrainerConfig};
 
 pub use vt_core::Task;
 
@@ -97,156 +101,158 @@ impl DemoRegion {
     }
 }
 
-/// `[learning]`: every parameter of Table I for the scene's task.
+/// `[learning]` as the file holds it: every parameter of Table I for the scene's task in one
+/// table, as the paper prints them, plus what this engine adds. The loader splits it into each
+/// plugin's typed config ([`LearningTable::split`]); nothing else reads this struct.
 #[derive(Debug, Clone, Deserialize, PartialEq)]
 #[serde(deny_unknown_fields)]
-pub struct LearningConfig {
+struct LearningTable {
     /// N_hidden: hidden neurons of the 3-layer network.
-    pub n_hidden: usize,
+    n_hidden: usize,
     /// N_PC: principal components used as state (eq. 1).
-    pub n_pc: usize,
+    n_pc: usize,
     /// N_max: RL episodes.
-    pub n_max: usize,
+    n_max: usize,
     /// β of eq. 5 (critic target step).
-    pub beta: f32,
+    beta: f32,
     /// ρ of eq. 11 (actor target step).
-    pub rho: f32,
+    rho: f32,
     /// α_I of eq. 14 (weight of the image distance).
-    pub alpha_i: f32,
+    alpha_i: f32,
     /// α_H of eq. 14 (weight of the hand distance).
-    pub alpha_h: f32,
+    alpha_h: f32,
     /// γ: discount factor (eqs. 3, 4).
-    pub gamma: f32,
+    gamma: f32,
     /// σ_normal,i of eq. 15.
-    pub sigma_normal: f32,
+    sigma_normal: f32,
     /// σ_goal,i of eq. 15.
-    pub sigma_goal: f32,
+    sigma_goal: f32,
     /// C_i of eq. 16.
-    pub c: f32,
+    c: f32,
     /// r_goal: reward threshold of the goal condition (§VI-B). Since models carry their own
     /// r_goal (calibrated from their demonstrations at training, see [`RGoalMethod`]), this is
     /// the fallback for model files written before that, and what `viewteach calibrate --write`
     /// edits. To force a value on every model run in this scene, use `r_goal_override`.
-    pub r_goal: f32,
+    r_goal: f32,
     /// How `train` calibrates the model's r_goal from its demonstrations. Default by task:
     /// pushing `tolerance`, pick-and-place `first_success` (the methods the bundled scenes'
     /// `r_goal` values were calibrated with; README, "The view-based goal belongs to the model").
     #[serde(default)]
-    pub r_goal_method: Option<RGoalMethod>,
+    r_goal_method: Option<RGoalMethod>,
     /// Fraction by which the calibrated r_goal is lowered (negative: stricter, toward 0).
     /// Default by method: tolerance 0, first_success −0.6 (pick-and-place; README).
     #[serde(default)]
-    pub r_goal_margin: Option<f32>,
+    r_goal_margin: Option<f32>,
     /// When set, every model run in this scene uses this r_goal instead of its own
     /// (`viewteach inspect` and `play` say which applies). Optional.
     #[serde(default)]
-    pub r_goal_override: Option<f32>,
+    r_goal_override: Option<f32>,
     /// r_fail: penalty added when t_max is reached (§VI-B).
-    pub r_fail: f32,
+    r_fail: f32,
     /// t_max: steps per episode before failure. A model's episodes run for
     /// max(t_max, its demonstrations' limit) steps, the latter ⌈1.3 × longest demonstration⌉
     /// ([`crate::learn::demo_t_max`]): a playback must have time to do what it was shown.
-    pub t_max: usize,
+    t_max: usize,
     /// When set, episodes of every model in this scene take exactly this many steps at most,
     /// even below what its demonstrations needed (`play` then warns). Optional.
     #[serde(default)]
-    pub t_max_override: Option<usize>,
+    t_max_override: Option<usize>,
     /// How a supervised model's noise-free playback turns its actor output into Δx: `keys`
     /// (the default: rounded to the key presses −1, 0, +1 a demonstrator makes, so a playback
     /// repeats its demonstration wherever the network is within half a key press of it) or
     /// `continuous` (the output as it is, as before; README, "SL playback reproduces its
     /// demonstration"). Stored in the model by `train`; RL always runs continuous.
     #[serde(default)]
-    pub playback: Playback,
+    playback: Playback,
     /// Whether the network's input also holds the hand's measured active DOFs:
     /// s_t = [w_t, a_{t−1}, x_t] instead of the paper's [w_t, a_{t−1}] (§V). Default false
     /// (the paper). The hand's own DOFs are the robot's proprioception, not the cube's pose, so
     /// the state stays view-based. Stored in the model by `train`.
     #[serde(default)]
-    pub hand_inputs: bool,
+    hand_inputs: bool,
     /// Whether the network's input also holds where the camera shows the cube (the centroid
     /// and area of the view apart from the empty table and the hand drawn from its DOFs;
     /// `vt_learning::cube_view`), after the hand's DOFs. Default false (the paper). Computed
     /// from the image and the hand's DOFs only, so the state stays view-based. Stored in the
     /// model by `train`; `--components cubeview` turns it on for distill's fit.
     #[serde(default)]
-    pub cube_inputs: bool,
+    cube_inputs: bool,
     /// Which idle records of the demonstrations get the next key press as their actor target
     /// ([`crate::learn::actor_targets`]): `auto` (the default: a person's hesitations always,
     /// a scripted demonstrator's waits too when training on several demonstrations), `human`,
     /// or `all`.
     #[serde(default)]
-    pub hesitations: Hesitations,
+    hesitations: Hesitations,
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
-    pub learning_rate: f32,
+    learning_rate: f32,
     /// BPM learning rate of a supervised fit on several demonstrations alone (`train`, and
-    /// `vsil`'s refit in the views basis; [`LearningConfig::demo_fit_rate`]). Optional; default
+    /// `vsil`'s refit in the views basis; [`TrainerConfig::demo_fit_rate`]). Optional; default
     /// `learning_rate`, which one demonstration, RL's retrainings and distill's fits keep. Pushing sets 0.0007:
     /// five demonstrations hold several times the rows of one, and 1,500 epochs at 0.002 fitted
     /// their records rather than what they share (README, "Several demonstrations"), while a
     /// single long demonstration needs 0.002 to be reproduced (a human-style one failed at
     /// 0.0007). The same split as `hesitations = "auto"`.
     #[serde(default)]
-    pub several_learning_rate: Option<f32>,
+    several_learning_rate: Option<f32>,
     /// BPM momentum μ. Not in Table I; default 0.9.
     #[serde(default = "default_momentum")]
-    pub momentum: f32,
+    momentum: f32,
     /// Epochs of supervised training on the demonstrations. Default 1500.
     #[serde(default = "default_sl_epochs")]
-    pub sl_epochs: usize,
+    sl_epochs: usize,
     /// Epochs of the retraining after each RL episode (on its targets plus the
     /// demonstrations, §VI-A). Default 10.
     #[serde(default = "default_rl_epochs")]
-    pub rl_epochs: usize,
+    rl_epochs: usize,
     /// λ of the TD(λ) error used in eqs. (5) and (11) instead of eq. (4)'s one-step error:
     /// δ^λ_t = Σ_k (γλ)^k TD_error_{t+k} over the rest of the episode. Not in the paper;
     /// default 0, which is eq. (4) exactly. With λ > 0 the goal's (or r_fail's) TD error reaches
     /// the earlier steps of the same episode instead of one step per episode (README,
     /// "Credit over an episode").
     #[serde(default)]
-    pub td_lambda: f32,
+    td_lambda: f32,
     /// Steps after which R_e (eqs. 9–10) is drawn anew within an episode. Not in the paper;
     /// default 0: once per episode, as printed (README, "Credit over an episode").
     #[serde(default)]
-    pub episode_noise_period: usize,
+    episode_noise_period: usize,
     /// Arithmetic of the PCA projection: `int8` (u8 pixels × i8 basis, exact integer sums; the
     /// default, 10–15× faster in `viewteach bench`) or `f32`. Not in the paper; a trained model
     /// keeps the one it was trained with.
     #[serde(default)]
-    pub pca_precision: vt_pca::Precision,
+    pca_precision: vt_pca::Precision,
     /// Which changes `rl --algo vsil` and `reproduce` use by default for this scene: a comma
     /// list of `curriculum`, `sil`, `ac`, `views` (optional; default all). Not in the paper.
     #[serde(default)]
-    pub vsil_components: Option<String>,
+    vsil_components: Option<String>,
     /// How `vsil`'s views enter the state: `extend` (the demonstration's basis plus components
     /// of the views' residuals, zero weights on them) or `refit` (a new basis on demonstrations
     /// and views, SL retrained in it); see `sil::ViewsMode`. Optional; default `extend`.
     #[serde(default)]
-    pub vsil_views: Option<String>,
+    vsil_views: Option<String>,
     /// `vsil`'s `distill`: the demonstrations' rows in the final fit as a share of the kept
     /// goal episodes' rows (see `sil::SilConfig::demo_share`). Optional; default 0 (once).
     #[serde(default)]
-    pub vsil_demo_share: Option<f32>,
+    vsil_demo_share: Option<f32>,
     /// `vsil`'s `iterate`: episodes per learner between the refits during the run (see
     /// `sil::SilConfig::refit_every`). Optional; default 250.
     #[serde(default)]
-    pub vsil_refit_every: Option<usize>,
+    vsil_refit_every: Option<usize>,
     /// `vsil`'s `iterate`: BPM epochs of each refit during the run (see
     /// `sil::SilConfig::refit_epochs`). Optional; default `sl_epochs`.
     #[serde(default)]
-    pub vsil_refit_epochs: Option<usize>,
+    vsil_refit_epochs: Option<usize>,
     /// `vsil`'s `iterate`: whether each refit during the run starts from the acting network
     /// carried into the new basis (see `sil::SilConfig::refit_warm`). Optional; default false.
     #[serde(default)]
-    pub vsil_refit_warm: Option<bool>,
+    vsil_refit_warm: Option<bool>,
     /// `vsil`'s `iterate`: whether the final fit too starts from the acting network, with
     /// `vsil_refit_epochs` (see `sil::SilConfig::final_warm`). Optional; default false.
     #[serde(default)]
-    pub vsil_final_warm: Option<bool>,
+    vsil_final_warm: Option<bool>,
 }
 
-/// `[learning] hesitations`: see [`LearningConfig::hesitations`] and
+/// `[learning] hesitations`: see [`SupervisedConfig::hesitations`] and
 /// [`crate::learn::actor_targets`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
@@ -272,7 +278,7 @@ impl Hesitations {
     }
 }
 
-/// `[learning] playback`: see [`LearningConfig::playback`].
+/// `[learning] playback`: see [`SupervisedConfig::playback`].
 #[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
 #[serde(rename_all = "snake_case")]
 pub enum Playback {
@@ -342,112 +348,186 @@ impl RGoalMethod {
     }
 }
 
-impl LearningConfig {
-    /// Checks every `[learning]` value (N_PC against the camera's `pixels`); the error names
-    /// the key.
-    fn validate(&self, pixels: usize) -> Result<(), (String, String)> {
-        let l = self;
-        let bad = |k: &str, m: String| Err((k.to_string(), m));
-        if l.n_hidden == 0 || l.n_hidden > 100_000 {
-            return bad("learning.n_hidden", format!("must be in 1..=100000, got {}", l.n_hidden));
+impl LearningTable {
+    /// Every plugin's part of the table, then the checks that span them.
+    fn split(self) -> Learning {
+        Learning {
+            pca: PcaConfig { n_pc: self.n_pc, precision: self.pca_precision },
+            network: NetworkConfig { n_hidden: self.n_hidden, hand_inputs: self.hand_inputs, cube_inputs: self.cube_inputs },
+            trainer: TrainerConfig {
+                learning_rate: self.learning_rate,
+                several_learning_rate: self.several_learning_rate,
+                momentum: self.momentum,
+                sl_epochs: self.sl_epochs,
+                rl_epochs: self.rl_epochs,
+            },
+            reward: RewardConfig {
+                alpha_i: self.alpha_i,
+                alpha_h: self.alpha_h,
+                r_goal: self.r_goal,
+                r_goal_override: self.r_goal_override,
+                r_fail: self.r_fail,
+            },
+            targets: TargetConfig { gamma: self.gamma, beta: self.beta, rho: self.rho, td_lambda: self.td_lambda },
+            exploration: ExplorationConfig {
+                sigma_normal: self.sigma_normal,
+                sigma_goal: self.sigma_goal,
+                c: self.c,
+                episode_noise_period: self.episode_noise_period,
+            },
+            episodes: EpisodeConfig { n_max: self.n_max, t_max: self.t_max, t_max_override: self.t_max_override },
+            supervised: SupervisedConfig {
+                playback: self.playback,
+                hesitations: self.hesitations,
+                r_goal_method: self.r_goal_method,
+                r_goal_margin: self.r_goal_margin,
+            },
+            vsil: VsilDefaults {
+                components: self.vsil_components,
+                views: self.vsil_views,
+                demo_share: self.vsil_demo_share,
+                refit_every: self.vsil_refit_every,
+                refit_epochs: self.vsil_refit_epochs,
+                refit_warm: self.vsil_refit_warm,
+                final_warm: self.vsil_final_warm,
+            },
         }
-        if l.n_pc == 0 || l.n_pc > pixels {
-            return bad("learning.n_pc", format!("must be in 1..=N_pixel, got {}", l.n_pc));
+    }
+}
+
+/// The parts of `[learning]`, one per owner.
+struct Learning {
+    pca: PcaConfig,
+    network: NetworkConfig,
+    trainer: TrainerConfig,
+    reward: RewardConfig,
+    targets: TargetConfig,
+    exploration: ExplorationConfig,
+    episodes: EpisodeConfig,
+    supervised: SupervisedConfig,
+    vsil: VsilDefaults,
+}
+
+/// Episodes as the scene sets them (`[learning] n_max`, `t_max`, `t_max_override`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct EpisodeConfig {
+    /// N_max: RL episodes per learner.
+    pub n_max: usize,
+    /// t_max: steps per episode before failure. A model's episodes run for
+    /// max(t_max, its demonstrations' limit) steps, the latter ⌈1.3 × longest demonstration⌉
+    /// ([`crate::learn::demo_t_max`]): a playback must have time to do what it was shown.
+    pub t_max: usize,
+    /// When set, episodes of every model in this scene take exactly this many steps at most,
+    /// even below what its demonstrations needed (`play` then warns).
+    pub t_max_override: Option<usize>,
+}
+
+impl EpisodeConfig {
+    /// Checks every value; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if self.t_max == 0 {
+            return Err(("learning.t_max".into(), "must be at least 1".into()));
         }
-        if l.t_max == 0 {
-            return bad("learning.t_max", "must be at least 1".into());
-        }
-        if !(0.0..=1.0).contains(&l.gamma) {
-            return bad("learning.gamma", format!("must be in [0, 1], got {}", l.gamma));
-        }
-        for (k, v) in [
-            ("learning.beta", l.beta),
-            ("learning.rho", l.rho),
-            ("learning.alpha_i", l.alpha_i),
-            ("learning.alpha_h", l.alpha_h),
-            ("learning.sigma_normal", l.sigma_normal),
-            ("learning.sigma_goal", l.sigma_goal),
-            ("learning.c", l.c),
-        ] {
-            if !(v.is_finite() && v >= 0.0) {
-                return bad(k, format!("must be a finite number ≥ 0, got {v}"));
-            }
-        }
-        for (k, v) in [("learning.learning_rate", Some(l.learning_rate)), ("learning.several_learning_rate", l.several_learning_rate)] {
-            if let Some(r) = v
-                && !(r.is_finite() && r > 0.0 && r < 1.0)
-            {
-                return bad(k, format!("must be in (0, 1), got {r}"));
-            }
-        }
-        if !(0.0..1.0).contains(&l.momentum) {
-            return bad("learning.momentum", format!("must be in [0, 1), got {}", l.momentum));
-        }
-        if l.sl_epochs == 0 || l.sl_epochs > 1_000_000 {
-            return bad("learning.sl_epochs", format!("must be in 1..=1000000, got {}", l.sl_epochs));
-        }
-        if let Some(c) = &l.vsil_components {
-            if let Err(e) = crate::sil::Components::parse(c) {
-                return bad("learning.vsil_components", e.replace("--components: ", ""));
-            }
-        }
-        if let Some(v) = &l.vsil_views {
-            if let Err(e) = crate::sil::ViewsMode::parse(v) {
-                return bad("learning.vsil_views", e);
-            }
-        }
-        if let Some(c) = l.vsil_demo_share {
-            if !(0.0..=10.0).contains(&c) {
-                return bad("learning.vsil_demo_share", format!("{c}: must be 0 to 10"));
-            }
-        }
-        if l.vsil_refit_every == Some(0) {
-            return bad("learning.vsil_refit_every", "must be at least 1 episode".to_string());
-        }
-        if l.vsil_refit_epochs == Some(0) {
-            return bad("learning.vsil_refit_epochs", "must be at least 1 epoch".to_string());
-        }
-        if !(0.0..=1.0).contains(&l.td_lambda) {
-            return bad("learning.td_lambda", format!("must be in [0, 1], got {}", l.td_lambda));
-        }
-        if l.episode_noise_period > 100_000 {
-            return bad("learning.episode_noise_period", format!("must be at most 100000 steps, got {}", l.episode_noise_period));
-        }
-        if l.rl_epochs > 100_000 {
-            return bad("learning.rl_epochs", format!("must be at most 100000, got {}", l.rl_epochs));
-        }
-        if !l.r_goal.is_finite() || !l.r_fail.is_finite() {
-            return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
-        }
-        if let Some(r) = l.r_goal_override {
-            if !(r.is_finite() && r <= 0.0) {
-                return bad("learning.r_goal_override", format!("must be a finite number ≤ 0 (rewards of eq. 14 are ≤ 0), got {r}"));
-            }
-        }
-        if let Some(m) = l.r_goal_margin {
-            if !(m.is_finite() && m > -1.0 && m < 10.0) {
-                return bad("learning.r_goal_margin", format!("must be in (−1, 10), got {m}"));
-            }
-        }
-        if l.t_max_override == Some(0) {
-            return bad("learning.t_max_override", "must be at least 1".into());
+        if self.t_max_override == Some(0) {
+            return Err(("learning.t_max_override".into(), "must be at least 1".into()));
         }
         Ok(())
     }
+}
 
-    /// The BPM rate of a supervised fit on `n_demos` demonstrations alone:
-    /// `several_learning_rate` when there are several and it is set, else `learning_rate`.
-    pub fn demo_fit_rate(&self, n_demos: usize) -> f32 {
-        match self.several_learning_rate {
-            Some(r) if n_demos > 1 => r,
-            _ => self.learning_rate,
-        }
-    }
+/// What `train` does with the demonstrations beyond BPM (`[learning] playback`,
+/// `hesitations`, `r_goal_method`, `r_goal_margin`).
+#[derive(Debug, Clone, Copy, PartialEq)]
+pub struct SupervisedConfig {
+    /// How a supervised model's noise-free playback turns its actor output into Δx: `keys`
+    /// (the default: rounded to the key presses −1, 0, +1 a demonstrator makes, so a playback
+    /// repeats its demonstration wherever the network is within half a key press of it) or
+    /// `continuous` (the output as it is; README, "SL playback reproduces its
+    /// demonstration"). Stored in the model by `train`; RL always runs continuous.
+    pub playback: Playback,
+    /// Which idle records of the demonstrations get the next key press as their actor target
+    /// ([`crate::learn::actor_targets`]): `auto` (the default: a person's hesitations always,
+    /// a scripted demonstrator's waits too when training on several demonstrations), `human`,
+    /// or `all`.
+    pub hesitations: Hesitations,
+    /// How `train` calibrates the model's r_goal from its demonstrations. Default by task:
+    /// pushing `tolerance`, pick-and-place `first_success` (README, "The view-based goal
+    /// belongs to the model").
+    pub r_goal_method: Option<RGoalMethod>,
+    /// Fraction by which the calibrated r_goal is lowered (negative: stricter, toward 0).
+    /// Default by method: tolerance 0, first_success −0.6 (pick-and-place; README).
+    pub r_goal_margin: Option<f32>,
+}
 
+impl SupervisedConfig {
     /// The calibration `train` uses for this scene's task: (method, margin).
     pub fn r_goal_calibration(&self, task: Task) -> (RGoalMethod, f32) {
         let m = self.r_goal_method.unwrap_or_else(|| RGoalMethod::default_for(task));
         (m, self.r_goal_margin.unwrap_or_else(|| m.default_margin()))
+    }
+
+    /// Checks every value; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        if let Some(m) = self.r_goal_margin
+            && !(m.is_finite() && m > -1.0 && m < 10.0)
+        {
+            return Err(("learning.r_goal_margin".into(), format!("must be in (−1, 10), got {m}")));
+        }
+        Ok(())
+    }
+}
+
+/// The scene's defaults for `rl --algo vsil` (`[learning] vsil_*`; the command's flags
+/// override them). Not in the paper.
+#[derive(Debug, Clone, PartialEq, Default)]
+pub struct VsilDefaults {
+    /// `vsil_components`: which changes `rl --algo vsil` and `reproduce` use by default, a
+    /// comma list of [`crate::sil::Components`] (default all).
+    pub components: Option<String>,
+    /// `vsil_views`: how the views enter the state, [`crate::sil::ViewsMode`] (default
+    /// `extend`).
+    pub views: Option<String>,
+    /// `vsil_demo_share`: the demonstrations' rows in distill's final fit as a share of the
+    /// kept goal episodes' rows (`sil::SilConfig::demo_share`; default 0: once).
+    pub demo_share: Option<f32>,
+    /// `vsil_refit_every`: `iterate`'s episodes per learner between refits (default 250).
+    pub refit_every: Option<usize>,
+    /// `vsil_refit_epochs`: BPM epochs of each of `iterate`'s refits (default `sl_epochs`).
+    pub refit_epochs: Option<usize>,
+    /// `vsil_refit_warm`: whether each refit starts from the acting network carried into the
+    /// new basis (default false).
+    pub refit_warm: Option<bool>,
+    /// `vsil_final_warm`: whether the final fit too starts from the acting network (default
+    /// false).
+    pub final_warm: Option<bool>,
+}
+
+impl VsilDefaults {
+    /// Checks every value; the error names the scene key.
+    pub fn validate(&self) -> Result<(), (String, String)> {
+        let bad = |k: &str, m: String| Err((k.to_string(), m));
+        if let Some(c) = &self.components
+            && let Err(e) = crate::sil::Components::parse(c)
+        {
+            return bad("learning.vsil_components", e.replace("--components: ", ""));
+        }
+        if let Some(v) = &self.views
+            && let Err(e) = crate::sil::ViewsMode::parse(v)
+        {
+            return bad("learning.vsil_views", e);
+        }
+        if let Some(c) = self.demo_share
+            && !(0.0..=10.0).contains(&c)
+        {
+            return bad("learning.vsil_demo_share", format!("{c}: must be 0 to 10"));
+        }
+        if self.refit_every == Some(0) {
+            return bad("learning.vsil_refit_every", "must be at least 1 episode".to_string());
+        }
+        if self.refit_epochs == Some(0) {
+            return bad("learning.vsil_refit_epochs", "must be at least 1 epoch".to_string());
+        }
+        Ok(())
     }
 }
 
@@ -476,7 +556,7 @@ struct SceneFile {
     camera: CameraConfig,
     sim: SimConfig,
     demo: DemoRegion,
-    learning: LearningConfig,
+    learning: LearningTable,
 }
 
 /// A loaded, validated scene.
@@ -496,8 +576,27 @@ pub struct Scene {
     pub goal: GoalConfig,
     /// `[demo]`.
     pub demo: DemoRegion,
-    /// `[learning]`.
-    pub learning: LearningConfig,
+    /// PCA plugin configuration (`[learning] n_pc`, `pca_precision`).
+    pub pca: PcaConfig,
+    /// Fig. 4's network (`[learning] n_hidden`, `hand_inputs`, `cube_inputs`).
+    pub network: NetworkConfig,
+    /// BPM (`[learning] learning_rate`, `several_learning_rate`, `momentum`, `sl_epochs`,
+    /// `rl_epochs`).
+    pub trainer: TrainerConfig,
+    /// Eq. 14's reward, r_goal and r_fail (`[learning] alpha_i`, `alpha_h`, `r_goal`,
+    /// `r_goal_override`, `r_fail`).
+    pub reward: RewardConfig,
+    /// The TD targets (`[learning] gamma`, `beta`, `rho`, `td_lambda`).
+    pub targets: TargetConfig,
+    /// Exploration (`[learning] sigma_normal`, `sigma_goal`, `c`, `episode_noise_period`).
+    pub exploration: ExplorationConfig,
+    /// Episodes (`[learning] n_max`, `t_max`, `t_max_override`).
+    pub episodes: EpisodeConfig,
+    /// What `train` does beyond BPM (`[learning] playback`, `hesitations`, `r_goal_method`,
+    /// `r_goal_margin`).
+    pub supervised: SupervisedConfig,
+    /// `rl --algo vsil`'s defaults (`[learning] vsil_*`).
+    pub vsil: VsilDefaults,
 }
 
 /// What went wrong reading a scene: the file, the 1-based line (when known), the dotted key
@@ -557,13 +656,13 @@ pub const BUNDLED: &[BundledScene] = &[
         name: "push",
         file: "push.toml",
         about: "pushing (paper §VII-A): the hand moves in x, y and yaw and pushes a 5 cm cube to the goal",
-        text: include_str!("../scenes/push.toml"),
+        text: include_str!("../../../scenes/push.toml"),
     },
     BundledScene {
         name: "pick_place",
         file: "pick_place.toml",
         about: "pick-and-place (paper §VII-B): the hand moves in x, z and bends its fingers to carry the cube to the goal",
-        text: include_str!("../scenes/pick_place.toml"),
+        text: include_str!("../../../scenes/pick_place.toml"),
     },
 ];
 
@@ -643,6 +742,7 @@ impl Scene {
             }
             SceneError { file: path.to_path_buf(), line, key, message: msg }
         })?;
+        let l = f.learning.split();
         let scene = Scene {
             path: path.to_path_buf(),
             text: text.to_string(),
@@ -651,7 +751,15 @@ impl Scene {
             camera: f.camera,
             goal: f.goal,
             demo: f.demo,
-            learning: f.learning,
+            pca: l.pca,
+            network: l.network,
+            trainer: l.trainer,
+            reward: l.reward,
+            targets: l.targets,
+            exploration: l.exploration,
+            episodes: l.episodes,
+            supervised: l.supervised,
+            vsil: l.vsil,
         };
         scene.validate().map_err(|(key, message)| SceneError {
             file: path.to_path_buf(),
@@ -681,7 +789,15 @@ impl Scene {
                 return bad(k, "must be [low, high] with low ≤ high".into());
             }
         }
-        self.learning.validate(self.camera.pixels())
+        self.pca.validate(self.camera.pixels())?;
+        self.network.validate()?;
+        self.trainer.validate()?;
+        self.reward.validate()?;
+        self.targets.validate()?;
+        self.exploration.validate()?;
+        self.episodes.validate()?;
+        self.supervised.validate()?;
+        self.vsil.validate()
     }
 
     /// One-line summary for `viewteach check`.
@@ -697,7 +813,7 @@ impl Scene {
             self.physics.control_dt(),
             self.physics.sim.substeps,
             self.physics.sim.dt,
-            self.learning.t_max
+            self.episodes.t_max
         )
     }
 }

@@ -12,17 +12,18 @@ pub const PHYSICS_BYTES_PER_EPISODE: u64 = 110_000;
 /// (f32 pixels for the f32 path), trajectories of t_max steps when agents run.
 pub fn world_bytes(scene: &Scene, episodes: usize, agents: bool) -> u64 {
     let px = scene.camera.pixels() as u64;
-    let l = &scene.learning;
-    let scratch = if l.pca_precision == vt_pca::Precision::F32 { 4 * px } else { 4 * 128 };
-    let n_in = (l.n_pc + vt_policy::Policy::n_extra(scene.physics.hand.active.len(), l.hand_inputs, l.cube_inputs)) as u64;
-    let traj = if agents { (l.t_max as u64 + 1) * (n_in + 16) * 4 } else { 0 };
+    let l = &scene;
+    let scratch = if l.pca.precision == vt_pca::Precision::F32 { 4 * px } else { 4 * 128 };
+    let n_in =
+        (l.pca.n_pc + vt_policy::Policy::n_extra(scene.physics.hand.active.len(), l.network.hand_inputs, l.network.cube_inputs)) as u64;
+    let traj = if agents { (l.episodes.t_max as u64 + 1) * (n_in + 16) * 4 } else { 0 };
     episodes as u64 * (PHYSICS_BYTES_PER_EPISODE + px + scratch + traj)
 }
 
 /// Bytes the PCA fit of `n_images` frames needs: the centred f64 data matrix, the f64 basis and
 /// its f32 copy, the Gram matrix.
 pub fn fit_bytes(scene: &Scene, n_images: usize) -> u64 {
-    let (px, n, k) = (scene.camera.pixels() as u64, n_images as u64, scene.learning.n_pc as u64);
+    let (px, n, k) = (scene.camera.pixels() as u64, n_images as u64, scene.pca.n_pc as u64);
     8 * n * px + 12 * px * k.min(n) + 8 * n * n + n * px
 }
 

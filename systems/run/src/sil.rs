@@ -76,7 +76,7 @@ use vt_policy::mlp::Mlp;
 use vt_policy::{Policies, Policy, TrainSet, Trainer};
 
 use crate::demo::Demo;
-use crate::eval::Grid;
+use crate::grid::Grid;
 use crate::learn::{build_agent_app, teaching_signals};
 use crate::model::Model;
 use crate::rl::{EpisodeEnd, EpisodeLog, LOSS_LIMIT, Timing};
@@ -347,7 +347,7 @@ impl Components {
 
     /// The scene's choice (`[learning] vsil_components`), else all.
     pub fn for_scene(scene: &Scene) -> Components {
-        scene.learning.vsil_components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
+        scene.vsil.components.as_deref().and_then(|s| Components::parse(s).ok()).unwrap_or(Components::ALL)
     }
 
     /// Parses a comma list of `curriculum`, `sil`, `ac`, `views`, `waypoint`, `keys`, `select`,
@@ -598,7 +598,7 @@ impl SilConfig {
     /// retraining (measured in docs/experiments.md).
     pub fn for_scene(scene: &Scene, rl_start: CubeStart, learners: usize, seed: u64) -> SilConfig {
         SilConfig {
-            episodes: scene.learning.n_max,
+            episodes: scene.episodes.n_max,
             learners,
             seed,
             rl_start,
@@ -611,16 +611,16 @@ impl SilConfig {
             epochs: 2,
             schedule: EpisodeNoiseSchedule::Normalised,
             prior: Prior::Neighbours,
-            views: scene.learning.vsil_views.as_deref().and_then(|v| ViewsMode::parse(v).ok()).unwrap_or(ViewsMode::Extend),
+            views: scene.vsil.views.as_deref().and_then(|v| ViewsMode::parse(v).ok()).unwrap_or(ViewsMode::Extend),
             blind_true_state: false,
             check_every: CHECK_EVERY,
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
             adv_step: ADV_STEP,
-            demo_share: scene.learning.vsil_demo_share.unwrap_or(0.0),
-            refit_every: scene.learning.vsil_refit_every.unwrap_or(REFIT_EVERY),
-            refit_epochs: scene.learning.vsil_refit_epochs.unwrap_or(scene.learning.sl_epochs),
-            refit_warm: scene.learning.vsil_refit_warm.unwrap_or(false),
-            final_warm: scene.learning.vsil_final_warm.unwrap_or(false),
+            demo_share: scene.vsil.demo_share.unwrap_or(0.0),
+            refit_every: scene.vsil.refit_every.unwrap_or(REFIT_EVERY),
+            refit_epochs: scene.vsil.refit_epochs.unwrap_or(scene.trainer.sl_epochs),
+            refit_warm: scene.vsil.refit_warm.unwrap_or(false),
+            final_warm: scene.vsil.final_warm.unwrap_or(false),
         }
     }
 
@@ -956,13 +956,13 @@ pub fn run_sil(
     let mut app = sil_world(scene, model, demos, &cfg, &run.learners, &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let mut fit_scene = scene.clone();
-    fit_scene.learning.cube_inputs |= cfg.components.cubeview;
+    fit_scene.network.cube_inputs |= cfg.components.cubeview;
     let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
     let refits = cfg.refits();
     let mut refit_scene = fit_scene.clone();
-    refit_scene.learning.sl_epochs = cfg.refit_epochs.max(1);
+    refit_scene.trainer.sl_epochs = cfg.refit_epochs.max(1);
     let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
-    let l = scene.learning.clone();
+    let l = scene;
     let params = crate::rl::target_params(scene, model);
     let select = cfg.components.select;
     if select && run.rounds == 0 && run.learners.iter().all(|l| l.checks.is_empty()) {
@@ -1001,7 +1001,14 @@ pub fn run_sil(
         let pca = clock.project - clock0.project;
         let eps = finished_episodes(&mut app, cfg.blind_true_state);
         let t_bpm = Instant::now();
-        let hyper = Update { params, gamma: l.gamma, learning_rate: l.learning_rate, momentum: l.momentum, sign, r_goal: l.r_goal };
+        let hyper = Update {
+            params,
+            gamma: l.targets.gamma,
+            learning_rate: l.trainer.learning_rate,
+            momentum: l.trainer.momentum,
+            sign,
+            r_goal: l.reward.r_goal,
+        };
         let round = Round { starts: &starts, cells: &cells, sig: &sig, eps: &eps, n, live };
         update_learners(&mut run.learners, &cfg, &hyper, &demo_set, &round);
         let refit = refits.contains(&((run.rounds + 1) * e));
@@ -1157,22 +1164,22 @@ fn sil_world(scene: &Scene, model: &Model, demos: &[Demo], cfg: &SilConfig, lear
 /// `ep_index` the learner's episode index; its seed streams are the learner's.
 fn episode_exploration(
     cfg: &SilConfig,
-    l: &crate::scene::LearningConfig,
+    l: &crate::scene::Scene,
     lr: &SilLearner,
     prev: f32,
     learner: usize,
     ep_index: usize,
     replay: Option<(&Demo, i32)>,
 ) -> Exploration {
-    let sigma = step_sigma(prev, l.r_goal, l.sigma_normal, l.sigma_goal);
-    let sigma_e = episode_sigma(prev, l.r_goal, l.c, ep_index, cfg.episodes, cfg.schedule);
+    let sigma = step_sigma(prev, l.reward.r_goal, l.exploration.sigma_normal, l.exploration.sigma_goal);
+    let sigma_e = episode_sigma(prev, l.reward.r_goal, l.exploration.c, ep_index, cfg.episodes, cfg.schedule);
     let learner_seed = cfg.seed.wrapping_add(learner as u64);
     let ep = ep_index as u64;
     let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed, EXPLORE + ep));
-    let segment = if cfg.components.segments { draw_segment(learner_seed, ep, lr.policy.n_act(), l.t_max) } else { None };
+    let segment = if cfg.components.segments { draw_segment(learner_seed, ep, lr.policy.n_act(), l.episodes.t_max) } else { None };
     let replay = replay.and_then(|(d, half)| draw_replay(learner_seed, ep, d, &lr.policy.increment, half));
     Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng)
-        .with_period(l.episode_noise_period)
+        .with_period(l.exploration.episode_noise_period)
         .with_keys(cfg.components.keys)
         .with_segment(segment)
         .with_replay(replay)
@@ -1484,8 +1491,8 @@ pub fn distill_fits(
         }
     }
     let mut relabelled = scene.clone();
-    relabelled.learning.hesitations = crate::scene::Hesitations::All;
-    relabelled.learning.hand_inputs |= DISTILL_HAND_INPUTS;
+    relabelled.supervised.hesitations = crate::scene::Hesitations::All;
+    relabelled.network.hand_inputs |= DISTILL_HAND_INPUTS;
     let (pca, warning) = crate::learn::fit_basis(&relabelled, &images)?;
     drop(images);
     let mut set = None;
@@ -1512,8 +1519,8 @@ pub fn distill_fits(
             policy,
             set,
             derive_seed(seed, 2 * c + 1),
-            scene.learning.sl_epochs,
-            scene.learning.learning_rate,
+            scene.trainer.sl_epochs,
+            scene.trainer.learning_rate,
             |_, loss| {
                 if stop.load(Ordering::SeqCst) {
                     return Err("interrupted".into());
@@ -1644,11 +1651,11 @@ pub fn refit_on_views(
     let base = crate::app::scene_start(scene);
     let starts: Vec<CubeStart> = (0..episodes).map(|i| cfg.sample_in(i % cfg.cells(), base, &mut rng)).collect();
     let mut app = build_agent_app(scene, model, vec![model.policy.clone()], &starts, &vec![0; episodes]);
-    let l = &scene.learning;
+    let l = &scene;
     let a = model.policy.n_act();
     crate::rl::reset_slots(&mut app, &starts, |s| {
         let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, VIEWS + 1 + s as u64));
-        Some(Exploration::start(l.sigma_normal, l.c, a, rng).with_period(l.episode_noise_period))
+        Some(Exploration::start(l.exploration.sigma_normal, l.exploration.c, a, rng).with_period(l.exploration.episode_noise_period))
     });
     let np = scene.camera.pixels();
     let mut images: Vec<u8> = Vec::new();
@@ -1680,11 +1687,11 @@ pub fn refit_on_views(
     }
     // Half as many components again as the demonstrations gave, or up to N_PC when more.
     let k0 = model.pca.n_pc;
-    let extra = l.n_pc.saturating_sub(k0).max(k0.div_ceil(2));
+    let extra = l.pca.n_pc.saturating_sub(k0).max(k0.div_ceil(2));
     progress(&format!("views: {extra} more components from the residuals of {n} images"));
     let fit = vt_pca::extend(&model.pca, &images, n, extra).map_err(|e| e.to_string())?;
     let mut pca = fit.model;
-    pca.set_precision(l.pca_precision)?;
+    pca.set_precision(l.pca.precision)?;
     let k1 = pca.n_pc - k0;
     // The SL network, with zero weights on the new components: the same policy, bit for bit.
     let policy = Policy { net: model.policy.net.with_inputs_inserted(k0, k1), ..model.policy.clone() };
@@ -1709,20 +1716,21 @@ fn refit_whole(
     progress: &mut impl FnMut(&str),
 ) -> Result<Model, String> {
     use crate::learn::streams;
-    let l = &scene.learning;
-    progress(&format!("views: PCA of {n} images (demonstrations and views), {} components", l.n_pc));
+    let l = &scene;
+    progress(&format!("views: PCA of {n} images (demonstrations and views), {} components", l.pca.n_pc));
     let seeds = (derive_seed(model.seed, streams::INIT), derive_seed(model.seed, streams::SL_SHUFFLE));
     let mut announced = false;
-    let fit = crate::learn::fit_supervised(scene, demos, images, seeds, l.sl_epochs, l.demo_fit_rate(demos.len()), |_, _| {
-        if !announced {
-            progress("views: BPM on the demonstrations in the refitted basis");
-            announced = true;
-        }
-        if crate::app::stop_requested() {
-            return Err("interrupted while retraining on the refitted basis".into());
-        }
-        Ok(())
-    })?;
+    let fit =
+        crate::learn::fit_supervised(scene, demos, images, seeds, l.trainer.sl_epochs, l.trainer.demo_fit_rate(demos.len()), |_, _| {
+            if !announced {
+                progress("views: BPM on the demonstrations in the refitted basis");
+                announced = true;
+            }
+            if crate::app::stop_requested() {
+                return Err("interrupted while retraining on the refitted basis".into());
+            }
+            Ok(())
+        })?;
     let policy = Policy {
         net: fit.policy.net,
         score_scale: fit.policy.score_scale,

@@ -35,13 +35,13 @@ pub fn demo_rewards(scene: &Scene, demo: &Demo) -> Vec<(f32, f32, f32)> {
     let last = demo.len() - 1;
     let goal = demo.frame(last).to_vec();
     let xg = demo.dof_at(last);
-    let l = &scene.learning;
+    let l = &scene;
     (0..demo.len())
         .map(|t| {
             let d = demo.dof_at(t);
             let di = image_distance(demo.frame(t), &goal);
             let dh = hand_distance([d[0], d[1], d[2]], [xg[0], xg[1], xg[2]]);
-            (reward(l.alpha_i, l.alpha_h, di, dh), di, dh)
+            (reward(l.reward.alpha_i, l.reward.alpha_h, di, dh), di, dh)
         })
         .collect()
 }
@@ -63,8 +63,8 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
     for d in demos {
         let rewards: Vec<f32> = demo_rewards(scene, d).iter().map(|r| r.0).collect();
         let mut values = vec![0f32; d.len()];
-        demo_values(&rewards, scene.learning.gamma, &mut values);
-        let actions = actor_targets(d, scene.learning.hesitations.scripted(demos.len()));
+        demo_values(&rewards, scene.targets.gamma, &mut values);
+        let actions = actor_targets(d, scene.supervised.hesitations.scripted(demos.len()));
         for t in 0..d.len() {
             pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
             let prev = if t > 0 { d.action_full(t - 1) } else { [0f32; N_DOF] };
@@ -134,7 +134,7 @@ pub struct Trained {
 }
 
 /// Fits PCA on every demonstration image, builds the teaching signals and trains the network
-/// by BPM for `sl_epochs` at [`crate::scene::LearningConfig::demo_fit_rate`], calling
+/// by BPM for `sl_epochs` at [`vt_policy::TrainerConfig::demo_fit_rate`], calling
 /// `progress(epoch, loss)` after each epoch.
 pub fn train_supervised(
     scene: &Scene,
@@ -150,12 +150,12 @@ pub fn train_supervised(
         images.extend_from_slice(&d.images);
     }
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
-    let l = &scene.learning;
+    let l = &scene;
     let seeds = (derive_seed(seed, streams::INIT), derive_seed(seed, streams::SL_SHUFFLE));
-    let fit = fit_supervised(scene, &plain, &images, seeds, l.sl_epochs, l.demo_fit_rate(plain.len()), |e, loss| {
+    let fit = fit_supervised(scene, &plain, &images, seeds, l.trainer.sl_epochs, l.trainer.demo_fit_rate(plain.len()), |e, loss| {
         progress(e, loss);
         if crate::app::stop_requested() {
-            return Err(format!("interrupted at epoch {e} of {}: no model written (earlier files are untouched)", l.sl_epochs));
+            return Err(format!("interrupted at epoch {e} of {}: no model written (earlier files are untouched)", l.trainer.sl_epochs));
         }
         Ok(())
     })?;
@@ -178,7 +178,7 @@ pub fn train_supervised(
         stage: "supervised".into(),
         r_goal: None,
         demo_t_max: Some(demo_t_max(&plain)),
-        playback: scene.learning.playback.output(),
+        playback: scene.supervised.playback.output(),
         hand_masked: None,
     };
     let mut model = model;
@@ -223,29 +223,34 @@ pub fn fit_supervised(
 /// projection precision, and the warning when fewer exist.
 pub fn fit_basis(scene: &Scene, images: &[u8]) -> Result<(PcaModel, Option<String>), String> {
     let np = scene.camera.pixels();
-    let fit = vt_pca::fit(images, images.len() / np, np, scene.learning.n_pc).map_err(|e| e.to_string())?;
+    let fit = vt_pca::fit(images, images.len() / np, np, scene.pca.n_pc).map_err(|e| e.to_string())?;
     let mut pca = fit.model;
-    pca.set_precision(scene.learning.pca_precision)?;
+    pca.set_precision(scene.pca.precision)?;
     Ok((pca, fit.warning))
 }
 
 /// The scene's policy over basis `pca` with weights drawn from `seed` ([`Mlp::new`]): the
 /// inputs of [`Policy::input`], N_hidden tanh units, the active DOFs' actions and V.
 pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
-    let l = &scene.learning;
+    let l = &scene;
     let active = scene.physics.hand.active.clone();
     let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
-    let net = Mlp::new(pca.n_pc + Policy::n_extra(active.len(), l.hand_inputs, l.cube_inputs), l.n_hidden, active.len() + 1, &mut rng);
+    let net = Mlp::new(
+        pca.n_pc + Policy::n_extra(active.len(), l.network.hand_inputs, l.network.cube_inputs),
+        l.network.n_hidden,
+        active.len() + 1,
+        &mut rng,
+    );
     let score_scale = 1.0 / pca.eigenvalues[0].max(1e-12).sqrt();
     Policy {
         net,
         active,
         increment,
         score_scale,
-        value_scale: l.r_fail.abs().max(1e-3),
-        hand_inputs: l.hand_inputs,
-        cube_inputs: l.cube_inputs,
+        value_scale: l.reward.r_fail.abs().max(1e-3),
+        hand_inputs: l.network.hand_inputs,
+        cube_inputs: l.network.cube_inputs,
     }
 }
 
@@ -260,12 +265,12 @@ pub fn fit_network(
     learning_rate: f32,
     mut progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<(Policy, Vec<f32>), String> {
-    let l = &scene.learning;
+    let l = &scene;
     let mut trainer = Trainer::new(&policy.net);
     let mut srng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut curve = Vec::with_capacity(epochs);
     for e in 0..epochs {
-        let c = trainer.train(&mut policy.net, set, 1, learning_rate, l.momentum, &mut srng);
+        let c = trainer.train(&mut policy.net, set, 1, learning_rate, l.trainer.momentum, &mut srng);
         let loss = c.first().copied().unwrap_or(f32::NAN);
         curve.push(loss);
         progress(e, loss)?;
@@ -340,16 +345,16 @@ impl EpisodeLimits {
     /// (older model files). t_max: the scene's `t_max_override`, else max(scene `t_max`, the
     /// model's [`demo_t_max`]).
     pub fn resolve(scene: &Scene, model: &Model) -> EpisodeLimits {
-        let l = &scene.learning;
-        let (r_goal, r_goal_from) = match (l.r_goal_override, model.r_goal) {
+        let l = &scene;
+        let (r_goal, r_goal_from) = match (l.reward.r_goal_override, model.r_goal) {
             (Some(r), _) => (r, LimitSource::SceneOverride),
             (None, Some(g)) => (g.r_goal, LimitSource::Model(g.method, g.margin)),
-            (None, None) => (l.r_goal, LimitSource::Scene),
+            (None, None) => (l.reward.r_goal, LimitSource::Scene),
         };
-        let (t_max, t_max_from) = match (l.t_max_override, model.demo_t_max) {
+        let (t_max, t_max_from) = match (l.episodes.t_max_override, model.demo_t_max) {
             (Some(t), _) => (t, LimitSource::SceneOverride),
-            (None, Some(d)) if d > l.t_max => (d, LimitSource::Demonstrations),
-            _ => (l.t_max, LimitSource::Scene),
+            (None, Some(d)) if d > l.episodes.t_max => (d, LimitSource::Demonstrations),
+            _ => (l.episodes.t_max, LimitSource::Scene),
         };
         EpisodeLimits { r_goal, r_goal_from, t_max, t_max_from }
     }
@@ -370,17 +375,17 @@ impl EpisodeLimits {
     /// reads them from the scene (the RL loop's eqs. 15–16 compare r_max with r_goal).
     pub fn apply(&self, scene: &Scene) -> Scene {
         let mut s = scene.clone();
-        s.learning.r_goal = self.r_goal;
-        s.learning.t_max = self.t_max;
+        s.reward.r_goal = self.r_goal;
+        s.episodes.t_max = self.t_max;
         s
     }
 }
 
 /// r_goal of a model from its own demonstrations, by the scene's calibration method
-/// ([`crate::scene::LearningConfig::r_goal_calibration`]): the lowest of the demonstrations'
+/// ([`crate::scene::SupervisedConfig::r_goal_calibration`]): the lowest of the demonstrations'
 /// (so that each demonstration's own end counts as the goal).
 pub fn model_r_goal(scene: &Scene, _model: &Model, demos: &[Demo]) -> crate::model::GoalCalibration {
-    let (method, margin) = scene.learning.r_goal_calibration(scene.meta.task);
+    let (method, margin) = scene.supervised.r_goal_calibration(scene.meta.task);
     let r = demos.iter().map(|d| crate::calibrate::r_goal_of(scene, d, method, margin)).fold(f32::MAX, f32::min);
     crate::model::GoalCalibration { r_goal: r, method, margin }
 }
@@ -388,15 +393,15 @@ pub fn model_r_goal(scene: &Scene, _model: &Model, demos: &[Demo]) -> crate::mod
 /// The reward model of a trained model in `scene`: I_G and x_G of eqs. (12)–(14) from the
 /// model, α_I, α_H, r_fail from the scene, r_goal and t_max by [`EpisodeLimits::resolve`].
 pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
-    let l = &scene.learning;
+    let l = &scene;
     let lim = EpisodeLimits::resolve(scene, model);
     RewardModel {
         goal_image: model.goal_image.clone(),
         hand_goal: model.hand_goal,
-        alpha_i: l.alpha_i,
-        alpha_h: l.alpha_h,
+        alpha_i: l.reward.alpha_i,
+        alpha_h: l.reward.alpha_h,
         r_goal: lim.r_goal,
-        r_fail: l.r_fail,
+        r_fail: l.reward.r_fail,
         t_max: lim.t_max,
     }
 }
