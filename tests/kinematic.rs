@@ -377,3 +377,34 @@ fn bad_hand_model_settings_name_the_file_and_key() {
     println!("{msg}");
     assert!(msg.contains("bad.toml") && msg.contains("hand.kinematic.grip_depth"), "{msg}");
 }
+
+/// Kinematic pick-and-place's SL playback (issue 16): its fingers stop at contact, so the
+/// scripted demonstration's last presses of "close" (and of "open") change nothing the network
+/// sees. Trained as the paper trains (every record's own Δx) the playback stalls at the cube;
+/// with `hesitations = "every"` and `relabel_ineffective = true` it picks, carries and places the
+/// cube from the demonstration's start, by the view-based goal and by the true state. The first
+/// half is the control: without the relabelling the same demonstration fails.
+#[test]
+fn kinematic_pick_and_place_playback_needs_its_ineffective_presses_relabelled() {
+    use viewteach::app::scene_start;
+    use viewteach::learn::{play, train_supervised};
+    use viewteach::model::bytes_hash;
+    let plain = kinematic("pick_place");
+    let relabel = {
+        let text = plain.text.replace("[learning]\n", "[learning]\nhesitations = \"every\"\nrelabel_ineffective = true\n");
+        Scene::parse(Path::new("scenes/pick_place.toml"), &text).expect("relabelling scene parses")
+    };
+    assert!(relabel.supervised.relabel_ineffective);
+    let start = scene_start(&plain);
+    let demo = viewteach::teach::scripted_demos(&plain, &[start]).remove(0);
+    let bytes = demo.to_bytes().unwrap();
+    let mut got = Vec::new();
+    for (label, scene) in [("as recorded", &plain), ("relabelled", &relabel)] {
+        let m = train_supervised(scene, &[("k.demo".into(), demo.clone(), bytes_hash(&bytes))], 1, |_, _| {}).unwrap().model;
+        let r = &play(scene, &m, &[start]).0[0];
+        println!("{label}: {:?} after {} steps, final distance {:.4}", r.status, r.steps, r.final_distance);
+        got.push((r.reached_goal(), r.success));
+    }
+    assert_eq!(got[0], (false, false), "the control: trained on the records as they are, the kinematic playback was expected to stall");
+    assert_eq!(got[1], (true, true), "relabelled, the kinematic playback must reach the view-based goal and true success");
+}

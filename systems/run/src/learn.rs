@@ -64,7 +64,7 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         let rewards: Vec<f32> = demo_rewards(scene, d).iter().map(|r| r.0).collect();
         let mut values = vec![0f32; d.len()];
         demo_values(&rewards, scene.targets.gamma, &mut values);
-        let actions = actor_targets(d, scene.supervised.hesitations.scripted(demos.len()));
+        let actions = actor_targets(d, ActorTargetRule::for_scene(scene, demos.len()));
         for t in 0..d.len() {
             pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
             let prev = if t > 0 { d.action_full(t - 1) } else { [0f32; N_DOF] };
@@ -106,23 +106,98 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
 /// 17 (one demonstration: 5 recorded, 3 relabelled; pushing's scripted demonstrations have no
 /// such waits, unchanged). Hence `[learning] hesitations = "auto"`
 /// ([`crate::scene::Hesitations`]). The critic targets (eqs. 2–3) are not changed.
-pub fn actor_targets(d: &Demo, scripted: bool) -> Vec<[f32; N_DOF]> {
+///
+/// Two further relabellings, off unless the scene asks ([`ActorTargetRule`]): `stops` gives
+/// the first idle record after a press the next press too, and `ineffective` gives every
+/// key press that moved none of the DOFs it pressed the next press that did.
+pub fn actor_targets(d: &Demo, rule: ActorTargetRule) -> Vec<[f32; N_DOF]> {
     let idle = |t: usize| d.action_full(t).iter().all(|v| *v == 0.0);
     let mut out: Vec<[f32; N_DOF]> = (0..d.len()).map(|t| d.action_full(t)).collect();
-    if d.maker == crate::demo::Maker::Script && !scripted {
+    if d.maker == crate::demo::Maker::Script && !rule.scripted {
         return out;
+    }
+    if rule.ineffective {
+        relabel_ineffective(d, &mut out);
     }
     let mut next = None;
     for t in (0..d.len()).rev() {
         if !idle(t) {
             next = Some(out[t]);
         } else if let Some(n) = next {
-            if t == 0 || idle(t - 1) {
+            if t == 0 || idle(t - 1) || rule.stops {
                 out[t] = n;
             }
         }
     }
     out
+}
+
+/// Which records of a demonstration [`actor_targets`] relabels.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub struct ActorTargetRule {
+    /// Relabel a scripted demonstration's waits too (`hesitations` `all` or `every`, or
+    /// `auto` with several demonstrations).
+    pub scripted: bool,
+    /// Relabel the first idle record after a press too, the demonstrator's "stop here"
+    /// (`hesitations = "every"`).
+    pub stops: bool,
+    /// Relabel key presses that moved none of the DOFs they pressed
+    /// (`[learning] relabel_ineffective`; [`relabel_ineffective`]).
+    pub ineffective: bool,
+}
+
+impl ActorTargetRule {
+    /// The scene's rule for a fit on `demos` demonstrations.
+    pub fn for_scene(scene: &Scene, demos: usize) -> ActorTargetRule {
+        let h = scene.supervised.hesitations;
+        ActorTargetRule {
+            scripted: h.scripted(demos),
+            stops: h == crate::scene::Hesitations::Every,
+            ineffective: scene.supervised.relabel_ineffective,
+        }
+    }
+}
+
+/// Gives every key press that moved none of the DOFs it pressed (each by less than a tenth of
+/// its Δx, at the next record), and the idle records right after such presses, the next press
+/// that did move the hand.
+///
+/// Why (the kinematic hand, not in the paper): its fingers stop at contact, so the scripted
+/// demonstrator's last presses of "close" change neither the hand nor the image: the same
+/// state s_t = [w_t, a_{t−1}] gets "close" several times and then "lift", the network learns a
+/// fraction of a lift, and a playback that closes there keeps closing a hand that cannot close
+/// further. Measured on pick-and-place with the kinematic hand (README, "Hand model"): its SL
+/// playback from the demonstration's start stalled closing; with this and
+/// `hesitations = "every"` it picks, carries and places the cube and reaches the view-based
+/// goal in 65 steps.
+pub fn relabel_ineffective(d: &Demo, out: &mut [[f32; N_DOF]]) {
+    let n = d.len();
+    let idle = |t: usize| d.action_full(t).iter().all(|v| *v == 0.0);
+    let ineffective = |t: usize| {
+        if t + 1 >= n || idle(t) {
+            return false;
+        }
+        let (a, x0, x1) = (d.action_full(t), d.dof_at(t), d.dof_at(t + 1));
+        (0..N_DOF).all(|k| a[k] == 0.0 || (x1[k] - x0[k]).abs() < 0.1 * a[k].abs())
+    };
+    let mut t = 0;
+    while t < n {
+        if !ineffective(t) {
+            t += 1;
+            continue;
+        }
+        let mut e = t;
+        while e < n && (ineffective(e) || idle(e)) {
+            e += 1;
+        }
+        if e < n {
+            let p = d.action_full(e);
+            for r in out.iter_mut().take(e).skip(t) {
+                *r = p;
+            }
+        }
+        t = e.max(t + 1);
+    }
 }
 
 /// A supervised model and what happened while fitting it.

@@ -183,6 +183,11 @@ struct LearningTable {
     /// or `all`.
     #[serde(default)]
     hesitations: Hesitations,
+    /// Whether key presses of the demonstrations that moved none of the DOFs they pressed get
+    /// the next press that did as their actor target ([`crate::learn::relabel_ineffective`]).
+    /// Default false (the paper: every record's own Δx).
+    #[serde(default)]
+    relabel_ineffective: bool,
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
     learning_rate: f32,
@@ -264,6 +269,9 @@ pub enum Hesitations {
     Human,
     /// Scripted demonstrations' waits too.
     All,
+    /// As `all`, and the first idle record after a press (a demonstrator's "stop here") too:
+    /// for a hand whose last presses may show no change (the kinematic pick-and-place hand).
+    Every,
 }
 
 impl Hesitations {
@@ -273,7 +281,7 @@ impl Hesitations {
         match self {
             Hesitations::Auto => demos > 1,
             Hesitations::Human => false,
-            Hesitations::All => true,
+            Hesitations::All | Hesitations::Every => true,
         }
     }
 }
@@ -379,6 +387,7 @@ impl LearningTable {
             supervised: SupervisedConfig {
                 playback: self.playback,
                 hesitations: self.hesitations,
+                relabel_ineffective: self.relabel_ineffective,
                 r_goal_method: self.r_goal_method,
                 r_goal_margin: self.r_goal_margin,
             },
@@ -450,6 +459,9 @@ pub struct SupervisedConfig {
     /// a scripted demonstrator's waits too when training on several demonstrations), `human`,
     /// or `all`.
     pub hesitations: Hesitations,
+    /// Whether key presses that moved none of the DOFs they pressed get the next press that did
+    /// as their actor target ([`crate::learn::relabel_ineffective`]; default false).
+    pub relabel_ineffective: bool,
     /// How `train` calibrates the model's r_goal from its demonstrations. Default by task:
     /// pushing `tolerance`, pick-and-place `first_success` (README, "The view-based goal
     /// belongs to the model").

@@ -1491,7 +1491,9 @@ pub fn distill_fits(
         }
     }
     let mut relabelled = scene.clone();
-    relabelled.supervised.hesitations = crate::scene::Hesitations::All;
+    if relabelled.supervised.hesitations != crate::scene::Hesitations::Every {
+        relabelled.supervised.hesitations = crate::scene::Hesitations::All;
+    }
     relabelled.network.hand_inputs |= DISTILL_HAND_INPUTS;
     let (pca, warning) = crate::learn::fit_basis(&relabelled, &images)?;
     drop(images);
