@@ -38,7 +38,6 @@ fn main() {
     for (e, r, t, o) in err.iter().take(8) {
         println!("record {r}: squared action error {e:.3}, target {t:?}, output {o:.2?}");
     }
-    let l = &scene;
     for fresh in [true] {
         let mut net = m.policy.net.clone();
         let mut tr = Trainer::new(&net);
@@ -47,7 +46,7 @@ fn main() {
                 tr = Trainer::new(&net);
             }
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(1000 + c as u64);
-            let curve = tr.train(&mut net, &set, per, l.trainer.learning_rate * lr_factor, l.trainer.momentum, &mut rng);
+            let curve = tr.train(&mut net, &set, per, scene.trainer.learning_rate * lr_factor, scene.trainer.momentum, &mut rng);
             if (c + 1) % (calls / 5).max(1) == 0 {
                 let mut mm = m.clone();
                 mm.policy.net = net.clone();

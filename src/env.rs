@@ -436,7 +436,6 @@ impl VecEnv {
             }
         }
         let frames = world.resource::<FrameBatch>();
-        let l = &self.scene;
         let np = frames.frame_len();
         {
             use rayon::prelude::*;
@@ -453,7 +452,7 @@ impl VecEnv {
             }
             let dof = out.dof[k];
             out.d_hand[k] = hand_distance([dof[0], dof[1], dof[2]], self.goal.hand);
-            let r = reward(l.reward.alpha_i, l.reward.alpha_h, out.d_image[k], out.d_hand[k]);
+            let r = reward(self.scene.reward.alpha_i, self.scene.reward.alpha_h, out.d_image[k], out.d_hand[k]);
             let c = out.cube[k];
             self.max_z[k] = if reset[k] { c[2] } else { self.max_z[k].max(c[2]) };
             let o = crate::success::judge(&self.scene, [c[0], c[1], c[2]], dof, self.max_z[k]);
@@ -471,8 +470,8 @@ impl VecEnv {
             let bad = out.aborted[k] || !r.is_finite();
             out.aborted[k] = bad;
             out.reward[k] = if r.is_finite() { r } else { 0.0 };
-            out.terminated[k] = bad || r >= l.reward.r_goal;
-            out.truncated[k] = !out.terminated[k] && out.t[k] >= l.episodes.t_max;
+            out.terminated[k] = bad || r >= self.scene.reward.r_goal;
+            out.truncated[k] = !out.terminated[k] && out.t[k] >= self.scene.episodes.t_max;
             self.pending_reset[k] = out.terminated[k] || out.truncated[k];
         }
     }

@@ -317,7 +317,6 @@ fn task_report(r: &TaskRun) -> String {
     let table = paper.table;
     let mut md = String::new();
     let sum = &main_run.sum;
-    let l = &scene;
     let _ = writeln!(md, "## {} \n", paper.heading);
     let _ = writeln!(md, "| | this run | paper |\n|---|---|---|");
     let _ = writeln!(md, "| demonstration (Fig. {fig_demo}) | ![]({name}/demo-strip.png) {} steps | 100 images |", demo_len);
@@ -345,7 +344,7 @@ fn task_report(r: &TaskRun) -> String {
     let _ = writeln!(md, "| average cumulative reward from the RL start (Fig. {fig_curve}) | ![]({}) | rises |", curve.display());
     let _ = writeln!(md, "| image vs true distance (Fig. 5) | ![]({name}/fig5.png) | roughly monotone |");
     let _ = writeln!(md, "| supervised training | {sl_time}, {} components | – |", n_pc);
-    let n_max = size.episodes.unwrap_or(l.episodes.n_max);
+    let n_max = size.episodes.unwrap_or(scene.episodes.n_max);
     let _ =
         writeln!(md, "| RL success rate p ({} learners × {n_max} episodes, judged after N_max) | {:.2} | ≈ 0.25 |", size.learners, sum.p);
     let exp = if sum.p > 0.0 { format!("{:.0} s", sum.t_run / sum.p) } else { "∞ (no run succeeded)".into() };
@@ -392,43 +391,42 @@ fn task_report(r: &TaskRun) -> String {
 
 /// Table I as this run used it, and the settings that are not in it.
 fn table_i(scene: &Scene, n_pc: usize, size: Size, paper: &PaperTask) -> String {
-    let l = &scene;
     let mut md = String::new();
     let _ = writeln!(
         md,
         "Table I as used: N_hidden {}, N_PC {} (effective {}), N_pixel {}×{}, N_max {}, β {}, ρ {}, α_I {}, α_H {}, γ {}, σ_normal {}, σ_goal {}, C {}, r_goal {} (calibrated; paper {}), r_fail {}, t_max {}.\n",
-        l.network.n_hidden,
-        l.pca.n_pc,
+        scene.network.n_hidden,
+        scene.pca.n_pc,
         n_pc,
         scene.camera.width,
         scene.camera.height,
-        size.episodes.unwrap_or(l.episodes.n_max),
-        l.targets.beta,
-        l.targets.rho,
-        l.reward.alpha_i,
-        l.reward.alpha_h,
-        l.targets.gamma,
-        l.exploration.sigma_normal,
-        l.exploration.sigma_goal,
-        l.exploration.c,
-        l.reward.r_goal,
+        size.episodes.unwrap_or(scene.episodes.n_max),
+        scene.targets.beta,
+        scene.targets.rho,
+        scene.reward.alpha_i,
+        scene.reward.alpha_h,
+        scene.targets.gamma,
+        scene.exploration.sigma_normal,
+        scene.exploration.sigma_goal,
+        scene.exploration.c,
+        scene.reward.r_goal,
         paper.r_goal,
-        l.reward.r_fail,
-        l.episodes.t_max
+        scene.reward.r_fail,
+        scene.episodes.t_max
     );
     let _ = writeln!(
         md,
         "Not in Table I: TD(λ) λ = {} ({}), {}, BPM η {}, μ {}, {} retraining epochs per episode.\n",
-        l.targets.td_lambda,
-        if l.targets.td_lambda == 0.0 { "eq. 4's one-step TD error" } else { "in place of eq. 4's one-step error" },
-        if l.exploration.episode_noise_period == 0 {
+        scene.targets.td_lambda,
+        if scene.targets.td_lambda == 0.0 { "eq. 4's one-step TD error" } else { "in place of eq. 4's one-step error" },
+        if scene.exploration.episode_noise_period == 0 {
             "R_e drawn once per episode (eqs. 9–10)".to_string()
         } else {
-            format!("R_e redrawn every {} steps", l.exploration.episode_noise_period)
+            format!("R_e redrawn every {} steps", scene.exploration.episode_noise_period)
         },
-        l.trainer.learning_rate,
-        l.trainer.momentum,
-        l.trainer.rl_epochs
+        scene.trainer.learning_rate,
+        scene.trainer.momentum,
+        scene.trainer.rl_epochs
     );
     md
 }

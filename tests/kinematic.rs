@@ -397,6 +397,19 @@ fn kinematic_pick_and_place_playback_needs_its_ineffective_presses_relabelled() 
     assert!(relabel.supervised.relabel_ineffective);
     let start = scene_start(&plain);
     let demo = viewteach::teach::scripted_demos(&plain, &[start]).remove(0);
+    // The relabelling alone (no hesitation rule, as `hesitations = "auto"` leaves a single
+    // scripted demonstration): it changes some records, and every press it changes moved none
+    // of its DOFs by a tenth of its Δx.
+    use viewteach::learn::{ActorTargetRule, actor_targets};
+    let as_is = actor_targets(&demo, ActorTargetRule::default());
+    let relabelled = actor_targets(&demo, ActorTargetRule { ineffective: true, ..ActorTargetRule::default() });
+    let changed: Vec<usize> = (0..demo.len()).filter(|&t| as_is[t] != relabelled[t]).collect();
+    println!("relabelled records: {changed:?}");
+    assert!(!changed.is_empty(), "the kinematic fingers stop at contact: some presses must have had no effect");
+    for &t in &changed {
+        let (a, x0, x1) = (demo.action_full(t), demo.dof_at(t), demo.dof_at(t + 1));
+        assert!((0..N_DOF).all(|k| a[k] == 0.0 || (x1[k] - x0[k]).abs() < 0.1 * a[k].abs()), "record {t} moved the hand");
+    }
     let bytes = demo.to_bytes().unwrap();
     let mut got = Vec::new();
     for (label, scene) in [("as recorded", &plain), ("relabelled", &relabel)] {

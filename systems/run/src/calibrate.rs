@@ -77,9 +77,8 @@ pub fn goal_scene_image(scene: &Scene, d: &Demo, offset: glam::Vec3, hand: [f32;
 /// Reward (eq. 14) of [`displaced_goal_image`] against the demonstration's last view I_G.
 pub fn displaced_goal_reward(scene: &Scene, d: &Demo, offset: glam::Vec3) -> f32 {
     let di = vt_learning::reward::image_distance(&displaced_goal_image(scene, d, offset), d.frame(d.len() - 1));
-    let l = &scene;
     // The hand is at x_G, so D_H = 0.
-    vt_learning::reward::reward(l.reward.alpha_i, l.reward.alpha_h, di, 0.0)
+    vt_learning::reward::reward(scene.reward.alpha_i, scene.reward.alpha_h, di, 0.0)
 }
 
 /// The hand-masked goal check ([`vt_learning::masked`]) of goal image `goal_image`, taken with

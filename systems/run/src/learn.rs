@@ -35,13 +35,12 @@ pub fn demo_rewards(scene: &Scene, demo: &Demo) -> Vec<(f32, f32, f32)> {
     let last = demo.len() - 1;
     let goal = demo.frame(last).to_vec();
     let xg = demo.dof_at(last);
-    let l = &scene;
     (0..demo.len())
         .map(|t| {
             let d = demo.dof_at(t);
             let di = image_distance(demo.frame(t), &goal);
             let dh = hand_distance([d[0], d[1], d[2]], [xg[0], xg[1], xg[2]]);
-            (reward(l.reward.alpha_i, l.reward.alpha_h, di, dh), di, dh)
+            (reward(scene.reward.alpha_i, scene.reward.alpha_h, di, dh), di, dh)
         })
         .collect()
 }
@@ -113,11 +112,12 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
 pub fn actor_targets(d: &Demo, rule: ActorTargetRule) -> Vec<[f32; N_DOF]> {
     let idle = |t: usize| d.action_full(t).iter().all(|v| *v == 0.0);
     let mut out: Vec<[f32; N_DOF]> = (0..d.len()).map(|t| d.action_full(t)).collect();
-    if d.maker == crate::demo::Maker::Script && !rule.scripted {
-        return out;
-    }
+    // Whoever made the demonstration, a press the hand did not follow aliases.
     if rule.ineffective {
         relabel_ineffective(d, &mut out);
+    }
+    if d.maker == crate::demo::Maker::Script && !rule.scripted {
+        return out;
     }
     let mut next = None;
     for t in (0..d.len()).rev() {
@@ -225,15 +225,18 @@ pub fn train_supervised(
         images.extend_from_slice(&d.images);
     }
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
-    let l = &scene;
     let seeds = (derive_seed(seed, streams::INIT), derive_seed(seed, streams::SL_SHUFFLE));
-    let fit = fit_supervised(scene, &plain, &images, seeds, l.trainer.sl_epochs, l.trainer.demo_fit_rate(plain.len()), |e, loss| {
-        progress(e, loss);
-        if crate::app::stop_requested() {
-            return Err(format!("interrupted at epoch {e} of {}: no model written (earlier files are untouched)", l.trainer.sl_epochs));
-        }
-        Ok(())
-    })?;
+    let fit =
+        fit_supervised(scene, &plain, &images, seeds, scene.trainer.sl_epochs, scene.trainer.demo_fit_rate(plain.len()), |e, loss| {
+            progress(e, loss);
+            if crate::app::stop_requested() {
+                return Err(format!(
+                    "interrupted at epoch {e} of {}: no model written (earlier files are untouched)",
+                    scene.trainer.sl_epochs
+                ));
+            }
+            Ok(())
+        })?;
     let (pca, policy, curve) = (fit.pca, fit.policy, fit.loss_curve);
     let first = &demos[0].1;
     let last = first.len() - 1;
@@ -307,13 +310,12 @@ pub fn fit_basis(scene: &Scene, images: &[u8]) -> Result<(PcaModel, Option<Strin
 /// The scene's policy over basis `pca` with weights drawn from `seed` ([`Mlp::new`]): the
 /// inputs of [`Policy::input`], N_hidden tanh units, the active DOFs' actions and V.
 pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
-    let l = &scene;
     let active = scene.physics.hand.active.clone();
     let increment: Vec<f32> = active.iter().map(|d| scene.physics.hand.increment[d.index()]).collect();
     let mut rng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let net = Mlp::new(
-        pca.n_pc + Policy::n_extra(active.len(), l.network.hand_inputs, l.network.cube_inputs),
-        l.network.n_hidden,
+        pca.n_pc + Policy::n_extra(active.len(), scene.network.hand_inputs, scene.network.cube_inputs),
+        scene.network.n_hidden,
         active.len() + 1,
         &mut rng,
     );
@@ -323,9 +325,9 @@ pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
         active,
         increment,
         score_scale,
-        value_scale: l.reward.r_fail.abs().max(1e-3),
-        hand_inputs: l.network.hand_inputs,
-        cube_inputs: l.network.cube_inputs,
+        value_scale: scene.reward.r_fail.abs().max(1e-3),
+        hand_inputs: scene.network.hand_inputs,
+        cube_inputs: scene.network.cube_inputs,
     }
 }
 
@@ -340,12 +342,11 @@ pub fn fit_network(
     learning_rate: f32,
     mut progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<(Policy, Vec<f32>), String> {
-    let l = &scene;
     let mut trainer = Trainer::new(&policy.net);
     let mut srng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut curve = Vec::with_capacity(epochs);
     for e in 0..epochs {
-        let c = trainer.train(&mut policy.net, set, 1, learning_rate, l.trainer.momentum, &mut srng);
+        let c = trainer.train(&mut policy.net, set, 1, learning_rate, scene.trainer.momentum, &mut srng);
         let loss = c.first().copied().unwrap_or(f32::NAN);
         curve.push(loss);
         progress(e, loss)?;
@@ -420,16 +421,15 @@ impl EpisodeLimits {
     /// (older model files). t_max: the scene's `t_max_override`, else max(scene `t_max`, the
     /// model's [`demo_t_max`]).
     pub fn resolve(scene: &Scene, model: &Model) -> EpisodeLimits {
-        let l = &scene;
-        let (r_goal, r_goal_from) = match (l.reward.r_goal_override, model.r_goal) {
+        let (r_goal, r_goal_from) = match (scene.reward.r_goal_override, model.r_goal) {
             (Some(r), _) => (r, LimitSource::SceneOverride),
             (None, Some(g)) => (g.r_goal, LimitSource::Model(g.method, g.margin)),
-            (None, None) => (l.reward.r_goal, LimitSource::Scene),
+            (None, None) => (scene.reward.r_goal, LimitSource::Scene),
         };
-        let (t_max, t_max_from) = match (l.episodes.t_max_override, model.demo_t_max) {
+        let (t_max, t_max_from) = match (scene.episodes.t_max_override, model.demo_t_max) {
             (Some(t), _) => (t, LimitSource::SceneOverride),
-            (None, Some(d)) if d > l.episodes.t_max => (d, LimitSource::Demonstrations),
-            _ => (l.episodes.t_max, LimitSource::Scene),
+            (None, Some(d)) if d > scene.episodes.t_max => (d, LimitSource::Demonstrations),
+            _ => (scene.episodes.t_max, LimitSource::Scene),
         };
         EpisodeLimits { r_goal, r_goal_from, t_max, t_max_from }
     }
@@ -468,15 +468,14 @@ pub fn model_r_goal(scene: &Scene, _model: &Model, demos: &[Demo]) -> crate::mod
 /// The reward model of a trained model in `scene`: I_G and x_G of eqs. (12)–(14) from the
 /// model, α_I, α_H, r_fail from the scene, r_goal and t_max by [`EpisodeLimits::resolve`].
 pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
-    let l = &scene;
     let lim = EpisodeLimits::resolve(scene, model);
     RewardModel {
         goal_image: model.goal_image.clone(),
         hand_goal: model.hand_goal,
-        alpha_i: l.reward.alpha_i,
-        alpha_h: l.reward.alpha_h,
+        alpha_i: scene.reward.alpha_i,
+        alpha_h: scene.reward.alpha_h,
         r_goal: lim.r_goal,
-        r_fail: l.reward.r_fail,
+        r_fail: scene.reward.r_fail,
         t_max: lim.t_max,
     }
 }

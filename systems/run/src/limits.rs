@@ -12,11 +12,11 @@ pub const PHYSICS_BYTES_PER_EPISODE: u64 = 110_000;
 /// (f32 pixels for the f32 path), trajectories of t_max steps when agents run.
 pub fn world_bytes(scene: &Scene, episodes: usize, agents: bool) -> u64 {
     let px = scene.camera.pixels() as u64;
-    let l = &scene;
-    let scratch = if l.pca.precision == vt_pca::Precision::F32 { 4 * px } else { 4 * 128 };
-    let n_in =
-        (l.pca.n_pc + vt_policy::Policy::n_extra(scene.physics.hand.active.len(), l.network.hand_inputs, l.network.cube_inputs)) as u64;
-    let traj = if agents { (l.episodes.t_max as u64 + 1) * (n_in + 16) * 4 } else { 0 };
+    let scratch = if scene.pca.precision == vt_pca::Precision::F32 { 4 * px } else { 4 * 128 };
+    let n_in = (scene.pca.n_pc
+        + vt_policy::Policy::n_extra(scene.physics.hand.active.len(), scene.network.hand_inputs, scene.network.cube_inputs))
+        as u64;
+    let traj = if agents { (scene.episodes.t_max as u64 + 1) * (n_in + 16) * 4 } else { 0 };
     episodes as u64 * (PHYSICS_BYTES_PER_EPISODE + px + scratch + traj)
 }
 

@@ -199,17 +199,16 @@ impl Run {
 
 /// Puts every learner's episode back at the RL start with fresh exploration for episode `n`.
 fn reset_round(app: &mut App, scene: &Scene, run: &Run, n: usize) {
-    let l = &scene;
     let starts = vec![run.config.start; run.learners.len()];
     reset_slots(app, &starts, |s| {
         let lr = &run.learners[s];
         if lr.stopped.is_some() {
             return None;
         }
-        let sigma = step_sigma(lr.r_max_prev, l.reward.r_goal, l.exploration.sigma_normal, l.exploration.sigma_goal);
-        let sigma_e = episode_sigma(lr.r_max_prev, l.reward.r_goal, l.exploration.c, n, run.config.episodes, run.config.schedule);
+        let sigma = step_sigma(lr.r_max_prev, scene.reward.r_goal, scene.exploration.sigma_normal, scene.exploration.sigma_goal);
+        let sigma_e = episode_sigma(lr.r_max_prev, scene.reward.r_goal, scene.exploration.c, n, run.config.episodes, run.config.schedule);
         let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed(&run.config, s), EXPLORE + n as u64));
-        Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(l.exploration.episode_noise_period))
+        Some(Exploration::start(sigma, sigma_e, lr.policy.n_act(), rng).with_period(scene.exploration.episode_noise_period))
     });
 }
 
@@ -284,7 +283,6 @@ pub fn run_rl_until(
     let nets: Vec<usize> = (0..k).collect();
     let mut app = learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &starts, &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
-    let l = scene;
     let params = target_params(scene, model);
     while run.done < until {
         if stop.load(Ordering::SeqCst) {
@@ -312,8 +310,8 @@ pub fn run_rl_until(
         // One pass over every finished episode: TD targets (eqs. 4, 5, 11), then the K
         // retrainings in parallel.
         let t_bpm = Instant::now();
-        let rl_epochs = l.trainer.rl_epochs;
-        let (lr_, mom) = (l.trainer.learning_rate, l.trainer.momentum);
+        let rl_epochs = scene.trainer.rl_epochs;
+        let (lr_, mom) = (scene.trainer.learning_rate, scene.trainer.momentum);
         let seed_cfg = run.config.clone();
         run.learners.par_iter_mut().zip(eps.par_iter()).enumerate().for_each(|(s, (learner, (_, ep, traj, sigma, sigma_e)))| {
             if learner.stopped.is_some() {
@@ -382,15 +380,7 @@ pub fn learner_world(scene: &Scene, model: &Model, policies: Vec<Policy>, starts
 
 /// Table I's parameters of the targets (eqs. 4, 5, 11) for `model` in `scene`.
 pub(crate) fn target_params(scene: &Scene, model: &Model) -> TargetParams {
-    let l = &scene;
-    TargetParams {
-        gamma: l.targets.gamma,
-        beta: l.targets.beta,
-        rho: l.targets.rho,
-        r_fail: l.reward.r_fail,
-        value_scale: model.policy.value_scale,
-        lambda: l.targets.td_lambda,
-    }
+    scene.targets.params(scene.reward.r_fail, model.policy.value_scale)
 }
 
 /// Whether a learner's final policy succeeds by the true state from the RL start and from the

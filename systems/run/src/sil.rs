@@ -327,12 +327,16 @@ pub const ADV_CLIP: f32 = 3.0;
 impl Components {
     /// Every change on but `keys`, `select`, `adv` and `segments` (measured: README, "The two
     /// learners").
-    pub const ALL: Components = Components {
-        curriculum: true,
-        self_imitation: true,
-        actor_critic: true,
-        views: true,
-        waypoint: true,
+    pub const ALL: Components =
+        Components { curriculum: true, self_imitation: true, actor_critic: true, views: true, waypoint: true, ..Components::NONE };
+
+    /// Every change off (`none`): the paper's learner inside vsil's loop.
+    pub const NONE: Components = Components {
+        curriculum: false,
+        self_imitation: false,
+        actor_critic: false,
+        views: false,
+        waypoint: false,
         keys: false,
         select: false,
         adv: false,
@@ -354,23 +358,7 @@ impl Components {
     /// `adv`, `segments`, `handmask` (or `all`: every change but `keys`, `select`, `adv`,
     /// `segments` and `handmask`; `none`).
     pub fn parse(s: &str) -> Result<Components, String> {
-        let mut c = Components {
-            curriculum: false,
-            self_imitation: false,
-            actor_critic: false,
-            views: false,
-            waypoint: false,
-            keys: false,
-            select: false,
-            adv: false,
-            segments: false,
-            handmask: false,
-            replay: false,
-            distill: false,
-            ensemble: false,
-            cubeview: false,
-            iterate: false,
-        };
+        let mut c = Components::NONE;
         for p in s.split(',').map(str::trim).filter(|p| !p.is_empty()) {
             match p {
                 "all" => c = Components::ALL,
@@ -962,7 +950,6 @@ pub fn run_sil(
     let mut refit_scene = fit_scene.clone();
     refit_scene.trainer.sl_epochs = cfg.refit_epochs.max(1);
     let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
-    let l = scene;
     let params = crate::rl::target_params(scene, model);
     let select = cfg.components.select;
     if select && run.rounds == 0 && run.learners.iter().all(|l| l.checks.is_empty()) {
@@ -989,7 +976,7 @@ pub fn run_sil(
                 return None;
             }
             let replay = replay_demo.filter(|_| s % e > 0);
-            let ex = episode_exploration(&cfg, &l, lr, lr.r_max_prev[cells[s]], s / e, n * e + s % e, replay);
+            let ex = episode_exploration(&cfg, scene, lr, lr.r_max_prev[cells[s]], s / e, n * e + s % e, replay);
             sig[s] = (ex.sigma, ex.sigma_e);
             Some(ex)
         });
@@ -1003,11 +990,11 @@ pub fn run_sil(
         let t_bpm = Instant::now();
         let hyper = Update {
             params,
-            gamma: l.targets.gamma,
-            learning_rate: l.trainer.learning_rate,
-            momentum: l.trainer.momentum,
+            gamma: scene.targets.gamma,
+            learning_rate: scene.trainer.learning_rate,
+            momentum: scene.trainer.momentum,
             sign,
-            r_goal: l.reward.r_goal,
+            r_goal: scene.reward.r_goal,
         };
         let round = Round { starts: &starts, cells: &cells, sig: &sig, eps: &eps, n, live };
         update_learners(&mut run.learners, &cfg, &hyper, &demo_set, &round);
@@ -1653,11 +1640,13 @@ pub fn refit_on_views(
     let base = crate::app::scene_start(scene);
     let starts: Vec<CubeStart> = (0..episodes).map(|i| cfg.sample_in(i % cfg.cells(), base, &mut rng)).collect();
     let mut app = build_agent_app(scene, model, vec![model.policy.clone()], &starts, &vec![0; episodes]);
-    let l = &scene;
     let a = model.policy.n_act();
     crate::rl::reset_slots(&mut app, &starts, |s| {
         let rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(model.seed, VIEWS + 1 + s as u64));
-        Some(Exploration::start(l.exploration.sigma_normal, l.exploration.c, a, rng).with_period(l.exploration.episode_noise_period))
+        Some(
+            Exploration::start(scene.exploration.sigma_normal, scene.exploration.c, a, rng)
+                .with_period(scene.exploration.episode_noise_period),
+        )
     });
     let np = scene.camera.pixels();
     let mut images: Vec<u8> = Vec::new();
@@ -1689,11 +1678,11 @@ pub fn refit_on_views(
     }
     // Half as many components again as the demonstrations gave, or up to N_PC when more.
     let k0 = model.pca.n_pc;
-    let extra = l.pca.n_pc.saturating_sub(k0).max(k0.div_ceil(2));
+    let extra = scene.pca.n_pc.saturating_sub(k0).max(k0.div_ceil(2));
     progress(&format!("views: {extra} more components from the residuals of {n} images"));
     let fit = vt_pca::extend(&model.pca, &images, n, extra).map_err(|e| e.to_string())?;
     let mut pca = fit.model;
-    pca.set_precision(l.pca.precision)?;
+    pca.set_precision(scene.pca.precision)?;
     let k1 = pca.n_pc - k0;
     // The SL network, with zero weights on the new components: the same policy, bit for bit.
     let policy = Policy { net: model.policy.net.with_inputs_inserted(k0, k1), ..model.policy.clone() };
@@ -1718,12 +1707,17 @@ fn refit_whole(
     progress: &mut impl FnMut(&str),
 ) -> Result<Model, String> {
     use crate::learn::streams;
-    let l = &scene;
-    progress(&format!("views: PCA of {n} images (demonstrations and views), {} components", l.pca.n_pc));
+    progress(&format!("views: PCA of {n} images (demonstrations and views), {} components", scene.pca.n_pc));
     let seeds = (derive_seed(model.seed, streams::INIT), derive_seed(model.seed, streams::SL_SHUFFLE));
     let mut announced = false;
-    let fit =
-        crate::learn::fit_supervised(scene, demos, images, seeds, l.trainer.sl_epochs, l.trainer.demo_fit_rate(demos.len()), |_, _| {
+    let fit = crate::learn::fit_supervised(
+        scene,
+        demos,
+        images,
+        seeds,
+        scene.trainer.sl_epochs,
+        scene.trainer.demo_fit_rate(demos.len()),
+        |_, _| {
             if !announced {
                 progress("views: BPM on the demonstrations in the refitted basis");
                 announced = true;
@@ -1732,7 +1726,8 @@ fn refit_whole(
                 return Err("interrupted while retraining on the refitted basis".into());
             }
             Ok(())
-        })?;
+        },
+    )?;
     let policy = Policy {
         net: fit.policy.net,
         score_scale: fit.policy.score_scale,
