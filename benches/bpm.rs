@@ -9,6 +9,7 @@ use std::time::Duration;
 use criterion::{Criterion, Throughput, criterion_group, criterion_main};
 use rand::rngs::Xoshiro256PlusPlus;
 use rand::{RngExt, SeedableRng};
+use vt_policy::adam::{AdamConfig, AdamTrainer};
 use vt_policy::mlp::{Mlp, TrainSet, Trainer};
 
 fn fit_throughput(c: &mut Criterion) {
@@ -27,6 +28,10 @@ fn fit_throughput(c: &mut Criterion) {
         let mut trainer = Trainer::new(&net);
         group.throughput(Throughput::Elements(rows as u64));
         group.bench_function(format!("{label}/epoch"), |b| b.iter(|| trainer.train(&mut net, &set, 1, 1e-4, 0.9, &mut rng)));
+        for batch in [32usize, 64] {
+            let mut adam = AdamTrainer::new(&net, AdamConfig { rate: 1e-4, batch });
+            group.bench_function(format!("{label}/adam{batch}_epoch"), |b| b.iter(|| adam.train(&mut net, &set, 1, &mut rng)));
+        }
     }
     group.finish();
 }

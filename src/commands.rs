@@ -813,7 +813,7 @@ fn vsil_cmd(
             stopped: l.stopped.clone(),
         })
         .collect();
-    let notes = vsil_notes(&cfg, scene.trainer.sl_epochs, views_s, waypoint.as_ref());
+    let notes = vsil_notes(&cfg, views_s, waypoint.as_ref());
     if cfg.components.select {
         // Per learner (the global index), on stdout: the notes are the run's, equal in every shard.
         for line in select_lines(&run, range.start) {
@@ -945,7 +945,7 @@ fn vsil_start_model(scene: &Scene, m: &Model, demos: &[Demo], cfg: &crate::sil::
 }
 
 /// The run report's notes on vsil's settings.
-fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
+fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
     let g = cfg.region;
     format!(
         "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}{}{}",
@@ -986,16 +986,17 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypo
         if cfg.components.select { select_note(cfg) } else { String::new() },
         if cfg.components.distill {
             format!(
-                " Distill: after the last round{} each learner's PCA basis and network were fitted {}, as `train` fits several demonstrations, on the demonstrations{} and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, {} epochs of BPM); that network is the learner's result{}.",
+                " Distill: after the last round{} each learner's PCA basis and network were fitted {}, as `train` fits several demonstrations, on the demonstrations{} and every goal episode it kept (what the camera showed, the hand's DOFs and the keys pressed; at most {} images for the basis, the hand's DOFs in the network's input, {} epochs of {}); that network is the learner's result{}.",
                 if cfg.components.iterate {
                     format!(
-                        " (and, `iterate`, every {} episodes per learner during the run — {} — with {} epochs of BPM{}, the fitted network acting from then on in its own basis, not retrained between fits)",
+                        " (and, `iterate`, every {} episodes per learner during the run — {} — with {} epochs of {}{}, the fitted network acting from then on in its own basis, not retrained between fits)",
                         cfg.refit_every,
                         match cfg.refits() {
                             r if r.is_empty() => format!("none in a run of {} episodes", cfg.episodes),
                             r => format!("after episodes {}", r.iter().map(|e| e.to_string()).collect::<Vec<_>>().join(", ")),
                         },
                         cfg.refit_epochs,
+                        fit_name(cfg.fit),
                         if cfg.refit_warm {
                             " starting from the acting network carried into the new basis where it can be carried (`vsil_refit_warm`)"
                         } else {
@@ -1016,7 +1017,8 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypo
                     String::new()
                 },
                 crate::sil::DISTILL_PCA_IMAGES,
-                if cfg.components.iterate && cfg.final_warm { cfg.refit_epochs } else { sl_epochs },
+                if cfg.components.iterate && cfg.final_warm { cfg.refit_epochs } else { cfg.fit_epochs },
+                fit_name(cfg.fit),
                 format!(
                     "{}{}",
                     if cfg.components.ensemble {
@@ -1037,6 +1039,14 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, sl_epochs: usize, views_s: f64, waypo
 }
 
 /// The report's sentence on [`crate::sil::Components::select`]: how the check ran.
+/// The optimiser of a supervised fit, as the report names it.
+fn fit_name(fit: vt_policy::FitMethod) -> &'static str {
+    match fit {
+        vt_policy::FitMethod::Bpm => "BPM",
+        vt_policy::FitMethod::Adam => "minibatch Adam (`vsil_fit`)",
+    }
+}
+
 fn select_note(c: &crate::sil::SilConfig) -> String {
     format!(
         " Select: before RL and every {} rounds each learner's noise-free actor played {} check starts (the RL start, the demonstration's start, {} drawn uniformly over the region, not the grid's points); the weights with the most view-based goals (ties: higher mean return) are its result (check time is in T; `rl` prints each learner's checks).",

@@ -70,6 +70,8 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
         demo_share: 0.0,
         refit_every: viewteach::sil::REFIT_EVERY,
         refit_epochs: 1,
+        fit: vt_policy::FitMethod::Bpm,
+        fit_epochs: 1,
         refit_warm: false,
         final_warm: false,
     };

@@ -114,13 +114,20 @@ fn malformed_scene_files_name_file_line_and_key() {
     let t = good.replace("vsil_components = ", "vsil_demo_share = -0.5\nvsil_components = ");
     let e = parse_err(&t);
     assert_eq!(e.key.as_deref(), Some("learning.vsil_demo_share"), "{e}");
-    for key in ["vsil_refit_every", "vsil_refit_epochs"] {
+    for key in ["vsil_refit_every", "vsil_refit_epochs", "vsil_fit_epochs", "adam_batch"] {
         let t = good.replace("vsil_components = ", &format!("{key} = 0\nvsil_components = "));
         let e = parse_err(&t);
         assert_eq!(e.key.as_deref(), Some(format!("learning.{key}").as_str()), "{e}");
     }
     let t = good.replace("vsil_components = ", "vsil_refit_warm = 3\nvsil_components = ");
     assert_eq!(parse_err(&t).key.as_deref(), Some("learning.vsil_refit_warm"));
+    // An optimiser that does not exist, and Adam's rate out of range (checked whether or not
+    // a fit uses Adam, as every key is).
+    let t = good.replace("vsil_components = ", "vsil_fit = \"lbfgs\"\nvsil_components = ");
+    let e = parse_err(&t);
+    assert!(e.to_string().contains("lbfgs") && e.line == Some(line_of("vsil_fit =", &t)), "{e}");
+    let t = good.replace("vsil_components = ", "adam_rate = 2.0\nvsil_components = ");
+    assert_eq!(parse_err(&t).key.as_deref(), Some("learning.adam_rate"));
 
     // An unknown DOF name and a truncated file are errors too, not panics.
     let e = parse_err(&good.replace("active = [\"x\", \"y\", \"theta\"]", "active = [\"x\", \"w\"]"));

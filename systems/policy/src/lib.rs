@@ -13,6 +13,7 @@
 //! - actions are in units of each DOF's key increment (a held key is ±1);
 //! - the value is divided by `value_scale` = |r_fail| so a failed episode is about −1.
 
+pub mod adam;
 pub mod mlp;
 pub mod tanh;
 
@@ -72,6 +73,33 @@ pub struct TrainerConfig {
     /// Epochs of the retraining after each RL episode (on its targets plus the
     /// demonstrations, §VI-A). Default 10.
     pub rl_epochs: usize,
+    /// How the supervised fits (`train`'s, and `vsil`'s distill fits and refits) run their
+    /// `sl_epochs`: the paper's per-sample BPM (default) or minibatch Adam ([`adam`]). The RL
+    /// retrainings are always BPM.
+    pub fit: FitMethod,
+    /// Adam's settings for the fits that use it (`adam_rate`, `adam_batch`).
+    pub adam: adam::AdamConfig,
+}
+
+/// `[learning] fit`: the optimiser of the supervised fits ([`TrainerConfig::fit`]).
+#[derive(Debug, Clone, Copy, PartialEq, Default)]
+pub enum FitMethod {
+    /// Per-sample backpropagation with momentum (§V, eqs. 2–3's fit): `learning_rate`,
+    /// `momentum`. The default.
+    #[default]
+    Bpm,
+    /// Minibatch Adam ([`adam`]; `fit = "adam"`, [`TrainerConfig::adam`]); not in the paper.
+    Adam,
+}
+
+impl FitMethod {
+    /// `bpm` or `adam`, as the scene file spells it.
+    pub fn name(&self) -> &'static str {
+        match self {
+            FitMethod::Bpm => "bpm",
+            FitMethod::Adam => "adam",
+        }
+    }
 }
 
 impl TrainerConfig {
@@ -104,7 +132,7 @@ impl TrainerConfig {
         if self.rl_epochs > 100_000 {
             return bad("learning.rl_epochs", format!("must be at most 100000, got {}", self.rl_epochs));
         }
-        Ok(())
+        self.adam.validate()
     }
 }
 

@@ -12,7 +12,8 @@ use vt_learning::targets::demo_values;
 use vt_learning::{Episode, EpisodeStatus, LastReward, LearningPlugin, RewardModel, StepRow, Trajectory};
 use vt_pca::{PcaModel, PcaPlugin};
 use vt_physics::{CubeStart, EpisodeBodies, Hand};
-use vt_policy::{Agent, Mlp, Policies, Policy, PolicyPlugin, TrainSet, Trainer};
+use vt_policy::adam::AdamTrainer;
+use vt_policy::{Agent, FitMethod, Mlp, Policies, Policy, PolicyPlugin, TrainSet, Trainer};
 
 use crate::app::build_app;
 use crate::demo::Demo;
@@ -343,10 +344,17 @@ pub fn fit_network(
     mut progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<(Policy, Vec<f32>), String> {
     let mut trainer = Trainer::new(&policy.net);
+    let mut adam = match scene.trainer.fit {
+        FitMethod::Adam => Some(AdamTrainer::new(&policy.net, scene.trainer.adam)),
+        FitMethod::Bpm => None,
+    };
     let mut srng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut curve = Vec::with_capacity(epochs);
     for e in 0..epochs {
-        let c = trainer.train(&mut policy.net, set, 1, learning_rate, scene.trainer.momentum, &mut srng);
+        let c = match adam.as_mut() {
+            Some(a) => a.train(&mut policy.net, set, 1, &mut srng),
+            None => trainer.train(&mut policy.net, set, 1, learning_rate, scene.trainer.momentum, &mut srng),
+        };
         let loss = c.first().copied().unwrap_or(f32::NAN);
         curve.push(loss);
         progress(e, loss)?;

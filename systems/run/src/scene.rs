@@ -210,6 +210,17 @@ struct LearningTable {
     /// demonstrations, §VI-A). Default 10.
     #[serde(default = "default_rl_epochs")]
     rl_epochs: usize,
+    /// The supervised fits' optimiser: `bpm` (the paper's per-sample BPM, default) or `adam`
+    /// (minibatch Adam, `adam_rate` and `adam_batch`); see `vt_policy::FitMethod`. Not in the
+    /// paper.
+    #[serde(default)]
+    fit: FitName,
+    /// Adam's step size with `fit = "adam"`. Optional; default 0.001.
+    #[serde(default)]
+    adam_rate: Option<f32>,
+    /// Rows per Adam batch with `fit = "adam"`. Optional; default 32.
+    #[serde(default)]
+    adam_batch: Option<usize>,
     /// λ of the TD(λ) error used in eqs. (5) and (11) instead of eq. (4)'s one-step error:
     /// δ^λ_t = Σ_k (γλ)^k TD_error_{t+k} over the rest of the episode. Not in the paper;
     /// default 0, which is eq. (4) exactly. With λ > 0 the goal's (or r_fail's) TD error reaches
@@ -255,6 +266,23 @@ struct LearningTable {
     /// `vsil_refit_epochs` (see `sil::SilConfig::final_warm`). Optional; default false.
     #[serde(default)]
     vsil_final_warm: Option<bool>,
+    /// `vsil`'s `distill`: the optimiser of its fits, final and `iterate`'s refits (`bpm` or
+    /// `adam`, see `fit`). Optional; default `fit`.
+    #[serde(default)]
+    vsil_fit: Option<FitName>,
+    /// `vsil`'s `distill`: epochs of its final fit (and of the refits unless
+    /// `vsil_refit_epochs` is set). Optional; default `sl_epochs`.
+    #[serde(default)]
+    vsil_fit_epochs: Option<usize>,
+}
+
+/// `[learning] fit`, as the file spells it ([`vt_policy::FitMethod`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+enum FitName {
+    #[default]
+    Bpm,
+    Adam,
 }
 
 /// `[learning] hesitations`: see [`SupervisedConfig::hesitations`] and
@@ -359,6 +387,14 @@ impl RGoalMethod {
 impl LearningTable {
     /// Every plugin's part of the table, then the checks that span them.
     fn split(self) -> Learning {
+        let adam = vt_policy::adam::AdamConfig {
+            rate: self.adam_rate.unwrap_or(vt_policy::adam::AdamConfig::DEFAULT.rate),
+            batch: self.adam_batch.unwrap_or(vt_policy::adam::AdamConfig::DEFAULT.batch),
+        };
+        let fit = |name: FitName| match name {
+            FitName::Adam => vt_policy::FitMethod::Adam,
+            FitName::Bpm => vt_policy::FitMethod::Bpm,
+        };
         Learning {
             pca: PcaConfig { n_pc: self.n_pc, precision: self.pca_precision },
             network: NetworkConfig { n_hidden: self.n_hidden, hand_inputs: self.hand_inputs, cube_inputs: self.cube_inputs },
@@ -368,6 +404,8 @@ impl LearningTable {
                 momentum: self.momentum,
                 sl_epochs: self.sl_epochs,
                 rl_epochs: self.rl_epochs,
+                fit: fit(self.fit),
+                adam,
             },
             reward: RewardConfig {
                 alpha_i: self.alpha_i,
@@ -399,6 +437,8 @@ impl LearningTable {
                 refit_epochs: self.vsil_refit_epochs,
                 refit_warm: self.vsil_refit_warm,
                 final_warm: self.vsil_final_warm,
+                fit: self.vsil_fit.map(fit),
+                fit_epochs: self.vsil_fit_epochs,
             },
         }
     }
@@ -512,6 +552,11 @@ pub struct VsilDefaults {
     /// `vsil_final_warm`: whether the final fit too starts from the acting network (default
     /// false).
     pub final_warm: Option<bool>,
+    /// `vsil_fit`: the optimiser of distill's fits (default the trainer's `fit`).
+    pub fit: Option<vt_policy::FitMethod>,
+    /// `vsil_fit_epochs`: epochs of distill's final fit and, unless `vsil_refit_epochs` is
+    /// set, of its refits (default `sl_epochs`).
+    pub fit_epochs: Option<usize>,
 }
 
 impl VsilDefaults {
@@ -538,6 +583,11 @@ impl VsilDefaults {
         }
         if self.refit_epochs == Some(0) {
             return bad("learning.vsil_refit_epochs", "must be at least 1 epoch".to_string());
+        }
+        if let Some(e) = self.fit_epochs
+            && !(1..=1_000_000).contains(&e)
+        {
+            return bad("learning.vsil_fit_epochs", format!("must be in 1..=1000000, got {e}"));
         }
         Ok(())
     }

@@ -563,9 +563,16 @@ pub struct SilConfig {
     /// With [`Components::iterate`]: episodes per learner between the refits during the run
     /// (`[learning] vsil_refit_every`; default [`REFIT_EVERY`]). Rounded to whole rounds.
     pub refit_every: usize,
-    /// With [`Components::iterate`]: BPM epochs of each refit during the run
-    /// (`[learning] vsil_refit_epochs`; default the scene's `sl_epochs`, as the final fit).
+    /// With [`Components::iterate`]: epochs of each refit during the run (`[learning]
+    /// vsil_refit_epochs`; default [`SilConfig::fit_epochs`], as the final fit).
     pub refit_epochs: usize,
+    /// With [`Components::distill`]: the optimiser of its fits (`[learning] vsil_fit`; default
+    /// the scene's `fit`, the paper's per-sample BPM). Minibatch Adam
+    /// ([`vt_policy::adam`]) is pick-and-place's: docs/experiments.md, twenty-first session.
+    pub fit: vt_policy::FitMethod,
+    /// With [`Components::distill`]: epochs of the final fit (`[learning] vsil_fit_epochs`;
+    /// default the scene's `sl_epochs`).
+    pub fit_epochs: usize,
     /// With [`Components::iterate`]: each refit during the run starts from the acting network
     /// carried into the refit's basis ([`carry_network`]) instead of fresh weights
     /// (`[learning] vsil_refit_warm`; default false). The final fit always starts fresh.
@@ -606,7 +613,9 @@ impl SilConfig {
             adv_step: ADV_STEP,
             demo_share: scene.vsil.demo_share.unwrap_or(0.0),
             refit_every: scene.vsil.refit_every.unwrap_or(REFIT_EVERY),
-            refit_epochs: scene.vsil.refit_epochs.unwrap_or(scene.trainer.sl_epochs),
+            fit: scene.vsil.fit.unwrap_or(scene.trainer.fit),
+            fit_epochs: scene.vsil.fit_epochs.unwrap_or(scene.trainer.sl_epochs),
+            refit_epochs: scene.vsil.refit_epochs.or(scene.vsil.fit_epochs).unwrap_or(scene.trainer.sl_epochs),
             refit_warm: scene.vsil.refit_warm.unwrap_or(false),
             final_warm: scene.vsil.final_warm.unwrap_or(false),
         }
@@ -945,6 +954,8 @@ pub fn run_sil(
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let mut fit_scene = scene.clone();
     fit_scene.network.cube_inputs |= cfg.components.cubeview;
+    fit_scene.trainer.fit = cfg.fit;
+    fit_scene.trainer.sl_epochs = cfg.fit_epochs.max(1);
     let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
     let refits = cfg.refits();
     let mut refit_scene = fit_scene.clone();
