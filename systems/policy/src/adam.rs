@@ -26,7 +26,7 @@ use crate::mlp::{Mlp, TrainSet};
 pub struct AdamConfig {
     /// Step size α. Default [`AdamConfig::DEFAULT`]'s 0.001 (Kingma & Ba's).
     pub rate: f32,
-    /// Rows per batch. Default 32.
+    /// Rows per batch: 16, 32 or 64 (the kernel is compiled for each). Default 32.
     pub batch: usize,
 }
 
@@ -45,8 +45,8 @@ impl AdamConfig {
         if !(self.rate.is_finite() && self.rate > 0.0 && self.rate < 1.0) {
             return Err(("learning.adam_rate".into(), format!("must be in (0, 1), got {}", self.rate)));
         }
-        if self.batch == 0 || self.batch > 65_536 {
-            return Err(("learning.adam_batch".into(), format!("must be in 1..=65536, got {}", self.batch)));
+        if ![16, 32, 64].contains(&self.batch) {
+            return Err(("learning.adam_batch".into(), format!("must be 16, 32 or 64, got {}", self.batch)));
         }
         Ok(())
     }
@@ -112,13 +112,20 @@ pub struct AdamTrainer {
     /// Steps taken (for the bias correction).
     pub steps: u64,
     order: Vec<usize>,
-    /// The batch's inputs transposed: `[n_in × nb]`.
+    /// `w1` transposed to `[n_in × n_hidden]` during [`AdamTrainer::train`]; its moments and
+    /// gradient (`m[0]`, `v[0]`, `g[0]`) are always kept in that layout.
+    w1t: Vec<f32>,
+    /// The batch's inputs by input, `[n_in × B]` (rows past the batch's end zero).
     xt: Vec<f32>,
-    /// Hidden activations `[n_hidden × nb]`, then their errors.
+    /// Hidden activations by unit `[n_hidden × B]` and by row `[B × n_hidden]`.
     ht: Vec<f32>,
-    dht: Vec<f32>,
-    /// Output errors `[n_out × nb]`.
+    hb: Vec<f32>,
+    /// The hidden units' errors by row, `[B × n_hidden]`.
+    dhb: Vec<f32>,
+    /// Output errors by output, `[n_out × B]` (zero past the batch's end).
     et: Vec<f32>,
+    /// One lane's partial sums across the hidden units.
+    lane: Vec<f32>,
 }
 
 impl AdamTrainer {
@@ -132,10 +139,13 @@ impl AdamTrainer {
             g: zeros(),
             steps: 0,
             order: Vec::new(),
+            w1t: Vec::new(),
             xt: Vec::new(),
             ht: Vec::new(),
-            dht: Vec::new(),
+            hb: Vec::new(),
+            dhb: Vec::new(),
             et: Vec::new(),
+            lane: Vec::new(),
         }
     }
 
@@ -144,6 +154,10 @@ impl AdamTrainer {
     /// mean per-row loss ½‖out − target‖² of each epoch (as [`crate::mlp::Trainer::train`]);
     /// a non-finite loss stops training and is returned as the last entry.
     pub fn train(&mut self, net: &mut Mlp, data: &TrainSet, epochs: usize, rng: &mut impl Rng) -> Vec<f32> {
+        #[cfg(target_arch = "x86_64")]
+        if crate::tanh::simd::avx512() {
+            return simd::train512(self, net, data, epochs, rng);
+        }
         #[cfg(target_arch = "x86_64")]
         if crate::tanh::simd::avx2() {
             return simd::train(self, net, data, epochs, rng);
@@ -160,7 +174,8 @@ impl AdamTrainer {
         }
         self.order.clear();
         self.order.extend(0..n);
-        let bsz = self.cfg.batch.max(1);
+        transpose(&net.w1, net.n_hidden, net.n_in, &mut self.w1t);
+        let bsz = self.cfg.batch;
         for _ in 0..epochs {
             for i in (1..n).rev() {
                 let j = rng.random_range(0..=i);
@@ -169,7 +184,12 @@ impl AdamTrainer {
             let mut total = 0.0f64;
             for start in (0..n).step_by(bsz) {
                 let end = (start + bsz).min(n);
-                total += self.batch(net, data, start, end) as f64;
+                total += match bsz {
+                    16 => self.batch::<16>(net, data, start, end),
+                    32 => self.batch::<32>(net, data, start, end),
+                    64 => self.batch::<64>(net, data, start, end),
+                    _ => unreachable!("AdamConfig::validate allows 16, 32 and 64 rows"),
+                } as f64;
             }
             let mean = (total / n as f64) as f32;
             curve.push(mean);
@@ -177,87 +197,154 @@ impl AdamTrainer {
                 break;
             }
         }
+        let mut w1 = std::mem::take(&mut net.w1);
+        transpose(&self.w1t, net.n_in, net.n_hidden, &mut w1);
+        net.w1 = w1;
         curve
     }
 
-    /// The batch of `order[start..end]`: forward, gradient averaged over its rows, one Adam
-    /// step. Returns the batch's summed loss.
+    /// The batch of `order[start..end]` (at most `B` rows, padded with zero rows): forward,
+    /// gradient averaged over its rows, one Adam step. Returns the batch's summed loss.
+    ///
+    /// Every sum has one order, whichever loop computes it: a hidden unit's or an output's
+    /// over its inputs in order from −0.0 (as [`Mlp::forward`]); a gradient's over the batch
+    /// as [`dot`] and [`sum`] take it (lane b mod 16 in order of b, then the lanes in order),
+    /// computed for all hidden units side by side. The padding adds exact zeros to partial
+    /// sums that are never −0.0, so it changes no bit.
     #[inline(always)]
-    fn batch(&mut self, net: &mut Mlp, data: &TrainSet, start: usize, end: usize) -> f32 {
+    fn batch<const B: usize>(&mut self, net: &mut Mlp, data: &TrainSet, start: usize, end: usize) -> f32 {
+        const L: usize = 16;
         let (ni, nh, no, nb) = (net.n_in, net.n_hidden, net.n_out, end - start);
         let rows = &self.order[start..end];
-        self.xt.resize(ni * nb, 0.0);
-        self.ht.resize(nh * nb, 0.0);
-        self.dht.resize(nh * nb, 0.0);
-        self.et.resize(no * nb, 0.0);
+        self.xt.clear();
+        self.xt.resize(ni * B, 0.0);
+        self.ht.resize(nh * B, 0.0);
+        self.hb.resize(B * nh, 0.0);
+        self.dhb.resize(B * nh, 0.0);
+        self.et.resize(no * B, 0.0);
+        self.lane.resize(nh, 0.0);
         for (b, &r) in rows.iter().enumerate() {
             for (i, &x) in data.inputs[r * ni..(r + 1) * ni].iter().enumerate() {
-                self.xt[i * nb + b] = x;
+                self.xt[i * B + b] = x;
             }
         }
-        // Forward: h = tanh(W₁x + b₁), out = W₂h + b₂, each sum over inputs in order.
+        // Forward: h = tanh(W₁x + b₁), out = W₂h + b₂, the batch's rows side by side.
         for h in 0..nh {
-            let row = &mut self.ht[h * nb..(h + 1) * nb];
-            row.fill(-0.0);
-            for (i, &w) in net.w1[h * ni..(h + 1) * ni].iter().enumerate() {
-                for (z, x) in row.iter_mut().zip(&self.xt[i * nb..(i + 1) * nb]) {
-                    *z += w * x;
+            let mut acc = [-0.0f32; B];
+            for (i, x) in self.xt.chunks_exact(B).enumerate() {
+                let w = self.w1t[i * nh + h];
+                for (a, x) in acc.iter_mut().zip(x) {
+                    *a += w * x;
                 }
             }
             let bias = net.b1[h];
-            row.iter_mut().for_each(|z| *z += bias);
+            acc.iter_mut().for_each(|a| *a += bias);
+            self.ht[h * B..(h + 1) * B].copy_from_slice(&acc);
         }
-        crate::tanh::tanh_lanes(&mut self.ht);
+        crate::tanh::tanh_blocks::<16>(&mut self.ht);
+        for h in 0..nh {
+            for b in 0..B {
+                self.hb[b * nh + h] = self.ht[h * B + b];
+            }
+        }
         let mut loss = 0.0;
         for o in 0..no {
-            let e = &mut self.et[o * nb..(o + 1) * nb];
-            e.fill(-0.0);
-            for (h, &w) in net.w2[o * nh..(o + 1) * nh].iter().enumerate() {
-                for (z, hv) in e.iter_mut().zip(&self.ht[h * nb..(h + 1) * nb]) {
-                    *z += w * hv;
+            let mut acc = [-0.0f32; B];
+            for (h, hv) in self.ht.chunks_exact(B).enumerate() {
+                let w = net.w2[o * nh + h];
+                for (a, hv) in acc.iter_mut().zip(hv) {
+                    *a += w * hv;
                 }
             }
-            for (z, &r) in e.iter_mut().zip(rows) {
-                *z += net.b2[o] - data.targets[r * no + o];
-                loss += 0.5 * *z * *z;
+            for (l, a) in acc.iter_mut().enumerate() {
+                if l < nb {
+                    *a += net.b2[o] - data.targets[rows[l] * no + o];
+                    loss += 0.5 * *a * *a;
+                } else {
+                    *a = 0.0;
+                }
             }
+            self.et[o * B..(o + 1) * B].copy_from_slice(&acc);
         }
-        // Backward, averaged over the batch.
+        // Backward, averaged over the batch. Σ_b e_ob h_bh for every h at once, in dot's order.
         let inv = 1.0 / nb as f32;
-        let [gw1, gb1, gw2, gb2] = &mut self.g;
+        let [gw1t, gb1, gw2, gb2] = &mut self.g;
+        let lane = &mut self.lane;
         for o in 0..no {
-            let e = &self.et[o * nb..(o + 1) * nb];
+            let e = &self.et[o * B..(o + 1) * B];
             gb2[o] = sum(e) * inv;
-            for h in 0..nh {
-                gw2[o * nh + h] = dot(e, &self.ht[h * nb..(h + 1) * nb]) * inv;
+            let g = &mut gw2[o * nh..(o + 1) * nh];
+            g.fill(0.0);
+            for l in 0..L.min(B) {
+                lane.fill(0.0);
+                for b in (l..B).step_by(L) {
+                    let ev = e[b];
+                    for (a, hv) in lane.iter_mut().zip(&self.hb[b * nh..(b + 1) * nh]) {
+                        *a += ev * hv;
+                    }
+                }
+                g.iter_mut().zip(lane.iter()).for_each(|(s, a)| *s += a);
             }
+            g.iter_mut().for_each(|s| *s *= inv);
         }
-        for h in 0..nh {
-            let d = &mut self.dht[h * nb..(h + 1) * nb];
+        for b in 0..B {
+            let d = &mut self.dhb[b * nh..(b + 1) * nh];
             d.fill(0.0);
             for o in 0..no {
-                let w = net.w2[o * nh + h];
-                for (dv, e) in d.iter_mut().zip(&self.et[o * nb..(o + 1) * nb]) {
-                    *dv += w * e;
+                let ev = self.et[o * B + b];
+                for (dv, w) in d.iter_mut().zip(&net.w2[o * nh..(o + 1) * nh]) {
+                    *dv += w * ev;
                 }
             }
-            for (dv, hv) in d.iter_mut().zip(&self.ht[h * nb..(h + 1) * nb]) {
+            for (dv, hv) in d.iter_mut().zip(&self.hb[b * nh..(b + 1) * nh]) {
                 *dv *= 1.0 - hv * hv;
             }
-            gb1[h] = sum(d) * inv;
-            for i in 0..ni {
-                gw1[h * ni + i] = dot(d, &self.xt[i * nb..(i + 1) * nb]) * inv;
+        }
+        gb1.fill(0.0);
+        for l in 0..L.min(B) {
+            lane.fill(0.0);
+            for b in (l..B).step_by(L) {
+                lane.iter_mut().zip(&self.dhb[b * nh..(b + 1) * nh]).for_each(|(a, d)| *a += d);
             }
+            gb1.iter_mut().zip(lane.iter()).for_each(|(s, a)| *s += a);
+        }
+        gb1.iter_mut().for_each(|s| *s *= inv);
+        for i in 0..ni {
+            let g = &mut gw1t[i * nh..(i + 1) * nh];
+            g.fill(0.0);
+            for l in 0..L.min(B) {
+                lane.fill(0.0);
+                for b in (l..B).step_by(L) {
+                    let xv = self.xt[i * B + b];
+                    for (a, d) in lane.iter_mut().zip(&self.dhb[b * nh..(b + 1) * nh]) {
+                        *a += d * xv;
+                    }
+                }
+                g.iter_mut().zip(lane.iter()).for_each(|(s, a)| *s += a);
+            }
+            g.iter_mut().for_each(|s| *s *= inv);
         }
         // One Adam step with the bias-corrected rate α √(1 − β₂ᵗ) / (1 − β₁ᵗ).
         self.steps += 1;
         let t = self.steps.min(i32::MAX as u64) as i32;
         let corr = (1.0 - (AdamConfig::BETA2 as f64).powi(t)).sqrt() / (1.0 - (AdamConfig::BETA1 as f64).powi(t));
         let step = (self.cfg.rate as f64 * corr) as f32;
-        for (k, p) in net.tensors_mut().into_iter().enumerate() {
+        let params = [&mut self.w1t, &mut net.b1, &mut net.w2, &mut net.b2];
+        for (k, p) in params.into_iter().enumerate() {
             adam_step(p, &self.g[k], &mut self.m[k], &mut self.v[k], step);
         }
         loss
+    }
+}
+
+/// `src` (`[rows × cols]` row-major) transposed into `dst` (`[cols × rows]`).
+fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
+    dst.clear();
+    dst.resize(rows * cols, 0.0);
+    for r in 0..rows {
+        for c in 0..cols {
+            dst[c * rows + r] = src[r * cols + c];
+        }
     }
 }
 
@@ -272,6 +359,17 @@ mod simd {
         assert!(crate::tanh::simd::avx2());
         // SAFETY: AVX2 is present (checked above).
         unsafe { inner(tr, net, data, epochs, rng) }
+    }
+
+    pub(super) fn train512(tr: &mut AdamTrainer, net: &mut Mlp, data: &TrainSet, epochs: usize, rng: &mut impl Rng) -> Vec<f32> {
+        assert!(crate::tanh::simd::avx512());
+        // SAFETY: AVX-512F is present (checked above).
+        unsafe { inner512(tr, net, data, epochs, rng) }
+    }
+
+    #[target_feature(enable = "avx512f")]
+    unsafe fn inner512(tr: &mut AdamTrainer, net: &mut Mlp, data: &TrainSet, epochs: usize, rng: &mut impl Rng) -> Vec<f32> {
+        tr.train_body(net, data, epochs, rng)
     }
 
     #[target_feature(enable = "avx2")]
@@ -311,22 +409,165 @@ mod tests {
             net.forward(x, &mut s);
             want_loss += net.backward(x, t, &mut s, &mut g);
         }
-        let mut tr = AdamTrainer::new(&net, AdamConfig { rate: 1e-3, batch: 64 });
+        let mut tr = AdamTrainer::new(&net, AdamConfig { rate: 1e-3, batch: 32 });
         tr.order = (0..data.len()).collect();
+        transpose(&net.w1, nh, ni, &mut tr.w1t);
         let mut copy = net.clone();
-        let loss = tr.batch(&mut copy, &data, 0, data.len());
+        let loss = tr.batch::<32>(&mut copy, &data, 0, data.len());
         assert!((loss - want_loss).abs() < 1e-4 * want_loss.abs().max(1.0), "{loss} vs {want_loss}");
         let n = data.len() as f32;
-        for (k, want) in [&g.w1, &g.b1, &g.w2, &g.b2].iter().enumerate() {
-            for (a, b) in tr.g[k].iter().zip(want.iter()) {
+        let mut gw1 = Vec::new();
+        transpose(&tr.g[0], ni, nh, &mut gw1);
+        for (k, (got, want)) in [&gw1, &tr.g[1], &tr.g[2], &tr.g[3]].iter().zip([&g.w1, &g.b1, &g.w2, &g.b2]).enumerate() {
+            for (a, b) in got.iter().zip(want.iter()) {
                 assert!((a - b / n).abs() < 1e-5, "tensor {k}: {a} vs {}", b / n);
             }
         }
         // The first step moves every weight with a nonzero gradient by about α (Adam's first
         // step is α · sign(g)).
-        for (p0, (p1, g)) in net.w1.iter().zip(copy.w1.iter().zip(&tr.g[0])) {
+        let mut w1 = Vec::new();
+        transpose(&tr.w1t, ni, nh, &mut w1);
+        for (p0, (p1, g)) in net.w1.iter().zip(w1.iter().zip(&gw1)) {
             if g.abs() > 1e-4 {
                 assert!(((p0 - p1) - 1e-3 * g.signum()).abs() < 1e-5, "{p0} → {p1} for g {g}");
+            }
+        }
+    }
+
+    #[test]
+    fn the_kernel_gives_the_straightforward_loops_bits() {
+        // Row counts with full and partial last batches, each batch size, two epoch calls
+        // (moments carried across calls, as fit_network calls epoch by epoch).
+        for (ni, nh, no, rows, batch) in [(18, 100, 5, 300, 32), (7, 37, 4, 77, 16), (103, 100, 4, 130, 64), (9, 20, 3, 10, 32)] {
+            let mut rng = Xoshiro256PlusPlus::seed_from_u64(ni as u64);
+            let data = random_set(ni, no, rows, &mut rng);
+            let start = Mlp::new(ni, nh, no, &mut rng);
+            let cfg = AdamConfig { rate: 1e-3, batch };
+            let (mut a, mut b) = (start.clone(), start.clone());
+            let mut ta = AdamTrainer::new(&a, cfg);
+            let mut tb = reference::Reference::new(&b, cfg);
+            let (mut ra, mut rb) = (Xoshiro256PlusPlus::seed_from_u64(9), Xoshiro256PlusPlus::seed_from_u64(9));
+            let bits = |v: &[f32]| v.iter().map(|x| x.to_bits()).collect::<Vec<_>>();
+            for _ in 0..2 {
+                let ca = ta.train(&mut a, &data, 2, &mut ra);
+                let cb = tb.train(&mut b, &data, 2, &mut rb);
+                assert_eq!(bits(&ca), bits(&cb), "losses ({ni}, {nh}, {no}, {rows}, {batch})");
+                for (x, y) in a.tensors().iter().zip(b.tensors()) {
+                    assert_eq!(bits(x.2), bits(y.2), "{} ({ni}, {nh}, {no}, {rows}, {batch})", x.0);
+                }
+            }
+            assert_ne!(a, start);
+        }
+    }
+
+    /// The fit as first written (commit b2aba22, the measured runs' code): every sum a loop of
+    /// its own over a batch of `nb` rows; [`AdamTrainer`] must give its bits.
+    mod reference {
+        use super::super::*;
+
+        pub struct Reference {
+            cfg: AdamConfig,
+            m: [Vec<f32>; 4],
+            v: [Vec<f32>; 4],
+            g: [Vec<f32>; 4],
+            steps: u64,
+            order: Vec<usize>,
+        }
+
+        impl Reference {
+            pub fn new(net: &Mlp, cfg: AdamConfig) -> Self {
+                let zeros = || [vec![0.0; net.w1.len()], vec![0.0; net.b1.len()], vec![0.0; net.w2.len()], vec![0.0; net.b2.len()]];
+                Reference { cfg, m: zeros(), v: zeros(), g: zeros(), steps: 0, order: Vec::new() }
+            }
+
+            pub fn train(&mut self, net: &mut Mlp, data: &TrainSet, epochs: usize, rng: &mut impl Rng) -> Vec<f32> {
+                let n = data.len();
+                self.order = (0..n).collect();
+                let mut curve = Vec::new();
+                for _ in 0..epochs {
+                    for i in (1..n).rev() {
+                        let j = rng.random_range(0..=i);
+                        self.order.swap(i, j);
+                    }
+                    let mut total = 0.0f64;
+                    for start in (0..n).step_by(self.cfg.batch) {
+                        total += self.batch(net, data, start, (start + self.cfg.batch).min(n)) as f64;
+                    }
+                    curve.push((total / n as f64) as f32);
+                }
+                curve
+            }
+
+            fn batch(&mut self, net: &mut Mlp, data: &TrainSet, start: usize, end: usize) -> f32 {
+                let (ni, nh, no, nb) = (net.n_in, net.n_hidden, net.n_out, end - start);
+                let rows = &self.order[start..end];
+                let mut xt = vec![0.0; ni * nb];
+                let (mut ht, mut dht, mut et) = (vec![0.0; nh * nb], vec![0.0; nh * nb], vec![0.0; no * nb]);
+                for (b, &r) in rows.iter().enumerate() {
+                    for (i, &x) in data.inputs[r * ni..(r + 1) * ni].iter().enumerate() {
+                        xt[i * nb + b] = x;
+                    }
+                }
+                for h in 0..nh {
+                    let row = &mut ht[h * nb..(h + 1) * nb];
+                    row.fill(-0.0);
+                    for (i, &w) in net.w1[h * ni..(h + 1) * ni].iter().enumerate() {
+                        for (z, x) in row.iter_mut().zip(&xt[i * nb..(i + 1) * nb]) {
+                            *z += w * x;
+                        }
+                    }
+                    let bias = net.b1[h];
+                    row.iter_mut().for_each(|z| *z += bias);
+                }
+                crate::tanh::tanh_lanes(&mut ht);
+                let mut loss = 0.0;
+                for o in 0..no {
+                    let e = &mut et[o * nb..(o + 1) * nb];
+                    e.fill(-0.0);
+                    for (h, &w) in net.w2[o * nh..(o + 1) * nh].iter().enumerate() {
+                        for (z, hv) in e.iter_mut().zip(&ht[h * nb..(h + 1) * nb]) {
+                            *z += w * hv;
+                        }
+                    }
+                    for (z, &r) in e.iter_mut().zip(rows) {
+                        *z += net.b2[o] - data.targets[r * no + o];
+                        loss += 0.5 * *z * *z;
+                    }
+                }
+                let inv = 1.0 / nb as f32;
+                let [gw1, gb1, gw2, gb2] = &mut self.g;
+                for o in 0..no {
+                    let e = &et[o * nb..(o + 1) * nb];
+                    gb2[o] = sum(e) * inv;
+                    for h in 0..nh {
+                        gw2[o * nh + h] = dot(e, &ht[h * nb..(h + 1) * nb]) * inv;
+                    }
+                }
+                for h in 0..nh {
+                    let d = &mut dht[h * nb..(h + 1) * nb];
+                    d.fill(0.0);
+                    for o in 0..no {
+                        let w = net.w2[o * nh + h];
+                        for (dv, e) in d.iter_mut().zip(&et[o * nb..(o + 1) * nb]) {
+                            *dv += w * e;
+                        }
+                    }
+                    for (dv, hv) in d.iter_mut().zip(&ht[h * nb..(h + 1) * nb]) {
+                        *dv *= 1.0 - hv * hv;
+                    }
+                    gb1[h] = sum(d) * inv;
+                    for i in 0..ni {
+                        gw1[h * ni + i] = dot(d, &xt[i * nb..(i + 1) * nb]) * inv;
+                    }
+                }
+                self.steps += 1;
+                let t = self.steps as i32;
+                let corr = (1.0 - (AdamConfig::BETA2 as f64).powi(t)).sqrt() / (1.0 - (AdamConfig::BETA1 as f64).powi(t));
+                let step = (self.cfg.rate as f64 * corr) as f32;
+                for (k, p) in net.tensors_mut().into_iter().enumerate() {
+                    adam_step(p, &self.g[k], &mut self.m[k], &mut self.v[k], step);
+                }
+                loss
             }
         }
     }

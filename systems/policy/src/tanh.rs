@@ -203,19 +203,26 @@ fn lane(x: f32) -> f32 {
 /// compiled for AVX2 gets eight-lane code.
 #[inline(always)]
 pub fn tanh_lanes(v: &mut [f32]) {
-    let mut blocks = v.chunks_exact_mut(LANES);
+    tanh_blocks::<LANES>(v)
+}
+
+/// [`tanh_lanes`] in blocks of `N` values (16 fill an AVX-512 register): the same bits for
+/// every `N`, since each value's lane computes the same operations.
+#[inline(always)]
+pub fn tanh_blocks<const N: usize>(v: &mut [f32]) {
+    let mut blocks = v.chunks_exact_mut(N);
     for b in &mut blocks {
         if b.iter().any(|x| x.to_bits() & 0x7fff_ffff >= 0x7f80_0000) {
             b.iter_mut().for_each(|x| *x = tanh(*x));
             continue;
         }
-        let mut out = [0f32; LANES];
+        let mut out = [0f32; N];
         for (o, x) in out.iter_mut().zip(b.iter()) {
             *o = lane(*x);
         }
         b.copy_from_slice(&out);
     }
-    // The tail (100 hidden units are 12 blocks and 4) as one block padded with zeros.
+    // The tail (100 hidden units are 12 blocks of 8 and 4) as one block padded with zeros.
     let tail = blocks.into_remainder();
     if tail.is_empty() {
         return;
@@ -224,9 +231,9 @@ pub fn tanh_lanes(v: &mut [f32]) {
         tail.iter_mut().for_each(|x| *x = tanh(*x));
         return;
     }
-    let mut pad = [0f32; LANES];
+    let mut pad = [0f32; N];
     pad[..tail.len()].copy_from_slice(tail);
-    let mut out = [0f32; LANES];
+    let mut out = [0f32; N];
     for (o, x) in out.iter_mut().zip(pad.iter()) {
         *o = lane(*x);
     }
@@ -253,6 +260,11 @@ pub(crate) mod simd {
     /// Whether this CPU has AVX2 (cached by std).
     pub fn avx2() -> bool {
         std::is_x86_feature_detected!("avx2")
+    }
+
+    /// Whether this CPU has AVX-512F (cached by std).
+    pub fn avx512() -> bool {
+        std::is_x86_feature_detected!("avx512f")
     }
 
     /// [`super::tanh_lanes`] compiled for AVX2; call only when [`avx2`] is true.
@@ -300,6 +312,7 @@ mod tests {
     fn blocks_give_the_scalar_functions_bits() {
         let xs = sample(997);
         assert_eq!(check_blocks(&xs, tanh_lanes), 0);
+        assert_eq!(check_blocks(&xs, tanh_blocks::<16>), 0);
         assert_eq!(check_blocks(&xs, tanh_in_place), 0);
         // Every tail length, padded to a block.
         for len in 1..=2 * LANES + 3 {
