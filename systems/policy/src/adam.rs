@@ -1,6 +1,8 @@
 //! Minibatch Adam for the network of Fig. 4: the engine's optional fit of large training sets
-//! (`[learning] fit = "adam"`), beside the paper's per-sample BPM ([`crate::mlp::Trainer`],
-//! §V, eqs. 2–3's fit), which stays the default.
+//! (`[learning] fit = "adam"` for every supervised fit, `vsil_fit = "adam"` for distill's
+//! alone: pick-and-place's default), beside the paper's per-sample BPM
+//! ([`crate::mlp::Trainer`], §V, eqs. 2–3's fit), which stays the default of `train` and of
+//! every RL retraining.
 //!
 //! Why: `rl --algo vsil`'s `distill` fits thousands of rows (the demonstrations and every goal
 //! episode a learner kept) for 3,000 epochs; per-sample BPM touches every weight and its
@@ -8,7 +10,9 @@
 //! (docs/experiments.md). A minibatch computes each batch's gradient with every sum running
 //! over the batch in SIMD lanes and updates the weights once per batch; Adam (Kingma & Ba
 //! 2015) scales each weight's step by its own gradient size, so one learning rate fits sets of
-//! any size.
+//! any size. Per epoch it is about as fast as BPM (`cargo bench --bench bpm`); what it saves is
+//! epochs: 500 fit distill's sets about as well as BPM's 3,000 (docs/experiments.md,
+//! twenty-first session).
 //!
 //! Owns: [`AdamConfig`] and [`AdamTrainer`] (moments, step count and the batch buffers: plain
 //! data over caller-owned networks and sets). Same bits on every CPU: no fused multiply-add,

@@ -332,8 +332,10 @@ pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
     }
 }
 
-/// [`fit_supervised`]'s BPM: `epochs` over the teaching signals `set` (built for `policy`'s
-/// inputs), shuffled from `seed`, one epoch at a time; returns the network and its loss curve.
+/// [`fit_supervised`]'s fit: `epochs` over the teaching signals `set` (built for `policy`'s
+/// inputs), shuffled from `seed`, one epoch at a time, by the scene's `trainer.fit`: BPM at
+/// `learning_rate` (eqs. 2–3's fit) or minibatch Adam at `trainer.adam`'s rate (then
+/// `learning_rate` is not used); returns the network and its loss curve.
 pub fn fit_network(
     scene: &Scene,
     mut policy: Policy,
