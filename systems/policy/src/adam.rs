@@ -21,9 +21,9 @@
 //!
 //! Loss: ½‖out − target‖² per row as BPM's, its gradient averaged over the batch.
 
-use rand::{Rng, RngExt};
+use rand::Rng;
 
-use crate::mlp::{Mlp, TrainSet};
+use crate::mlp::{Mlp, TrainSet, shuffle, transpose};
 
 /// Adam's settings (`[learning] fit = "adam"`, `adam_rate`, `adam_batch`).
 #[derive(Debug, Clone, Copy, PartialEq)]
@@ -181,10 +181,7 @@ impl AdamTrainer {
         transpose(&net.w1, net.n_hidden, net.n_in, &mut self.w1t);
         let bsz = self.cfg.batch;
         for _ in 0..epochs {
-            for i in (1..n).rev() {
-                let j = rng.random_range(0..=i);
-                self.order.swap(i, j);
-            }
+            shuffle(&mut self.order, rng);
             let mut total = 0.0f64;
             for start in (0..n).step_by(bsz) {
                 let end = (start + bsz).min(n);
@@ -341,17 +338,6 @@ impl AdamTrainer {
     }
 }
 
-/// `src` (`[rows × cols]` row-major) transposed into `dst` (`[cols × rows]`).
-fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
-    dst.clear();
-    dst.resize(rows * cols, 0.0);
-    for r in 0..rows {
-        for c in 0..cols {
-            dst[c * rows + r] = src[r * cols + c];
-        }
-    }
-}
-
 #[cfg(target_arch = "x86_64")]
 #[allow(unsafe_code, reason = "a #[target_feature] function called after run-time feature detection")]
 mod simd {
@@ -386,8 +372,8 @@ mod simd {
 mod tests {
     use super::*;
     use crate::mlp::{Grads, Scratch};
-    use rand::SeedableRng;
     use rand::rngs::Xoshiro256PlusPlus;
+    use rand::{RngExt, SeedableRng};
 
     fn random_set(ni: usize, no: usize, rows: usize, rng: &mut impl Rng) -> TrainSet {
         let mut data = TrainSet::new(ni, no);
@@ -468,6 +454,7 @@ mod tests {
     /// its own over a batch of `nb` rows; [`AdamTrainer`] must give its bits.
     mod reference {
         use super::super::*;
+        use rand::RngExt;
 
         pub struct Reference {
             cfg: AdamConfig,

@@ -296,13 +296,22 @@ fn output_sums<const N: usize>(w2: &[f32], hidden: &[f32], out: &mut [f32]) {
 }
 
 /// `src` (`[rows × cols]` row-major) transposed into `dst` (`[cols × rows]`).
-fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
+pub(crate) fn transpose(src: &[f32], rows: usize, cols: usize, dst: &mut Vec<f32>) {
     dst.clear();
     dst.resize(rows * cols, 0.0);
     for r in 0..rows {
         for c in 0..cols {
             dst[c * rows + r] = src[r * cols + c];
         }
+    }
+}
+
+/// Fisher–Yates: `order` shuffled in place by `rng`, one draw per position from the last
+/// (each epoch's order of both trainers).
+pub(crate) fn shuffle(order: &mut [usize], rng: &mut impl Rng) {
+    for i in (1..order.len()).rev() {
+        let j = rng.random_range(0..=i);
+        order.swap(i, j);
     }
 }
 
@@ -412,10 +421,7 @@ impl Trainer {
         transpose(&net.w1, net.n_hidden, net.n_in, &mut self.w1t);
         transpose(&self.vel.w1, net.n_hidden, net.n_in, &mut self.v1t);
         for _ in 0..epochs {
-            for i in (1..n).rev() {
-                let j = rng.random_range(0..=i);
-                self.order.swap(i, j);
-            }
+            shuffle(&mut self.order, rng);
             let mut total = 0.0;
             for k in 0..n {
                 let r = self.order[k];
