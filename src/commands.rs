@@ -813,7 +813,7 @@ fn vsil_cmd(
             stopped: l.stopped.clone(),
         })
         .collect();
-    let notes = vsil_notes(&cfg, views_s, waypoint.as_ref());
+    let notes = vsil_notes(&cfg, crate::sil::distill_pca_images(scene), views_s, waypoint.as_ref());
     if cfg.components.select {
         // Per learner (the global index), on stdout: the notes are the run's, equal in every shard.
         for line in select_lines(&run, range.start) {
@@ -842,13 +842,13 @@ fn vsil_cmd(
 fn vsil_memory_check(scene: &Scene, m: &Model, cfg: &crate::sil::SilConfig) -> Result<(), String> {
     let slots = cfg.learners * cfg.per_round;
     // `distill` keeps every kept goal episode's frames (up to `keep_per_cell` per cell, t_max
-    // + 1 frames each) and its PCA fit holds up to DISTILL_PCA_IMAGES f64 images; every slot
+    // + 1 frames each) and its PCA fit holds up to `distill_pca_images` f64 images; every slot
     // records its episode's frames.
     let px = scene.camera.pixels() as u64;
     let (frames, fits) = if cfg.components.distill {
         let episode = (scene.episodes.t_max as u64 + 1) * px;
         let kept = (cfg.keep_per_cell * cfg.cells() + cfg.per_round) as u64 * episode;
-        (kept, rayon::current_num_threads() as u64 * crate::sil::DISTILL_PCA_IMAGES as u64 * px * 8)
+        (kept, rayon::current_num_threads() as u64 * crate::sil::distill_pca_images(scene) as u64 * px * 8)
     } else {
         (0, 0)
     };
@@ -945,7 +945,7 @@ fn vsil_start_model(scene: &Scene, m: &Model, demos: &[Demo], cfg: &crate::sil::
 }
 
 /// The run report's notes on vsil's settings.
-fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
+fn vsil_notes(cfg: &crate::sil::SilConfig, pca_images: usize, views_s: f64, waypoint: Option<&vt_learning::Waypoint>) -> String {
     let g = cfg.region;
     format!(
         "View-based self-imitation (`--algo vsil`, components {}): {} episodes per learner per round, slot 0 from the RL start and the others from the region x {:.3}..{:.3} m × {:?} {:.3}..{:.3} in {}×{} cells (frontier-weighted by each learner's own view-based goal rate, {:?} prior); the newest {} goal episodes per cell kept as teaching signals, {} of their rows and {} BPM epochs per retraining. {}{}{}{}",
@@ -1016,7 +1016,7 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, views_s: f64, waypoint: Option<&vt_le
                 } else {
                     String::new()
                 },
-                crate::sil::DISTILL_PCA_IMAGES,
+                pca_images,
                 if cfg.components.iterate && cfg.final_warm { cfg.refit_epochs } else { cfg.fit_epochs },
                 fit_name(cfg.fit),
                 format!(

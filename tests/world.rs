@@ -114,7 +114,7 @@ fn malformed_scene_files_name_file_line_and_key() {
     let t = good.replace("vsil_components = ", "vsil_demo_share = -0.5\nvsil_components = ");
     let e = parse_err(&t);
     assert_eq!(e.key.as_deref(), Some("learning.vsil_demo_share"), "{e}");
-    for key in ["vsil_refit_every", "vsil_refit_epochs", "vsil_fit_epochs", "adam_batch"] {
+    for key in ["vsil_refit_every", "vsil_refit_epochs", "vsil_fit_epochs", "vsil_pca_images", "adam_batch"] {
         let t = good.replace("vsil_components = ", &format!("{key} = 0\nvsil_components = "));
         let e = parse_err(&t);
         assert_eq!(e.key.as_deref(), Some(format!("learning.{key}").as_str()), "{e}");

@@ -274,6 +274,10 @@ struct LearningTable {
     /// `vsil_refit_epochs` is set). Optional; default `sl_epochs`.
     #[serde(default)]
     vsil_fit_epochs: Option<usize>,
+    /// `vsil`'s `distill`: at most this many images for each fit's PCA basis (the
+    /// demonstrations' and every s-th kept frame). Optional; default 1,200.
+    #[serde(default)]
+    vsil_pca_images: Option<usize>,
 }
 
 /// `[learning] fit`, as the file spells it ([`vt_policy::FitMethod`]).
@@ -439,6 +443,7 @@ impl LearningTable {
                 final_warm: self.vsil_final_warm,
                 fit: self.vsil_fit.map(fit),
                 fit_epochs: self.vsil_fit_epochs,
+                pca_images: self.vsil_pca_images,
             },
         }
     }
@@ -557,6 +562,9 @@ pub struct VsilDefaults {
     /// `vsil_fit_epochs`: epochs of distill's final fit and, unless `vsil_refit_epochs` is
     /// set, of its refits (default `sl_epochs`).
     pub fit_epochs: Option<usize>,
+    /// `vsil_pca_images`: at most this many images for each of distill's PCA bases (default
+    /// [`crate::sil::DISTILL_PCA_IMAGES`]).
+    pub pca_images: Option<usize>,
 }
 
 impl VsilDefaults {
@@ -588,6 +596,11 @@ impl VsilDefaults {
             && !(1..=1_000_000).contains(&e)
         {
             return bad("learning.vsil_fit_epochs", format!("must be in 1..=1000000, got {e}"));
+        }
+        if let Some(n) = self.pca_images
+            && !(2..=100_000).contains(&n)
+        {
+            return bad("learning.vsil_pca_images", format!("must be in 2..=100000, got {n}"));
         }
         Ok(())
     }

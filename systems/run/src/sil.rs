@@ -313,6 +313,12 @@ pub const DISTILL_HAND_INPUTS: bool = true;
 /// 907); the kept episodes' frames are thinned to fit. Eq. (1)'s fit holds them as f64: 1,200
 /// images of 256 × 256 are 630 MB per learner while it runs.
 pub const DISTILL_PCA_IMAGES: usize = 1_200;
+
+/// The most images of each of distill's PCA bases in `scene`: `[learning] vsil_pca_images`, or
+/// [`DISTILL_PCA_IMAGES`].
+pub fn distill_pca_images(scene: &Scene) -> usize {
+    scene.vsil.pca_images.unwrap_or(DISTILL_PCA_IMAGES)
+}
 /// [`Components::ensemble`]: networks fitted and averaged. Choosing one of three by the
 /// view-based check instead (a build of commit 90a394c) gave no better fits: seeds 1–8, 29, 28,
 /// 38, 18, 39, 29, 24, 20 of 45 against one fit's 41, 28, 38, 15, 39, 30, 29, 20
@@ -1481,7 +1487,7 @@ pub fn distill_fits(
     let np = scene.camera.pixels();
     let mut images: Vec<u8> = demos.iter().flat_map(|d| d.images.iter().copied()).collect();
     let kept_frames: usize = seen.iter().map(|s| s.frames.len() / np).sum();
-    let room = DISTILL_PCA_IMAGES.saturating_sub(images.len() / np).max(1);
+    let room = distill_pca_images(scene).saturating_sub(images.len() / np).max(1);
     let stride = kept_frames.div_ceil(room).max(1);
     for (i, f) in seen.iter().flat_map(|s| s.frames.chunks_exact(np)).enumerate() {
         if i % stride == 0 {
