@@ -1043,7 +1043,7 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, pca_images: usize, views_s: f64, wayp
 fn fit_name(fit: vt_policy::FitMethod) -> &'static str {
     match fit {
         vt_policy::FitMethod::Bpm => "BPM",
-        vt_policy::FitMethod::Adam => "minibatch Adam (`vsil_fit`)",
+        vt_policy::FitMethod::Adam => "minibatch Adam",
     }
 }
 

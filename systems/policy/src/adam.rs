@@ -16,7 +16,7 @@
 //!
 //! Owns: [`AdamConfig`] and [`AdamTrainer`] (moments, step count and the batch buffers: plain
 //! data over caller-owned networks and sets). Same bits on every CPU: no fused multiply-add,
-//! every sum in a fixed order ([`dot`]'s 16 lanes, then the lanes in order), the hidden units'
+//! every sum in a fixed order ([`sum`]'s 16 lanes, then the lanes in order), the hidden units'
 //! tanh [`crate::tanh`]'s; one fit runs on one thread, so thread counts cannot change it.
 //!
 //! Loss: ½‖out − target‖² per row as BPM's, its gradient averaged over the batch.
@@ -56,26 +56,9 @@ impl AdamConfig {
     }
 }
 
-/// Σ a_k b_k over equal-length slices in a fixed order on every CPU: sixteen partial sums
-/// (lane k mod 16, each in order of k), then the lanes added in order.
-#[inline(always)]
-pub fn dot(a: &[f32], b: &[f32]) -> f32 {
-    const L: usize = 16;
-    let mut acc = [0f32; L];
-    let (ca, cb) = (a.chunks_exact(L), b.chunks_exact(L));
-    let (ra, rb) = (ca.remainder(), cb.remainder());
-    for (x, y) in ca.zip(cb) {
-        for l in 0..L {
-            acc[l] += x[l] * y[l];
-        }
-    }
-    for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
-        acc[l] += x * y;
-    }
-    acc.iter().fold(0.0, |s, v| s + v)
-}
-
-/// Σ a_k in [`dot`]'s order.
+/// Σ a_k over a slice in a fixed order on every CPU: sixteen partial sums (lane k mod 16, each
+/// in order of k), then the lanes added in order. Every gradient sum over a batch takes this
+/// order.
 #[inline(always)]
 fn sum(a: &[f32]) -> f32 {
     const L: usize = 16;
@@ -209,7 +192,7 @@ impl AdamTrainer {
     ///
     /// Every sum has one order, whichever loop computes it: a hidden unit's or an output's
     /// over its inputs in order from −0.0 (as [`Mlp::forward`]); a gradient's over the batch
-    /// as [`dot`] and [`sum`] take it (lane b mod 16 in order of b, then the lanes in order),
+    /// as [`sum`] takes it (lane b mod 16 in order of b, then the lanes in order),
     /// computed for all hidden units side by side. The padding adds exact zeros to partial
     /// sums that are never −0.0, so it changes no bit.
     #[inline(always)]
@@ -267,7 +250,7 @@ impl AdamTrainer {
             }
             self.et[o * B..(o + 1) * B].copy_from_slice(&acc);
         }
-        // Backward, averaged over the batch. Σ_b e_ob h_bh for every h at once, in dot's order.
+        // Backward, averaged over the batch. Σ_b e_ob h_bh for every h at once, in sum's order.
         let inv = 1.0 / nb as f32;
         let [gw1t, gb1, gw2, gb2] = &mut self.g;
         let lane = &mut self.lane;
@@ -455,6 +438,24 @@ mod tests {
     mod reference {
         use super::super::*;
         use rand::RngExt;
+
+        /// Σ a_k b_k over equal-length slices in a fixed order on every CPU: sixteen partial sums
+        /// (lane k mod 16, each in order of k), then the lanes added in order.
+        fn dot(a: &[f32], b: &[f32]) -> f32 {
+            const L: usize = 16;
+            let mut acc = [0f32; L];
+            let (ca, cb) = (a.chunks_exact(L), b.chunks_exact(L));
+            let (ra, rb) = (ca.remainder(), cb.remainder());
+            for (x, y) in ca.zip(cb) {
+                for l in 0..L {
+                    acc[l] += x[l] * y[l];
+                }
+            }
+            for (l, (x, y)) in ra.iter().zip(rb).enumerate() {
+                acc[l] += x * y;
+            }
+            acc.iter().fold(0.0, |s, v| s + v)
+        }
 
         pub struct Reference {
             cfg: AdamConfig,

@@ -598,6 +598,7 @@ impl SilConfig {
     /// evaluation grid, 2 goal episodes kept per cell, 600 of their rows and 2 epochs per
     /// retraining (measured in docs/experiments.md).
     pub fn for_scene(scene: &Scene, rl_start: CubeStart, learners: usize, seed: u64) -> SilConfig {
+        let fit_epochs = scene.vsil.fit_epochs.unwrap_or(scene.trainer.sl_epochs);
         SilConfig {
             episodes: scene.episodes.n_max,
             learners,
@@ -620,8 +621,8 @@ impl SilConfig {
             demo_share: scene.vsil.demo_share.unwrap_or(0.0),
             refit_every: scene.vsil.refit_every.unwrap_or(REFIT_EVERY),
             fit: scene.vsil.fit.unwrap_or(scene.trainer.fit),
-            fit_epochs: scene.vsil.fit_epochs.unwrap_or(scene.trainer.sl_epochs),
-            refit_epochs: scene.vsil.refit_epochs.or(scene.vsil.fit_epochs).unwrap_or(scene.trainer.sl_epochs),
+            fit_epochs,
+            refit_epochs: scene.vsil.refit_epochs.unwrap_or(fit_epochs),
             refit_warm: scene.vsil.refit_warm.unwrap_or(false),
             final_warm: scene.vsil.final_warm.unwrap_or(false),
         }
