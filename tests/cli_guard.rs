@@ -7,6 +7,8 @@
 //! (`ulimit -v`, so an attempt at a large allocation aborts and fails the case), and leave
 //! every file of the folder byte-identical, with nothing added.
 
+mod common;
+use common::Scratch;
 use std::collections::BTreeMap;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -80,9 +82,7 @@ fn declaring(path: &Path, declared: u64, body: usize) {
 
 #[test]
 fn bad_arguments_are_refused_naming_the_flag_or_file_and_nothing_is_touched() {
-    let dir = std::env::temp_dir().join(format!("vt-guard-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("guard");
     ok(&dir, &["demo", "push", "--out", "push.demo"]);
     ok(&dir, &["train", "push", "--demos", "push.demo", "--out", "push.model"]);
     ok(&dir, &["scenes", "--write", "."]);
@@ -229,19 +229,16 @@ fn bad_arguments_are_refused_naming_the_flag_or_file_and_nothing_is_touched() {
         }
     }
     assert!(failures.is_empty(), "{} of {} cases failed:\n{}", failures.len(), cases.len(), failures.join("\n"));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 #[test]
 fn teach_never_overwrites_an_existing_file() {
-    let dir = std::env::temp_dir().join(format!("vt-guard-teach-{}", std::process::id()));
-    let _ = std::fs::create_dir_all(&dir);
+    let dir = Scratch::new("guard-teach");
     let f = dir.join("mine.demo");
     std::fs::write(&f, b"precious").unwrap();
     assert_eq!(viewteach_guard_name(&f), dir.join("mine-1.demo"));
     std::fs::write(dir.join("mine-1.demo"), b"also").unwrap();
     assert_eq!(viewteach_guard_name(&f), dir.join("mine-2.demo"));
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// The name `teach --out` would save to, as printed by the CLI without a display: `teach`
@@ -255,9 +252,7 @@ fn viewteach_guard_name(out: &Path) -> PathBuf {
 
 #[test]
 fn demo_into_a_folder_numbers_the_files_and_keeps_the_earlier_ones() {
-    let dir = std::env::temp_dir().join(format!("vt-guard-demo-folder-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("guard-demo-folder");
     // The README's "Several demonstrations" recipe: the same folder, several starts.
     ok(&dir, &["demo", "push", "--out", "m5/"]);
     let first = std::fs::read(dir.join("m5/push-01.demo")).unwrap();
@@ -267,5 +262,4 @@ fn demo_into_a_folder_numbers_the_files_and_keeps_the_earlier_ones() {
     for n in ["02", "03"] {
         assert!(dir.join(format!("m5/push-{n}.demo")).is_file(), "push-{n}.demo was not written");
     }
-    let _ = std::fs::remove_dir_all(&dir);
 }

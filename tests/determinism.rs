@@ -2,6 +2,8 @@
 //! models, per-episode logs) and `eval` (every pose's outcome), run as the CLI runs them. The
 //! thread count is fixed per process (one rayon pool), so each run is its own process.
 
+mod common;
+use common::Scratch;
 use std::path::{Path, PathBuf};
 use std::process::Command;
 
@@ -9,11 +11,8 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_viewteach"))
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vt-determinism-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> Scratch {
+    Scratch::new(&format!("determinism-{name}"))
 }
 
 fn ok(c: &mut Command) {

@@ -3,6 +3,8 @@
 //! `play`, `eval`, `distance-plot`, `reproduce --quick`); every output lands in that folder
 //! and nothing is written into the checkout.
 
+mod common;
+use common::Scratch;
 use std::collections::BTreeSet;
 use std::path::{Path, PathBuf};
 use std::process::Command;
@@ -37,9 +39,7 @@ fn files(dir: &Path) -> BTreeSet<PathBuf> {
 
 #[test]
 fn the_binary_works_from_a_folder_outside_the_checkout_and_writes_only_there() {
-    let dir = std::env::temp_dir().join(format!("vt-install-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("install");
     let checkout = std::fs::canonicalize(env!("CARGO_MANIFEST_DIR")).unwrap();
     assert!(!std::fs::canonicalize(&dir).unwrap().starts_with(&checkout), "the temporary folder must lie outside the checkout");
     let before = checkout_status();
@@ -93,15 +93,13 @@ fn the_binary_works_from_a_folder_outside_the_checkout_and_writes_only_there() {
     assert!(report.contains(&format!("git commit {}", viewteach::GIT_COMMIT)), "the report records the build's commit");
     assert_eq!(std::fs::read_to_string(dir.join("copies/push.toml")).unwrap(), include_str!("../scenes/push.toml"));
     assert_eq!(checkout_status(), before, "the checkout changed");
-    let _ = std::fs::remove_dir_all(&dir);
 }
 
 /// A folder named like a bundled scene (an earlier `--out push`) never shadows it: a folder
 /// cannot be a scene, so the bundled one is used.
 #[test]
 fn a_folder_named_like_a_bundled_scene_does_not_shadow_it() {
-    let dir = std::env::temp_dir().join(format!("vt-shadow-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&dir);
+    let dir = Scratch::new("shadow");
     std::fs::create_dir_all(dir.join("push")).unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_viewteach")).args(["check", "push"]).current_dir(&dir).output().unwrap();
     let err = String::from_utf8_lossy(&o.stderr);
@@ -111,5 +109,4 @@ fn a_folder_named_like_a_bundled_scene_does_not_shadow_it() {
     std::fs::write(dir.join("pick_place"), "not a scene").unwrap();
     let o = Command::new(env!("CARGO_BIN_EXE_viewteach")).args(["check", "pick_place"]).current_dir(&dir).output().unwrap();
     assert!(!o.status.success(), "a file named pick_place should be read, and refused");
-    let _ = std::fs::remove_dir_all(&dir);
 }

@@ -1,12 +1,13 @@
 //! `viewteach reproduce --quick` end to end: every figure and table of the report exists and is
 //! non-trivial.
 
+mod common;
+use common::Scratch;
 use std::process::Command;
 
 #[test]
 fn quick_reproduction_writes_every_figure_and_table() {
-    let out = std::env::temp_dir().join(format!("vt-reproduce-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&out);
+    let out = Scratch::new("reproduce");
     let st = Command::new(env!("CARGO_BIN_EXE_viewteach"))
         .args(["reproduce", "--quick", "--episodes", "12", "--learners", "2", "--out"])
         .arg(&out)
@@ -84,7 +85,6 @@ fn quick_reproduction_writes_every_figure_and_table() {
         let csv = std::fs::read_to_string(out.join(task).join("rl/learner-0.csv")).unwrap();
         assert_eq!(csv.lines().count(), 13, "{task}: 12 episodes logged");
     }
-    let _ = std::fs::remove_dir_all(&out);
 }
 
 /// The default evaluation grid of a scene with an RL start holds that start and the demo's, so

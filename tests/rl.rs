@@ -1,6 +1,8 @@
 //! Reinforcement learning: a short run with several learners in one world, and resume after
 //! an interruption ending bit-identical to the uninterrupted run.
 
+mod common;
+use common::Scratch;
 use std::sync::atomic::{AtomicBool, Ordering};
 
 use viewteach::app::scene_start;
@@ -34,10 +36,8 @@ fn config(episodes: usize) -> RlConfig {
     }
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("vt-rl-{}-{name}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> Scratch {
+    Scratch::new(&format!("rl-{name}"))
 }
 
 #[test]
@@ -65,10 +65,11 @@ fn learners_explore_differently_and_resume_is_bit_identical() {
     // The first chunk is also cut short by `pause` after episode 1 (as `--until-success` does
     // after a goal episode), which must not change the episodes either.
     let mut chunked = Run::new(&model, config(6));
-    let end = run_rl_until(&scene, &model, &demos, &mut chunked, &tmp("chunked"), &never, 2, |_| {}, |r| r.done == 1).unwrap();
+    let chunked_dir = tmp("chunked");
+    let end = run_rl_until(&scene, &model, &demos, &mut chunked, &chunked_dir, &never, 2, |_| {}, |r| r.done == 1).unwrap();
     assert_eq!((end, chunked.done), (RunEnd::Finished, 1), "pause stops after the round it is asked for");
     for until in [2, 4, 6] {
-        let end = run_rl_until(&scene, &model, &demos, &mut chunked, &tmp("chunked"), &never, until, |_| {}, |_| false).unwrap();
+        let end = run_rl_until(&scene, &model, &demos, &mut chunked, &chunked_dir, &never, until, |_| {}, |_| false).unwrap();
         assert_eq!((end, chunked.done), (RunEnd::Finished, until));
     }
     for (a, b) in full.learners.iter().zip(&chunked.learners) {

@@ -4,6 +4,8 @@
 //! models, CSVs (wall-time column aside) and learning curve as one `rl`, for both algorithms.
 //! Missing, doubled and unreadable parts are refused with the file named.
 
+mod common;
+use common::Scratch;
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
@@ -11,11 +13,8 @@ fn bin() -> Command {
     Command::new(env!("CARGO_BIN_EXE_viewteach"))
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vt-shard-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> Scratch {
+    Scratch::new(&format!("shard-{name}"))
 }
 
 fn ok(c: &mut Command) -> Output {

@@ -2,6 +2,8 @@
 //! `eval` and `reproduce` leaves every earlier output byte-for-byte intact, writes no partial
 //! file, exits with 130, and the run can be continued (`rl --resume`, `reproduce` again).
 
+mod common;
+use common::Scratch;
 use std::path::{Path, PathBuf};
 use std::process::{Child, Command, Stdio};
 use std::time::{Duration, Instant};
@@ -12,11 +14,8 @@ fn bin() -> Command {
     c
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vt-signals-{name}-{}", std::process::id()));
-    let _ = std::fs::remove_dir_all(&d);
-    std::fs::create_dir_all(&d).unwrap();
-    d
+fn tmp(name: &str) -> Scratch {
+    Scratch::new(&format!("signals-{name}"))
 }
 
 fn signal(child: &Child, sig: &str) {

@@ -2,7 +2,8 @@
 //! → noise-free playback from the demonstration's own start succeeds by both notions. Plus
 //! model files and their errors.
 
-use std::path::PathBuf;
+mod common;
+use common::{Scratch, ScratchFile};
 
 use viewteach::app::scene_start;
 use viewteach::bench::spread_starts;
@@ -64,10 +65,8 @@ fn playback_is_deterministic_and_a_batch_matches_single_runs() {
     }
 }
 
-fn tmp(name: &str) -> PathBuf {
-    let d = std::env::temp_dir().join(format!("vt-model-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+fn tmp(name: &str) -> ScratchFile {
+    Scratch::file("model", name)
 }
 
 #[test]

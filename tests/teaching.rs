@@ -1,6 +1,8 @@
 //! Teaching: scripted demonstrations over the demonstration region, replay, demo files and
 //! their errors.
 
+mod common;
+use common::{Scratch, ScratchFile};
 use std::path::Path;
 
 use viewteach::bench::spread_starts;
@@ -62,10 +64,8 @@ fn scripted_demos_are_deterministic_and_replay_bit_for_bit() {
     }
 }
 
-fn tmp(name: &str) -> std::path::PathBuf {
-    let d = std::env::temp_dir().join(format!("vt-teach-{}", std::process::id()));
-    std::fs::create_dir_all(&d).unwrap();
-    d.join(name)
+fn tmp(name: &str) -> ScratchFile {
+    Scratch::file("teach", name)
 }
 
 fn push_demo() -> (Scene, Demo) {

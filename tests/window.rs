@@ -2,6 +2,8 @@
 //! the keys. Under CI (CI=true) a missing Xvfb or xdotool is a failure; elsewhere the test says
 //! what to install and skips.
 
+mod common;
+use common::Scratch;
 use std::process::{Command, Stdio};
 use std::time::{Duration, Instant};
 
@@ -56,8 +58,7 @@ fn teaching_window_records_a_demo_from_key_presses() {
         assert!(t0.elapsed() < Duration::from_secs(10), "Xvfb did not start");
         std::thread::sleep(Duration::from_millis(50));
     }
-    let out = std::env::temp_dir().join(format!("vt-window-{}.demo", std::process::id()));
-    let _ = std::fs::remove_file(&out);
+    let out = Scratch::file("window", "push.demo");
     let mut teach = Kill(
         Command::new(env!("CARGO_BIN_EXE_viewteach"))
             .args(["teach", "scenes/push.toml", "--out"])
@@ -120,5 +121,4 @@ fn teaching_window_records_a_demo_from_key_presses() {
         assert_eq!(a[4], 0.0, "alpha is inactive");
     }
     assert_ne!(d.frame(0), d.frame(d.len() - 1), "the images change as the hand moves");
-    let _ = std::fs::remove_file(&out);
 }

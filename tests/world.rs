@@ -1,6 +1,8 @@
 //! The ECS world of episodes: smoke test of every bundled scene, determinism, independence of
 //! episodes within a batch, and malformed scene files.
 
+mod common;
+use common::Scratch;
 use std::path::Path;
 
 use viewteach::app::{build_app, frame, set_commands, snapshot};
@@ -138,8 +140,7 @@ fn malformed_scene_files_name_file_line_and_key() {
 
 #[test]
 fn check_command_reports_bad_files_and_exits_non_zero() {
-    let dir = std::env::temp_dir().join(format!("vt-check-{}", std::process::id()));
-    std::fs::create_dir_all(&dir).unwrap();
+    let dir = Scratch::new("check");
     let bad = dir.join("neg.toml");
     std::fs::write(&bad, push_text().replace("mass = 0.1", "mass = -1.0")).unwrap();
     let out = std::process::Command::new(env!("CARGO_BIN_EXE_viewteach")).args(["check", "scenes/push.toml"]).arg(&bad).output().unwrap();
@@ -151,7 +152,7 @@ fn check_command_reports_bad_files_and_exits_non_zero() {
 
 #[test]
 fn render_command_writes_a_png_of_the_scene_size() {
-    let out = std::env::temp_dir().join(format!("vt-render-{}.png", std::process::id()));
+    let out = Scratch::file("render", "view.png");
     let st = std::process::Command::new(env!("CARGO_BIN_EXE_viewteach"))
         .args(["render", "--cube", "0.02,-0.01", "--out"])
         .arg(&out)
