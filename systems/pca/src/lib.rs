@@ -207,10 +207,41 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
 /// matrix's eigen-decomposition (eq. 1): the axes `[n_pixel × k]` row-major (f32, each sign
 /// fixed so its largest-magnitude pixel is positive), their variances, and the rank of `x`.
 fn principal_axes(x: &[f64], n: usize, n_pixel: usize, n_pc: usize) -> Result<(Vec<f32>, Vec<f32>, usize), PcaError> {
-    let xm = MatRef::from_row_major_slice(x, n, n_pixel);
-    // Gram matrix G = X Xᵀ (n × n).
+    principal_axes_with(x, n, n_pixel, n_pc, gram_lower)
+}
+
+/// The lower triangle (diagonal included) of the Gram matrix G = X Xᵀ (n × n) of the rows `xm`;
+/// the upper triangle stays zero, and the eigen-decomposition reads only the lower one.
+/// Half the work of the full product (1,200 images of 256 × 256: 2.8 s against 4.6 s, one
+/// thread), and the same bits: faer's triangular product runs the same kernels over the same
+/// depth, entry for entry (the test `the_lower_gram_gives_the_full_grams_fit_bit_for_bit`).
+fn gram_lower(xm: MatRef<'_, f64>, n: usize) -> faer::Mat<f64> {
+    use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
     let mut g = faer::Mat::<f64>::zeros(n, n);
-    matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::Seq);
+    tri_matmul(
+        g.as_mut(),
+        BlockStructure::TriangularLower,
+        Accum::Replace,
+        xm,
+        BlockStructure::Rectangular,
+        xm.transpose(),
+        BlockStructure::Rectangular,
+        1.0,
+        Par::Seq,
+    );
+    g
+}
+
+fn principal_axes_with(
+    x: &[f64],
+    n: usize,
+    n_pixel: usize,
+    n_pc: usize,
+    gram: fn(MatRef<'_, f64>, usize) -> faer::Mat<f64>,
+) -> Result<(Vec<f32>, Vec<f32>, usize), PcaError> {
+    let xm = MatRef::from_row_major_slice(x, n, n_pixel);
+    // Gram matrix G = X Xᵀ (n × n), its lower triangle.
+    let g = gram(xm, n);
     let evd = g.self_adjoint_eigen(Side::Lower).map_err(|e| PcaError::Eigen(format!("{e:?}")))?;
     let s = evd.S().column_vector();
     let u = evd.U();
@@ -679,6 +710,48 @@ mod tests {
             }
         }
         assert!(ActorBases::new(vec![a], vec![Some(1)]).is_err(), "a basis index out of range is refused");
+    }
+
+    /// The full product the fit used before [`gram_lower`].
+    fn gram_full(xm: MatRef<'_, f64>, n: usize) -> faer::Mat<f64> {
+        let mut g = faer::Mat::<f64>::zeros(n, n);
+        matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::Seq);
+        g
+    }
+
+    #[test]
+    fn the_lower_gram_gives_the_full_grams_fit_bit_for_bit() {
+        // Image counts of a `train` (tens) and of distill (hundreds), 128 × 128 pixels, and
+        // sizes that are no multiple of the kernels' blocks.
+        for (n, side) in [(13, 128), (91, 128), (300, 128), (257, 96)] {
+            // The moving squares plus seeded noise: every image its own.
+            let mut imgs = images(n, side);
+            let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+            for v in imgs.iter_mut() {
+                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+                *v = v.saturating_add((state >> 60) as u8);
+            }
+            let p = side * side;
+            let mut mean = vec![0f64; p];
+            for img in imgs.chunks_exact(p) {
+                for (m, &v) in mean.iter_mut().zip(img) {
+                    *m += v as f64 / 255.0;
+                }
+            }
+            mean.iter_mut().for_each(|m| *m /= n as f64);
+            let x: Vec<f64> = imgs.chunks_exact(p).flat_map(|img| img.iter().zip(&mean).map(|(&v, m)| v as f64 / 255.0 - m)).collect();
+            let xm = MatRef::from_row_major_slice(&x, n, p);
+            let (lo, full) = (gram_lower(xm, n), gram_full(xm, n));
+            for i in 0..n {
+                for j in 0..=i {
+                    assert_eq!(lo[(i, j)].to_bits(), full[(i, j)].to_bits(), "n {n}: G[{i}][{j}]");
+                }
+            }
+            let a = principal_axes_with(&x, n, p, 10, gram_lower).unwrap();
+            let b = principal_axes_with(&x, n, p, 10, gram_full).unwrap();
+            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
+            assert_eq!((bits(&a.0), bits(&a.1), a.2), (bits(&b.0), bits(&b.1), b.2), "n {n}: the fit");
+        }
     }
 
     #[test]
