@@ -302,15 +302,7 @@ pub fn play_cmd(
     strip: Option<&Path>,
     csv: Option<&Path>,
 ) -> Result<bool, String> {
-    let m = Model::load(model_path).map_err(|e| e.to_string())?;
-    let scene = match scene {
-        Some(p) => {
-            let s = Scene::load(p).map_err(|e| e.to_string())?;
-            m.check_matches(&s, model_path).map_err(|e| e.to_string())?;
-            s
-        }
-        None => m.scene(model_path).map_err(|e| e.to_string())?,
-    };
+    let (m, scene) = model_and_scene(model_path, scene)?;
     let mut start = crate::app::scene_start(&scene);
     if let Some([x, y]) = cube {
         start = CubeStart { x, y, yaw: start.yaw };

@@ -3,46 +3,16 @@
 //! thread count is fixed per process (one rayon pool), so each run is its own process.
 
 mod common;
-use common::Scratch;
-use std::path::{Path, PathBuf};
-use std::process::Command;
-
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_viewteach"))
-}
+use common::{Scratch, bin, ok, push_model, without_wall_time};
 
 fn tmp(name: &str) -> Scratch {
     Scratch::new(&format!("determinism-{name}"))
 }
 
-fn ok(c: &mut Command) {
-    let o = c.output().unwrap();
-    assert!(o.status.success(), "{:?}: {}", c, String::from_utf8_lossy(&o.stderr));
-}
-
-fn model(dir: &Path) -> PathBuf {
-    let demo = dir.join("push.demo");
-    let model = dir.join("push.model");
-    ok(bin().args(["demo", "scenes/push.toml", "--out"]).arg(&demo));
-    ok(bin().args(["train", "scenes/push.toml", "--demos"]).arg(&demo).arg("--out").arg(&model));
-    model
-}
-
-/// A CSV without its wall-time column (the only column that may differ between runs).
-fn without_wall_time(path: &Path) -> String {
-    let text = std::fs::read_to_string(path).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let wall = header.iter().position(|h| h.starts_with("wall"));
-    text.lines()
-        .map(|l| l.split(',').enumerate().filter(|(i, _)| Some(*i) != wall).map(|(_, c)| c).collect::<Vec<_>>().join(","))
-        .collect::<Vec<_>>()
-        .join("\n")
-}
-
 #[test]
 fn rl_gives_bit_identical_learners_with_one_and_two_threads() {
     let dir = tmp("rl");
-    let m = model(&dir);
+    let m = push_model(&dir);
     for t in ["1", "2"] {
         ok(bin()
             .args(["--threads", t, "rl"])
@@ -64,7 +34,7 @@ fn rl_gives_bit_identical_learners_with_one_and_two_threads() {
 #[test]
 fn eval_gives_bit_identical_results_with_one_and_two_threads() {
     let dir = tmp("eval");
-    let m = model(&dir);
+    let m = push_model(&dir);
     for t in ["1", "2"] {
         ok(bin()
             .args(["--threads", t, "eval"])

@@ -5,22 +5,12 @@
 //! Missing, doubled and unreadable parts are refused with the file named.
 
 mod common;
-use common::Scratch;
+use common::{Scratch, bin, ok, push_model, without_wall_time};
 use std::path::{Path, PathBuf};
 use std::process::{Command, Output};
 
-fn bin() -> Command {
-    Command::new(env!("CARGO_BIN_EXE_viewteach"))
-}
-
 fn tmp(name: &str) -> Scratch {
     Scratch::new(&format!("shard-{name}"))
-}
-
-fn ok(c: &mut Command) -> Output {
-    let o = c.output().unwrap();
-    assert!(o.status.success(), "{:?}: {}", c, String::from_utf8_lossy(&o.stderr));
-    o
 }
 
 fn fails(c: &mut Command) -> String {
@@ -29,27 +19,8 @@ fn fails(c: &mut Command) -> String {
     String::from_utf8_lossy(&o.stderr).into_owned()
 }
 
-fn model(dir: &Path) -> PathBuf {
-    let demo = dir.join("push.demo");
-    let model = dir.join("push.model");
-    ok(bin().args(["demo", "scenes/push.toml", "--out"]).arg(&demo));
-    ok(bin().args(["train", "scenes/push.toml", "--demos"]).arg(&demo).arg("--out").arg(&model));
-    model
-}
-
 fn read(p: &Path) -> Vec<u8> {
     std::fs::read(p).unwrap_or_else(|e| panic!("{}: {e}", p.display()))
-}
-
-/// A CSV without its wall-time column (the only column that may differ between runs).
-fn without_wall_time(path: &Path) -> String {
-    let text = std::fs::read_to_string(path).unwrap();
-    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
-    let wall = header.iter().position(|h| h.starts_with("wall"));
-    text.lines()
-        .map(|l| l.split(',').enumerate().filter(|(i, _)| Some(*i) != wall).map(|(_, c)| c).collect::<Vec<_>>().join(","))
-        .collect::<Vec<_>>()
-        .join("\n")
 }
 
 const GRID: &str = "--grid=-0.06:0.06:5,-0.04:0.04:4";
@@ -61,7 +32,7 @@ fn eval(m: &Path, extra: &[&str], out: &Path) -> Output {
 #[test]
 fn merged_eval_shards_are_byte_identical_to_one_eval() {
     let dir = tmp("eval");
-    let m = model(&dir);
+    let m = push_model(&dir);
     eval(&m, &[], &dir.join("single"));
     // Shards 0 and 2 share a folder; shard 1 has its own (as on separate machines), and is run
     // twice: the second run replaces its part.
@@ -105,7 +76,7 @@ fn rl(m: &Path, algo: &[&str], extra: &[&str], out: &Path) {
 
 fn rl_shards_match(name: &str, algo: &[&str], shards: usize) {
     let dir = tmp(name);
-    let m = model(&dir);
+    let m = push_model(&dir);
     rl(&m, algo, &[], &dir.join("single"));
     let parts: Vec<PathBuf> = (0..shards).map(|i| dir.join(format!("part{i}"))).collect();
     for (i, p) in parts.iter().enumerate() {
@@ -151,7 +122,7 @@ fn merged_vsil_rl_shards_give_the_learners_of_one_run() {
 #[test]
 fn more_shards_than_learners_is_refused() {
     let dir = tmp("refuse");
-    let m = model(&dir);
+    let m = push_model(&dir);
     let e = fails(bin().arg("rl").arg(&m).args(["--learners", "2", "--episodes", "2", "--shard", "2/3", "--out"]).arg(dir.join("r")));
     assert!(e.contains("--shard 2/3") && e.contains("at most 2 shards"), "{e}");
 }
@@ -161,7 +132,7 @@ fn more_shards_than_learners_is_refused() {
 #[test]
 fn slurm_array_scripts_give_the_single_process_results() {
     let dir = tmp("slurm");
-    let m = model(&dir);
+    let m = push_model(&dir);
     let exe = PathBuf::from(env!("CARGO_BIN_EXE_viewteach"));
     let path = format!("{}:{}", exe.parent().unwrap().display(), std::env::var("PATH").unwrap_or_default());
     let script = |name: &str, job: &str, out: &Path, task: Option<usize>| {

@@ -1,4 +1,5 @@
-//! Scratch folders for the integration tests: one per test under the system's temporary folder,
+//! What several integration tests share: the CLI binary, a pushing model made by it, CSVs
+//! without their wall-time column, and scratch folders. Scratch folders: one per test under the system's temporary folder,
 //! removed when the test ends, passed or failed. A suite run writes about 1.2 GB of demos,
 //! models and learner folders; left behind, a few dozen runs fill the disk (the CI of
 //! 2026-12-21 failed with "No space left on device"). A failing test's message already names
@@ -9,6 +10,39 @@
 use std::ffi::OsStr;
 use std::ops::Deref;
 use std::path::{Path, PathBuf};
+use std::process::{Command, Output};
+
+/// The `viewteach` binary of this build.
+pub fn bin() -> Command {
+    Command::new(env!("CARGO_BIN_EXE_viewteach"))
+}
+
+/// Runs `c`, which must succeed (its stderr in the message if not).
+pub fn ok(c: &mut Command) -> Output {
+    let o = c.output().unwrap();
+    assert!(o.status.success(), "{:?}: {}", c, String::from_utf8_lossy(&o.stderr));
+    o
+}
+
+/// `viewteach demo` and `train` on the bundled pushing scene into `dir`: the model's path.
+pub fn push_model(dir: &Path) -> PathBuf {
+    let demo = dir.join("push.demo");
+    let model = dir.join("push.model");
+    ok(bin().args(["demo", "scenes/push.toml", "--out"]).arg(&demo));
+    ok(bin().args(["train", "scenes/push.toml", "--demos"]).arg(&demo).arg("--out").arg(&model));
+    model
+}
+
+/// A CSV without its wall-time column (the only column that may differ between runs).
+pub fn without_wall_time(path: &Path) -> String {
+    let text = std::fs::read_to_string(path).unwrap();
+    let header: Vec<&str> = text.lines().next().unwrap().split(',').collect();
+    let wall = header.iter().position(|h| h.starts_with("wall"));
+    text.lines()
+        .map(|l| l.split(',').enumerate().filter(|(i, _)| Some(*i) != wall).map(|(_, c)| c).collect::<Vec<_>>().join(","))
+        .collect::<Vec<_>>()
+        .join("\n")
+}
 
 /// A folder `vt-{name}-{pid}`, emptied when made and removed on drop (also while a failed
 /// assertion unwinds).
