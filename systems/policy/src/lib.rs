@@ -224,7 +224,9 @@ pub struct Policies(pub Vec<Policy>);
 
 /// An agent: the actor of one episode. Lives on its own entity with the episode's [`Slot`]
 /// (its row of the batches) and [`EpisodeBodies`] (the hand it drives).
-#[derive(Component, Debug, Clone)]
+/// `Default` is an empty placeholder (no buffers), which `act_policies` leaves while the agent is
+/// in its work list.
+#[derive(Component, Debug, Clone, Default)]
 pub struct Agent {
     /// Index into [`Policies`].
     pub net: usize,
@@ -332,6 +334,7 @@ pub fn reset_agents(plan: Res<vt_core::ResetPlan>, mut agents: Query<(&Slot, &mu
 /// its actor has a basis of its own), [`Policies`], [`HandState`], [`CubeViewBatch`] (when
 /// present); writes [`Agent`], [`HandCommand`].
 /// After [`SimSet::Reward`].
+#[allow(clippy::too_many_arguments, reason = "a system's parameters: the resources and queries it reads and writes")]
 pub fn act_policies(
     policies: Res<Policies>,
     output: Option<Res<ActionOutput>>,
@@ -339,23 +342,49 @@ pub fn act_policies(
     actor_bases: Option<Res<vt_pca::ActorBases>>,
     cube: Option<Res<CubeViewBatch>>,
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Agent)>,
-    mut hands: Query<(&mut HandCommand, &HandState), With<Hand>>,
+    states: Query<&HandState, With<Hand>>,
+    mut commands: Query<&mut HandCommand, With<Hand>>,
+    mut buf: Local<ActBuffer>,
 ) {
+    use rayon::prelude::*;
     let output = output.map(|o| *o).unwrap_or_default();
+    // Every agent's forward pass is its own (its input, its scratch, its hand), so they run
+    // in parallel on the rayon pool: the tick's serial rest was 10 of 43 µs per episode-step
+    // at batch 64 on 2 threads, the forward passes half of it (README, "Step throughput").
+    // The same bits in any order. Each agent moves into the buffer for the tick and back (its
+    // `Vec`s move; the buffer keeps its capacity, so a steady tick allocates nothing).
+    buf.0.clear();
     for (slot, bodies, mut agent) in &mut agents {
-        let Ok((mut cmd, hand)) = hands.get_mut(bodies.hand) else {
-            continue;
+        buf.0.push((slot.index(), bodies.hand, std::mem::take(&mut *agent), None));
+    }
+    buf.0.par_iter_mut().with_min_len(8).for_each(|(slot, hand, agent, delta)| {
+        let Ok(state) = states.get(*hand) else {
+            return;
         };
-        let seen = cube.as_deref().and_then(|c| c.0.get(slot.index()).copied()).unwrap_or([0.0; CUBE_VIEW_INPUTS]);
-        let delta = if agent.active {
-            let w = actor_bases.as_deref().and_then(|a| a.row(slot.index())).unwrap_or_else(|| scores.row(slot.index()));
-            act(&policies.0[agent.net], output, w, &hand.dof, &seen, &mut agent)
+        let seen = cube.as_deref().and_then(|c| c.0.get(*slot).copied()).unwrap_or([0.0; CUBE_VIEW_INPUTS]);
+        *delta = Some(if agent.active {
+            let w = actor_bases.as_deref().and_then(|a| a.row(*slot)).unwrap_or_else(|| scores.row(*slot));
+            act(&policies.0[agent.net], output, w, &state.dof, &seen, agent)
         } else {
             [0.0; N_DOF]
-        };
-        cmd.delta = delta;
+        });
+    });
+    // The same query in the same order: each agent back onto its entity, its hand's command.
+    for ((_, _, mut agent), (_, hand, moved, delta)) in agents.iter_mut().zip(buf.0.iter_mut()) {
+        std::mem::swap(&mut *agent, moved);
+        if let Some(d) = delta
+            && let Ok(mut cmd) = commands.get_mut(*hand)
+        {
+            cmd.delta = *d;
+        }
     }
 }
+
+/// [`act_policies`]'s per-tick work list, kept between ticks for its capacity: per agent its
+/// slot, its hand, the agent itself (moved out of its entity for the tick) and the Δx it
+/// computes (none when its hand is missing).
+#[derive(Default)]
+pub struct ActBuffer(Vec<(usize, Entity, Agent, Option<[f32; N_DOF]>)>);
 
 /// One agent's step of [`act_policies`] on its episode's factor scores: sets [`Agent::input`],
 /// [`Agent::action`] and [`Agent::value`], and returns the Δx for its hand.

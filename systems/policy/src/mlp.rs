@@ -77,7 +77,7 @@ impl Grads {
 }
 
 /// Per-sample scratch: hidden activations, outputs and the hidden error.
-#[derive(Debug, Clone)]
+#[derive(Debug, Clone, Default)]
 pub struct Scratch {
     /// Hidden activations.
     pub hidden: Vec<f32>,
