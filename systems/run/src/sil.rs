@@ -319,6 +319,7 @@ pub const DISTILL_PCA_IMAGES: usize = 1_200;
 pub fn distill_pca_images(scene: &Scene) -> usize {
     scene.vsil.pca_images.unwrap_or(DISTILL_PCA_IMAGES)
 }
+
 /// [`Components::ensemble`]: networks fitted and averaged. Choosing one of three by the
 /// view-based check instead (a build of commit 90a394c) gave no better fits: seeds 1–8, 29, 28,
 /// 38, 18, 39, 29, 24, 20 of 45 against one fit's 41, 28, 38, 15, 39, 30, 29, 20
