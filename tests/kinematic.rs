@@ -380,8 +380,9 @@ fn bad_hand_model_settings_name_the_file_and_key() {
 
 /// Kinematic pick-and-place's SL playback (issue 16): its fingers stop at contact, so the
 /// scripted demonstration's last presses of "close" (and of "open") change nothing the network
-/// sees. Trained as the paper trains (every record's own Δx) the playback stalls at the cube;
-/// with `hesitations = "every"` and `relabel_ineffective = true` it picks, carries and places the
+/// sees. Trained with the scene's rule (`hesitations = "all"`: the waits relabelled, each press
+/// its own Δx) the playback stalls at the cube, closing on it to the time limit (measured,
+/// twentieth session); with `hesitations = "every"` and `relabel_ineffective = true` it picks, carries and places the
 /// cube from the demonstration's start, by the view-based goal and by the true state. The first
 /// half is the control: without the relabelling the same demonstration fails.
 #[test]
@@ -391,7 +392,8 @@ fn kinematic_pick_and_place_playback_needs_its_ineffective_presses_relabelled() 
     use viewteach::model::bytes_hash;
     let plain = kinematic("pick_place");
     let relabel = {
-        let text = plain.text.replace("[learning]\n", "[learning]\nhesitations = \"every\"\nrelabel_ineffective = true\n");
+        assert!(plain.text.contains("\nhesitations = \"all\"\n"), "the bundled pick-and-place scene relabels its waits");
+        let text = plain.text.replace("\nhesitations = \"all\"\n", "\nhesitations = \"every\"\nrelabel_ineffective = true\n");
         Scene::parse(Path::new("scenes/pick_place.toml"), &text).expect("relabelling scene parses")
     };
     assert!(relabel.supervised.relabel_ineffective);

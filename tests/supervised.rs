@@ -267,24 +267,20 @@ fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstrati
         let r = own_start_playbacks(&scene, &g, &[(g[2], 1), (g[4], 2), (g[6], 3)]);
         for (label, goal, success) in &r {
             assert!(*success, "{name} {label}: no true success");
-            // Measured: four pick-and-place playbacks (scripted from (−3 cm, yaw ±0.1) and
-            // (0, yaw +0.1), human-style seed 1 from (+3 cm, yaw −0.1)) place the cube within the
-            // tolerance but end with the hand low at t_max, so their view never reaches r_goal
-            // (README, "SL playback reproduces its demonstration").
+            // Measured: two pick-and-place playbacks (scripted from (−3 cm, yaw +0.1), human-style
+            // seed 1 from (+3 cm, yaw −0.1)) place the cube within the tolerance, one x press
+            // short of or past where their demonstrations placed it, and end with the hand low
+            // at t_max (opened at the table, or stalled 1 cm up), so their view never reaches
+            // r_goal (README, "SL playback reproduces its demonstration"). With the scene's
+            // waits kept as recorded (`hesitations = "auto"`, before 2026-12-21) (−3 cm, yaw
+            // −0.1) and (0, yaw +0.1) ended so too.
             // And one pushing playback since the scene's hand became kinematic: from (0, +3 cm)
             // the train-seed-1 network pushes the cube to the goal (true success) but stalls at
             // the start of the demonstration's retreat (hand at (8.3, 4.8) cm instead of
             // (4.1, 0) cm), so D_H keeps r below r_goal; train seeds 2, 3, 4 and 3,000 epochs
             // reach the goal in 183 steps (docs/experiments.md, nineteenth session).
             let known = (name == "pick_place"
-                && [
-                    "script (-0.030, +0.000, yaw -0.10)",
-                    "script (-0.030, +0.000, yaw +0.10)",
-                    "script (+0.000, +0.000, yaw +0.10)",
-                    "human seed 1",
-                ]
-                .iter()
-                .any(|k| label.starts_with(k)))
+                && ["script (-0.030, +0.000, yaw +0.10)", "human seed 1"].iter().any(|k| label.starts_with(k)))
                 || (name == "push" && label.starts_with("script (+0.000, +0.030"));
             assert!(*goal || known, "{name} {label}: view-based goal not reached");
         }
@@ -293,10 +289,10 @@ fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstrati
 
 /// Several scripted pick-and-place demonstrations (x = −2, 0, +2 cm): the scene-start one waits
 /// one record above the cube before descending, the others wait after moving over it, and the
-/// network cannot tell those views apart. With their waits relabelled (`[learning] hesitations
-/// = "auto"`, several demonstrations) one model plays each back from its own start to a true
-/// pick; kept as recorded (`human`), at least one playback stalls where the demonstrations
-/// waited (measured: all three, hand never moves).
+/// network cannot tell those views apart. With their waits relabelled (the scene's `[learning]
+/// hesitations = "all"`; `auto` does it too for several demonstrations) one model plays each back
+/// from its own start to a true pick; kept as recorded (`human`), at least one playback stalls
+/// where the demonstrations waited (measured: all three, hand never moves).
 #[test]
 fn several_scripted_pick_and_place_demonstrations_train_one_model_that_reproduces_each() {
     let mut scene = Scene::load("scenes/pick_place.toml").unwrap();
@@ -314,7 +310,7 @@ fn several_scripted_pick_and_place_demonstrations_train_one_model_that_reproduce
         let m = train_supervised(scene, &demos, 1, |_, _| {}).unwrap().model;
         play(scene, &m, &starts).0.iter().map(|r| r.success).collect::<Vec<bool>>()
     };
-    assert_eq!(scene.supervised.hesitations, viewteach::scene::Hesitations::Auto);
+    assert!(scene.supervised.hesitations.scripted(3), "the scene relabels the waits of several scripted demonstrations");
     assert_eq!(ends(&scene), vec![true; 3], "one model, three demonstrations, each reproduced");
     scene.supervised.hesitations = viewteach::scene::Hesitations::Human;
     assert!(ends(&scene).contains(&false), "the waits no longer alias: this test no longer shows why `auto` relabels them");
