@@ -1,6 +1,6 @@
 //! The carry waypoint of pick-and-place (`viewteach::waypoint`, `--components waypoint`): the
-//! SL policy of the bundled demonstration slides the cube to the goal from +6 cm (the end image
-//! of eq. 14 matches) and picks it from the demonstration's start. Without the waypoint both
+//! SL policy of the bundled demonstration slides the cube to the goal from +4 cm, yaw −0.05
+//! (the end image of eq. 14 matches; +6 cm before the scene relabelled its waits, 2026-12-21) and picks it from the demonstration's start. Without the waypoint both
 //! reach the view-based goal; with it only the pick does, and the waypoint is built from the
 //! demonstration's images and hand DOFs alone.
 
@@ -44,7 +44,9 @@ fn the_waypoint_tells_a_pick_from_a_slide_by_the_views() {
     let push = Scene::load("scenes/push.toml").unwrap();
     assert!(viewteach::waypoint::from_demos(&push, &scripted_demos(&push, &[scene_start(&push)])).is_none());
 
-    let slide = CubeStart { x: start.x + 0.06, ..start };
+    // The grid pose where this SL model reaches the view-based goal without a pick (`viewteach
+    // eval`: 55 steps, 0.38 cm from the goal, never lifted).
+    let slide = CubeStart { x: start.x + 0.04, yaw: start.yaw - 0.05, ..start };
     let (plain, _) = play(&scene, &m, &[start, slide]);
     let (gated, _) = play_with(&scene, &m, &[start, slide], Some(&w));
     // Without the waypoint: both end at the view-based goal; only the pick succeeds truly.
