@@ -876,6 +876,9 @@ fn vsil_config(a: &RlArgs, range: &std::ops::Range<usize>, scene: &Scene) -> Res
     // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
     let mut cfg = crate::sil::SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
     cfg.episodes = a.episodes.unwrap_or(scene.episodes.n_max);
+    if scene.vsil.refit_every.is_none() {
+        cfg.refit_every = crate::sil::refit_every_for(cfg.episodes);
+    }
     cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
     // The check starts of `select` come from the run's seed, not the shard's first learner's:
     // a learner is checked on the same starts in a shard as in the whole run.

@@ -251,7 +251,7 @@ struct LearningTable {
     #[serde(default)]
     vsil_demo_share: Option<f32>,
     /// `vsil`'s `iterate`: episodes per learner between the refits during the run (see
-    /// `sil::SilConfig::refit_every`). Optional; default 250.
+    /// `sil::SilConfig::refit_every`). Optional; default a quarter of the run's episodes per learner (`sil::refit_every_for`: 250 for N_max 1,000).
     #[serde(default)]
     vsil_refit_every: Option<usize>,
     /// `vsil`'s `iterate`: BPM epochs of each refit during the run (see
@@ -547,7 +547,7 @@ pub struct VsilDefaults {
     /// `vsil_demo_share`: the demonstrations' rows in distill's final fit as a share of the
     /// kept goal episodes' rows (`sil::SilConfig::demo_share`; default 0: once).
     pub demo_share: Option<f32>,
-    /// `vsil_refit_every`: `iterate`'s episodes per learner between refits (default 250).
+    /// `vsil_refit_every`: `iterate`'s episodes per learner between refits (default a quarter of the run: 250 for N_max 1,000).
     pub refit_every: Option<usize>,
     /// `vsil_refit_epochs`: BPM epochs of each of `iterate`'s refits (default `sl_epochs`).
     pub refit_epochs: Option<usize>,

@@ -568,7 +568,7 @@ pub struct SilConfig {
     /// no key there); docs/experiments.md, fourteenth session.
     pub demo_share: f32,
     /// With [`Components::iterate`]: episodes per learner between the refits during the run
-    /// (`[learning] vsil_refit_every`; default [`REFIT_EVERY`]). Rounded to whole rounds.
+    /// (`[learning] vsil_refit_every`; default [`refit_every_for`] of the run's episodes, a quarter). Rounded to whole rounds.
     pub refit_every: usize,
     /// With [`Components::iterate`]: epochs of each refit during the run (`[learning]
     /// vsil_refit_epochs`; default [`SilConfig::fit_epochs`], as the final fit).
@@ -593,6 +593,13 @@ pub struct SilConfig {
 /// [`SilConfig::refit_every`]'s default: a quarter of Table I's N_max, so a 1,000-episode
 /// learner refits three times before the final fit.
 pub const REFIT_EVERY: usize = 250;
+
+/// [`SilConfig::refit_every`] for a run of `episodes` per learner when the scene does not set
+/// `vsil_refit_every`: a quarter of the run (at least 1), so every run refits three times
+/// before its final fit; [`REFIT_EVERY`] for Table I's N_max.
+pub fn refit_every_for(episodes: usize) -> usize {
+    (episodes / 4).max(1)
+}
 
 impl SilConfig {
     /// The defaults for a scene: Table I's N_max, 8 episodes per round over the scene's default
@@ -620,7 +627,7 @@ impl SilConfig {
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
             adv_step: ADV_STEP,
             demo_share: scene.vsil.demo_share.unwrap_or(0.0),
-            refit_every: scene.vsil.refit_every.unwrap_or(REFIT_EVERY),
+            refit_every: scene.vsil.refit_every.unwrap_or(refit_every_for(scene.episodes.n_max)),
             fit: scene.vsil.fit.unwrap_or(scene.trainer.fit),
             fit_epochs,
             refit_epochs: scene.vsil.refit_epochs.unwrap_or(fit_epochs),
