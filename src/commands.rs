@@ -876,9 +876,6 @@ fn vsil_config(a: &RlArgs, range: &std::ops::Range<usize>, scene: &Scene) -> Res
     // Learner k of the whole run uses seed + k: this shard's first is k = range.start.
     let mut cfg = crate::sil::SilConfig::for_scene(scene, start, range.len(), a.seed + range.start as u64);
     cfg.episodes = a.episodes.unwrap_or(scene.episodes.n_max);
-    if scene.vsil.refit_every.is_none() {
-        cfg.refit_every = crate::sil::refit_every_for(cfg.episodes);
-    }
     cfg.components = a.components.unwrap_or_else(|| crate::sil::Components::for_scene(scene));
     // The check starts of `select` come from the run's seed, not the shard's first learner's:
     // a learner is checked on the same starts in a shard as in the whole run.
@@ -985,7 +982,7 @@ fn vsil_notes(cfg: &crate::sil::SilConfig, pca_images: usize, views_s: f64, wayp
                 if cfg.components.iterate {
                     format!(
                         " (and, `iterate`, every {} episodes per learner during the run — {} — with {} epochs of {}{}, the fitted network acting from then on in its own basis, not retrained between fits)",
-                        cfg.refit_every,
+                        cfg.refit_interval(),
                         match cfg.refits() {
                             r if r.is_empty() => format!("none in a run of {} episodes", cfg.episodes),
                             r => format!("after episodes {}", r.iter().map(|e| e.to_string()).collect::<Vec<_>>().join(", ")),

@@ -68,7 +68,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
         check_starts: Vec::new(),
         adv_step: viewteach::sil::ADV_STEP,
         demo_share: 0.0,
-        refit_every: viewteach::sil::REFIT_EVERY,
+        refit_every: Some(viewteach::sil::REFIT_EVERY),
         refit_epochs: 1,
         fit: vt_policy::FitMethod::Bpm,
         fit_epochs: 1,
@@ -243,7 +243,7 @@ fn the_learner_never_reads_the_cubes_true_pose() {
             c.components.cubeview = extra.cubeview;
             c.components.iterate = extra.iterate;
             // Two rounds of four: `iterate` refits after the first, from the acting network.
-            c.refit_every = 4;
+            c.refit_every = Some(4);
             c.refit_warm = extra.iterate;
             c.check_starts.truncate(4);
             c
@@ -455,4 +455,26 @@ fn a_carried_network_outputs_what_it_did_in_the_old_basis() {
     narrow.net = Mlp::new(to.net.n_in, 5, 3, &mut rng);
     assert!(carry_network(&from, &from_pca, &narrow, &to_pca).is_none());
     assert!(carry_network(&to, &to_pca, &from, &from_pca).is_none());
+}
+
+/// `iterate`'s refits without `vsil_refit_every` in the scene: every quarter of the run, so the
+/// quick run's 160 episodes refit three times (it did not at a fixed 250) and Table I's 1,000
+/// refit after the rounds crossing 250, 500, 750, as before; the scene's key still wins.
+#[test]
+fn iterate_refits_every_quarter_of_the_run_unless_the_scene_says() {
+    let scene = Scene::load("scenes/pick_place.toml").unwrap();
+    assert_eq!(scene.vsil.refit_every, None, "the bundled scene leaves the refit interval to the run");
+    let mut c = SilConfig::for_scene(&scene, CubeStart { x: -0.02, y: 0.0, yaw: 0.0 }, 4, 1);
+    c.components = Components::for_scene(&scene);
+    assert!(c.components.iterate);
+    c.episodes = 160;
+    assert_eq!(c.refits(), vec![40, 80, 120]);
+    c.episodes = 1000;
+    assert_eq!(c.refit_interval(), viewteach::sil::REFIT_EVERY);
+    assert_eq!(c.refits(), vec![256, 504, 752]);
+    c.episodes = 8;
+    assert!(c.refits().is_empty(), "one round: only the final fit");
+    c.refit_every = Some(100);
+    c.episodes = 160;
+    assert_eq!(c.refits(), vec![104]);
 }

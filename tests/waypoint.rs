@@ -1,6 +1,7 @@
 //! The carry waypoint of pick-and-place (`viewteach::waypoint`, `--components waypoint`): the
 //! SL policy of the bundled demonstration slides the cube to the goal from +4 cm, yaw −0.05
-//! (the end image of eq. 14 matches; +6 cm before the scene relabelled its waits, 2026-12-21) and picks it from the demonstration's start. Without the waypoint both
+//! (the end image of eq. 14 matches; +6 cm before the scene relabelled its waits, 2026-12-21)
+//! and picks it from the demonstration's start. Without the waypoint both
 //! reach the view-based goal; with it only the pick does, and the waypoint is built from the
 //! demonstration's images and hand DOFs alone.
 

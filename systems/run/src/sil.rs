@@ -568,8 +568,9 @@ pub struct SilConfig {
     /// no key there); docs/experiments.md, fourteenth session.
     pub demo_share: f32,
     /// With [`Components::iterate`]: episodes per learner between the refits during the run
-    /// (`[learning] vsil_refit_every`; default [`refit_every_for`] of the run's episodes, a quarter). Rounded to whole rounds.
-    pub refit_every: usize,
+    /// (`[learning] vsil_refit_every`). None: a quarter of [`SilConfig::episodes`]
+    /// ([`refit_every_for`]). Rounded to whole rounds; [`SilConfig::refit_interval`] resolves it.
+    pub refit_every: Option<usize>,
     /// With [`Components::iterate`]: epochs of each refit during the run (`[learning]
     /// vsil_refit_epochs`; default [`SilConfig::fit_epochs`], as the final fit).
     pub refit_epochs: usize,
@@ -627,7 +628,7 @@ impl SilConfig {
             check_starts: check_starts(scene, rl_start, &Grid::default_for(scene), seed),
             adv_step: ADV_STEP,
             demo_share: scene.vsil.demo_share.unwrap_or(0.0),
-            refit_every: scene.vsil.refit_every.unwrap_or(refit_every_for(scene.episodes.n_max)),
+            refit_every: scene.vsil.refit_every,
             fit: scene.vsil.fit.unwrap_or(scene.trainer.fit),
             fit_epochs,
             refit_epochs: scene.vsil.refit_epochs.unwrap_or(fit_epochs),
@@ -636,9 +637,14 @@ impl SilConfig {
         }
     }
 
+    /// [`SilConfig::refit_every`], or a quarter of the run's episodes when the scene sets none.
+    pub fn refit_interval(&self) -> usize {
+        self.refit_every.unwrap_or_else(|| refit_every_for(self.episodes)).max(1)
+    }
+
     /// With [`Components::iterate`]: the refits a run of [`SilConfig::episodes`] makes before
     /// its final fit, as the number of episodes per learner after each (none when the run is
-    /// shorter than [`SilConfig::refit_every`], as `reproduce --quick`'s 160 episodes).
+    /// shorter than [`SilConfig::refit_interval`]).
     pub fn refits(&self) -> Vec<usize> {
         if !self.components.iterate {
             return Vec::new();
@@ -1139,7 +1145,7 @@ fn distill_all(
 /// Whether [`Components::iterate`] refits after round `rounds_done` (counted from 1): when the
 /// learner's episode count crosses a multiple of [`SilConfig::refit_every`] in that round.
 fn refit_due(cfg: &SilConfig, rounds_done: usize) -> bool {
-    let (e, every) = (cfg.per_round.max(1), cfg.refit_every.max(1));
+    let (e, every) = (cfg.per_round.max(1), cfg.refit_interval());
     (rounds_done * e) / every > ((rounds_done - 1) * e) / every
 }
 
