@@ -158,13 +158,14 @@ fn components_parse_round_trips_and_names_what_is_wrong() {
     let e = Components::parse("all,fast").unwrap_err();
     assert!(e.contains("`fast`"), "{e}");
     // Pick-and-place iterates by default: three refits in Table I's 1,000 episodes (8 per
-    // round), none in the quick run's 160.
+    // round), and three in the quick run's 160 (every quarter of the run; none before 2026-12-21,
+    // when the interval was a fixed 250).
     let pick = Scene::load(std::path::Path::new(env!("CARGO_MANIFEST_DIR")).join("scenes/pick_place.toml")).unwrap();
     let mut c = SilConfig { components: Components::for_scene(&pick), ..SilConfig::for_scene(&pick, scene_start(&pick), 1, 1) };
     assert!(c.components.iterate, "the scene's default components");
     assert_eq!(c.refits(), [256, 504, 752]);
     c.episodes = 160;
-    assert!(c.refits().is_empty());
+    assert_eq!(c.refits(), [40, 80, 120]);
     c.components.iterate = false;
     c.episodes = 1000;
     assert!(c.refits().is_empty());
