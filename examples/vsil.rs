@@ -104,7 +104,7 @@ fn main() -> Result<(), String> {
     let mut counts = Vec::new();
     for (i, l) in run.learners.iter().enumerate() {
         let mut m = model.clone();
-        m.policy = l.policy.clone();
+        m.policy = vt_policy::Policy::clone(&l.policy);
         let (t, v) = count(&m);
         let r = viewteach::rl::run_check(&scene, &m, &l.policy, rl_start, None);
         println!(

@@ -12,7 +12,7 @@ use viewteach::commands;
 use viewteach::io::{FileKind, same_file, sniff};
 use viewteach::scene::{BUNDLED, DEFAULT_SCENE, Scene, SceneSource, bundled_named, resolve};
 
-use super::{Cli, Cmd, start_at};
+use super::{Cli, Cmd, StartArgs, start_at};
 
 /// No notes on stderr (set by the fuzz entry).
 pub static QUIET: std::sync::atomic::AtomicBool = std::sync::atomic::AtomicBool::new(false);
@@ -253,8 +253,8 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
             start(&s, *cube, "--cube")?;
             output("--out", out, FileKind::Png, &scene_in(scene), force)?;
         }
-        Cmd::Demo { scene, cube, out, yaw, .. } => {
-            let _ = yaw; // checked by the command itself
+        Cmd::Demo { scene, start: StartArgs { cube, .. }, out, .. } => {
+            // (--yaw is checked by the command itself.)
             let s = load_scene(scene.as_deref())?;
             start(&s, *cube, "--cube")?;
             // A folder (existing, or a path ending in `/`) gets the next numbered file
@@ -269,7 +269,9 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
         }
         Cmd::Show { demo, gif, strip, .. } => check_show(demo, gif, strip, force)?,
         Cmd::Train { scene, demos, out, .. } => check_train(scene, demos, out, force)?,
-        Cmd::Play { model, scene, cube, gif, strip, csv, yaw: _ } => check_play(model, scene, *cube, [gif, strip, csv], force)?,
+        Cmd::Play { model, scene, start: StartArgs { cube, .. }, gif, strip, csv } => {
+            check_play(model, scene, *cube, [gif, strip, csv], force)?
+        }
         Cmd::Calibrate { scene, demos, write, .. } => {
             if *write && matches!(resolve(scene), SceneSource::Bundled(_)) {
                 return Err(usage(format!(

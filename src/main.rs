@@ -60,12 +60,8 @@ enum Cmd {
     Demo {
         /// Scene file (default: the bundled pushing scene).
         scene: Option<PathBuf>,
-        /// Cube start x,y in metres (default: the scene's).
-        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
-        cube: Option<[f32; 2]>,
-        /// Cube start yaw in radians (default: the scene's).
-        #[arg(long, allow_hyphen_values = true)]
-        yaw: Option<f32>,
+        #[command(flatten)]
+        start: StartArgs,
         /// Output demo file, or a folder (ending in `/`): the next numbered SCENE-NN.demo in it.
         #[arg(long)]
         out: PathBuf,
@@ -142,12 +138,8 @@ enum Cmd {
         model: PathBuf,
         /// Scene file (default: the one embedded in the model).
         scene: Option<PathBuf>,
-        /// Cube start x,y in metres (default: the scene's).
-        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
-        cube: Option<[f32; 2]>,
-        /// Cube start yaw in radians (default: the scene's).
-        #[arg(long, allow_hyphen_values = true)]
-        yaw: Option<f32>,
+        #[command(flatten)]
+        start: StartArgs,
         /// Animated GIF of the episode.
         #[arg(long)]
         gif: Option<PathBuf>,
@@ -350,6 +342,17 @@ enum Cmd {
     },
 }
 
+/// Where the cube starts (`demo`, `play`): the scene's start unless given.
+#[derive(clap::Args)]
+struct StartArgs {
+    /// Cube start x,y in metres (default: the scene's).
+    #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
+    cube: Option<[f32; 2]>,
+    /// Cube start yaw in radians (default: the scene's).
+    #[arg(long, allow_hyphen_values = true)]
+    yaw: Option<f32>,
+}
+
 /// Physics soak (`viewteach soak`).
 #[derive(clap::Args)]
 struct SoakArgs {
@@ -499,7 +502,7 @@ fn run(cli: Cli) -> Result<(), String> {
         Cmd::Scenes { write } => guard::scenes(write.as_deref(), cli.force),
         Cmd::Render { scene, cube, hand, out } => render(scene, cube, hand, out, threads),
         Cmd::Check { scenes } => check(scenes),
-        Cmd::Demo { scene, cube, yaw, out, style, seed, push_order } => {
+        Cmd::Demo { scene, start: StartArgs { cube, yaw }, out, style, seed, push_order } => {
             demo(scene, cube, yaw, out, Demonstrator { style, seed, push_order }, threads)
         }
         Cmd::Show { demo, gif, strip, frames } => show(demo, gif, strip, frames),
@@ -517,7 +520,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::train(&scene, &demos, &out, seed).map(|_| ())
         }
         Cmd::Inspect { model } => commands::inspect(&model),
-        Cmd::Play { model, scene, cube, yaw, gif, strip, csv } => {
+        Cmd::Play { model, scene, start: StartArgs { cube, yaw }, gif, strip, csv } => {
             init_threads(threads);
             commands::play_cmd(&model, scene.as_deref(), cube, yaw, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }

@@ -40,6 +40,31 @@ fn tmp(name: &str) -> Scratch {
     Scratch::new(&format!("rl-{name}"))
 }
 
+/// The weights have one home (issue 17): the world shares each learner's network while the
+/// round's episodes run and lets go of it before the learner retrains, so the retraining
+/// writes the same allocation round after round (a copy would move it) and nothing else holds
+/// it between rounds.
+#[test]
+fn each_learners_weights_live_in_one_place_and_train_in_place() {
+    let (scene, model, demos) = setup();
+    let never = AtomicBool::new(false);
+    let mut run = Run::new(&model, config(3));
+    let mut homes: Vec<*const vt_policy::Policy> = Vec::new();
+    run_rl(&scene, &model, &demos, &mut run, &tmp("home"), &never, |run| {
+        let now: Vec<_> = run.learners.iter().map(|l| std::sync::Arc::as_ptr(&l.policy)).collect();
+        for (k, l) in run.learners.iter().enumerate() {
+            assert_eq!(std::sync::Arc::strong_count(&l.policy), 1, "learner {k}'s weights are held elsewhere after round {}", run.done);
+        }
+        if !homes.is_empty() {
+            assert_eq!(homes, now, "a retraining wrote a copy instead of the learner's weights");
+        }
+        homes = now;
+    })
+    .unwrap();
+    assert_eq!(run.done, 3);
+    assert!(run.learners.iter().all(|l| l.policy.net != model.policy.net), "the learners trained");
+}
+
 #[test]
 fn learners_explore_differently_and_resume_is_bit_identical() {
     let (scene, model, demos) = setup();
@@ -110,7 +135,7 @@ fn a_diverging_learner_is_stopped_with_its_reason_while_the_others_go_on() {
     let never = AtomicBool::new(false);
     let mut run = Run::new(&model, config(4));
     // Learner 1's network blows up: one output weight becomes non-finite.
-    run.learners[1].policy.net.w2[0] = f32::INFINITY;
+    std::sync::Arc::make_mut(&mut run.learners[1].policy).net.w2[0] = f32::INFINITY;
     let end = run_rl(&scene, &model, &demos, &mut run, &tmp("diverge"), &never, |_| {}).unwrap();
     assert_eq!(end, RunEnd::Finished);
     let why = run.learners[1].stopped.clone().expect("learner 1 is stopped");

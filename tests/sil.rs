@@ -46,7 +46,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
     let mut learner = SilLearner::new(&policy, 1);
     // Fit the SL policy first (as supervised learning would).
     let mut sl_rng = Xoshiro256PlusPlus::seed_from_u64(3);
-    learner.trainer.train(&mut learner.policy.net, &demo, 300, 0.01, 0.9, &mut sl_rng);
+    learner.trainer.train(&mut std::sync::Arc::make_mut(&mut learner.policy).net, &demo, 300, 0.01, 0.9, &mut sl_rng);
     let region = Grid { x: (0.0, 0.0, 1), s: (0.0, 0.0, 1), axis: SecondAxis::Y };
     let cfg = SilConfig {
         episodes: 320,

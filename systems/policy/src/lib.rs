@@ -19,6 +19,7 @@ pub mod tanh;
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
+use std::sync::Arc;
 use vt_core::{CUBE_VIEW_INPUTS, CubeViewBatch, Dof, N_DOF, SimSet, Slot};
 use vt_pca::ScoreBatch;
 use vt_physics::{EpisodeBodies, Hand, HandCommand, HandState};
@@ -219,8 +220,27 @@ impl Policy {
 }
 
 /// Every learner's policy; agents refer to theirs by index.
+///
+/// The weights have one home, their learner (or the model a playback world was built from):
+/// this resource *shares* them ([`Arc`]) while the world's episodes run, and an RL round lets
+/// go of them ([`Policies::release`]) before its learners retrain, so the retraining writes
+/// the one copy in place ([`Arc::make_mut`] copies only where an older version is still kept
+/// on purpose, e.g. the best checked weights). No round copies a network into the world.
 #[derive(Resource, Debug, Clone, Default)]
-pub struct Policies(pub Vec<Policy>);
+pub struct Policies(pub Vec<Arc<Policy>>);
+
+impl Policies {
+    /// Shares `policies` with the world (a [`Policy`] given by value gets its own [`Arc`]).
+    pub fn share<P: Into<Arc<Policy>>>(policies: impl IntoIterator<Item = P>) -> Self {
+        Policies(policies.into_iter().map(Into::into).collect())
+    }
+
+    /// Drops the world's handles, so that the owners' next [`Arc::make_mut`] writes in place.
+    /// The world cannot act until policies are shared with it again.
+    pub fn release(&mut self) {
+        self.0.clear();
+    }
+}
 
 /// An agent: the actor of one episode. Lives on its own entity with the episode's [`Slot`]
 /// (its row of the batches) and [`EpisodeBodies`] (the hand it drives).

@@ -492,9 +492,17 @@ pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
 
 /// A world of agents: one episode per start; episode k is driven by policy `nets[k]` of
 /// `policies`, on an entity with slot k and the [`EpisodeBodies`] of that slot's hand. All
-/// share one PCA model (the learners start from one SL model).
-pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
+/// share one PCA model (the learners start from one SL model). A policy given as an
+/// [`Arc`](std::sync::Arc) is shared with its owner, not copied ([`Policies`]).
+pub fn build_agent_app<P: Into<std::sync::Arc<Policy>>>(
+    scene: &Scene,
+    model: &Model,
+    policies: impl IntoIterator<Item = P>,
+    starts: &[CubeStart],
+    nets: &[usize],
+) -> App {
     assert_eq!(starts.len(), nets.len());
+    let policies = Policies::share(policies);
     let mut app = build_app(scene, starts);
     app.add_plugins(PcaPlugin { model: model.pca.clone() })
         .add_plugins(PolicyPlugin)
@@ -502,10 +510,10 @@ pub fn build_agent_app(scene: &Scene, model: &Model, policies: Vec<Policy>, star
     if let Some(h) = &model.hand_masked {
         app.insert_resource(crate::calibrate::hand_masked_check(scene, &model.goal_image, &h.goal_dof, h.r_goal));
     }
-    if policies.iter().any(|p| p.cube_inputs) {
+    if policies.0.iter().any(|p| p.cube_inputs) {
         app.insert_resource(crate::calibrate::cube_view(scene));
     }
-    app.insert_resource(Policies(policies));
+    app.insert_resource(policies);
     app.insert_resource(model.playback);
     let world = app.world_mut();
     let t_max = EpisodeLimits::resolve(scene, model).t_max;

@@ -6,6 +6,7 @@
 //! run resumable bit for bit.
 
 use std::path::{Path, PathBuf};
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -129,8 +130,9 @@ impl EpisodeEnd {
 /// A learner's state between episodes.
 #[derive(Debug, Clone)]
 pub struct Learner {
-    /// Its network.
-    pub policy: Policy,
+    /// Its network: the one copy of its weights, which the learners' world shares while a
+    /// round's episodes run ([`Policies`]).
+    pub policy: Arc<Policy>,
     /// Its BPM momentum.
     pub trainer: Trainer,
     /// r_max of its previous episode (−∞ before the first).
@@ -186,7 +188,7 @@ impl Run {
     pub fn new(model: &Model, config: RlConfig) -> Run {
         let learners = (0..config.learners)
             .map(|_| Learner {
-                policy: model.policy.clone(),
+                policy: Arc::new(model.policy.clone()),
                 trainer: Trainer::new(&model.policy.net),
                 r_max_prev: f32::NEG_INFINITY,
                 log: Vec::new(),
@@ -281,7 +283,7 @@ pub fn run_rl_until(
     let k = run.learners.len();
     let starts = vec![run.config.start; k];
     let nets: Vec<usize> = (0..k).collect();
-    let mut app = learner_world(scene, model, run.learners.iter().map(|l| l.policy.clone()).collect(), &starts, &nets);
+    let mut app = learner_world(scene, model, run.learners.iter().map(|l| Arc::clone(&l.policy)), &starts, &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let params = target_params(scene, model);
     while run.done < until {
@@ -291,7 +293,8 @@ pub fn run_rl_until(
         }
         let n = run.done;
         let t_round = Instant::now();
-        app.world_mut().insert_resource(Policies(run.learners.iter().map(|l| l.policy.clone()).collect()));
+        // The world shares the learners' weights for the round's episodes (no copy) ...
+        app.world_mut().insert_resource(Policies::share(run.learners.iter().map(|l| Arc::clone(&l.policy))));
         reset_round(&mut app, scene, run, n);
         let clock0 = *app.world().resource::<StageClock>();
         while !crate::learn::all_done(&mut app) {
@@ -307,6 +310,8 @@ pub fn run_rl_until(
             .map(|(s, e, t, x)| (s.index(), e.clone(), t.clone(), x.sigma, x.sigma_e))
             .collect();
         eps.sort_by_key(|e| e.0);
+        // ... and lets go of them, so each retraining below writes its learner's one copy.
+        world.resource_mut::<Policies>().release();
         // One pass over every finished episode: TD targets (eqs. 4, 5, 11), then the K
         // retrainings in parallel.
         let t_bpm = Instant::now();
@@ -325,7 +330,7 @@ pub fn run_rl_until(
             }
             set.extend(&demo_set);
             let mut rng = Xoshiro256PlusPlus::seed_from_u64(derive_seed(learner_seed(&seed_cfg, s), RETRAIN + n as u64));
-            let curve = learner.trainer.train(&mut learner.policy.net, &set, rl_epochs, lr_, mom, &mut rng);
+            let curve = learner.trainer.train(&mut Arc::make_mut(&mut learner.policy).net, &set, rl_epochs, lr_, mom, &mut rng);
             if !learner.policy.net.is_finite() || curve.last().is_some_and(|c| !c.is_finite()) {
                 learner.stopped = Some(format!("non-finite weights or loss after episode {n}"));
             } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
@@ -367,7 +372,13 @@ pub fn run_rl_until(
 
 /// An agent world for learners: `build_agent_app` with a stage clock and an [`Exploration`] on
 /// every agent (set anew at each episode's reset). Shared by both RL learners.
-pub fn learner_world(scene: &Scene, model: &Model, policies: Vec<Policy>, starts: &[CubeStart], nets: &[usize]) -> App {
+pub fn learner_world<P: Into<Arc<Policy>>>(
+    scene: &Scene,
+    model: &Model,
+    policies: impl IntoIterator<Item = P>,
+    starts: &[CubeStart],
+    nets: &[usize],
+) -> App {
     let mut app = build_agent_app(scene, model, policies, starts, nets);
     app.insert_resource(StageClock::default());
     let world = app.world_mut();
@@ -480,7 +491,7 @@ pub fn load_checkpoint(model: &Model, dir: &Path) -> Result<Run, String> {
         Ok(v)
     };
     for (k, l) in run.learners.iter_mut().enumerate() {
-        for (name, t) in vt_policy::mlp::TENSOR_NAMES.iter().zip(l.policy.net.tensors_mut()) {
+        for (name, t) in vt_policy::mlp::TENSOR_NAMES.iter().zip(Arc::make_mut(&mut l.policy).net.tensors_mut()) {
             *t = floats(&format!("{k}/{name}"), t.len())?;
         }
         for (name, t) in vt_policy::mlp::TENSOR_NAMES.iter().zip(l.trainer.vel.tensors_mut()) {

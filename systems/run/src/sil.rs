@@ -60,6 +60,7 @@
 //! thread count.
 
 use std::collections::VecDeque;
+use std::sync::Arc;
 use std::sync::atomic::{AtomicBool, Ordering};
 use std::time::Instant;
 
@@ -748,8 +749,9 @@ impl Seen {
 /// A learner's state between rounds.
 #[derive(Debug, Clone)]
 pub struct SilLearner {
-    /// Its network.
-    pub policy: Policy,
+    /// Its network: the one copy of its weights, which the learners' world shares while a
+    /// round's episodes and checks run ([`Policies`]).
+    pub policy: Arc<Policy>,
     /// Its BPM momentum.
     pub trainer: Trainer,
     /// Per-episode log (episodes in the order they were run: round by round, slot by slot).
@@ -763,8 +765,9 @@ pub struct SilLearner {
     /// Why it was stopped, if it was.
     pub stopped: Option<String>,
     /// With [`Components::select`]: the best weights so far by the view-based check and their
-    /// score; at the end of the run they become `policy`.
-    pub best: Option<(Policy, CheckScore)>,
+    /// score; at the end of the run they become `policy`. It shares the weights it names
+    /// until the learner next trains (which then writes a copy of its own).
+    pub best: Option<(Arc<Policy>, CheckScore)>,
     /// Every check's score, in order (the first is the SL policy's).
     pub checks: Vec<CheckScore>,
     /// With [`Components::distill`], after the run (with [`Components::iterate`], after each
@@ -811,7 +814,7 @@ impl SilLearner {
     /// A fresh learner with `policy` over a region of `cells` cells.
     pub fn new(policy: &Policy, cells: usize) -> SilLearner {
         SilLearner {
-            policy: policy.clone(),
+            policy: Arc::new(policy.clone()),
             trainer: Trainer::new(&policy.net),
             log: Vec::new(),
             starts: Vec::new(),
@@ -973,14 +976,9 @@ pub fn run_sil(
     let nets: Vec<usize> = (0..slots).map(|s| s / e).collect();
     let mut app = sil_world(scene, model, demos, &cfg, &run.learners, &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
-    let mut fit_scene = scene.clone();
-    fit_scene.network.cube_inputs |= cfg.components.cubeview;
-    fit_scene.trainer.fit = cfg.fit;
-    fit_scene.trainer.sl_epochs = cfg.fit_epochs.max(1);
+    let (fit_scene, refit_scene) = fit_scenes(scene, &cfg);
     let members = if cfg.components.ensemble { DISTILL_MEMBERS } else { 1 };
     let refits = cfg.refits();
-    let mut refit_scene = fit_scene.clone();
-    refit_scene.trainer.sl_epochs = cfg.refit_epochs.max(1);
     let replay_demo = if cfg.components.replay { replay_source(&cfg, model, demos) } else { None };
     let params = crate::rl::target_params(scene, model);
     let select = cfg.components.select;
@@ -997,21 +995,10 @@ pub fn run_sil(
         // The last round runs only the episodes left of N_max.
         let live = e.min(cfg.episodes - n * e);
         let t_round = Instant::now();
-        app.world_mut().insert_resource(Policies(run.learners.iter().map(|l| l.policy.clone()).collect()));
-        let starts: Vec<CubeStart> = (0..k).flat_map(|i| pick_starts(&cfg, &run.learners[i], i, n)).collect();
-        let cells: Vec<usize> = starts.iter().map(|s| cfg.cell_of(*s)).collect();
-        // Eqs. (15)–(16) per start cell: the previous episode from the same cell decides σ.
-        let mut sig = vec![(0f32, 0f32); slots];
-        crate::rl::reset_slots(&mut app, &starts, |s| {
-            let lr = &run.learners[s / e];
-            if lr.stopped.is_some() || s % e >= live {
-                return None;
-            }
-            let replay = replay_demo.filter(|_| s % e > 0);
-            let ex = episode_exploration(&cfg, scene, lr, lr.r_max_prev[cells[s]], s / e, n * e + s % e, replay);
-            sig[s] = (ex.sigma, ex.sigma_e);
-            Some(ex)
-        });
+        // The world shares the learners' weights for the round's episodes (no copy); it lets
+        // go of them once they ended, so the updates below write each learner's one copy.
+        app.world_mut().insert_resource(Policies::share(run.learners.iter().map(|l| Arc::clone(&l.policy))));
+        let (starts, cells, sig) = start_round(&mut app, scene, run, replay_demo, live);
         let clock0 = *app.world().resource::<StageClock>();
         while !crate::learn::all_done(&mut app) {
             app.update();
@@ -1019,6 +1006,7 @@ pub fn run_sil(
         let clock = *app.world().resource::<StageClock>();
         let pca = clock.project - clock0.project;
         let eps = finished_episodes(&mut app, cfg.blind_true_state);
+        app.world_mut().resource_mut::<Policies>().release();
         let t_bpm = Instant::now();
         let hyper = Update {
             params,
@@ -1059,6 +1047,49 @@ pub fn run_sil(
     }
     let fit_scene = if cfg.components.iterate && cfg.final_warm { &refit_scene } else { &fit_scene };
     Ok(finish_run(run, fit_scene, model, demos, members, stop))
+}
+
+/// Resets every slot of the learners' world for round `run.rounds`: each learner's starts
+/// ([`pick_starts`]) and exploration; slots past `live` (the last round's) and stopped
+/// learners' idle. Returns each slot's start, its cell and its (σ, σ_e).
+#[allow(clippy::type_complexity, reason = "three per-slot columns that run_sil reads apart")]
+fn start_round(
+    app: &mut bevy_app::App,
+    scene: &Scene,
+    run: &SilRun,
+    replay_demo: Option<(&Demo, i32)>,
+    live: usize,
+) -> (Vec<CubeStart>, Vec<usize>, Vec<(f32, f32)>) {
+    let (cfg, n) = (&run.config, run.rounds);
+    let e = cfg.per_round.max(1);
+    let starts: Vec<CubeStart> = (0..run.learners.len()).flat_map(|i| pick_starts(cfg, &run.learners[i], i, n)).collect();
+    let cells: Vec<usize> = starts.iter().map(|s| cfg.cell_of(*s)).collect();
+    // Eqs. (15)–(16) per start cell: the previous episode from the same cell decides σ.
+    let mut sig = vec![(0f32, 0f32); starts.len()];
+    crate::rl::reset_slots(app, &starts, |s| {
+        let lr = &run.learners[s / e];
+        if lr.stopped.is_some() || s % e >= live {
+            return None;
+        }
+        let replay = replay_demo.filter(|_| s % e > 0);
+        let ex = episode_exploration(cfg, scene, lr, lr.r_max_prev[cells[s]], s / e, n * e + s % e, replay);
+        sig[s] = (ex.sigma, ex.sigma_e);
+        Some(ex)
+    });
+    (starts, cells, sig)
+}
+
+/// The scenes `distill` fits in: at the end of the run (`scene` with the network's cube inputs
+/// when `cubeview`, and the run's fit method and epochs) and at `iterate`'s refits (the same
+/// with the refit epochs).
+fn fit_scenes(scene: &Scene, cfg: &SilConfig) -> (Scene, Scene) {
+    let mut fit_scene = scene.clone();
+    fit_scene.network.cube_inputs |= cfg.components.cubeview;
+    fit_scene.trainer.fit = cfg.fit;
+    fit_scene.trainer.sl_epochs = cfg.fit_epochs.max(1);
+    let mut refit_scene = fit_scene.clone();
+    refit_scene.trainer.sl_epochs = cfg.refit_epochs.max(1);
+    (fit_scene, refit_scene)
 }
 
 /// One round's finished episodes, by slot, and where and how they ran.
@@ -1155,7 +1186,7 @@ fn refit_due(cfg: &SilConfig, rounds_done: usize) -> bool {
 /// ([`vt_pca::ActorBases`]).
 fn sil_world(scene: &Scene, model: &Model, demos: &[Demo], cfg: &SilConfig, learners: &[SilLearner], nets: &[usize]) -> bevy_app::App {
     let mut app =
-        crate::rl::learner_world(scene, model, learners.iter().map(|l| l.policy.clone()).collect(), &vec![cfg.rl_start; nets.len()], nets);
+        crate::rl::learner_world(scene, model, learners.iter().map(|l| Arc::clone(&l.policy)), &vec![cfg.rl_start; nets.len()], nets);
     if let Some(w) = waypoint(cfg, scene, demos) {
         app.insert_resource(w);
     }
@@ -1237,7 +1268,7 @@ fn check_learners(app: &mut bevy_app::App, run: &mut SilRun, episode: usize) {
     let cfg = &run.config;
     let (k, e) = (run.learners.len(), cfg.per_round.max(1));
     let mut score = vec![(0u32, 0f64, 0u32); k];
-    app.world_mut().insert_resource(Policies(run.learners.iter().map(|l| l.policy.clone()).collect()));
+    app.world_mut().insert_resource(Policies::share(run.learners.iter().map(|l| Arc::clone(&l.policy))));
     for chunk in cfg.check_starts.chunks(e) {
         let starts: Vec<CubeStart> = (0..k * e).map(|s| chunk.get(s % e).copied().unwrap_or(cfg.rl_start)).collect();
         let learners = &run.learners;
@@ -1271,9 +1302,10 @@ fn check_learners(app: &mut bevy_app::App, run: &mut SilRun, episode: usize) {
         let s = CheckScore { episode, goals, mean_return: (ret / n as f64) as f32 };
         l.checks.push(s);
         if l.best.as_ref().is_none_or(|(_, b)| s.beats(b)) {
-            l.best = Some((l.policy.clone(), s));
+            l.best = Some((Arc::clone(&l.policy), s));
         }
     }
+    app.world_mut().resource_mut::<Policies>().release();
 }
 
 /// The carry waypoint of the goal check when [`Components::waypoint`] is on and the task has
@@ -1363,7 +1395,7 @@ fn distill_learner(
     if learner.stopped.is_some() {
         return;
     }
-    let start = warm.map(|world| (learner.distilled.as_ref().map_or(world, |d| &d.pca), &learner.policy));
+    let start = warm.map(|world| (learner.distilled.as_ref().map_or(world, |d| &d.pca), &*learner.policy));
     let seen: Vec<&Seen> = learner.kept.iter().flatten().filter_map(|k| k.seen.as_ref()).collect();
     let np = scene.camera.pixels();
     let demo_copies =
@@ -1381,13 +1413,13 @@ fn distill_learner(
     let net = if n == 1 { nets[0].0.net.clone() } else { Mlp::average(&nets.iter().map(|(p, _)| p.net.clone()).collect::<Vec<_>>()) };
     let fitted = &nets[0].0;
     learner.trainer = Trainer::new(&net);
-    learner.policy = Policy {
+    learner.policy = Arc::new(Policy {
         net,
         score_scale: fitted.score_scale,
         hand_inputs: fitted.hand_inputs,
         cube_inputs: fitted.cube_inputs,
-        ..learner.policy.clone()
-    };
+        ..Policy::clone(&learner.policy)
+    });
     learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), members: n, demo_copies });
 }
 
@@ -1621,7 +1653,7 @@ pub fn update_learner(learner: &mut SilLearner, cfg: &SilConfig, u: &Update, dem
             set.push(&ks.inputs[r * n_in..(r + 1) * n_in], &ks.targets[r * (a + 1)..(r + 1) * (a + 1)]);
         }
     }
-    let curve = learner.trainer.train(&mut learner.policy.net, &set, cfg.epochs, u.learning_rate, u.momentum, &mut rng);
+    let curve = learner.trainer.train(&mut Arc::make_mut(&mut learner.policy).net, &set, cfg.epochs, u.learning_rate, u.momentum, &mut rng);
     if !learner.policy.net.is_finite() || curve.last().is_some_and(|c| !c.is_finite()) {
         learner.stopped = Some(format!("non-finite weights or loss after round {n}"));
     } else if let Some(c) = curve.last().filter(|c| **c > LOSS_LIMIT) {
