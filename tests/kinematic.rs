@@ -7,22 +7,16 @@
 
 use std::path::Path;
 
+mod common;
+use common::hand::{cube_left_alone, drive, grasp, pd_step_responses, push_sweep, scene_with, start};
 use viewteach::scene::Scene;
-use vt_core::{Dof, N_DOF};
-use vt_physics::world::{Penetrations, build_episode_world, cube_pose, penetrations, read_hand_dofs, set_hand_targets, step_episode};
-use vt_physics::{CubeStart, EpisodeWorld, HandModel, PhysicsConfig};
+use vt_core::N_DOF;
+use vt_physics::world::{Penetrations, build_episode_world, cube_pose, read_hand_dofs};
+use vt_physics::{CubeStart, HandModel};
 
-/// A bundled scene with `model = "kinematic"` written into its `[hand]` table (unless it says so).
+/// A bundled scene with `model = "kinematic"` in its `[hand]` table.
 fn kinematic(name: &str) -> Scene {
-    let text = std::fs::read_to_string(format!("scenes/{name}.toml")).unwrap();
-    let text = if text.contains("model = \"kinematic\"") { text } else { text.replace("[hand]\n", "[hand]\nmodel = \"kinematic\"\n") };
-    let s = Scene::parse(Path::new(&format!("scenes/{name}.toml")), &text).expect("kinematic scene parses");
-    assert_eq!(s.physics.hand.model, HandModel::Kinematic);
-    s
-}
-
-fn start(cfg: &PhysicsConfig) -> CubeStart {
-    CubeStart { x: cfg.cube.position[0], y: cfg.cube.position[1], yaw: cfg.cube.yaw }
+    scene_with(name, HandModel::Kinematic)
 }
 
 /// Bounds every kinematic run must keep (m): the cube at most 0.5 mm into the table while the
@@ -39,195 +33,34 @@ fn assert_bounds(what: &str, p: &Penetrations) {
     assert!(p.finger_finger <= 1e-5, "{what}: fingers {} m into each other", p.finger_finger);
 }
 
-/// Runs control steps with the targets produced by `plan(step)`, calling `each` after each, and
-/// returns the deepest penetrations seen.
-fn drive(
-    ep: &mut EpisodeWorld,
-    cfg: &PhysicsConfig,
-    steps: usize,
-    mut plan: impl FnMut(usize) -> [f32; N_DOF],
-    mut each: impl FnMut(&EpisodeWorld, usize),
-) -> Penetrations {
-    let mut worst = Penetrations::default();
-    for s in 0..steps {
-        let t = plan(s);
-        set_hand_targets(ep, cfg, &t);
-        step_episode(ep, cfg.sim.substeps);
-        worst = worst.max(penetrations(ep, cfg));
-        each(ep, s);
-    }
-    worst
-}
-
-fn steps_for(cfg: &PhysicsConfig, seconds: f32) -> usize {
-    (seconds / cfg.control_dt()).round() as usize
-}
-
 #[test]
 fn pd_reaches_each_dof_target_within_tolerance_and_without_overshoot() {
-    let s = kinematic("pick_place");
-    let cfg = &s.physics;
-    let step_sizes = [0.05, 0.05, 0.05, 0.5, 0.3];
-    for d in Dof::ALL {
-        let i = d.index();
-        let mut ep = build_episode_world(cfg, CubeStart { x: 0.3, y: 0.3, yaw: 0.0 }, cfg.hand.initial);
-        let mut target = cfg.hand.initial;
-        target[i] += step_sizes[i];
-        let t0 = cfg.hand.initial;
-        let mut peak: f32 = 0.0;
-        let mut drift = [0.0f32; N_DOF];
-        let mut last = t0;
-        let worst = drive(
-            &mut ep,
-            cfg,
-            steps_for(cfg, 1.0),
-            |_| target,
-            |ep, _| {
-                let q = read_hand_dofs(ep);
-                peak = peak.max(q[i] - t0[i]);
-                for j in 0..N_DOF {
-                    if j != i {
-                        drift[j] = drift[j].max((q[j] - t0[j]).abs());
-                    }
-                }
-                last = q;
-            },
-        );
-        let tol = if d.is_angle() { 1f32.to_radians() } else { 0.002 };
-        let err = (last[i] - target[i]).abs();
-        let overshoot = (peak - step_sizes[i]) / step_sizes[i];
-        println!("{:>5}: error after 1 s {:.6}, overshoot {:.2}%, drift {:?}", d.name(), err, overshoot * 100.0, drift);
-        assert!(err <= tol, "{}: error {err} after 1 s exceeds {tol}", d.name());
-        assert!(overshoot < 0.2, "{}: overshoot {:.1}%", d.name(), overshoot * 100.0);
-        assert!(drift.iter().all(|&v| v == 0.0), "the DOFs are independent: {drift:?}");
-        assert_bounds(d.name(), &worst);
+    for r in pd_step_responses(&kinematic("pick_place"), [0.05, 0.05, 0.05, 0.5, 0.3]) {
+        assert!(r.drift.iter().all(|&v| v == 0.0), "the DOFs are independent: {:?}", r.drift);
+        assert_bounds(r.dof.name(), &r.worst);
     }
 }
 
 #[test]
 fn cube_left_alone_rests_on_the_table() {
     for name in ["push", "pick_place"] {
-        let s = kinematic(name);
-        let cfg = &s.physics;
-        let mut ep = build_episode_world(cfg, start(cfg), cfg.hand.initial);
-        step_episode(&mut ep, cfg.sim.substeps);
-        let p0 = cube_pose(&ep).translation;
-        let mut max_move: f32 = 0.0;
-        let worst = drive(
-            &mut ep,
-            cfg,
-            steps_for(cfg, 10.0),
-            |_| cfg.hand.initial,
-            |ep, _| max_move = max_move.max(cube_pose(ep).translation.distance(p0)),
-        );
-        println!("{name}: cube moved at most {max_move:.6} m in 10 s");
-        assert!(max_move < 0.001, "{name}: resting cube moved {max_move} m");
-        assert_bounds(name, &worst);
+        assert_bounds(name, &cube_left_alone(name, &kinematic(name)));
     }
 }
 
 #[test]
 fn sweeping_the_hand_in_x_pushes_the_cube() {
-    let s = kinematic("push");
-    let cfg = &s.physics;
-    let mut ep = build_episode_world(cfg, start(cfg), cfg.hand.initial);
-    let x0 = cube_pose(&ep).translation.x;
-    let inc = cfg.hand.increment[0];
-    let mut t = cfg.hand.initial;
-    let mut worst = drive(
-        &mut ep,
-        cfg,
-        80,
-        |_| {
-            t[0] = (t[0] + inc).min(cfg.hand.upper[0]);
-            t
-        },
-        |_, _| {},
-    );
-    worst = worst.max(drive(&mut ep, cfg, 30, |_| t, |_, _| {}));
-    let p = cube_pose(&ep).translation;
-    println!("cube pushed from x {x0:.4} to {:.4} (y {:.4}, z {:.4})", p.x, p.y, p.z);
-    assert!(p.x - x0 >= 0.05, "cube moved only {} m", p.x - x0);
-    assert!(p.z > 0.0 && p.z < 0.05, "cube left the table: z = {}", p.z);
-    assert_bounds("push sweep", &worst);
-}
-
-/// The grasp of `tests/physics.rs`: lower, close, raise 8 cm, hold 2 s, open; asserts the lift,
-/// the hold and the release, and returns the deepest penetrations.
-fn grasp(s: &Scene) -> Penetrations {
-    let cfg = &s.physics;
-    let h = &cfg.hand;
-    let mut hand0 = h.initial;
-    hand0[0] = cfg.cube.position[0];
-    let mut ep = build_episode_world(cfg, start(cfg), hand0);
-    let z_rest = cube_pose(&ep).translation.z;
-    let mut t = hand0;
-    let z_grasp = h.lower[2];
-    let mut worst = drive(
-        &mut ep,
-        cfg,
-        40,
-        |_| {
-            t[2] = (t[2] - h.increment[2]).max(z_grasp);
-            t
-        },
-        |_, _| {},
-    );
-    // Close: α's target goes to 0.8, past the bend at which the fingers meet the cube.
-    worst = worst.max(drive(
-        &mut ep,
-        cfg,
-        30,
-        |_| {
-            t[4] = (t[4] + h.increment[4]).min(0.8);
-            t
-        },
-        |_, _| {},
-    ));
-    let q = read_hand_dofs(&ep);
-    println!("closed on the cube: α {:.4} (target {:.2}), depth {:.6}", q[4], t[4], penetrations(&ep, cfg).hand_cube);
-    assert!(q[4] < 0.5, "the fingers stopped at the cube, α = {}", q[4]);
-    let z_up = z_grasp + 0.08;
-    worst = worst.max(drive(
-        &mut ep,
-        cfg,
-        40,
-        |_| {
-            t[2] = (t[2] + h.increment[2]).min(z_up);
-            t
-        },
-        |_, _| {},
-    ));
-    let lifted = cube_pose(&ep).translation.z - z_rest;
-    println!("lifted {lifted:.4} m; hand {:?}", read_hand_dofs(&ep));
-    assert!(lifted >= 0.05, "cube lifted only {lifted} m");
-    let mut min_lift = f32::MAX;
-    worst =
-        worst.max(drive(&mut ep, cfg, steps_for(cfg, 2.0), |_| t, |ep, _| min_lift = min_lift.min(cube_pose(ep).translation.z - z_rest)));
-    println!("held: minimum lift over 2 s {min_lift:.4} m");
-    assert!(min_lift >= 0.05, "cube slipped to {min_lift} m while held");
-    worst = worst.max(drive(
-        &mut ep,
-        cfg,
-        steps_for(cfg, 1.5),
-        |_| {
-            t[4] = 0.0;
-            t
-        },
-        |_, _| {},
-    ));
-    let z_end = cube_pose(&ep).translation.z;
-    println!("released: cube z {z_end:.4} (rest {z_rest:.4})");
-    assert!((z_end - z_rest).abs() < 0.003, "cube did not come back to the table: z = {z_end}");
-    worst
+    assert_bounds("push sweep", &push_sweep(&kinematic("push")));
 }
 
 #[test]
 fn closing_the_fingers_and_raising_lifts_holds_and_releases_the_cube() {
     // For comparison (not a bound of the multibody hand): how deep its fingers squeeze.
     let mb = grasp(&Scene::load("scenes/pick_place.toml").unwrap());
-    println!("multibody grasp: deepest penetrations {mb:?}");
-    assert_bounds("grasp", &grasp(&kinematic("pick_place")));
+    println!("multibody grasp: deepest penetrations {:?}", mb.worst);
+    let g = grasp(&kinematic("pick_place"));
+    assert!(g.closed_alpha < 0.5, "the fingers stopped at the cube, α = {}", g.closed_alpha);
+    assert_bounds("grasp", &g.worst);
 }
 
 #[test]

@@ -4,7 +4,9 @@ import gymnasium as gym
 import numpy as np
 from numpy.typing import NDArray
 
+# Re-exported as the native module declares them (their signatures are stated once, there).
 from ._viewteach import Demo as Demo, Model as Model
+from ._viewteach import bundled_scene as bundled_scene, check_scene as check_scene, merge as merge, rl as rl
 
 ENV_IDS: dict[str, str]
 
@@ -70,8 +72,6 @@ class ViewteachEnv(gym.Env[NDArray[np.uint8], NDArray[np.float32]]):
     def render(self) -> NDArray[np.uint8] | None: ...
 
 def make(scene: str = "push", **kwargs: Any) -> ViewteachEnv: ...
-def check_scene(scene: str) -> str: ...
-def bundled_scene(name: str) -> str: ...
 def scripted_demo(
     scene: str, *, cube: Sequence[float] | None = None, out: str | None = None, threads: int | None = None
 ) -> Demo: ...
@@ -129,25 +129,3 @@ def evaluate(
     shard: str | None = None,
 ) -> EvalResult: ...
 
-def rl(
-    model: str,
-    out: str,
-    *,
-    scene: str | None = None,
-    start: tuple[float, float] | None = None,
-    episodes: int | None = None,
-    learners: int = 16,
-    seed: int = 1,
-    schedule: str = "normalised",
-    until_success: bool = False,
-    resume: bool = False,
-    demos: list[str] | None = None,
-    checkpoint_every: int = 50,
-    threads: int | None = None,
-    algo: str = "paper",
-    components: str | None = None,
-    per_round: int = 8,
-    shard: str | None = None,
-    demo_share: float | None = None,
-) -> dict[str, Any]: ...
-def merge(parts: list[str], out: str) -> str: ...

@@ -7,6 +7,8 @@
 
 #![allow(dead_code)] // each test file uses a part
 
+pub mod hand;
+
 use std::ffi::OsStr;
 use std::ops::Deref;
 use std::path::{Path, PathBuf};
