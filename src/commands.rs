@@ -453,43 +453,97 @@ pub fn calibrate(
     Ok(r)
 }
 
-/// Options of `viewteach rl`.
+/// Options of `viewteach rl`, as its command line declares them (clap) and as the Python
+/// binding and `reproduce` fill them in.
+#[derive(Debug, Clone, clap::Args)]
 pub struct RlArgs {
-    /// The SL model.
+    /// The supervised model to start from.
     pub model: PathBuf,
-    /// Scene (default: the model's).
+    /// Scene file (default: the one embedded in the model).
     pub scene: Option<PathBuf>,
-    /// RL start.
+    /// Cube start x,y of every RL episode, in metres (default: the scene's).
+    #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
     pub start: Option<[f32; 2]>,
-    /// N_max override.
+    /// Episodes per learner (default: the scene's n_max).
+    #[arg(long, value_parser = parse_count)]
     pub episodes: Option<usize>,
-    /// K.
+    /// Independent learners K.
+    #[arg(long, default_value_t = 16, value_parser = parse_count)]
     pub learners: usize,
-    /// Run seed.
+    /// Run seed: learner k uses seed + k.
+    #[arg(long, default_value_t = 1)]
     pub seed: u64,
-    /// Eq. 16 reading.
+    /// Reading of eq. 16: `normalised` (σ_e = C (N_max − N) / N_max) or `printed`.
+    #[arg(long, default_value = "normalised", value_parser = schedule_values())]
     pub schedule: vt_learning::explore::EpisodeNoiseSchedule,
     /// Stop at the first learner whose run succeeds (checked at every checkpoint).
+    #[arg(long)]
     pub until_success: bool,
-    /// Continue this run folder.
+    /// Continue the run in --out from its checkpoint.
+    #[arg(long)]
     pub resume: bool,
-    /// Output folder.
-    pub out: PathBuf,
-    /// Demos (default: those recorded in the model).
+    /// Demonstrations for the retraining (default: those the model was trained on).
+    #[arg(long, num_args = 1..)]
     pub demos: Vec<PathBuf>,
-    /// Checkpoint interval.
+    /// Checkpoint every this many episodes.
+    #[arg(long, default_value_t = 50, value_parser = parse_count)]
     pub checkpoint_every: usize,
-    /// Which learner.
+    /// The learner: `paper` (eqs. 4–16 as printed, the baseline) or `vsil` (view-based
+    /// self-imitation over a distribution of starts, the engine's recommendation).
+    #[arg(long, value_enum, default_value_t = Algo::Paper)]
     pub algo: Algo,
-    /// For [`Algo::Vsil`]: which of its changes are on (None: the scene's choice).
+    /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views,
+    /// waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview,
+    /// iterate
+    /// (or all = curriculum, sil, ac, views and waypoint; none) — for ablations. Default: the
+    /// scene's `learning.vsil_components`, else all.
+    #[arg(long, value_parser = crate::sil::Components::parse)]
     pub components: Option<crate::sil::Components>,
-    /// For [`Algo::Vsil`]: episodes per learner per update.
+    /// vsil only: episodes per learner per update.
+    #[arg(long, default_value_t = 8)]
     pub per_round: usize,
-    /// For [`Algo::Vsil`] with `distill`: the demonstrations' rows in the final fit as a share
-    /// of the kept goal episodes' (None: the scene's `vsil_demo_share`, else 0).
+    /// vsil with distill only: the demonstrations' rows in the final fit as a share of the
+    /// kept goal episodes' rows (repeated as often as that takes, at least once). Default:
+    /// the scene's `learning.vsil_demo_share`, else 0 (once).
+    #[arg(long)]
     pub demo_share: Option<f32>,
-    /// Run only this shard's learners of the `learners` ([`crate::shard::Shard::learners`]).
+    /// Run only shard I of N (0-based) of the --learners: a contiguous block of learners,
+    /// the same as in the whole run (learner k uses seed + k); combine the shards' folders
+    /// with `viewteach merge`.
+    #[arg(long, value_parser = crate::shard::Shard::parse)]
     pub shard: Option<crate::shard::Shard>,
+    /// Run folder.
+    #[arg(long)]
+    pub out: PathBuf,
+}
+
+/// `X,Y,…`: `N` finite numbers (a command-line value).
+pub fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
+    let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
+    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
+        return Err(format!("{x} is not a finite number"));
+    }
+    v.try_into().map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
+}
+
+/// A count of at least 1 (`--episodes`, `--learners`, …; a command-line value).
+pub fn parse_count(s: &str) -> Result<usize, String> {
+    match s.trim().parse::<usize>() {
+        Ok(0) => Err("must be at least 1".into()),
+        Ok(n) => Ok(n),
+        Err(e) => Err(format!("`{s}`: {e}")),
+    }
+}
+
+/// Eq. 16's readings (`--schedule`), each with its formula in `--help`.
+fn schedule_values() -> impl clap::builder::TypedValueParser<Value = vt_learning::explore::EpisodeNoiseSchedule> {
+    use clap::builder::{PossibleValue, PossibleValuesParser, TypedValueParser};
+    use vt_learning::explore::EpisodeNoiseSchedule;
+    PossibleValuesParser::new([
+        PossibleValue::new(EpisodeNoiseSchedule::Normalised.name()).help("σ_e = C (N_max − N) / N_max"),
+        PossibleValue::new(EpisodeNoiseSchedule::Printed.name()).help("σ_e = C (N_max − N), as printed"),
+    ])
+    .map(|s| EpisodeNoiseSchedule::parse(&s).expect("the possible values are the schedules' names"))
 }
 
 impl RlArgs {
@@ -528,12 +582,14 @@ impl RlArgs {
 }
 
 /// The RL algorithm of `viewteach rl --algo`.
-#[derive(Debug, Clone, Copy, PartialEq, Eq)]
+#[derive(Debug, Clone, Copy, PartialEq, Eq, clap::ValueEnum)]
 pub enum Algo {
     /// The paper's view-based actor-critic (eqs. 4–16), [`crate::rl`]: the baseline.
+    #[value(help = "The paper's view-based actor-critic")]
     Paper,
     /// View-based self-imitation over a distribution of starts, [`crate::sil`]: the engine's
     /// recommendation.
+    #[value(help = "View-based self-imitation over a distribution of starts")]
     Vsil,
 }
 

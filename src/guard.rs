@@ -285,7 +285,7 @@ pub fn check(cli: &Cli) -> Result<(), Fail> {
                 }
             }
         }
-        Cmd::Rl { model, scene, start: st, resume, demos, out, .. } => check_rl(model, scene, *st, *resume, demos, out, force)?,
+        Cmd::Rl(a) => check_rl(&a.model, &a.scene, a.start, a.resume, &a.demos, &a.out, force)?,
         Cmd::Merge { parts, out } => {
             let kind = merge_kind(parts)?;
             if kind == OutDir::Rl

@@ -6,6 +6,7 @@ use std::process::ExitCode;
 use clap::{Parser, Subcommand};
 use viewteach::app::{build_app, frame, init_threads, scene_start};
 use viewteach::bench::Stage;
+use viewteach::commands::{parse_count, parse_floats};
 use viewteach::demo::Demo;
 use viewteach::scene::{DEFAULT_SCENE, Scene};
 use viewteach::{commands, teach, window};
@@ -173,66 +174,7 @@ enum Cmd {
         write: bool,
     },
     /// View-based actor-critic RL (eqs. 4–16) with K independent learners in one world.
-    Rl {
-        /// The supervised model to start from.
-        model: PathBuf,
-        /// Scene file (default: the one embedded in the model).
-        scene: Option<PathBuf>,
-        /// Cube start x,y of every RL episode, in metres (default: the scene's).
-        #[arg(long, value_parser = parse_floats::<2>, allow_hyphen_values = true)]
-        start: Option<[f32; 2]>,
-        /// Episodes per learner (default: the scene's n_max).
-        #[arg(long, value_parser = parse_count)]
-        episodes: Option<usize>,
-        /// Independent learners K.
-        #[arg(long, default_value_t = 16, value_parser = parse_count)]
-        learners: usize,
-        /// Run seed: learner k uses seed + k.
-        #[arg(long, default_value_t = 1)]
-        seed: u64,
-        /// Reading of eq. 16: `normalised` (σ_e = C (N_max − N) / N_max) or `printed`.
-        #[arg(long, value_enum, default_value_t = ScheduleArg::Normalised)]
-        schedule: ScheduleArg,
-        /// Stop at the first learner whose run succeeds (checked at every checkpoint).
-        #[arg(long)]
-        until_success: bool,
-        /// Continue the run in --out from its checkpoint.
-        #[arg(long)]
-        resume: bool,
-        /// Demonstrations for the retraining (default: those the model was trained on).
-        #[arg(long, num_args = 1..)]
-        demos: Vec<PathBuf>,
-        /// Checkpoint every this many episodes.
-        #[arg(long, default_value_t = 50, value_parser = parse_count)]
-        checkpoint_every: usize,
-        /// The learner: `paper` (eqs. 4–16 as printed, the baseline) or `vsil` (view-based
-        /// self-imitation over a distribution of starts, the engine's recommendation).
-        #[arg(long, value_enum, default_value_t = AlgoArg::Paper)]
-        algo: AlgoArg,
-        /// vsil only: which of its changes are on, a comma list of curriculum, sil, ac, views,
-        /// waypoint, keys, select, adv, segments, handmask, replay, distill, ensemble, cubeview,
-        /// iterate
-        /// (or all = curriculum, sil, ac, views and waypoint; none) — for ablations. Default: the
-        /// scene's `learning.vsil_components`, else all.
-        #[arg(long)]
-        components: Option<String>,
-        /// vsil only: episodes per learner per update.
-        #[arg(long, default_value_t = 8)]
-        per_round: usize,
-        /// vsil with distill only: the demonstrations' rows in the final fit as a share of the
-        /// kept goal episodes' rows (repeated as often as that takes, at least once). Default:
-        /// the scene's `learning.vsil_demo_share`, else 0 (once).
-        #[arg(long)]
-        demo_share: Option<f32>,
-        /// Run only shard I of N (0-based) of the --learners: a contiguous block of learners,
-        /// the same as in the whole run (learner k uses seed + k); combine the shards' folders
-        /// with `viewteach merge`.
-        #[arg(long, value_parser = parse_shard)]
-        shard: Option<viewteach::shard::Shard>,
-        /// Run folder.
-        #[arg(long)]
-        out: PathBuf,
-    },
+    Rl(commands::RlArgs),
     /// Evaluate a model from every cube start of a grid, all in parallel; CSV and success map.
     Eval {
         /// Model file.
@@ -380,15 +322,6 @@ enum AlgosArg {
     Both,
 }
 
-/// RL algorithm (`--algo`).
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum AlgoArg {
-    /// The paper's view-based actor-critic.
-    Paper,
-    /// View-based self-imitation over a distribution of starts.
-    Vsil,
-}
-
 /// Demonstrator of `viewteach demo` (`--style`).
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum DemoStyle {
@@ -424,15 +357,6 @@ struct Demonstrator {
     push_order: Option<PushOrderArg>,
 }
 
-/// Reading of eq. 16 (`--schedule`).
-#[derive(Clone, Copy, Debug, clap::ValueEnum)]
-enum ScheduleArg {
-    /// σ_e = C (N_max − N) / N_max.
-    Normalised,
-    /// σ_e = C (N_max − N), as printed.
-    Printed,
-}
-
 /// Tasks of `reproduce` (`--task`).
 #[derive(Clone, Copy, Debug, clap::ValueEnum)]
 enum TaskArg {
@@ -444,14 +368,6 @@ enum TaskArg {
     All,
 }
 
-fn parse_floats<const N: usize>(s: &str) -> Result<[f32; N], String> {
-    let v: Vec<f32> = s.split(',').map(|x| x.trim().parse::<f32>().map_err(|e| format!("`{x}`: {e}"))).collect::<Result<_, _>>()?;
-    if let Some(x) = v.iter().find(|x| !x.is_finite()) {
-        return Err(format!("{x} is not a finite number"));
-    }
-    v.try_into().map_err(|v: Vec<f32>| format!("expected {N} comma-separated numbers, got {}", v.len()))
-}
-
 /// `--shard I/N`.
 fn parse_shard(s: &str) -> Result<viewteach::shard::Shard, String> {
     viewteach::shard::Shard::parse(s)
@@ -460,15 +376,6 @@ fn parse_shard(s: &str) -> Result<viewteach::shard::Shard, String> {
 /// `multibody` or `kinematic`.
 fn parse_hand_model(s: &str) -> Result<vt_physics::HandModel, String> {
     vt_physics::HandModel::parse(s.trim()).ok_or_else(|| format!("`{s}`: expected multibody or kinematic"))
-}
-
-/// A count of at least 1 (`--episodes`, `--learners`, …).
-fn parse_count(s: &str) -> Result<usize, String> {
-    match s.trim().parse::<usize>() {
-        Ok(0) => Err("must be at least 1".into()),
-        Ok(n) => Ok(n),
-        Err(e) => Err(format!("`{s}`: {e}")),
-    }
 }
 
 /// Seconds of a measurement: finite, above 0, at most an hour.
@@ -525,7 +432,7 @@ fn run(cli: Cli) -> Result<(), String> {
             commands::play_cmd(&model, scene.as_deref(), cube, yaw, gif.as_deref(), strip.as_deref(), csv.as_deref()).map(|_| ())
         }
         Cmd::Calibrate { scene, demos, method, margin, write } => commands::calibrate(&scene, &demos, method, margin, write).map(|_| ()),
-        c @ Cmd::Rl { .. } => rl(c, threads),
+        Cmd::Rl(args) => rl(args, threads),
         Cmd::Eval { model, scene, grid, compare, rl_start, shard, out } => {
             guard::mark_out_dir(&out, guard::OutDir::Eval)?;
             init_threads(threads);
@@ -558,57 +465,9 @@ fn run(cli: Cli) -> Result<(), String> {
 }
 
 /// `viewteach rl`.
-fn rl(cmd: Cmd, threads: Option<usize>) -> Result<(), String> {
-    let Cmd::Rl {
-        model,
-        scene,
-        start,
-        episodes,
-        learners,
-        seed,
-        schedule,
-        until_success,
-        resume,
-        demos,
-        checkpoint_every,
-        algo,
-        components,
-        per_round,
-        demo_share,
-        shard,
-        out,
-    } = cmd
-    else {
-        return Err("internal: rl called with another command".into());
-    };
-    guard::mark_out_dir(&out, guard::OutDir::Rl)?;
+fn rl(args: commands::RlArgs, threads: Option<usize>) -> Result<(), String> {
+    guard::mark_out_dir(&args.out, guard::OutDir::Rl)?;
     init_threads(threads);
-    let schedule = match schedule {
-        ScheduleArg::Normalised => vt_learning::explore::EpisodeNoiseSchedule::Normalised,
-        ScheduleArg::Printed => vt_learning::explore::EpisodeNoiseSchedule::Printed,
-    };
-    let args = commands::RlArgs {
-        model,
-        scene,
-        start,
-        episodes,
-        learners,
-        seed,
-        schedule,
-        until_success,
-        resume,
-        out,
-        demos,
-        checkpoint_every,
-        algo: match algo {
-            AlgoArg::Paper => commands::Algo::Paper,
-            AlgoArg::Vsil => commands::Algo::Vsil,
-        },
-        components: components.as_deref().map(viewteach::sil::Components::parse).transpose()?,
-        per_round,
-        demo_share,
-        shard,
-    };
     commands::rl_cmd(&args, &STOP).map(|_| ())
 }
 
