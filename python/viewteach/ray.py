@@ -135,6 +135,15 @@ def _gather(refs: dict, out: Path, progress: Callable[[str], None]) -> list[Path
     return sorted(dirs)
 
 
+def _gather_and_merge(refs: dict[Any, int], outp: Path, progress: Callable[[str], None]) -> str:
+    """Waits for every shard task (``_gather``), merges their folders into ``outp`` and returns
+    (and reports) the merge line."""
+    dirs = _gather(refs, outp, progress)
+    msg = viewteach.merge([str(d) for d in dirs], str(outp))
+    progress(msg)
+    return msg
+
+
 def run_eval(
     model: str,
     out: str,
@@ -158,10 +167,7 @@ def run_eval(
     task = _eval_task.options(num_cpus=cpus_per_task, max_retries=retries)
     refs = {task.remote(m, sc, grid, rl_start, f"{i}/{shards}", cpus_per_task): i for i in range(shards)}
     progress(f"{shards} eval shards submitted, {cpus_per_task} CPU(s) each, to a cluster of {ray.cluster_resources().get('CPU', 0):.0f} CPUs")
-    dirs = _gather(refs, outp, progress)
-    msg = viewteach.merge([str(d) for d in dirs], str(outp))
-    progress(msg)
-    return msg
+    return _gather_and_merge(refs, outp, progress)
 
 
 def run_rl(
@@ -196,10 +202,7 @@ def run_rl(
     task = _rl_task.options(num_cpus=cpus_per_task, max_retries=retries)
     refs = {task.remote(m, ds, sc, kwargs, f"{i}/{shards}", cpus_per_task): i for i in range(shards)}
     progress(f"{shards} RL shards of {learners} learners submitted, {cpus_per_task} CPU(s) each")
-    dirs = _gather(refs, outp, progress)
-    msg = viewteach.merge([str(d) for d in dirs], str(outp))
-    progress(msg)
-    return msg
+    return _gather_and_merge(refs, outp, progress)
 
 
 def _floats2(s: str) -> tuple[float, float]:
