@@ -5,7 +5,7 @@
 //! 2026-12-21 failed with "No space left on device"). A failing test's message already names
 //! the command and its stderr; set `VT_KEEP_TEST_DIRS=1` to keep the folders for a look.
 
-#![allow(dead_code)] // each test file uses a part
+#![allow(dead_code, reason = "each test file uses a part")]
 
 pub mod hand;
 
