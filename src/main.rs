@@ -192,7 +192,7 @@ enum Cmd {
         rl_start: Option<[f32; 2]>,
         /// Evaluate only shard I of N (0-based: the poses i ≡ I mod N) and write its part file
         /// eval-part-I-of-N.json; combine the parts with `viewteach merge`.
-        #[arg(long, value_parser = parse_shard)]
+        #[arg(long, value_parser = viewteach::shard::Shard::parse)]
         shard: Option<viewteach::shard::Shard>,
         /// Output folder.
         #[arg(long)]
@@ -366,11 +366,6 @@ enum TaskArg {
     PickPlace,
     /// Both.
     All,
-}
-
-/// `--shard I/N`.
-fn parse_shard(s: &str) -> Result<viewteach::shard::Shard, String> {
-    viewteach::shard::Shard::parse(s)
 }
 
 /// `multibody` or `kinematic`.

@@ -242,6 +242,13 @@ impl Policies {
     }
 }
 
+impl<P: Into<Arc<Policy>>> From<Vec<P>> for Policies {
+    /// [`Policies::share`] of a list (`vec![model.policy.clone()]` for a playback world).
+    fn from(policies: Vec<P>) -> Self {
+        Policies::share(policies)
+    }
+}
+
 /// An agent: the actor of one episode. Lives on its own entity with the episode's [`Slot`]
 /// (its row of the batches) and [`EpisodeBodies`] (the hand it drives).
 /// `Default` is an empty placeholder (no buffers), which `act_policies` leaves while the agent is

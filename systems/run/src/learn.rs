@@ -494,15 +494,9 @@ pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
 /// `policies`, on an entity with slot k and the [`EpisodeBodies`] of that slot's hand. All
 /// share one PCA model (the learners start from one SL model). A policy given as an
 /// [`Arc`](std::sync::Arc) is shared with its owner, not copied ([`Policies`]).
-pub fn build_agent_app<P: Into<std::sync::Arc<Policy>>>(
-    scene: &Scene,
-    model: &Model,
-    policies: impl IntoIterator<Item = P>,
-    starts: &[CubeStart],
-    nets: &[usize],
-) -> App {
+pub fn build_agent_app(scene: &Scene, model: &Model, policies: impl Into<Policies>, starts: &[CubeStart], nets: &[usize]) -> App {
     assert_eq!(starts.len(), nets.len());
-    let policies = Policies::share(policies);
+    let policies = policies.into();
     let mut app = build_app(scene, starts);
     app.add_plugins(PcaPlugin { model: model.pca.clone() })
         .add_plugins(PolicyPlugin)

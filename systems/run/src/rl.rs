@@ -283,7 +283,7 @@ pub fn run_rl_until(
     let k = run.learners.len();
     let starts = vec![run.config.start; k];
     let nets: Vec<usize> = (0..k).collect();
-    let mut app = learner_world(scene, model, run.learners.iter().map(|l| Arc::clone(&l.policy)), &starts, &nets);
+    let mut app = learner_world(scene, model, Policies::share(run.learners.iter().map(|l| Arc::clone(&l.policy))), &starts, &nets);
     let demo_set = teaching_signals(scene, &model.pca, &model.policy, demos);
     let params = target_params(scene, model);
     while run.done < until {
@@ -372,13 +372,7 @@ pub fn run_rl_until(
 
 /// An agent world for learners: `build_agent_app` with a stage clock and an [`Exploration`] on
 /// every agent (set anew at each episode's reset). Shared by both RL learners.
-pub fn learner_world<P: Into<Arc<Policy>>>(
-    scene: &Scene,
-    model: &Model,
-    policies: impl IntoIterator<Item = P>,
-    starts: &[CubeStart],
-    nets: &[usize],
-) -> App {
+pub fn learner_world(scene: &Scene, model: &Model, policies: impl Into<Policies>, starts: &[CubeStart], nets: &[usize]) -> App {
     let mut app = build_agent_app(scene, model, policies, starts, nets);
     app.insert_resource(StageClock::default());
     let world = app.world_mut();

@@ -1185,8 +1185,13 @@ fn refit_due(cfg: &SilConfig, rounds_done: usize) -> bool {
 /// whose network a refit made ([`Components::iterate`]) reading their own basis
 /// ([`vt_pca::ActorBases`]).
 fn sil_world(scene: &Scene, model: &Model, demos: &[Demo], cfg: &SilConfig, learners: &[SilLearner], nets: &[usize]) -> bevy_app::App {
-    let mut app =
-        crate::rl::learner_world(scene, model, learners.iter().map(|l| Arc::clone(&l.policy)), &vec![cfg.rl_start; nets.len()], nets);
+    let mut app = crate::rl::learner_world(
+        scene,
+        model,
+        Policies::share(learners.iter().map(|l| Arc::clone(&l.policy))),
+        &vec![cfg.rl_start; nets.len()],
+        nets,
+    );
     if let Some(w) = waypoint(cfg, scene, demos) {
         app.insert_resource(w);
     }
