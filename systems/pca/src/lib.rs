@@ -25,7 +25,10 @@
 //!
 //! Fitting uses the eigen-decomposition of the small Gram matrix X Xᵀ (n × n for n images)
 //! rather than an SVD of the n × 65,536 data matrix: n ≪ N_pixel, so the Gram route costs one
-//! n × 65,536 × n product plus an n × n eigenproblem, computed in f64.
+//! n × 65,536 × n product plus an n × n eigenproblem. [`fit`] sums the product of the 8-bit
+//! pixels exactly in integers and centres it exactly ([`gram`]), then solves the eigenproblem
+//! and forms the axes in f64; [`extend`], whose residual rows are not bytes, forms its product
+//! in f64.
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
@@ -35,6 +38,7 @@ use rayon::prelude::*;
 use vt_camera::{FrameBatch, Rows, StaticLayer};
 use vt_core::{BatchSize, SimSet};
 
+pub mod gram;
 pub mod int8;
 pub use int8::{Background, QuantBasis};
 
@@ -179,21 +183,34 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     // spin and took a core from the rayon pool for the rest of the process (measured: physics
     // fell from 17,400 to 6,300 steps/s at batch 64 after one fit). The fit is a one-time cost.
     faer::set_global_parallelism(Par::Seq);
-    // Centred data X (n × P), f64.
-    let mut mean = vec![0f64; n_pixel];
+    // The mean image Ī from exact column sums, and C = X Xᵀ of the centred images
+    // X = I/255 − Ī, exact in integers and rounded once (`gram`).
+    let mut sums = vec![0u64; n_pixel];
     for img in images.chunks_exact(n_pixel) {
-        for (m, &p) in mean.iter_mut().zip(img) {
-            *m += p as f64 / 255.0;
+        for (m, &p) in sums.iter_mut().zip(img) {
+            *m += p as u64;
         }
     }
-    mean.iter_mut().for_each(|m| *m /= n as f64);
-    let mut x = vec![0f64; n * n_pixel];
-    x.par_chunks_mut(n_pixel).zip(images.par_chunks_exact(n_pixel)).for_each(|(row, img)| {
-        for ((d, &p), m) in row.iter_mut().zip(img).zip(&mean) {
-            *d = p as f64 / 255.0 - m;
+    let mean: Vec<f64> = sums.iter().map(|&s| s as f64 / (255.0 * n as f64)).collect();
+    let g = gram::centred_gram(images, n, n_pixel);
+    let (v, eigenvalues, rank) = axes_of_gram(g, n, n_pc)?;
+    // u_i = Xᵀ v_i / √λ_i, in blocks of pixels whose centred f64 rows are made from the bytes.
+    let k = eigenvalues.len();
+    let mut basis64 = vec![0f64; n_pixel * k];
+    const B: usize = 1024;
+    basis64.par_chunks_mut(B * k).enumerate().for_each(|(blk, out)| {
+        let (q0, q1) = (blk * B, (blk * B + B).min(n_pixel));
+        let w = q1 - q0;
+        let mut xb = vec![0f64; n * w];
+        for (i, row) in xb.chunks_exact_mut(w).enumerate() {
+            for ((d, &px), m) in row.iter_mut().zip(&images[i * n_pixel + q0..i * n_pixel + q1]).zip(&mean[q0..q1]) {
+                *d = px as f64 / 255.0 - m;
+            }
         }
+        let xm = MatRef::from_row_major_slice(&xb, n, w);
+        matmul(MatMut::from_row_major_slice_mut(out, w, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
     });
-    let (basis, eigenvalues, rank) = principal_axes(&x, n, n_pixel, n_pc)?;
+    let basis = signed_basis(basis64, n_pixel, k);
     let k = eigenvalues.len();
     let warning =
         (k < n_pc).then(|| format!("N_PC = {n_pc} requested, but {n} centred images have rank {rank}: using {k} principal components"));
@@ -241,7 +258,18 @@ fn principal_axes_with(
 ) -> Result<(Vec<f32>, Vec<f32>, usize), PcaError> {
     let xm = MatRef::from_row_major_slice(x, n, n_pixel);
     // Gram matrix G = X Xᵀ (n × n), its lower triangle.
-    let g = gram(xm, n);
+    let (v, eigenvalues, rank) = axes_of_gram(gram(xm, n), n, n_pc)?;
+    let k = eigenvalues.len();
+    // u_i = Xᵀ v_i / sqrt(λ_i), laid out [P × k] row-major.
+    let mut basis64 = vec![0f64; n_pixel * k];
+    matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
+    Ok((signed_basis(basis64, n_pixel, k), eigenvalues, rank))
+}
+
+/// The top `n_pc` eigenvectors of the Gram matrix `g` (its lower triangle) of `n` centred rows,
+/// each divided by √λ (so Xᵀ v is the unit principal axis), their variances λ / (n − 1), and the
+/// rank of the rows.
+fn axes_of_gram(g: faer::Mat<f64>, n: usize, n_pc: usize) -> Result<(faer::Mat<f64>, Vec<f32>, usize), PcaError> {
     let evd = g.self_adjoint_eigen(Side::Lower).map_err(|e| PcaError::Eigen(format!("{e:?}")))?;
     let s = evd.S().column_vector();
     let u = evd.U();
@@ -253,7 +281,6 @@ fn principal_axes_with(
     let order: Vec<usize> = (0..n).rev().filter(|&i| s[i] > lam_max * 1e-9).collect();
     let rank = order.len().min(n - 1);
     let k = n_pc.min(rank);
-    // u_i = Xᵀ v_i / sqrt(λ_i), laid out [P × k] row-major.
     let mut v = faer::Mat::<f64>::zeros(n, k);
     for (c, &i) in order.iter().take(k).enumerate() {
         let inv = 1.0 / s[i].sqrt();
@@ -261,9 +288,13 @@ fn principal_axes_with(
             v[(r, c)] = u[(r, i)] * inv;
         }
     }
-    let mut basis64 = vec![0f64; n_pixel * k];
-    matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
-    // Fix each component's sign deterministically (largest-magnitude pixel positive).
+    let eigenvalues: Vec<f32> = order.iter().take(k).map(|&i| (s[i] / (n - 1) as f64) as f32).collect();
+    Ok((v, eigenvalues, rank))
+}
+
+/// The axes `[n_pixel × k]` (row-major f64) as f32, each component's sign fixed
+/// deterministically: its largest-magnitude pixel positive.
+fn signed_basis(mut basis64: Vec<f64>, n_pixel: usize, k: usize) -> Vec<f32> {
     for c in 0..k {
         let (mut best, mut arg) = (0.0f64, 0);
         for p in 0..n_pixel {
@@ -279,9 +310,7 @@ fn principal_axes_with(
             }
         }
     }
-    let basis: Vec<f32> = basis64.iter().map(|&b| b as f32).collect();
-    let eigenvalues: Vec<f32> = order.iter().take(k).map(|&i| (s[i] / (n - 1) as f64) as f32).collect();
-    Ok((basis, eigenvalues, rank))
+    basis64.iter().map(|&b| b as f32).collect()
 }
 
 /// Eq. (1)'s basis of `base` extended by up to `extra` components fitted on what `base` cannot
