@@ -27,8 +27,9 @@
 //! rather than an SVD of the n × 65,536 data matrix: n ≪ N_pixel, so the Gram route costs one
 //! n × 65,536 × n product plus an n × n eigenproblem. [`fit`] sums the product of the 8-bit
 //! pixels exactly in integers and centres it exactly ([`gram`]), then solves the eigenproblem
-//! and forms the axes in f64; [`extend`], whose residual rows are not bytes, forms its product
-//! in f64.
+//! and forms the axes in f64, a block of pixels at a time; [`extend`] builds its residuals'
+//! Gram matrix from the same exact product and the base's scores. Neither holds the images as
+//! an n × 65,536 f64 matrix.
 
 use bevy_app::{App, Plugin, Update};
 use bevy_ecs::prelude::*;
@@ -201,12 +202,7 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     basis64.par_chunks_mut(B * k).enumerate().for_each(|(blk, out)| {
         let (q0, q1) = (blk * B, (blk * B + B).min(n_pixel));
         let w = q1 - q0;
-        let mut xb = vec![0f64; n * w];
-        for (i, row) in xb.chunks_exact_mut(w).enumerate() {
-            for ((d, &px), m) in row.iter_mut().zip(&images[i * n_pixel + q0..i * n_pixel + q1]).zip(&mean[q0..q1]) {
-                *d = px as f64 / 255.0 - m;
-            }
-        }
+        let xb = centred_block(images, n, n_pixel, &mean, q0, q1);
         let xm = MatRef::from_row_major_slice(&xb, n, w);
         matmul(MatMut::from_row_major_slice_mut(out, w, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
     });
@@ -220,50 +216,16 @@ pub fn fit(images: &[u8], n: usize, n_pixel: usize, n_pc: usize) -> Result<Fit, 
     Ok(Fit { model, warning })
 }
 
-/// The top `n_pc` principal axes of the centred rows `x` (`n × n_pixel`, f64) by the Gram
-/// matrix's eigen-decomposition (eq. 1): the axes `[n_pixel × k]` row-major (f32, each sign
-/// fixed so its largest-magnitude pixel is positive), their variances, and the rank of `x`.
-fn principal_axes(x: &[f64], n: usize, n_pixel: usize, n_pc: usize) -> Result<(Vec<f32>, Vec<f32>, usize), PcaError> {
-    principal_axes_with(x, n, n_pixel, n_pc, gram_lower)
-}
-
-/// The lower triangle (diagonal included) of the Gram matrix G = X Xᵀ (n × n) of the rows `xm`;
-/// the upper triangle stays zero, and the eigen-decomposition reads only the lower one.
-/// Half the work of the full product (1,200 images of 256 × 256: 2.8 s against 4.6 s, one
-/// thread), and the same bits: faer's triangular product runs the same kernels over the same
-/// depth, entry for entry (the test `the_lower_gram_gives_the_full_grams_fit_bit_for_bit`).
-fn gram_lower(xm: MatRef<'_, f64>, n: usize) -> faer::Mat<f64> {
-    use faer::linalg::matmul::triangular::{BlockStructure, matmul as tri_matmul};
-    let mut g = faer::Mat::<f64>::zeros(n, n);
-    tri_matmul(
-        g.as_mut(),
-        BlockStructure::TriangularLower,
-        Accum::Replace,
-        xm,
-        BlockStructure::Rectangular,
-        xm.transpose(),
-        BlockStructure::Rectangular,
-        1.0,
-        Par::Seq,
-    );
-    g
-}
-
-fn principal_axes_with(
-    x: &[f64],
-    n: usize,
-    n_pixel: usize,
-    n_pc: usize,
-    gram: fn(MatRef<'_, f64>, usize) -> faer::Mat<f64>,
-) -> Result<(Vec<f32>, Vec<f32>, usize), PcaError> {
-    let xm = MatRef::from_row_major_slice(x, n, n_pixel);
-    // Gram matrix G = X Xᵀ (n × n), its lower triangle.
-    let (v, eigenvalues, rank) = axes_of_gram(gram(xm, n), n, n_pc)?;
-    let k = eigenvalues.len();
-    // u_i = Xᵀ v_i / sqrt(λ_i), laid out [P × k] row-major.
-    let mut basis64 = vec![0f64; n_pixel * k];
-    matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
-    Ok((signed_basis(basis64, n_pixel, k), eigenvalues, rank))
+/// Pixels `q0..q1` of the `n` images centred by `mean` (I/255 − Ī), as f64 rows (`n × (q1 − q0)`).
+fn centred_block(images: &[u8], n: usize, n_pixel: usize, mean: &[f64], q0: usize, q1: usize) -> Vec<f64> {
+    let w = q1 - q0;
+    let mut xb = vec![0f64; n * w];
+    for (i, row) in xb.chunks_exact_mut(w).enumerate() {
+        for ((d, &px), m) in row.iter_mut().zip(&images[i * n_pixel + q0..i * n_pixel + q1]).zip(&mean[q0..q1]) {
+            *d = px as f64 / 255.0 - m;
+        }
+    }
+    xb
 }
 
 /// The top `n_pc` eigenvectors of the Gram matrix `g` (its lower triangle) of `n` centred rows,
@@ -326,20 +288,63 @@ pub fn extend(base: &PcaModel, images: &[u8], n: usize, extra: usize) -> Result<
     }
     faer::set_global_parallelism(Par::Seq);
     let k0 = base.n_pc;
-    let mut x = vec![0f64; n * p];
-    x.par_chunks_mut(p).zip(images.par_chunks_exact(p)).for_each(|(row, img)| {
-        for ((d, &px), m) in row.iter_mut().zip(img).zip(&base.mean) {
-            *d = px as f64 / 255.0 - *m as f64;
-        }
-    });
-    // Residuals X − (X U) Uᵀ, two products.
+    // X = I/255 − Ī (Ī `base`'s mean), W = X U its scores, R = X − W Uᵀ the residuals. Their
+    // Gram matrix R Rᵀ = X Xᵀ − 2 W Wᵀ + W (UᵀU) Wᵀ, with X Xᵀ_ij = G_ij / 255² − a_i − a_j + Σ Ī²
+    // (G the exact byte products of `gram`, a_i = Σ_p I_ip Ī_p / 255): no n × N_pixel f64 copy.
+    let mean: Vec<f64> = base.mean.iter().map(|&m| m as f64).collect();
     let u64: Vec<f64> = base.basis.iter().map(|&b| b as f64).collect();
     let um = MatRef::from_row_major_slice(&u64, p, k0);
+    // W and a by blocks of pixels, each block's part summed in block order.
+    const B: usize = 1024;
+    let parts: Vec<(faer::Mat<f64>, Vec<f64>)> = (0..p.div_ceil(B))
+        .into_par_iter()
+        .map(|blk| {
+            let (q0, q1) = (blk * B, (blk * B + B).min(p));
+            let xb = centred_block(images, n, p, &mean, q0, q1);
+            let mut w = faer::Mat::<f64>::zeros(n, k0);
+            let xm = MatRef::from_row_major_slice(&xb, n, q1 - q0);
+            matmul(w.as_mut(), Accum::Replace, xm, um.subrows(q0, q1 - q0), 1.0, Par::Seq);
+            let a: Vec<f64> = (0..n).map(|i| (q0..q1).map(|q| images[i * p + q] as f64 * mean[q]).sum::<f64>() / 255.0).collect();
+            (w, a)
+        })
+        .collect();
     let mut w = faer::Mat::<f64>::zeros(n, k0);
-    matmul(w.as_mut(), Accum::Replace, MatRef::from_row_major_slice(&x, n, p), um, 1.0, Par::Seq);
-    matmul(MatMut::from_row_major_slice_mut(&mut x, n, p), Accum::Add, w.as_ref(), um.transpose(), -1.0, Par::Seq);
-    let (more, lam, _) = principal_axes(&x, n, p, extra)?;
+    let mut a = vec![0f64; n];
+    for (wb, ab) in &parts {
+        w += wb;
+        a.iter_mut().zip(ab).for_each(|(s, v)| *s += v);
+    }
+    let mm: f64 = mean.iter().map(|m| m * m).sum();
+    let g = gram::raw_gram(images, n, p);
+    let mut utu = faer::Mat::<f64>::zeros(k0, k0);
+    matmul(utu.as_mut(), Accum::Replace, um.transpose(), um, 1.0, Par::Seq);
+    // W (UᵀU − 2 I) Wᵀ, added to X Xᵀ.
+    let mut m2 = utu;
+    for c in 0..k0 {
+        m2[(c, c)] -= 2.0;
+    }
+    let wm = &w * &m2;
+    let corr = &wm * w.transpose();
+    let mut rr = faer::Mat::<f64>::zeros(n, n);
+    for i in 0..n {
+        for j in 0..=i {
+            rr[(i, j)] = g[i * n + j] as f64 / (255.0 * 255.0) - a[i] - a[j] + mm + corr[(i, j)];
+        }
+    }
+    let (v, lam, _) = axes_of_gram(rr, n, extra)?;
+    // The new axes Rᵀ v = Xᵀ v − U (Wᵀ v), by blocks of pixels.
     let k1 = lam.len();
+    let wtv = w.transpose() * &v;
+    let mut more64 = vec![0f64; p * k1];
+    more64.par_chunks_mut(B * k1.max(1)).enumerate().for_each(|(blk, out)| {
+        let (q0, q1) = (blk * B, (blk * B + B).min(p));
+        let xb = centred_block(images, n, p, &mean, q0, q1);
+        let xm = MatRef::from_row_major_slice(&xb, n, q1 - q0);
+        let mut o = MatMut::from_row_major_slice_mut(out, q1 - q0, k1);
+        matmul(o.as_mut(), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
+        matmul(o, Accum::Add, um.subrows(q0, q1 - q0), wtv.as_ref(), -1.0, Par::Seq);
+    });
+    let more = signed_basis(more64, p, k1);
     let k = k0 + k1;
     let mut basis = vec![0f32; p * k];
     for q in 0..p {
@@ -741,25 +746,54 @@ mod tests {
         assert!(ActorBases::new(vec![a], vec![Some(1)]).is_err(), "a basis index out of range is refused");
     }
 
-    /// The full product the fit used before [`gram_lower`].
-    fn gram_full(xm: MatRef<'_, f64>, n: usize) -> faer::Mat<f64> {
+    /// The f64 route the fit and `extend` took before the exact integer Gram matrix: the centred
+    /// (or residual) rows in f64, their Gram matrix by faer, the same eigen-decomposition.
+    fn reference_axes(x: &[f64], n: usize, n_pixel: usize, n_pc: usize) -> (Vec<f32>, Vec<f32>) {
+        let xm = MatRef::from_row_major_slice(x, n, n_pixel);
         let mut g = faer::Mat::<f64>::zeros(n, n);
         matmul(g.as_mut(), Accum::Replace, xm, xm.transpose(), 1.0, Par::Seq);
-        g
+        let (v, lam, _) = axes_of_gram(g, n, n_pc).unwrap();
+        let k = lam.len();
+        let mut basis64 = vec![0f64; n_pixel * k];
+        matmul(MatMut::from_row_major_slice_mut(&mut basis64, n_pixel, k), Accum::Replace, xm.transpose(), v.as_ref(), 1.0, Par::Seq);
+        (signed_basis(basis64, n_pixel, k), lam)
+    }
+
+    /// Moving squares plus seeded noise: every image its own.
+    fn noisy(n: usize, side: usize) -> Vec<u8> {
+        let mut imgs = images(n, side);
+        let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
+        for v in imgs.iter_mut() {
+            state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
+            *v = v.saturating_add((state >> 60) as u8);
+        }
+        imgs
+    }
+
+    /// The same components (eigenvalues to 1e-6, axes parallel to 1e-6) for the top `k`.
+    fn assert_same_axes(
+        what: &str,
+        basis: &[f32],
+        lam: &[f32],
+        k_of: usize,
+        ref_basis: &[f32],
+        ref_lam: &[f32],
+        k_ref: usize,
+        p: usize,
+        top: usize,
+    ) {
+        for c in 0..top {
+            let (a, b) = (lam[c] as f64, ref_lam[c] as f64);
+            assert!((a - b).abs() <= 1e-6 * b.abs(), "{what}: eigenvalue {c}: {a} vs {b}");
+            let dot: f64 = (0..p).map(|q| basis[q * k_of + c] as f64 * ref_basis[q * k_ref + c] as f64).sum();
+            assert!(dot > 1.0 - 1e-6, "{what}: axis {c}: cosine {dot}");
+        }
     }
 
     #[test]
-    fn the_lower_gram_gives_the_full_grams_fit_bit_for_bit() {
-        // Image counts of a `train` (tens) and of distill (hundreds), 128 × 128 pixels, and
-        // sizes that are no multiple of the kernels' blocks.
-        for (n, side) in [(13, 128), (91, 128), (300, 128), (257, 96)] {
-            // The moving squares plus seeded noise: every image its own.
-            let mut imgs = images(n, side);
-            let mut state = 0x9E37_79B9_7F4A_7C15u64 ^ n as u64;
-            for v in imgs.iter_mut() {
-                state = state.wrapping_mul(6_364_136_223_846_793_005).wrapping_add(1_442_695_040_888_963_407);
-                *v = v.saturating_add((state >> 60) as u8);
-            }
+    fn the_exact_integer_routes_give_the_f64_routes_components() {
+        for (n, side) in [(13, 128), (91, 128), (257, 96)] {
+            let imgs = noisy(n, side);
             let p = side * side;
             let mut mean = vec![0f64; p];
             for img in imgs.chunks_exact(p) {
@@ -769,17 +803,28 @@ mod tests {
             }
             mean.iter_mut().for_each(|m| *m /= n as f64);
             let x: Vec<f64> = imgs.chunks_exact(p).flat_map(|img| img.iter().zip(&mean).map(|(&v, m)| v as f64 / 255.0 - m)).collect();
-            let xm = MatRef::from_row_major_slice(&x, n, p);
-            let (lo, full) = (gram_lower(xm, n), gram_full(xm, n));
-            for i in 0..n {
-                for j in 0..=i {
-                    assert_eq!(lo[(i, j)].to_bits(), full[(i, j)].to_bits(), "n {n}: G[{i}][{j}]");
+            let (rb, rl) = reference_axes(&x, n, p, 8);
+            let f = fit(&imgs, n, p, 8).unwrap().model;
+            assert_same_axes(&format!("fit n {n}"), &f.basis, &f.eigenvalues, f.n_pc, &rb, &rl, rl.len(), p, 5);
+
+            // extend: a base fitted on the first third, extended by the residuals of the rest.
+            let n0 = n / 3;
+            let base = fit(&imgs[..n0 * p], n0, p, 4).unwrap().model;
+            let (rest, nr) = (&imgs[n0 * p..], n - n0);
+            let k0 = base.n_pc;
+            let mut r: Vec<f64> =
+                rest.chunks_exact(p).flat_map(|img| img.iter().zip(&base.mean).map(|(&v, &m)| v as f64 / 255.0 - m as f64)).collect();
+            for row in r.chunks_exact_mut(p) {
+                let w: Vec<f64> = (0..k0).map(|c| (0..p).map(|q| row[q] * base.basis[q * k0 + c] as f64).sum()).collect();
+                for q in 0..p {
+                    row[q] -= (0..k0).map(|c| w[c] * base.basis[q * k0 + c] as f64).sum::<f64>();
                 }
             }
-            let a = principal_axes_with(&x, n, p, 10, gram_lower).unwrap();
-            let b = principal_axes_with(&x, n, p, 10, gram_full).unwrap();
-            let bits = |v: &[f32]| v.iter().map(|f| f.to_bits()).collect::<Vec<_>>();
-            assert_eq!((bits(&a.0), bits(&a.1), a.2), (bits(&b.0), bits(&b.1), b.2), "n {n}: the fit");
+            let (eb, el) = reference_axes(&r, nr, p, 6);
+            let e = extend(&base, rest, nr, 6).unwrap().model;
+            let k1 = e.n_pc - k0;
+            let new_axes: Vec<f32> = (0..p).flat_map(|q| e.basis[q * e.n_pc + k0..(q + 1) * e.n_pc].to_vec()).collect();
+            assert_same_axes(&format!("extend n {n}"), &new_axes, &e.eigenvalues[k0..], k1, &eb, &el, el.len(), p, 4);
         }
     }
 
