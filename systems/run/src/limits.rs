@@ -20,11 +20,14 @@ pub fn world_bytes(scene: &Scene, episodes: usize, agents: bool) -> u64 {
     episodes as u64 * (PHYSICS_BYTES_PER_EPISODE + px + scratch + traj)
 }
 
-/// Bytes the PCA fit of `n_images` frames needs: the centred f64 data matrix, the f64 basis and
-/// its f32 copy, the Gram matrix.
+/// Bytes the PCA fit of `n_images` frames needs (`vt_pca::fit`): the images and the VNNI
+/// kernel's shifted copy of them (bytes), the exact Gram matrix, its f64 centring and the
+/// eigenvectors (n × n each), the f64 basis and its f32 copy, and each thread's f64 block of
+/// 1,024 pixels of every image. No n × N_pixel f64 matrix since the twenty-fifth session.
 pub fn fit_bytes(scene: &Scene, n_images: usize) -> u64 {
     let (px, n, k) = (scene.camera.pixels() as u64, n_images as u64, scene.pca.n_pc as u64);
-    8 * n * px + 12 * px * k.min(n) + 8 * n * n + n * px
+    let threads = rayon::current_num_threads() as u64;
+    2 * n * px + 24 * n * n + 12 * px * k.min(n) + 8 * 1024 * n * threads
 }
 
 /// MemAvailable from /proc/meminfo, bytes (None where it cannot be read).
@@ -69,5 +72,8 @@ mod tests {
         assert!(e.contains("GiB") && e.contains("24.0 GiB") && e.contains("use fewer"), "{e}");
         assert!(check_with("a small world", world_bytes(&s, 64, true), Some(24 << 30), "").is_ok());
         assert!(check_with("anything", u64::MAX, None, "").is_ok(), "unknown memory: no refusal");
+        // The fit holds the images as bytes (twice with VNNI), never as an n × N_pixel f64 matrix.
+        let fit = fit_bytes(&s, 1200);
+        assert!(fit >= 2 * 1200 * 65_536 && fit < 8 * 1200 * 65_536, "{fit}");
     }
 }
