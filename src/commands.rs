@@ -194,8 +194,14 @@ pub fn inspect(path: &Path) -> Result<(), String> {
         m.policy.active.iter().map(|d| d.name()).collect::<Vec<_>>().join(", ")
     );
     println!(
-        "  scaling: scores × {:.4}, actions in units of increments {:?}, values ÷ {}",
-        m.policy.score_scale, m.policy.increment, m.policy.value_scale
+        "  scaling: scores × {:.4}, actions in units of increments {:?}, values ÷ {}; a_{{t−1}} {}",
+        m.policy.score_scale,
+        m.policy.increment,
+        m.policy.value_scale,
+        match m.policy.prev_action {
+            vt_policy::PrevAction::Commanded => "as commanded",
+            vt_policy::PrevAction::Executed => "as executed (a press against a limit is 0)",
+        }
     );
     println!(
         "  goal: x_G = {:?}; playback {}; seed {}; {} training epochs, final loss {:.5}",

@@ -25,6 +25,8 @@ const EXPECTED: &[(&str, &str)] = &[
     ("scene/bad_lambda.toml", "learning.td_lambda"),
     ("scene/bad_push_order.toml", "unknown variant"),
     ("scene/bad_several_lr.toml", "learning.several_learning_rate"),
+    ("scene/bad_goal_alpha.toml", "learning.goal_max_alpha"),
+    ("scene/bad_prev_action.toml", "unknown variant"),
     ("demo/empty.demo", "truncated or corrupt"),
     ("demo/garbage.demo", "truncated or corrupt"),
     ("demo/truncated.demo", "truncated or corrupt"),

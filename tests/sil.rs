@@ -38,6 +38,7 @@ fn bandit_with(components: Components, sign: f32, reachable: bool) -> (f32, f32,
         value_scale: 10.0,
         hand_inputs: false,
         cube_inputs: false,
+        prev_action: Default::default(),
     };
     let x = [0.5f32, 0.0];
     // The "demonstration": at this state, press nothing; value 0 (at the goal).
@@ -417,6 +418,7 @@ fn a_carried_network_outputs_what_it_did_in_the_old_basis() {
             value_scale: 10.0,
             hand_inputs: hand,
             cube_inputs: cube,
+            prev_action: Default::default(),
         }
     };
     let from = policy(false, false, 0.4, 1);

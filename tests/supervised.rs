@@ -354,3 +354,84 @@ fn five_pushing_demonstrations_over_the_demo_region_triple_the_sl_region() {
         "sideways-first demonstrations now widen the region too ({sideways}): this test no longer shows why forward-first is the default"
     );
 }
+
+/// `[learning] prev_action = "executed"` (issue 14): a press against a DOF's limit enters the
+/// next input as a_{t−1} = 0, in the teaching signals (replayed from the recording's initial
+/// targets) and in the world alike; presses within the limits keep their bits. Fails if either
+/// side feeds the commanded Δx.
+#[test]
+fn the_executed_previous_action_is_zero_for_a_press_against_a_limit_in_demos_and_in_the_world() {
+    use viewteach::learn::previous_actions;
+    use vt_core::Dof;
+    use vt_policy::PrevAction;
+    let mut scene = Scene::load("scenes/pick_place.toml").unwrap();
+    scene.network.prev_action = PrevAction::Executed;
+    let hand = scene.physics.hand.clone();
+    let al = Dof::Alpha.index();
+    let inc = hand.increment[al];
+    let d = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+    assert_eq!(d.hand_initial[al], hand.lower[al], "the hand starts open, at α's lower limit");
+    // The recording with its first three records pressing "open" at the limit.
+    let mut pressed = d.clone();
+    let (a, ja) = (d.active.len(), d.active.iter().position(|x| *x == Dof::Alpha).unwrap());
+    for t in 0..3 {
+        pressed.actions[t * a..(t + 1) * a].fill(0.0);
+        pressed.actions[t * a + ja] = -inc;
+    }
+    let cmd = previous_actions(&scene, &pressed, PrevAction::Commanded);
+    let exe = previous_actions(&scene, &pressed, PrevAction::Executed);
+    assert_eq!((cmd[0], exe[0]), ([0.0; 5], [0.0; 5]), "no previous action at the first record");
+    for t in 1..4 {
+        assert_eq!((cmd[t][al], exe[t][al]), (-inc, 0.0), "record {t}");
+    }
+    // Elsewhere the two differ only where the target sat against a limit.
+    let mut target = d.hand_initial;
+    for t in 1..pressed.len() {
+        let c = pressed.action_full(t - 1);
+        for k in 0..5 {
+            let inside = (hand.lower[k]..=hand.upper[k]).contains(&(target[k] + c[k]));
+            assert!(inside == (exe[t][k].to_bits() == cmd[t][k].to_bits()) || c[k] == 0.0, "record {t}, DOF {k}");
+        }
+        target = vt_physics::clamped_targets(&hand, &scene.physics.active_mask(), &target, &c);
+    }
+    // The world: a network that always presses "open" sees a_{t−1} = 0 with `executed`, −1
+    // key with `commanded`.
+    let m = train_supervised(&scene, &[("d".into(), d.clone(), bytes_hash(&d.to_bytes().unwrap()))], 1, |_, _| {}).unwrap().model;
+    for (kind, want) in [(PrevAction::Executed, 0.0f32), (PrevAction::Commanded, -1.0)] {
+        let mut model = m.clone();
+        model.policy.prev_action = kind;
+        model.policy.net.b2[ja] = -50.0;
+        let mut app = viewteach::learn::build_agent_app(&scene, &model, vec![model.policy.clone()], &[scene_start(&scene)], &[0]);
+        for _ in 0..6 {
+            app.update();
+        }
+        let world = app.world_mut();
+        let traj = world.query::<&vt_learning::Trajectory>().single(world).unwrap().clone();
+        let n_in = model.policy.net.n_in;
+        let col = model.policy.n_pc() + ja;
+        assert!(traj.rows.len() >= 5);
+        for t in 1..traj.rows.len() {
+            assert_eq!(traj.rows[t - 1].delta[al], -inc, "{kind:?}: the network pressed open at record {}", t - 1);
+            assert_eq!(traj.inputs[t * n_in + col], want, "{kind:?}: a_(t-1) of α at record {t}");
+        }
+    }
+}
+
+/// `[learning] goal_max_alpha`: the view-based goal also asks that the fingers be open, α ≤
+/// the value (the hand's own DOF). The bundled pick-and-place playback ends at the goal with α
+/// ≈ 2·10⁻⁴ (the multibody fingers' rest): the same step with the bound 0.09, never with 0.
+#[test]
+fn the_goal_waits_for_open_fingers_when_the_scene_bounds_alpha() {
+    let (scene, _, m) = trained("pick_place");
+    let s = [scene_start(&scene)];
+    let free = &play(&scene, &m, &s).0[0];
+    assert!(free.reached_goal(), "{free:?}");
+    let mut open = scene.clone();
+    open.reward.goal_max_alpha = Some(0.09);
+    let r = &play(&open, &m, &s).0[0];
+    assert!(r.reached_goal() && r.steps == free.steps, "{r:?} against {free:?}");
+    let mut shut = scene.clone();
+    shut.reward.goal_max_alpha = Some(0.0);
+    let r = &play(&shut, &m, &s).0[0];
+    assert!(!r.reached_goal(), "α at the goal is above 0: {r:?}");
+}

@@ -45,6 +45,9 @@ pub struct RewardConfig {
     /// When set, every model run in this scene uses this r_goal instead of its own
     /// (`viewteach inspect` and `play` say which applies).
     pub r_goal_override: Option<f32>,
+    /// When set, the goal condition also asks α ≤ this (the fingers open; the hand's own DOF).
+    /// Not in the paper.
+    pub goal_max_alpha: Option<f32>,
     /// r_fail: penalty added when t_max is reached (§VI-B).
     pub r_fail: f32,
 }
@@ -60,6 +63,11 @@ impl RewardConfig {
         }
         if !self.r_goal.is_finite() || !self.r_fail.is_finite() {
             return bad("learning.r_goal", "r_goal and r_fail must be finite".into());
+        }
+        if let Some(a) = self.goal_max_alpha
+            && !(a.is_finite() && a >= 0.0)
+        {
+            return bad("learning.goal_max_alpha", format!("must be a finite angle ≥ 0 (rad), got {a}"));
         }
         if let Some(r) = self.r_goal_override
             && !(r.is_finite() && r <= 0.0)
@@ -124,10 +132,20 @@ pub struct RewardModel {
     pub alpha_h: f32,
     /// r_goal: the episode ends at the goal when r_t ≥ r_goal.
     pub r_goal: f32,
+    /// With a value, the goal also asks α ≤ it ([`RewardConfig::goal_max_alpha`]).
+    pub goal_max_alpha: Option<f32>,
     /// r_fail: added when t_max is reached.
     pub r_fail: f32,
     /// t_max: actions per episode before failure.
     pub t_max: usize,
+}
+
+impl RewardModel {
+    /// Whether the fingers are open enough for the goal ([`RewardModel::goal_max_alpha`];
+    /// always without it).
+    pub fn fingers_open(&self, dof: &[f32; N_DOF]) -> bool {
+        self.goal_max_alpha.is_none_or(|a| dof[vt_core::Dof::Alpha.index()] <= a)
+    }
 }
 
 /// How an episode stands. Reaching the goal, running out of time and a physics abort are
@@ -359,7 +377,8 @@ pub fn reset_episodes(
 
 /// Scores every running episode's new observation with eqs. (12)–(14) and ends episodes:
 /// physics fault → aborted; r_t ≥ r_goal (with a [`masked::HandMaskedGoal`], its check in
-/// place of r_t ≥ r_goal; with a [`Waypoint`], the waypoint passed too) → goal; t_max actions taken → time limit (r_fail added to the return). Reads [`FrameBatch`],
+/// place of r_t ≥ r_goal; with a [`Waypoint`], the waypoint passed too; with
+/// [`RewardModel::goal_max_alpha`], the fingers open too) → goal; t_max actions taken → time limit (r_fail added to the return). Reads [`FrameBatch`],
 /// [`HandState`], [`PhysicsHealth`], [`Waypoint`]; writes [`Episode`], [`Agent::active`].
 /// After [`SimSet::Project`].
 #[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
@@ -439,7 +458,7 @@ pub fn compute_rewards(
             let d = w.distance(&frames.pixels[slot.index() * n..(slot.index() + 1) * n], [dof[0], dof[2]]);
             ep.carry_distance = Some(ep.carry_distance.map_or(d, |c| c.min(d)));
         }
-        let at_goal = if masked.is_some() { hits[slot.index()].1 } else { r >= model.r_goal };
+        let at_goal = if masked.is_some() { hits[slot.index()].1 } else { r >= model.r_goal } && model.fingers_open(&dof);
         if at_goal && ep.passed(wp) {
             ep.status = EpisodeStatus::Goal;
         } else if ep.actions >= model.t_max {
@@ -468,10 +487,12 @@ pub struct LastReward {
 /// Appends this tick's observation to each agent's [`Trajectory`] and counts the action the
 /// agent takes; with [`RecordFrames`] on, the slot's camera image too. Reads [`LastReward`],
 /// [`Agent`], [`HandCommand`], [`HandState`], [`FrameBatch`]; writes [`Trajectory`],
-/// [`Episode::actions`], [`Agent::prev_action`]. After [`SimSet::Act`].
+/// [`Episode::actions`], [`Agent::prev_action`] (as [`vt_policy::PrevAction`] says; reads
+/// [`vt_physics::PhysicsModel`]'s limits for it). After [`SimSet::Act`].
 #[allow(clippy::type_complexity, reason = "a system's query tuple, read once in its signature")]
 pub fn record_steps(
     policies: Res<Policies>,
+    physics: Res<vt_physics::PhysicsModel>,
     record_frames: Res<RecordFrames>,
     frames: Res<FrameBatch>,
     hands: Query<(&HandState, &HandCommand), With<Hand>>,
@@ -517,7 +538,11 @@ pub fn record_steps(
             traj.taken_actions.push(taken);
         }
         if acting {
-            agent.prev_action = applied;
+            agent.prev_action = match p.prev_action {
+                vt_policy::PrevAction::Commanded => applied,
+                // h.target is the target `applied` will move at the next tick.
+                vt_policy::PrevAction::Executed => vt_physics::executed_delta(&physics.config.hand, &physics.active, &h.target, &applied),
+            };
             ep.actions += 1;
         }
     }

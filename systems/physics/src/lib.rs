@@ -137,11 +137,34 @@ impl Plugin for PhysicsPlugin {
 
 /// Clamps `target + delta` to the limits for active DOFs (inactive DOFs keep their target).
 pub fn next_targets(model: &PhysicsModel, target: &[f32; N_DOF], delta: &[f32; N_DOF]) -> [f32; N_DOF] {
-    let h = &model.config.hand;
+    clamped_targets(&model.config.hand, &model.active, target, delta)
+}
+
+/// [`next_targets`] from the hand's configuration and active mask (for replaying a recording's
+/// targets outside a world).
+pub fn clamped_targets(hand: &HandConfig, active: &[bool; N_DOF], target: &[f32; N_DOF], delta: &[f32; N_DOF]) -> [f32; N_DOF] {
     let mut out = *target;
     for i in 0..N_DOF {
-        if model.active[i] && delta[i].is_finite() {
-            out[i] = (target[i] + delta[i]).clamp(h.lower[i], h.upper[i]);
+        if active[i] && delta[i].is_finite() {
+            out[i] = (target[i] + delta[i]).clamp(hand.lower[i], hand.upper[i]);
+        }
+    }
+    out
+}
+
+/// The part of `delta` that [`next_targets`] carries out from `target`: `delta` itself where
+/// `target + delta` lies within the limits (the same bits), the clamped remainder where it
+/// does not (0 for a press against a limit the target already sits at). Inactive DOFs and
+/// non-finite entries keep `delta`. The executed a_{t−1} of `[learning] prev_action =
+/// "executed"` (README, "Choices").
+pub fn executed_delta(hand: &HandConfig, active: &[bool; N_DOF], target: &[f32; N_DOF], delta: &[f32; N_DOF]) -> [f32; N_DOF] {
+    let mut out = *delta;
+    for i in 0..N_DOF {
+        if active[i] && delta[i].is_finite() {
+            let n = target[i] + delta[i];
+            if !(hand.lower[i]..=hand.upper[i]).contains(&n) {
+                out[i] = n.clamp(hand.lower[i], hand.upper[i]) - target[i];
+            }
         }
     }
     out

@@ -41,6 +41,44 @@ pub struct NetworkConfig {
     /// `vt_learning::cube_view`), after the hand's DOFs. Default false (the paper). Computed
     /// from the image and the hand's DOFs only, so the state stays view-based.
     pub cube_inputs: bool,
+    /// Which a_{t−1} the input holds (`[learning] prev_action`). Default
+    /// [`PrevAction::Commanded`] (the behaviour before the option existed).
+    pub prev_action: PrevAction,
+}
+
+/// The previous action a_{t−1} of the state s_t = [w_t, a_{t−1}] (§V). The paper's a_t is the
+/// change of the hand's targets Δx; it does not say what a_{t−1} is when a key presses a DOF
+/// against its limit, where the target does not change.
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Default)]
+pub enum PrevAction {
+    /// The Δx the actor (or the demonstrator) commanded, as it was before this option.
+    #[default]
+    Commanded,
+    /// The part of it the targets carried out ([`vt_physics::executed_delta`]): a press
+    /// against a limit is 0, an idle record. Why (pick-and-place, issue 14): a playback that
+    /// keeps pressing "open" with the hand fully open feeds itself a_{t−1} = "open", the state
+    /// of the demonstration's opening presses, and never lifts; with the executed action it
+    /// sees a_{t−1} = 0 there, the demonstration's wait before "up".
+    Executed,
+}
+
+impl PrevAction {
+    /// The scene and model file spelling.
+    pub fn name(self) -> &'static str {
+        match self {
+            PrevAction::Commanded => "commanded",
+            PrevAction::Executed => "executed",
+        }
+    }
+
+    /// Parses [`PrevAction::name`].
+    pub fn parse(s: &str) -> Option<PrevAction> {
+        match s {
+            "commanded" => Some(PrevAction::Commanded),
+            "executed" => Some(PrevAction::Executed),
+            _ => None,
+        }
+    }
 }
 
 impl NetworkConfig {
@@ -157,6 +195,8 @@ pub struct Policy {
     /// centroid and area of the view apart from the table and the hand; `--components
     /// cubeview`), after the hand's DOFs. Not in the paper; view-based.
     pub cube_inputs: bool,
+    /// Which a_{t−1} the input holds ([`PrevAction`]).
+    pub prev_action: PrevAction,
 }
 
 /// The hand's DOFs enter the network in units of this many key increments (x of ±10 cm

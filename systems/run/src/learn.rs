@@ -65,9 +65,10 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         let mut values = vec![0f32; d.len()];
         demo_values(&rewards, scene.targets.gamma, &mut values);
         let actions = actor_targets(d, ActorTargetRule::for_scene(scene, demos.len()));
+        let prevs = previous_actions(scene, d, policy.prev_action);
         for t in 0..d.len() {
             pca.project_frames_u8(d.frame(t), 1, &mut w, &mut scratch, false);
-            let prev = if t > 0 { d.action_full(t - 1) } else { [0f32; N_DOF] };
+            let prev = prevs[t];
             if let Some(v) = &view {
                 cube = v.inputs(d.frame(t), &d.dof_at(t));
             }
@@ -78,6 +79,28 @@ pub fn teaching_signals(scene: &Scene, pca: &PcaModel, policy: &Policy, demos: &
         }
     }
     set
+}
+
+/// a_{t−1} of every record of a demonstration as `kind` defines it (zero at the first record):
+/// the recorded Δx, or the part of it the targets carried out, replayed from the scene's
+/// initial hand targets ([`Demo::hand_initial`]) as the physics plugin clamps them
+/// ([`vt_physics::executed_delta`]).
+pub fn previous_actions(scene: &Scene, d: &Demo, kind: vt_policy::PrevAction) -> Vec<[f32; N_DOF]> {
+    let hand = &scene.physics.hand;
+    let active = scene.physics.active_mask();
+    let mut target = d.hand_initial;
+    let mut out = Vec::with_capacity(d.len());
+    let mut prev = [0f32; N_DOF];
+    for t in 0..d.len() {
+        out.push(prev);
+        let a = d.action_full(t);
+        prev = match kind {
+            vt_policy::PrevAction::Commanded => a,
+            vt_policy::PrevAction::Executed => vt_physics::executed_delta(hand, &active, &target, &a),
+        };
+        target = vt_physics::clamped_targets(hand, &active, &target, &a);
+    }
+    out
 }
 
 /// The actor's teaching signal a_t for every record of a demonstration (§V): the recorded Δx_t,
@@ -329,6 +352,7 @@ pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
         value_scale: scene.reward.r_fail.abs().max(1e-3),
         hand_inputs: scene.network.hand_inputs,
         cube_inputs: scene.network.cube_inputs,
+        prev_action: scene.network.prev_action,
     }
 }
 
@@ -485,6 +509,7 @@ pub fn reward_model(scene: &Scene, model: &Model) -> RewardModel {
         alpha_i: scene.reward.alpha_i,
         alpha_h: scene.reward.alpha_h,
         r_goal: lim.r_goal,
+        goal_max_alpha: scene.reward.goal_max_alpha,
         r_fail: scene.reward.r_fail,
         t_max: lim.t_max,
     }

@@ -154,6 +154,11 @@ impl Model {
             .meta("playback", self.playback.name())
             .meta("hand_inputs", p.hand_inputs.to_string())
             .meta("cube_inputs", p.cube_inputs.to_string());
+        // Written only when it is not the default, so that models of the default input keep
+        // the bytes they had before the field existed.
+        if p.prev_action != vt_policy::PrevAction::Commanded {
+            f.meta("prev_action", p.prev_action.name());
+        }
         if let Some(g) = &self.r_goal {
             f.meta("r_goal", g.r_goal.to_string()).meta("r_goal_method", g.method.name()).meta("r_goal_margin", g.margin.to_string());
         }
@@ -205,6 +210,11 @@ impl Model {
         // input is the paper's.
         let hand_inputs = flag(meta, "hand_inputs")?;
         let cube_inputs = flag(meta, "cube_inputs")?;
+        // Absent: the commanded a_{t−1}, as before the field existed.
+        let prev_action = match meta.get("prev_action") {
+            None => vt_policy::PrevAction::Commanded,
+            Some(v) => vt_policy::PrevAction::parse(v).ok_or_else(|| format!("metadata `prev_action` is `{v}`, expected `commanded` or `executed`"))?,
+        };
         let extra = Policy::n_extra(a, hand_inputs, cube_inputs);
         let (w1s, w1) = r.f32s("w1", true)?;
         if w1s.len() != 2 || w1s[1] != k + extra || w1s[0] == 0 {
@@ -258,7 +268,7 @@ impl Model {
         let Limits { r_goal, demo_t_max, playback, hand_masked } = Limits::read(&r)?;
         Ok(Model {
             pca,
-            policy: Policy { net, active, increment, score_scale, value_scale, hand_inputs, cube_inputs },
+            policy: Policy { net, active, increment, score_scale, value_scale, hand_inputs, cube_inputs, prev_action },
             goal_image: gb.to_vec(),
             width: gs[1],
             height: gs[0],

@@ -147,6 +147,12 @@ struct LearningTable {
     /// (`viewteach inspect` and `play` say which applies). Optional.
     #[serde(default)]
     r_goal_override: Option<f32>,
+    /// When set, the view-based goal condition also asks that the fingers be open: the hand's
+    /// own DOF α ≤ this (rad). Not in the paper (its goal check is r_t ≥ r_goal alone); for
+    /// pick-and-place with the kinematic hand, whose playbacks otherwise reach r_goal while
+    /// lowering the still-held cube onto a goal near the start (README, "Choices"). Optional.
+    #[serde(default)]
+    goal_max_alpha: Option<f32>,
     /// r_fail: penalty added when t_max is reached (§VI-B).
     r_fail: f32,
     /// t_max: steps per episode before failure. A model's episodes run for
@@ -177,6 +183,12 @@ struct LearningTable {
     /// model by `train`; `--components cubeview` turns it on for distill's fit.
     #[serde(default)]
     cube_inputs: bool,
+    /// Which previous action a_{t−1} the network's input holds: `commanded` (the default: the
+    /// Δx the actor or demonstrator commanded) or `executed` (the part of it the hand's targets
+    /// carried out: a press against a DOF's limit is 0; [`vt_policy::PrevAction`]). The paper
+    /// does not say. Stored in the model by `train`.
+    #[serde(default)]
+    prev_action: PrevActionName,
     /// Which idle records of the demonstrations get the next key press as their actor target
     /// ([`crate::learn::actor_targets`]): `auto` (the default: a person's hesitations always,
     /// a scripted demonstrator's waits too when training on several demonstrations), `human`,
@@ -278,6 +290,15 @@ struct LearningTable {
     /// demonstrations' and every s-th kept frame). Optional; default 1,200.
     #[serde(default)]
     vsil_pca_images: Option<usize>,
+}
+
+/// `[learning] prev_action`, as the file spells it ([`vt_policy::PrevAction`]).
+#[derive(Debug, Clone, Copy, PartialEq, Eq, Deserialize, Default)]
+#[serde(rename_all = "snake_case")]
+enum PrevActionName {
+    #[default]
+    Commanded,
+    Executed,
 }
 
 /// `[learning] fit`, as the file spells it ([`vt_policy::FitMethod`]).
@@ -401,7 +422,15 @@ impl LearningTable {
         };
         Learning {
             pca: PcaConfig { n_pc: self.n_pc, precision: self.pca_precision },
-            network: NetworkConfig { n_hidden: self.n_hidden, hand_inputs: self.hand_inputs, cube_inputs: self.cube_inputs },
+            network: NetworkConfig {
+                n_hidden: self.n_hidden,
+                hand_inputs: self.hand_inputs,
+                cube_inputs: self.cube_inputs,
+                prev_action: match self.prev_action {
+                    PrevActionName::Commanded => vt_policy::PrevAction::Commanded,
+                    PrevActionName::Executed => vt_policy::PrevAction::Executed,
+                },
+            },
             trainer: TrainerConfig {
                 learning_rate: self.learning_rate,
                 several_learning_rate: self.several_learning_rate,
@@ -416,6 +445,7 @@ impl LearningTable {
                 alpha_h: self.alpha_h,
                 r_goal: self.r_goal,
                 r_goal_override: self.r_goal_override,
+                goal_max_alpha: self.goal_max_alpha,
                 r_fail: self.r_fail,
             },
             targets: TargetConfig { gamma: self.gamma, beta: self.beta, rho: self.rho, td_lambda: self.td_lambda },

@@ -1423,6 +1423,7 @@ fn distill_learner(
         score_scale: fitted.score_scale,
         hand_inputs: fitted.hand_inputs,
         cube_inputs: fitted.cube_inputs,
+        prev_action: fitted.prev_action,
         ..Policy::clone(&learner.policy)
     });
     learner.distilled = Some(Distilled { pca, loss_curve, episodes: seen.len(), members: n, demo_copies });
@@ -1802,6 +1803,7 @@ fn refit_whole(
         score_scale: fit.policy.score_scale,
         hand_inputs: fit.policy.hand_inputs,
         cube_inputs: fit.policy.cube_inputs,
+        prev_action: fit.policy.prev_action,
         ..model.policy.clone()
     };
     let (pca, curve) = (fit.pca, fit.loss_curve);
