@@ -56,7 +56,7 @@ fn sweeping_the_hand_in_x_pushes_the_cube() {
 #[test]
 fn closing_the_fingers_and_raising_lifts_holds_and_releases_the_cube() {
     // For comparison (not a bound of the multibody hand): how deep its fingers squeeze.
-    let mb = grasp(&Scene::load("scenes/pick_place.toml").unwrap());
+    let mb = grasp(&scene_with("pick_place", HandModel::Multibody));
     println!("multibody grasp: deepest penetrations {:?}", mb.worst);
     let g = grasp(&kinematic("pick_place"));
     assert!(g.closed_alpha < 0.5, "the fingers stopped at the cube, α = {}", g.closed_alpha);
@@ -82,9 +82,9 @@ fn an_empty_hand_closes_until_the_fingertips_meet_and_no_further() {
 fn the_hand_pressed_down_onto_the_cube_or_the_table_passes_through_neither() {
     // Pick-and-place with the z limit at the table: the hand goes down beside the cube, with a
     // finger over the cube, and onto a bare table, fingers straight and closed.
-    let text = std::fs::read_to_string("scenes/pick_place.toml").unwrap().replace("[hand]\n", "[hand]\nmodel = \"kinematic\"\n");
-    let text = text.replace("lower   = [-0.25, -0.25, 0.066,", "lower   = [-0.25, -0.25, 0.0,");
+    let text = kinematic("pick_place").text.replace("lower   = [-0.25, -0.25, 0.066,", "lower   = [-0.25, -0.25, 0.0,");
     let s = Scene::parse(Path::new("low.toml"), &text).unwrap();
+    assert_eq!((s.physics.hand.model, s.physics.hand.lower[2]), (HandModel::Kinematic, 0.0));
     let cfg = &s.physics;
     for (label, x, alpha) in
         [("finger on the cube", 0.045, 0.0), ("palm over the cube", 0.0, 0.0), ("bare table", 0.2, 0.0), ("bare table, closed", 0.2, 1.0)]
@@ -104,7 +104,7 @@ fn the_hand_pressed_down_onto_the_cube_or_the_table_passes_through_neither() {
 
 #[test]
 fn kinematic_link_poses_match_the_multibody_chain() {
-    let mb = Scene::load("scenes/pick_place.toml").unwrap();
+    let mb = scene_with("pick_place", HandModel::Multibody);
     let kin = kinematic("pick_place");
     let mut hand0 = mb.physics.hand.initial;
     hand0[3] = 0.4;
@@ -211,25 +211,25 @@ fn bad_hand_model_settings_name_the_file_and_key() {
     assert!(msg.contains("bad.toml") && msg.contains("hand.kinematic.grip_depth"), "{msg}");
 }
 
-/// Kinematic pick-and-place's SL playback (issue 16): its fingers stop at contact, so the
-/// scripted demonstration's last presses of "close" (and of "open") change nothing the network
-/// sees. Trained with the scene's rule (`hesitations = "all"`: the waits relabelled, each press
-/// its own Δx) the playback stalls at the cube, closing on it to the time limit (measured,
-/// twentieth session); with `hesitations = "every"` and `relabel_ineffective = true` it picks, carries and places the
-/// cube from the demonstration's start, by the view-based goal and by the true state. The first
-/// half is the control: without the relabelling the same demonstration fails.
+/// Kinematic pick-and-place's SL playback (issues 14 and 16): its fingers stop at contact, so
+/// the scripted demonstration's last presses of "close" (and of "open") change nothing the
+/// network sees. The bundled scene (kinematic since 2026-12-22) gives them the next press that
+/// did (`relabel_ineffective = true`) and its playback picks, carries and places the cube from
+/// the demonstration's start, by the view-based goal and by the true state. The control: the
+/// same scene with each press its own Δx stalls at the cube, closing on it to the time limit
+/// (measured, twentieth session, and again with the scene's present settings).
 #[test]
 fn kinematic_pick_and_place_playback_needs_its_ineffective_presses_relabelled() {
     use viewteach::app::scene_start;
     use viewteach::learn::{play, train_supervised};
     use viewteach::model::bytes_hash;
-    let plain = kinematic("pick_place");
-    let relabel = {
-        assert!(plain.text.contains("\nhesitations = \"all\"\n"), "the bundled pick-and-place scene relabels its waits");
-        let text = plain.text.replace("\nhesitations = \"all\"\n", "\nhesitations = \"every\"\nrelabel_ineffective = true\n");
-        Scene::parse(Path::new("scenes/pick_place.toml"), &text).expect("relabelling scene parses")
+    let relabel = kinematic("pick_place");
+    assert!(relabel.supervised.relabel_ineffective, "the bundled pick-and-place scene relabels its ineffective presses");
+    let plain = {
+        let text = relabel.text.replace("\nrelabel_ineffective = true\n", "\nrelabel_ineffective = false\n");
+        Scene::parse(Path::new("scenes/pick_place.toml"), &text).expect("the control's scene parses")
     };
-    assert!(relabel.supervised.relabel_ineffective);
+    assert!(!plain.supervised.relabel_ineffective);
     let start = scene_start(&plain);
     let demo = viewteach::teach::scripted_demos(&plain, &[start]).remove(0);
     // The relabelling alone (no hesitation rule, as `hesitations = "auto"` leaves a single

@@ -267,21 +267,17 @@ fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstrati
         let r = own_start_playbacks(&scene, &g, &[(g[2], 1), (g[4], 2), (g[6], 3)]);
         for (label, goal, success) in &r {
             assert!(*success, "{name} {label}: no true success");
-            // Measured: two pick-and-place playbacks (scripted from (−3 cm, yaw +0.1), human-style
-            // seed 1 from (+3 cm, yaw −0.1)) place the cube within the tolerance, one x press
-            // short of or past where their demonstrations placed it, and end with the hand low
-            // at t_max (opened at the table, or stalled 1 cm up), so their view never reaches
-            // r_goal (README, "SL playback reproduces its demonstration"). With the scene's
-            // waits kept as recorded (`hesitations = "auto"`, before 2026-12-21) (−3 cm, yaw
-            // −0.1) and (0, yaw +0.1) ended so too.
-            // And one pushing playback since the scene's hand became kinematic: from (0, +3 cm)
+            // Pick-and-place (the kinematic hand since 2026-12-22) reproduces all 12. With the
+            // multibody hand (`tests/scenes/pick_place_multibody.toml`) two playbacks, scripted
+            // from (−3 cm, yaw +0.1) and human-style seed 1 from (+3 cm, yaw −0.1), placed the
+            // cube one x press short of or past where their demonstrations placed it and ended
+            // with the hand low at t_max, their view short of r_goal (docs/experiments.md).
+            // One pushing playback since the scene's hand became kinematic: from (0, +3 cm)
             // the train-seed-1 network pushes the cube to the goal (true success) but stalls at
             // the start of the demonstration's retreat (hand at (8.3, 4.8) cm instead of
             // (4.1, 0) cm), so D_H keeps r below r_goal; train seeds 2, 3, 4 and 3,000 epochs
             // reach the goal in 183 steps (docs/experiments.md, nineteenth session).
-            let known = (name == "pick_place"
-                && ["script (-0.030, +0.000, yaw +0.10)", "human seed 1"].iter().any(|k| label.starts_with(k)))
-                || (name == "push" && label.starts_with("script (+0.000, +0.030"));
+            let known = name == "push" && label.starts_with("script (+0.000, +0.030");
             assert!(*goal || known, "{name} {label}: view-based goal not reached");
         }
     }
@@ -417,21 +413,26 @@ fn the_executed_previous_action_is_zero_for_a_press_against_a_limit_in_demos_and
     }
 }
 
-/// `[learning] goal_max_alpha`: the view-based goal also asks that the fingers be open, α ≤
-/// the value (the hand's own DOF). The bundled pick-and-place playback ends at the goal with α
-/// ≈ 2·10⁻⁴ (the multibody fingers' rest): the same step with the bound 0.09, never with 0.
+/// `[learning] goal_max_alpha` (pick-and-place's 0.09): the view-based goal also asks that the
+/// fingers be open, α ≤ the bound (the hand's own DOF). With the goal 6 cm from the start the
+/// kinematic playback reaches r_goal while lowering the still-held cube (measured: step 41, the
+/// cube 3 cm above the table); with the bound the same model goes on to place it, and both
+/// notions agree. The control is the same model and scene without the bound.
 #[test]
 fn the_goal_waits_for_open_fingers_when_the_scene_bounds_alpha() {
-    let (scene, _, m) = trained("pick_place");
-    let s = [scene_start(&scene)];
-    let free = &play(&scene, &m, &s).0[0];
-    assert!(free.reached_goal(), "{free:?}");
-    let mut open = scene.clone();
-    open.reward.goal_max_alpha = Some(0.09);
-    let r = &play(&open, &m, &s).0[0];
-    assert!(r.reached_goal() && r.steps == free.steps, "{r:?} against {free:?}");
-    let mut shut = scene.clone();
-    shut.reward.goal_max_alpha = Some(0.0);
-    let r = &play(&shut, &m, &s).0[0];
-    assert!(!r.reached_goal(), "α at the goal is above 0: {r:?}");
+    let text = std::fs::read_to_string("scenes/pick_place.toml").unwrap();
+    assert!(text.contains("\nposition = [0.12, 0.0]\n"), "the bundled goal");
+    let gated = Scene::parse(std::path::Path::new("near.toml"), &text.replace("\nposition = [0.12, 0.0]\n", "\nposition = [0.06, 0.0]\n")).unwrap();
+    assert_eq!(gated.reward.goal_max_alpha, Some(0.09));
+    let mut free = gated.clone();
+    free.reward.goal_max_alpha = None;
+    let s = [scene_start(&gated)];
+    let d = scripted_demos(&gated, &s).remove(0);
+    let m = train_supervised(&gated, &[("near.demo".into(), d.clone(), bytes_hash(&d.to_bytes().unwrap()))], 1, |_, _| {}).unwrap().model;
+    let r = &play(&free, &m, &s).0[0];
+    println!("without the bound: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
+    assert!(r.reached_goal() && !r.success, "without the bound the held cube was expected to count as the goal: {:?} after {} steps", r.status, r.steps);
+    let r = &play(&gated, &m, &s).0[0];
+    println!("with it: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
+    assert!(r.reached_goal() && r.success, "with the bound: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
 }

@@ -1,7 +1,8 @@
 //! The carry waypoint of pick-and-place (`viewteach::waypoint`, `--components waypoint`): the
-//! SL policy of the bundled demonstration slides the cube to the goal from +4 cm, yaw −0.05
-//! (the end image of eq. 14 matches; +6 cm before the scene relabelled its waits, 2026-12-21)
-//! and picks it from the demonstration's start. Without the waypoint both
+//! SL policy of the multibody scene's demonstration (`tests/scenes/pick_place_multibody.toml`,
+//! the bundled scene until 2026-12-22) slides the cube to the goal from +4 cm, yaw −0.05 (the
+//! end image of eq. 14 matches; +6 cm before the scene relabelled its waits, 2026-12-21) and
+//! picks it from the demonstration's start. Without the waypoint both
 //! reach the view-based goal; with it only the pick does, and the waypoint is built from the
 //! demonstration's images and hand DOFs alone.
 
@@ -16,7 +17,12 @@ use vt_physics::CubeStart;
 /// The bundled pick-and-place scene, its start, the scripted demonstration from there, the SL
 /// model trained on it and its carry waypoint.
 fn one_demonstration() -> (Scene, CubeStart, viewteach::demo::Demo, viewteach::model::Model, vt_learning::Waypoint) {
-    let scene = Scene::load("scenes/pick_place.toml").unwrap();
+    one_demonstration_in("scenes/pick_place.toml")
+}
+
+/// [`one_demonstration`] in the scene file `path`.
+fn one_demonstration_in(path: &str) -> (Scene, CubeStart, viewteach::demo::Demo, viewteach::model::Model, vt_learning::Waypoint) {
+    let scene = Scene::load(path).unwrap();
     let start = scene_start(&scene);
     let demo = scripted_demos(&scene, &[start]).remove(0);
     let bytes = demo.to_bytes().unwrap();
@@ -37,7 +43,10 @@ fn replay_shifts(app: &mut bevy_app::App, demo: &viewteach::demo::Demo, m: &view
 
 #[test]
 fn the_waypoint_tells_a_pick_from_a_slide_by_the_views() {
-    let (scene, start, _demo, m, w) = one_demonstration();
+    // The kinematic scene's SL policy (since 2026-12-22) slides to a view-based goal from no
+    // start of the grid or of x −5 … +10 cm in 1 cm steps (measured), so the slide comes from
+    // the scene as it was, with the multibody hand.
+    let (scene, start, _demo, m, w) = one_demonstration_in("tests/scenes/pick_place_multibody.toml");
     // The demonstration's views with the hand lifted while holding: its carry, not its approach.
     let n = scene.camera.pixels();
     assert!((20..60).contains(&(w.images.len() / n)), "{} carrying views", w.images.len() / n);
