@@ -27,6 +27,7 @@ const EXPECTED: &[(&str, &str)] = &[
     ("scene/bad_several_lr.toml", "learning.several_learning_rate"),
     ("scene/bad_goal_alpha.toml", "learning.goal_max_alpha"),
     ("scene/bad_prev_action.toml", "unknown variant"),
+    ("scene/bad_vsil_hidden.toml", "learning.vsil_hidden"),
     ("demo/empty.demo", "truncated or corrupt"),
     ("demo/garbage.demo", "truncated or corrupt"),
     ("demo/truncated.demo", "truncated or corrupt"),

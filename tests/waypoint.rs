@@ -146,4 +146,9 @@ fn distill_fits_the_replays_that_picked_and_then_picks_from_their_starts() {
     assert!(alone[0].success && !alone[1].success && !alone[2].success, "the demonstration alone: {alone:?}");
     let flipped = fitted(-1.0, true);
     assert!(!flipped[1].success && !flipped[2].success, "the reversed keys must not teach the picks: {flipped:?}");
+    // `[learning] vsil_hidden`: distill's networks take their own width, apart from SL's.
+    let mut narrow = scene.clone();
+    narrow.vsil.hidden = Some(37);
+    let f = viewteach::sil::distill(&narrow, std::slice::from_ref(&demo), 1, &[], 7, &stop).unwrap();
+    assert_eq!((f.policy.net.n_hidden, m.policy.net.n_hidden), (37, scene.network.n_hidden));
 }

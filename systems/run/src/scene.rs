@@ -290,6 +290,10 @@ struct LearningTable {
     /// demonstrations' and every s-th kept frame). Optional; default 1,200.
     #[serde(default)]
     vsil_pca_images: Option<usize>,
+    /// `vsil`'s `distill`: N_hidden of its fitted networks (final and `iterate`'s refits).
+    /// Optional; default `n_hidden`.
+    #[serde(default)]
+    vsil_hidden: Option<usize>,
 }
 
 /// `[learning] prev_action`, as the file spells it ([`vt_policy::PrevAction`]).
@@ -474,6 +478,7 @@ impl LearningTable {
                 fit: self.vsil_fit.map(fit),
                 fit_epochs: self.vsil_fit_epochs,
                 pca_images: self.vsil_pca_images,
+                hidden: self.vsil_hidden,
             },
         }
     }
@@ -595,6 +600,8 @@ pub struct VsilDefaults {
     /// `vsil_pca_images`: at most this many images for each of distill's PCA bases (default
     /// [`crate::sil::DISTILL_PCA_IMAGES`]).
     pub pca_images: Option<usize>,
+    /// `vsil_hidden`: N_hidden of distill's networks (default the scene's `n_hidden`).
+    pub hidden: Option<usize>,
 }
 
 impl VsilDefaults {
@@ -631,6 +638,11 @@ impl VsilDefaults {
             && !(2..=100_000).contains(&n)
         {
             return bad("learning.vsil_pca_images", format!("must be in 2..=100000, got {n}"));
+        }
+        if let Some(h) = self.hidden
+            && !(1..=100_000).contains(&h)
+        {
+            return bad("learning.vsil_hidden", format!("must be in 1..=100000, got {h}"));
         }
         Ok(())
     }

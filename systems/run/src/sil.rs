@@ -1552,6 +1552,8 @@ pub fn distill_fits(
         relabelled.supervised.hesitations = crate::scene::Hesitations::All;
     }
     relabelled.network.hand_inputs |= DISTILL_HAND_INPUTS;
+    // `[learning] vsil_hidden`: distill's own width, apart from the SL network's.
+    relabelled.network.n_hidden = scene.vsil.hidden.unwrap_or(scene.network.n_hidden);
     let (pca, warning) = crate::learn::fit_basis(&relabelled, &images)?;
     drop(images);
     let mut set = None;
