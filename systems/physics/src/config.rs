@@ -86,12 +86,14 @@ pub struct HandConfig {
 pub enum HandModel {
     /// One rapier multibody (reduced coordinates) with position motors on every joint: the cube
     /// acts back on the hand (a held cube sags it, pushing is compliant), and the grip force
-    /// comes from the α gains. The default: see README, "Choices", for why.
-    #[default]
+    /// comes from the α gains.
     Multibody,
     /// Position-based kinematic palm and links whose poses follow the PD response of each DOF,
     /// integrated outside rapier (`kinematic.rs`), with finger closure stopping at contact. The
-    /// physics stage is 6–14× cheaper (README); the cube does not act back on the hand.
+    /// physics stage is 6–14× cheaper (README); the cube does not act back on the hand. The
+    /// default since 2026-12-22 (both bundled scenes use it, and it is the one that meets issue
+    /// 16's throughput targets and passes every test: README, "Choices").
+    #[default]
     Kinematic,
 }
 
