@@ -422,7 +422,8 @@ fn the_executed_previous_action_is_zero_for_a_press_against_a_limit_in_demos_and
 fn the_goal_waits_for_open_fingers_when_the_scene_bounds_alpha() {
     let text = std::fs::read_to_string("scenes/pick_place.toml").unwrap();
     assert!(text.contains("\nposition = [0.12, 0.0]\n"), "the bundled goal");
-    let gated = Scene::parse(std::path::Path::new("near.toml"), &text.replace("\nposition = [0.12, 0.0]\n", "\nposition = [0.06, 0.0]\n")).unwrap();
+    let gated =
+        Scene::parse(std::path::Path::new("near.toml"), &text.replace("\nposition = [0.12, 0.0]\n", "\nposition = [0.06, 0.0]\n")).unwrap();
     assert_eq!(gated.reward.goal_max_alpha, Some(0.09));
     let mut free = gated.clone();
     free.reward.goal_max_alpha = None;
@@ -431,7 +432,12 @@ fn the_goal_waits_for_open_fingers_when_the_scene_bounds_alpha() {
     let m = train_supervised(&gated, &[("near.demo".into(), d.clone(), bytes_hash(&d.to_bytes().unwrap()))], 1, |_, _| {}).unwrap().model;
     let r = &play(&free, &m, &s).0[0];
     println!("without the bound: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
-    assert!(r.reached_goal() && !r.success, "without the bound the held cube was expected to count as the goal: {:?} after {} steps", r.status, r.steps);
+    assert!(
+        r.reached_goal() && !r.success,
+        "without the bound the held cube was expected to count as the goal: {:?} after {} steps",
+        r.status,
+        r.steps
+    );
     let r = &play(&gated, &m, &s).0[0];
     println!("with it: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
     assert!(r.reached_goal() && r.success, "with the bound: {:?} after {} steps, true success {}", r.status, r.steps, r.success);

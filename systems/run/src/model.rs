@@ -213,7 +213,8 @@ impl Model {
         // Absent: the commanded a_{t−1}, as before the field existed.
         let prev_action = match meta.get("prev_action") {
             None => vt_policy::PrevAction::Commanded,
-            Some(v) => vt_policy::PrevAction::parse(v).ok_or_else(|| format!("metadata `prev_action` is `{v}`, expected `commanded` or `executed`"))?,
+            Some(v) => vt_policy::PrevAction::parse(v)
+                .ok_or_else(|| format!("metadata `prev_action` is `{v}`, expected `commanded` or `executed`"))?,
         };
         let extra = Policy::n_extra(a, hand_inputs, cube_inputs);
         let (w1s, w1) = r.f32s("w1", true)?;
