@@ -470,7 +470,7 @@ impl VecEnv {
             let bad = out.aborted[k] || !r.is_finite();
             out.aborted[k] = bad;
             out.reward[k] = if r.is_finite() { r } else { 0.0 };
-            let open = self.scene.reward.goal_max_alpha.is_none_or(|a| dof[vt_core::Dof::Alpha.index()] <= a);
+            let open = vt_learning::fingers_open(self.scene.reward.goal_max_alpha, &dof);
             out.terminated[k] = bad || (r >= self.scene.reward.r_goal && open);
             out.truncated[k] = !out.terminated[k] && out.t[k] >= self.scene.episodes.t_max;
             self.pending_reset[k] = out.terminated[k] || out.truncated[k];

@@ -144,8 +144,14 @@ impl RewardModel {
     /// Whether the fingers are open enough for the goal ([`RewardModel::goal_max_alpha`];
     /// always without it).
     pub fn fingers_open(&self, dof: &[f32; N_DOF]) -> bool {
-        self.goal_max_alpha.is_none_or(|a| dof[vt_core::Dof::Alpha.index()] <= a)
+        fingers_open(self.goal_max_alpha, dof)
     }
+}
+
+/// The open-fingers part of the goal condition ([`RewardConfig::goal_max_alpha`]): α ≤ `bound`,
+/// or always without a bound. The one definition the world and the Python environment share.
+pub fn fingers_open(bound: Option<f32>, dof: &[f32; N_DOF]) -> bool {
+    bound.is_none_or(|a| dof[vt_core::Dof::Alpha.index()] <= a)
 }
 
 /// How an episode stands. Reaching the goal, running out of time and a physics abort are
