@@ -91,6 +91,10 @@ pub fn train(scene: &Scene, demos: &[PathBuf], out: &Path, seed: u64) -> Result<
     bar.set_style(ProgressStyle::with_template("training {bar:40} {pos}/{len} epochs, loss {msg} ({elapsed})").unwrap());
     let t0 = std::time::Instant::now();
     let trained = train_supervised(scene, &demos, seed, |e, loss| {
+        if e == epochs {
+            // `[learning] sl_max_epochs`: fitting on until every record's keys are pressed.
+            bar.set_length(scene.supervised.max_epochs.unwrap_or(epochs) as u64);
+        }
         if e % 10 == 0 || e + 1 == epochs {
             bar.set_position(e as u64 + 1);
             bar.set_message(format!("{loss:.5}"));

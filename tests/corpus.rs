@@ -28,6 +28,7 @@ const EXPECTED: &[(&str, &str)] = &[
     ("scene/bad_goal_alpha.toml", "learning.goal_max_alpha"),
     ("scene/bad_prev_action.toml", "unknown variant"),
     ("scene/bad_vsil_hidden.toml", "learning.vsil_hidden"),
+    ("scene/bad_sl_max_epochs.toml", "learning.sl_max_epochs"),
     ("demo/empty.demo", "truncated or corrupt"),
     ("demo/garbage.demo", "truncated or corrupt"),
     ("demo/truncated.demo", "truncated or corrupt"),

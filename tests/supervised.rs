@@ -8,7 +8,7 @@ use common::{Scratch, ScratchFile};
 use viewteach::app::scene_start;
 use viewteach::bench::spread_starts;
 use viewteach::demo::Demo;
-use viewteach::learn::{play, train_supervised};
+use viewteach::learn::{play, presses_every_key, teaching_signals, train_supervised};
 use viewteach::model::{Model, bytes_hash};
 use viewteach::scene::Scene;
 use viewteach::teach::scripted_demos;
@@ -272,13 +272,10 @@ fn playback_from_its_own_start_reproduces_every_grid_and_human_style_demonstrati
             // from (−3 cm, yaw +0.1) and human-style seed 1 from (+3 cm, yaw −0.1), placed the
             // cube one x press short of or past where their demonstrations placed it and ended
             // with the hand low at t_max, their view short of r_goal (docs/experiments.md).
-            // One pushing playback since the scene's hand became kinematic: from (0, +3 cm)
-            // the train-seed-1 network pushes the cube to the goal (true success) but stalls at
-            // the start of the demonstration's retreat (hand at (8.3, 4.8) cm instead of
-            // (4.1, 0) cm), so D_H keeps r below r_goal; train seeds 2, 3, 4 and 3,000 epochs
-            // reach the goal in 183 steps (docs/experiments.md, nineteenth session).
-            let known = name == "push" && label.starts_with("script (+0.000, +0.030");
-            assert!(*goal || known, "{name} {label}: view-based goal not reached");
+            // Pushing's (0, +3 cm) playback stalled at the start of its demonstration's retreat
+            // with 1,500 epochs (one record off by more than ½ press) until the scene set
+            // `sl_max_epochs` (2026-12-25): the test below.
+            assert!(*goal, "{name} {label}: view-based goal not reached");
         }
     }
 }
@@ -441,4 +438,37 @@ fn the_goal_waits_for_open_fingers_when_the_scene_bounds_alpha() {
     let r = &play(&gated, &m, &s).0[0];
     println!("with it: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
     assert!(r.reached_goal() && r.success, "with the bound: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
+}
+
+/// `[learning] sl_max_epochs` (pushing's 3,000): `train` fits on past `sl_epochs` until the
+/// network presses every record's keys. The control: pushing's scripted demonstration from
+/// (0, +3 cm) with exactly `sl_epochs` (1,500) leaves a record off by more than ½ press, and its
+/// playback stalls short of the view-based goal; with the check it presses every key and its
+/// playback reaches the goal by both notions. A demonstration that fits within `sl_epochs`
+/// (the bundled one) keeps its weights bit for bit.
+#[test]
+fn train_fits_on_until_the_network_presses_every_key_of_its_demonstration() {
+    let scene = Scene::load("scenes/push.toml").unwrap();
+    let max = scene.supervised.max_epochs.expect("pushing sets sl_max_epochs");
+    let mut fixed = scene.clone();
+    fixed.supervised.max_epochs = None;
+    let train = |s: &Scene, d: &Demo| train_supervised(s, &[("d.demo".into(), d.clone(), bytes_hash(&d.to_bytes().unwrap()))], 1, |_, _| {}).unwrap().model;
+    let start = vt_physics::CubeStart { x: 0.0, y: 0.03, ..scene_start(&scene) };
+    let demo = scripted_demos(&scene, &[start]).remove(0);
+    let keys = |m: &Model| presses_every_key(&m.policy, &teaching_signals(&scene, &m.pca, &m.policy, std::slice::from_ref(&demo)));
+    let (a, b) = (train(&fixed, &demo), train(&scene, &demo));
+    assert_eq!(a.loss_curve.len(), scene.trainer.sl_epochs);
+    assert!(!keys(&a), "the control: {} epochs now press every key of the (0, +3 cm) demonstration", scene.trainer.sl_epochs);
+    let (ra, _) = play(&scene, &a, &[start]);
+    assert!(!ra[0].reached_goal(), "the control: the fixed-epoch playback now reaches the view-based goal");
+    let n = b.loss_curve.len();
+    assert!(n > scene.trainer.sl_epochs && n <= max, "{n} epochs");
+    assert!(keys(&b), "{n} epochs and still a record off by more than half a press");
+    let (rb, _) = play(&scene, &b, &[start]);
+    println!("(0, +3 cm): {n} epochs; playback {:?} after {} steps, final distance {:.4}", rb[0].status, rb[0].steps, rb[0].final_distance);
+    assert!(rb[0].reached_goal() && rb[0].success, "{:?}, final distance {}", rb[0].status, rb[0].final_distance);
+    let bundled = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+    let (c, d) = (train(&fixed, &bundled), train(&scene, &bundled));
+    assert_eq!(d.loss_curve.len(), scene.trainer.sl_epochs);
+    assert!(c.policy.net == d.policy.net && c.pca == d.pca, "the bundled demonstration's model changed");
 }

@@ -250,18 +250,20 @@ pub fn train_supervised(
     }
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
     let seeds = (derive_seed(seed, streams::INIT), derive_seed(seed, streams::SL_SHUFFLE));
-    let fit =
-        fit_supervised(scene, &plain, &images, seeds, scene.trainer.sl_epochs, scene.trainer.demo_fit_rate(plain.len()), |e, loss| {
+    // fit_supervised's steps, with `[learning] sl_max_epochs`' key check after sl_epochs.
+    let (pca, pca_warning) = fit_basis(scene, &images)?;
+    let policy = untrained_policy(scene, &pca, seeds.0);
+    let set = teaching_signals(scene, &pca, &policy, &plain);
+    let epochs = scene.trainer.sl_epochs;
+    let max_epochs = scene.supervised.max_epochs.unwrap_or(epochs).max(epochs);
+    let (policy, curve) =
+        fit_network_until(scene, policy, &set, seeds.1, (epochs, max_epochs), scene.trainer.demo_fit_rate(plain.len()), |e, loss| {
             progress(e, loss);
             if crate::app::stop_requested() {
-                return Err(format!(
-                    "interrupted at epoch {e} of {}: no model written (earlier files are untouched)",
-                    scene.trainer.sl_epochs
-                ));
+                return Err(format!("interrupted at epoch {e} of {epochs}: no model written (earlier files are untouched)"));
             }
             Ok(())
         })?;
-    let (pca, policy, curve) = (fit.pca, fit.policy, fit.loss_curve);
     let first = &demos[0].1;
     let last = first.len() - 1;
     let g = first.dof_at(last);
@@ -285,7 +287,7 @@ pub fn train_supervised(
     };
     let mut model = model;
     model.r_goal = Some(model_r_goal(scene, &model, &plain));
-    Ok(Trained { model, pca_warning: fit.pca_warning })
+    Ok(Trained { model, pca_warning })
 }
 
 /// A PCA basis and a network fitted to demonstrations by [`fit_supervised`].
@@ -362,13 +364,39 @@ pub fn untrained_policy(scene: &Scene, pca: &PcaModel, seed: u64) -> Policy {
 /// `learning_rate` is not used); returns the network and its loss curve.
 pub fn fit_network(
     scene: &Scene,
-    mut policy: Policy,
+    policy: Policy,
     set: &TrainSet,
     seed: u64,
     epochs: usize,
     learning_rate: f32,
+    progress: impl FnMut(usize, f32) -> Result<(), String>,
+) -> Result<(Policy, Vec<f32>), String> {
+    fit_network_until(scene, policy, set, seed, (epochs, epochs), learning_rate, progress)
+}
+
+/// Epochs between [`fit_network_until`]'s key checks past its minimum.
+pub const KEY_CHECK_EVERY: usize = 50;
+
+/// [`fit_network`] for `epochs.0` epochs, then on, checking every [`KEY_CHECK_EVERY`] epochs,
+/// until [`presses_every_key`] holds on `set` or `epochs.1` epochs ran in all
+/// (`[learning] sl_max_epochs`, `train`'s). The check reads only the teaching signals (the
+/// demonstrations' views, DOFs and keys). With `epochs.0 == epochs.1` it is [`fit_network`].
+///
+/// Why: a demonstration's playback repeats it wherever the network is within half a key
+/// press of every record (`playback = "keys"`), and a fixed epoch count leaves that to the
+/// seed: pushing's 3 × 3 own-start grid lost the (0, +3 cm) playback with train seed 1 at
+/// 1,500 epochs, one record off by more than ½ press at the start of the retreat, while the
+/// bundled demonstration fits within ½ press at 1,500 (its model keeps its bits).
+pub fn fit_network_until(
+    scene: &Scene,
+    mut policy: Policy,
+    set: &TrainSet,
+    seed: u64,
+    epochs: (usize, usize),
+    learning_rate: f32,
     mut progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<(Policy, Vec<f32>), String> {
+    let (epochs, max_epochs) = (epochs.0, epochs.1.max(epochs.0));
     let mut trainer = Trainer::new(&policy.net);
     let mut adam = match scene.trainer.fit {
         FitMethod::Adam => Some(AdamTrainer::new(&policy.net, scene.trainer.adam)),
@@ -376,7 +404,10 @@ pub fn fit_network(
     };
     let mut srng = Xoshiro256PlusPlus::seed_from_u64(seed);
     let mut curve = Vec::with_capacity(epochs);
-    for e in 0..epochs {
+    for e in 0..max_epochs {
+        if e >= epochs && (e - epochs) % KEY_CHECK_EVERY == 0 && presses_every_key(&policy, set) {
+            break;
+        }
         let c = match adam.as_mut() {
             Some(a) => a.train(&mut policy.net, set, 1, &mut srng),
             None => trainer.train(&mut policy.net, set, 1, learning_rate, scene.trainer.momentum, &mut srng),
@@ -389,6 +420,19 @@ pub fn fit_network(
         }
     }
     Ok((policy, curve))
+}
+
+/// Whether `policy`'s actor is within ½ key press of every row's actor target in `set`: the
+/// network presses every record's keys (its keys playback rounds each output to the nearest
+/// press).
+pub fn presses_every_key(policy: &Policy, set: &TrainSet) -> bool {
+    let a = policy.n_act();
+    let mut sc = vt_policy::Scratch::new(&policy.net);
+    (0..set.len()).all(|r| {
+        policy.net.forward(&set.inputs[r * set.n_in..(r + 1) * set.n_in], &mut sc);
+        let t = &set.targets[r * set.n_out..r * set.n_out + a];
+        sc.out[..a].iter().zip(t).all(|(o, t)| (o - t).abs() <= 0.5)
+    })
 }
 
 /// The time limit a model's demonstrations need: ⌈[`T_MAX_PER_DEMO_STEP`] × the longest

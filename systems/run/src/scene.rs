@@ -200,6 +200,12 @@ struct LearningTable {
     /// Default false (the paper: every record's own Δx).
     #[serde(default)]
     relabel_ineffective: bool,
+    /// `train` goes on past `sl_epochs`, in blocks of [`crate::learn::KEY_CHECK_EVERY`] epochs,
+    /// until the network presses every demonstration record's keys (each actor output within ½
+    /// press of its target), at most this many epochs in all. Optional; default `sl_epochs`
+    /// (no check: the paper's fixed epochs).
+    #[serde(default)]
+    sl_max_epochs: Option<usize>,
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
     #[serde(default = "default_lr")]
     learning_rate: f32,
@@ -464,6 +470,7 @@ impl LearningTable {
                 playback: self.playback,
                 hesitations: self.hesitations,
                 relabel_ineffective: self.relabel_ineffective,
+                max_epochs: self.sl_max_epochs,
                 r_goal_method: self.r_goal_method,
                 r_goal_margin: self.r_goal_margin,
             },
@@ -542,6 +549,10 @@ pub struct SupervisedConfig {
     /// Whether key presses that moved none of the DOFs they pressed get the next press that did
     /// as their actor target ([`crate::learn::relabel_ineffective`]; default false).
     pub relabel_ineffective: bool,
+    /// `[learning] sl_max_epochs`: with it, `train` fits past `sl_epochs` until its network
+    /// presses every demonstration record's keys, up to this many epochs in all
+    /// ([`crate::learn::train_supervised`]). None: exactly `sl_epochs`.
+    pub max_epochs: Option<usize>,
     /// How `train` calibrates the model's r_goal from its demonstrations. Default by task:
     /// pushing `tolerance`, pick-and-place `first_success` (README, "The view-based goal
     /// belongs to the model").
@@ -914,6 +925,11 @@ impl Scene {
         self.exploration.validate()?;
         self.episodes.validate()?;
         self.supervised.validate()?;
+        if let Some(m) = self.supervised.max_epochs
+            && !(self.trainer.sl_epochs..=1_000_000).contains(&m)
+        {
+            return bad("learning.sl_max_epochs", format!("must be in sl_epochs ({})..=1000000, got {m}", self.trainer.sl_epochs));
+        }
         self.vsil.validate()
     }
 
