@@ -15,7 +15,10 @@ use vt_policy::mlp::{Mlp, TrainSet, Trainer};
 fn fit_throughput(c: &mut Criterion) {
     let mut group = c.benchmark_group("bpm");
     group.sample_size(10).warm_up_time(Duration::from_millis(500)).measurement_time(Duration::from_secs(3));
-    for (label, n_in, n_out) in [("pick_distill", 18usize, 5usize), ("push_train", 103, 4)] {
+    // pick_distill: distill's network as first measured; push_train: pushing's SL network;
+    // pick_kinematic_distill: pick-and-place's distill since the kinematic hand (a 20-component
+    // basis, the hand's DOFs and the cube view beside a_{t−1}, 150 hidden units).
+    for (label, n_in, n_hidden, n_out) in [("pick_distill", 18usize, 100usize, 5usize), ("push_train", 103, 100, 4), ("pick_kinematic_distill", 31, 150, 4)] {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let rows = 4096;
         let mut set = TrainSet::new(n_in, n_out);
@@ -24,7 +27,7 @@ fn fit_throughput(c: &mut Criterion) {
             let t: Vec<f32> = (0..n_out).map(|_| rng.random::<f32>() - 0.5).collect();
             set.push(&x, &t);
         }
-        let mut net = Mlp::new(n_in, 100, n_out, &mut rng);
+        let mut net = Mlp::new(n_in, n_hidden, n_out, &mut rng);
         let mut trainer = Trainer::new(&net);
         group.throughput(Throughput::Elements(rows as u64));
         group.bench_function(format!("{label}/epoch"), |b| b.iter(|| trainer.train(&mut net, &set, 1, 1e-4, 0.9, &mut rng)));

@@ -88,6 +88,47 @@ fn adam_step(p: &mut [f32], g: &[f32], m: &mut [f32], v: &mut [f32], step: f32) 
     }
 }
 
+/// `out[h] = inv · Σ_b c[b] · m[b·nh + h]` for every hidden unit h, each sum in [`sum`]'s
+/// order: lane l = b mod 16 adds its rows in order of b from 0.0, then the lanes in order from
+/// 0.0 (the order of [`sum`] and of the reference fit's dot products, so the same bits). One
+/// pass over the units per lane, the lane's B/16 rows summed in registers and added to `out`
+/// at once: the earlier form filled a lane buffer, added each row into it and then the buffer
+/// into `out`, three passes through memory per lane (`cargo bench --bench bpm`).
+#[inline(always)]
+fn column_sums<const B: usize>(c: &[f32], m: &[f32], nh: usize, out: &mut [f32], inv: f32) {
+    const L: usize = 16;
+    let out = &mut out[..nh];
+    out.fill(0.0);
+    for l in 0..L.min(B) {
+        match B / L {
+            1 => {
+                let (c0, r0) = (c[l], &m[l * nh..(l + 1) * nh]);
+                for (o, x0) in out.iter_mut().zip(r0) {
+                    *o += 0.0 + c0 * x0;
+                }
+            }
+            2 => {
+                let (c0, r0) = (c[l], &m[l * nh..(l + 1) * nh]);
+                let (c1, r1) = (c[l + L], &m[(l + L) * nh..(l + L + 1) * nh]);
+                for ((o, x0), x1) in out.iter_mut().zip(r0).zip(r1) {
+                    *o += (0.0 + c0 * x0) + c1 * x1;
+                }
+            }
+            4 => {
+                let (c0, r0) = (c[l], &m[l * nh..(l + 1) * nh]);
+                let (c1, r1) = (c[l + L], &m[(l + L) * nh..(l + L + 1) * nh]);
+                let (c2, r2) = (c[l + 2 * L], &m[(l + 2 * L) * nh..(l + 2 * L + 1) * nh]);
+                let (c3, r3) = (c[l + 3 * L], &m[(l + 3 * L) * nh..(l + 3 * L + 1) * nh]);
+                for ((((o, x0), x1), x2), x3) in out.iter_mut().zip(r0).zip(r1).zip(r2).zip(r3) {
+                    *o += (((0.0 + c0 * x0) + c1 * x1) + c2 * x2) + c3 * x3;
+                }
+            }
+            _ => unreachable!("AdamConfig::validate allows 16, 32 and 64 rows"),
+        }
+    }
+    out.iter_mut().for_each(|o| *o *= inv);
+}
+
 /// Minibatch Adam's state over one network: the first and second moments of each tensor, the
 /// step count, the shuffle order and the batch buffers.
 #[derive(Debug, Clone)]
@@ -111,8 +152,6 @@ pub struct AdamTrainer {
     dhb: Vec<f32>,
     /// Output errors by output, `[n_out × B]` (zero past the batch's end).
     et: Vec<f32>,
-    /// One lane's partial sums across the hidden units.
-    lane: Vec<f32>,
 }
 
 impl AdamTrainer {
@@ -132,7 +171,6 @@ impl AdamTrainer {
             hb: Vec::new(),
             dhb: Vec::new(),
             et: Vec::new(),
-            lane: Vec::new(),
         }
     }
 
@@ -197,7 +235,6 @@ impl AdamTrainer {
     /// sums that are never −0.0, so it changes no bit.
     #[inline(always)]
     fn batch<const B: usize>(&mut self, net: &mut Mlp, data: &TrainSet, start: usize, end: usize) -> f32 {
-        const L: usize = 16;
         let (ni, nh, no, nb) = (net.n_in, net.n_hidden, net.n_out, end - start);
         let rows = &self.order[start..end];
         self.xt.clear();
@@ -206,7 +243,6 @@ impl AdamTrainer {
         self.hb.resize(B * nh, 0.0);
         self.dhb.resize(B * nh, 0.0);
         self.et.resize(no * B, 0.0);
-        self.lane.resize(nh, 0.0);
         for (b, &r) in rows.iter().enumerate() {
             for (i, &x) in data.inputs[r * ni..(r + 1) * ni].iter().enumerate() {
                 self.xt[i * B + b] = x;
@@ -250,26 +286,14 @@ impl AdamTrainer {
             }
             self.et[o * B..(o + 1) * B].copy_from_slice(&acc);
         }
-        // Backward, averaged over the batch. Σ_b e_ob h_bh for every h at once, in sum's order.
+        // Backward, averaged over the batch: every gradient a column sum over the batch's rows
+        // in sum's order ([`column_sums`]).
         let inv = 1.0 / nb as f32;
         let [gw1t, gb1, gw2, gb2] = &mut self.g;
-        let lane = &mut self.lane;
         for o in 0..no {
             let e = &self.et[o * B..(o + 1) * B];
             gb2[o] = sum(e) * inv;
-            let g = &mut gw2[o * nh..(o + 1) * nh];
-            g.fill(0.0);
-            for l in 0..L.min(B) {
-                lane.fill(0.0);
-                for b in (l..B).step_by(L) {
-                    let ev = e[b];
-                    for (a, hv) in lane.iter_mut().zip(&self.hb[b * nh..(b + 1) * nh]) {
-                        *a += ev * hv;
-                    }
-                }
-                g.iter_mut().zip(lane.iter()).for_each(|(s, a)| *s += a);
-            }
-            g.iter_mut().for_each(|s| *s *= inv);
+            column_sums::<B>(e, &self.hb, nh, &mut gw2[o * nh..(o + 1) * nh], inv);
         }
         for b in 0..B {
             let d = &mut self.dhb[b * nh..(b + 1) * nh];
@@ -284,29 +308,10 @@ impl AdamTrainer {
                 *dv *= 1.0 - hv * hv;
             }
         }
-        gb1.fill(0.0);
-        for l in 0..L.min(B) {
-            lane.fill(0.0);
-            for b in (l..B).step_by(L) {
-                lane.iter_mut().zip(&self.dhb[b * nh..(b + 1) * nh]).for_each(|(a, d)| *a += d);
-            }
-            gb1.iter_mut().zip(lane.iter()).for_each(|(s, a)| *s += a);
-        }
-        gb1.iter_mut().for_each(|s| *s *= inv);
+        // Σ_b d_bh is Σ_b 1·d_bh: multiplying by 1 changes no bit.
+        column_sums::<B>(&[1.0; B], &self.dhb, nh, gb1, inv);
         for i in 0..ni {
-            let g = &mut gw1t[i * nh..(i + 1) * nh];
-            g.fill(0.0);
-            for l in 0..L.min(B) {
-                lane.fill(0.0);
-                for b in (l..B).step_by(L) {
-                    let xv = self.xt[i * B + b];
-                    for (a, d) in lane.iter_mut().zip(&self.dhb[b * nh..(b + 1) * nh]) {
-                        *a += d * xv;
-                    }
-                }
-                g.iter_mut().zip(lane.iter()).for_each(|(s, a)| *s += a);
-            }
-            g.iter_mut().for_each(|s| *s *= inv);
+            column_sums::<B>(&self.xt[i * B..(i + 1) * B], &self.dhb, nh, &mut gw1t[i * nh..(i + 1) * nh], inv);
         }
         // One Adam step with the bias-corrected rate α √(1 − β₂ᵗ) / (1 − β₁ᵗ).
         self.steps += 1;
