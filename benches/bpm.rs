@@ -18,7 +18,9 @@ fn fit_throughput(c: &mut Criterion) {
     // pick_distill: distill's network as first measured; push_train: pushing's SL network;
     // pick_kinematic_distill: pick-and-place's distill since the kinematic hand (a 20-component
     // basis, the hand's DOFs and the cube view beside a_{t−1}, 150 hidden units).
-    for (label, n_in, n_hidden, n_out) in [("pick_distill", 18usize, 100usize, 5usize), ("push_train", 103, 100, 4), ("pick_kinematic_distill", 31, 150, 4)] {
+    for (label, n_in, n_hidden, n_out) in
+        [("pick_distill", 18usize, 100usize, 5usize), ("push_train", 103, 100, 4), ("pick_kinematic_distill", 31, 150, 4)]
+    {
         let mut rng = Xoshiro256PlusPlus::seed_from_u64(1);
         let rows = 4096;
         let mut set = TrainSet::new(n_in, n_out);

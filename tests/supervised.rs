@@ -440,8 +440,8 @@ fn the_goal_waits_for_open_fingers_when_the_scene_bounds_alpha() {
     assert!(r.reached_goal() && r.success, "with the bound: {:?} after {} steps, true success {}", r.status, r.steps, r.success);
 }
 
-/// `[learning] sl_max_epochs` (pushing's 3,000): `train` fits on past `sl_epochs` until the
-/// network presses every record's keys. The control: pushing's scripted demonstration from
+/// `[learning] sl_max_epochs` (pushing's 3,000): `train` on one demonstration fits on past
+/// `sl_epochs` until the network presses every record's keys. The control: pushing's scripted demonstration from
 /// (0, +3 cm) with exactly `sl_epochs` (1,500) leaves a record off by more than ½ press, and its
 /// playback stalls short of the view-based goal; with the check it presses every key and its
 /// playback reaches the goal by both notions. A demonstration that fits within `sl_epochs`
@@ -452,7 +452,9 @@ fn train_fits_on_until_the_network_presses_every_key_of_its_demonstration() {
     let max = scene.supervised.max_epochs.expect("pushing sets sl_max_epochs");
     let mut fixed = scene.clone();
     fixed.supervised.max_epochs = None;
-    let train = |s: &Scene, d: &Demo| train_supervised(s, &[("d.demo".into(), d.clone(), bytes_hash(&d.to_bytes().unwrap()))], 1, |_, _| {}).unwrap().model;
+    let train = |s: &Scene, d: &Demo| {
+        train_supervised(s, &[("d.demo".into(), d.clone(), bytes_hash(&d.to_bytes().unwrap()))], 1, |_, _| {}).unwrap().model
+    };
     let start = vt_physics::CubeStart { x: 0.0, y: 0.03, ..scene_start(&scene) };
     let demo = scripted_demos(&scene, &[start]).remove(0);
     let keys = |m: &Model| presses_every_key(&m.policy, &teaching_signals(&scene, &m.pca, &m.policy, std::slice::from_ref(&demo)));
@@ -471,4 +473,12 @@ fn train_fits_on_until_the_network_presses_every_key_of_its_demonstration() {
     let (c, d) = (train(&fixed, &bundled), train(&scene, &bundled));
     assert_eq!(d.loss_curve.len(), scene.trainer.sl_epochs);
     assert!(c.policy.net == d.policy.net && c.pca == d.pca, "the bundled demonstration's model changed");
+    // Several demonstrations keep sl_epochs (the check over-fitted them; README, "Choices").
+    let both: Vec<(String, Demo, String)> = [&demo, &bundled]
+        .iter()
+        .enumerate()
+        .map(|(i, d)| (format!("d{i}.demo"), (*d).clone(), bytes_hash(&d.to_bytes().unwrap())))
+        .collect();
+    let several = train_supervised(&scene, &both, 1, |_, _| {}).unwrap().model;
+    assert_eq!(several.loss_curve.len(), scene.trainer.sl_epochs);
 }

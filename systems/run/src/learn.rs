@@ -255,7 +255,11 @@ pub fn train_supervised(
     let policy = untrained_policy(scene, &pca, seeds.0);
     let set = teaching_signals(scene, &pca, &policy, &plain);
     let epochs = scene.trainer.sl_epochs;
-    let max_epochs = scene.supervised.max_epochs.unwrap_or(epochs).max(epochs);
+    // One demonstration only: several rarely fit every key (two of them can show nearly the
+    // same view with different keys), so the check ran to the maximum and over-fitted them
+    // (five human-style pushing demonstrations: 21, 23, 36, 26 of 81 against 29, 34, 34, 31
+    // with sl_epochs; README, "Choices").
+    let max_epochs = if plain.len() == 1 { scene.supervised.max_epochs.unwrap_or(epochs).max(epochs) } else { epochs };
     let (policy, curve) =
         fit_network_until(scene, policy, &set, seeds.1, (epochs, max_epochs), scene.trainer.demo_fit_rate(plain.len()), |e, loss| {
             progress(e, loss);

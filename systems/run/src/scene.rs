@@ -200,8 +200,8 @@ struct LearningTable {
     /// Default false (the paper: every record's own Δx).
     #[serde(default)]
     relabel_ineffective: bool,
-    /// `train` goes on past `sl_epochs`, in blocks of [`crate::learn::KEY_CHECK_EVERY`] epochs,
-    /// until the network presses every demonstration record's keys (each actor output within ½
+    /// `train` on one demonstration goes on past `sl_epochs`, in blocks of
+    /// [`crate::learn::KEY_CHECK_EVERY`] epochs, until the network presses every record's keys (each actor output within ½
     /// press of its target), at most this many epochs in all. Optional; default `sl_epochs`
     /// (no check: the paper's fixed epochs).
     #[serde(default)]
@@ -549,9 +549,10 @@ pub struct SupervisedConfig {
     /// Whether key presses that moved none of the DOFs they pressed get the next press that did
     /// as their actor target ([`crate::learn::relabel_ineffective`]; default false).
     pub relabel_ineffective: bool,
-    /// `[learning] sl_max_epochs`: with it, `train` fits past `sl_epochs` until its network
-    /// presses every demonstration record's keys, up to this many epochs in all
-    /// ([`crate::learn::train_supervised`]). None: exactly `sl_epochs`.
+    /// `[learning] sl_max_epochs`: with it, `train` on one demonstration fits past `sl_epochs`
+    /// until its network presses every record's keys, up to this many epochs in all
+    /// ([`crate::learn::train_supervised`]; several demonstrations keep `sl_epochs`). None:
+    /// exactly `sl_epochs`.
     pub max_epochs: Option<usize>,
     /// How `train` calibrates the model's r_goal from its demonstrations. Default by task:
     /// pushing `tolerance`, pick-and-place `first_success` (README, "The view-based goal
