@@ -203,7 +203,7 @@ struct LearningTable {
     /// `train` on one demonstration goes on past `sl_epochs`, in blocks of
     /// [`crate::learn::KEY_CHECK_EVERY`] epochs, until the network presses every record's keys (each actor output within ½
     /// press of its target), at most this many epochs in all. Optional; default `sl_epochs`
-    /// (no check: the paper's fixed epochs).
+    /// (no check: the paper's fixed epochs), as is any value at or below `sl_epochs`.
     #[serde(default)]
     sl_max_epochs: Option<usize>,
     /// BPM learning rate η (per-sample updates). Not in Table I; default 0.002.
@@ -926,10 +926,12 @@ impl Scene {
         self.exploration.validate()?;
         self.episodes.validate()?;
         self.supervised.validate()?;
+        // At or below sl_epochs it adds nothing (a scene that raises sl_epochs past it stays
+        // valid: `train` then fits exactly sl_epochs).
         if let Some(m) = self.supervised.max_epochs
-            && !(self.trainer.sl_epochs..=1_000_000).contains(&m)
+            && !(1..=1_000_000).contains(&m)
         {
-            return bad("learning.sl_max_epochs", format!("must be in sl_epochs ({})..=1000000, got {m}", self.trainer.sl_epochs));
+            return bad("learning.sl_max_epochs", format!("must be in 1..=1000000, got {m}"));
         }
         self.vsil.validate()
     }
