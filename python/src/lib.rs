@@ -321,7 +321,8 @@ fn scripted_demo(py: Python<'_>, scene: &str, cube: Option<Vec<f32>>, out: Optio
 
 /// `viewteach train`: PCA + BPM on the demonstrations (paths or `Demo`s). With `out` and demos
 /// given as paths this is the CLI's command itself (model file, eigen, reconstruction and
-/// loss PNGs); with `Demo` objects only the model file is written.
+/// loss PNGs); with `Demo` objects only the model file is written. `epochs` fits exactly that
+/// many epochs (the scene's `sl_epochs`, without its `sl_max_epochs` key check).
 #[pyfunction]
 #[pyo3(signature = (scene, demos, *, out=None, seed=0, epochs=None, threads=None))]
 fn train(
@@ -335,7 +336,9 @@ fn train(
 ) -> PyResult<PyModel> {
     let mut scene = load_scene(scene)?;
     if let Some(e) = epochs {
+        // Exactly the epochs asked for: no key check past them (`[learning] sl_max_epochs`).
         scene.trainer.sl_epochs = e;
+        scene.supervised.max_epochs = None;
     }
     let mut paths = Vec::new();
     let mut objs = Vec::new();
