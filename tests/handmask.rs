@@ -76,3 +76,67 @@ fn a_model_keeps_its_hand_masked_goal_and_a_bad_field_is_named() {
     let err = viewteach::model::Model::from_bytes(&bad).unwrap_err();
     assert!(err.contains("hand_masked_goal_dof"), "{err}");
 }
+
+/// The masked distance as first written: the silhouette drawn into fresh full buffers, then
+/// one pass over every pixel. The engine's `distance` (only the silhouette's rows read, the
+/// buffers cleared only where the last silhouette drew) and `distance_over` (a frame's drawn
+/// rows, the static layer's row totals elsewhere) must give its bits.
+fn reference_distance(g: &vt_learning::masked::HandMaskedGoal, img: &[u8], dof: &[f32; vt_core::N_DOF]) -> (f32, f32) {
+    let n = img.len();
+    let (mut mask, mut depth) = (vec![0u8; n], vec![0f32; n]);
+    g.silhouette(dof, &mut mask, &mut depth);
+    let (mut total, mut hidden) = (0u64, 0usize);
+    for i in 0..n {
+        let covered = depth[i].is_finite();
+        if !covered && g.goal_mask[i] == 0 {
+            total += img[i].abs_diff(g.goal_image[i]) as u64;
+        } else if covered && g.goal_region[i] == 1 {
+            hidden += 1;
+        }
+    }
+    let hidden = if g.region_pixels == 0 { 0.0 } else { hidden as f32 / g.region_pixels as f32 };
+    ((total as f64 / (255.0 * n as f64)) as f32, hidden)
+}
+
+#[test]
+fn the_fast_masked_distance_gives_the_first_versions_bits() {
+    for path in ["scenes/push.toml", "scenes/pick_place.toml"] {
+        let scene = Scene::load(path).unwrap();
+        let d = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+        let g = hand_masked_goal(&scene, &d);
+        let layer = viewteach::calibrate::cube_view(&scene).background;
+        let mut prefix = Vec::new();
+        g.row_prefix(&layer, &mut prefix);
+        let (w, h) = (scene.camera.width as usize, scene.camera.height as usize);
+        let mut checked = 0;
+        // Every record of the demonstration (the hand all over the view, one silhouette after
+        // another on this thread), and the goal scene with the hand moved about.
+        let mut cases: Vec<(Vec<u8>, [f32; vt_core::N_DOF])> = (0..d.len()).map(|i| (d.frame(i).to_vec(), d.dof_at(i))).collect();
+        let xg = d.dof_at(d.len() - 1);
+        for k in 0..12 {
+            let mut dof = xg;
+            dof[0] += 0.01 * (k as f32 - 6.0);
+            dof[1] += 0.004 * (k % 5) as f32 - 0.008;
+            dof[3] += 0.1 * (k % 3) as f32 - 0.1;
+            cases.push((goal_scene_image(&scene, &d, glam::Vec3::ZERO, dof), dof));
+        }
+        for (img, dof) in &cases {
+            let want = reference_distance(&g, img, dof);
+            let got = g.distance(img, dof);
+            assert_eq!((got.0.to_bits(), got.1.to_bits()), (want.0.to_bits(), want.1.to_bits()), "{path}: distance");
+            // The rows where the frame differs from the layer, and a wider band: both hold
+            // every differing row, so both give the same sums.
+            let differs: Vec<usize> = (0..h).filter(|&r| img[r * w..(r + 1) * w] != layer[r * w..(r + 1) * w]).collect();
+            let tight = differs.first().map_or(0..0, |&a| a..differs.last().unwrap() + 1);
+            let wide = tight.start.saturating_sub(7)..(tight.end + 5).min(h);
+            for rows in [tight, wide, 0..h] {
+                let over = g.distance_over(img, dof, rows.clone(), &prefix);
+                assert_eq!((over.0.to_bits(), over.1.to_bits()), (want.0.to_bits(), want.1.to_bits()), "{path}: distance_over {rows:?}");
+                assert_eq!(g.reached_over(img, dof, rows, &prefix), g.reached(img, dof));
+            }
+            checked += 1;
+        }
+        println!("{path}: {checked} views, the same bits");
+        assert!(checked > 20);
+    }
+}

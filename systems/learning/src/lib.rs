@@ -400,6 +400,7 @@ pub fn compute_rewards(
     mut agents: Query<(&Slot, &EpisodeBodies, &mut Episode, &mut Agent, &mut LastReward)>,
     mut masked_hits: Local<Vec<(Option<[f32; N_DOF]>, bool)>>,
     mut goal_rows: Local<(u64, Vec<u64>)>,
+    mut masked_rows: Local<(u64, Vec<u64>)>,
 ) {
     let n = frames.frame_len();
     let b = frames.pixels.len() / n;
@@ -436,11 +437,28 @@ pub fn compute_rewards(
                 hits[slot.index()].0 = hands.get(bodies.hand).ok().map(|(h, _)| h.dof);
             }
         }
-        hits.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(h, img)| {
-            if let Some(dof) = h.0 {
-                h.1 = m.reached(img, &dof);
+        // As D_I above: over each frame's drawn rows, the layer's masked distance from I_G
+        // elsewhere (taken again only when the check or the layer changes); the same sums.
+        match layer.as_deref().filter(|l| l.id == frames.layer && l.image.len() == m.goal_image.len() && frames.rows.len() == b) {
+            Some(layer) => {
+                let (for_layer, prefix) = &mut *masked_rows;
+                if masked.as_ref().is_some_and(|r| r.is_changed()) || *for_layer != layer.id || prefix.len() != frames.height + 1 {
+                    m.row_prefix(&layer.image, prefix);
+                    *for_layer = layer.id;
+                }
+                let prefix = prefix.as_slice();
+                hits.par_iter_mut().zip(frames.pixels.par_chunks(n)).zip(frames.rows.par_iter()).for_each(|((h, img), rows)| {
+                    if let Some(dof) = h.0 {
+                        h.1 = m.reached_over(img, &dof, rows.range(frames.height), prefix);
+                    }
+                });
             }
-        });
+            None => hits.par_iter_mut().zip(frames.pixels.par_chunks(n)).for_each(|(h, img)| {
+                if let Some(dof) = h.0 {
+                    h.1 = m.reached(img, &dof);
+                }
+            }),
+        }
     }
     for (slot, bodies, mut ep, mut agent, mut last) in &mut agents {
         if ep.status != EpisodeStatus::Running {

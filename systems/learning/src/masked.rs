@@ -20,7 +20,7 @@
 use std::cell::RefCell;
 
 use bevy_ecs::prelude::Resource;
-use vt_camera::{Intrinsics, raster};
+use vt_camera::{Intrinsics, raster, raster::Rows};
 use vt_core::{BoxShape, N_DOF, Pose};
 use vt_physics::kinematic::{HAND_BOXES, KinematicParams, hand_poses};
 
@@ -37,6 +37,8 @@ pub struct HandMaskedGoal {
     pub goal_image: Vec<u8>,
     /// 1 where the hand at the goal DOFs covers I_G, else 0.
     pub goal_mask: Vec<u8>,
+    /// 0xFF where [`Self::goal_mask`] is 0, else 0: the pixels D_I may compare.
+    pub goal_keep: Vec<u8>,
     /// 1 where I_G shows something other than the empty table and the goal hand: the cube at
     /// the goal, as the camera saw it.
     pub goal_region: Vec<u8>,
@@ -72,8 +74,39 @@ pub fn draw_hand(
 pub const MAX_HIDDEN: f32 = 0.1;
 
 thread_local! {
-    /// One silhouette image and depth buffer per rayon thread, grown once.
-    static SCRATCH: RefCell<(Vec<u8>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
+    /// One silhouette image and depth buffer per rayon thread, grown once, and the rows the
+    /// last silhouette drew into: outside them the depth buffer holds +∞ (no hand), so the next
+    /// check clears only those rows instead of the whole 256 KB buffer.
+    static SCRATCH: RefCell<Scratch> = const { RefCell::new(Scratch { mask: Vec::new(), depth: Vec::new(), dirty: Rows::EMPTY }) };
+}
+
+struct Scratch {
+    mask: Vec<u8>,
+    depth: Vec<f32>,
+    dirty: Rows,
+}
+
+/// Σ |a − b| over the pixels where `keep` is 0xFF (`keep` is 0x00 or 0xFF), exactly. The
+/// same blocking as [`crate::reward::sad`], so the compiler vectorises it (u16 lanes for at
+/// most 256 blocks of 32).
+fn masked_sad(a: &[u8], b: &[u8], keep: &[u8]) -> u64 {
+    const LANES: usize = 32;
+    const GROUP: usize = 256 * LANES;
+    assert!(a.len() == b.len() && a.len() == keep.len(), "slice lengths");
+    let mut total = 0u64;
+    for ((ga, gb), gk) in a.chunks(GROUP).zip(b.chunks(GROUP)).zip(keep.chunks(GROUP)) {
+        let mut acc = [0u16; LANES];
+        let (xa, xb, xk) = (ga.chunks_exact(LANES), gb.chunks_exact(LANES), gk.chunks_exact(LANES));
+        let (ra, rb, rk) = (xa.remainder(), xb.remainder(), xk.remainder());
+        for ((x, y), k) in xa.zip(xb).zip(xk) {
+            for i in 0..LANES {
+                acc[i] += (x[i].abs_diff(y[i]) & k[i]) as u16;
+            }
+        }
+        total += acc.iter().map(|&v| v as u64).sum::<u64>();
+        total += ra.iter().zip(rb).zip(rk).map(|((&p, &g), &k)| (p.abs_diff(g) & k) as u64).sum::<u64>();
+    }
+    total
 }
 
 impl HandMaskedGoal {
@@ -97,6 +130,7 @@ impl HandMaskedGoal {
             hand,
             kin,
             goal_mask: Vec::new(),
+            goal_keep: Vec::new(),
             goal_region: Vec::new(),
             region_pixels: 0,
             goal_image,
@@ -107,6 +141,7 @@ impl HandMaskedGoal {
         let mut depth = vec![0f32; g.goal_image.len()];
         g.silhouette(goal_dof, &mut mask, &mut depth);
         g.goal_mask = depth.iter().map(|d| d.is_finite() as u8).collect();
+        g.goal_keep = g.goal_mask.iter().map(|&m| if m == 0 { 0xFF } else { 0 }).collect();
         g.goal_region = g.goal_image.iter().zip(background).zip(&g.goal_mask).map(|((a, b), m)| (a != b && *m == 0) as u8).collect();
         g.region_pixels = g.goal_region.iter().filter(|&&r| r == 1).count();
         g
@@ -118,28 +153,81 @@ impl HandMaskedGoal {
         draw_hand(&self.cam, &self.hand, &self.kin, dof, mask, depth);
     }
 
+    /// Running totals, row by row, of the masked distance between the camera's static layer
+    /// `layer` and I_G: `prefix[r]` = Σ over rows < r of Σ |layer − I_G| over the pixels the
+    /// goal hand does not cover (`height + 1` entries). With them, [`Self::distance_over`] reads
+    /// only a frame's drawn rows (as `reward::row_prefix` does for eq. 12's D_I).
+    pub fn row_prefix(&self, layer: &[u8], prefix: &mut Vec<u64>) {
+        assert_eq!(layer.len(), self.goal_image.len(), "layer and goal image sizes");
+        let w = self.cam.width;
+        prefix.clear();
+        prefix.push(0);
+        let mut total = 0;
+        for ((l, g), k) in layer.chunks(w).zip(self.goal_image.chunks(w)).zip(self.goal_keep.chunks(w)) {
+            total += masked_sad(l, g, k);
+            prefix.push(total);
+        }
+    }
+
     /// Eq. (12)'s D_I between `img` (seen with the hand at `dof`) and I_G over the pixels that
     /// neither hand covers (an exact integer sum divided once by 255 · N_pixel, as eq. (12)),
     /// and the share of [`Self::goal_region`] the hand at `dof` covers.
     pub fn distance(&self, img: &[u8], dof: &[f32; N_DOF]) -> (f32, f32) {
+        assert_eq!(img.len(), self.goal_image.len(), "image size");
+        let all = masked_sad(img, &self.goal_image, &self.goal_keep);
+        self.finish(img, dof, all)
+    }
+
+    /// [`Self::distance`] of a frame `img` that equals the static layer outside `rows` (the
+    /// renderer's `vt_camera::FrameBatch::rows`): those rows are compared, the others come
+    /// from `prefix` ([`Self::row_prefix`] of the same layer). The same integer sums, so the
+    /// same bits (tested).
+    pub fn distance_over(&self, img: &[u8], dof: &[f32; N_DOF], rows: std::ops::Range<usize>, prefix: &[u64]) -> (f32, f32) {
+        assert_eq!(img.len(), self.goal_image.len(), "image size");
+        let h = prefix.len() - 1;
+        let w = img.len() / h;
+        let (r0, r1) = if rows.is_empty() { (h, h) } else { (rows.start.min(h), rows.end.min(h)) };
+        let band = masked_sad(&img[r0 * w..r1 * w], &self.goal_image[r0 * w..r1 * w], &self.goal_keep[r0 * w..r1 * w]);
+        self.finish(img, dof, prefix[r0] + (prefix[h] - prefix[r1]) + band)
+    }
+
+    /// From Σ |img − I_G| over every pixel the goal hand leaves free (`free`): takes away the
+    /// pixels the hand at `dof` covers, and counts the goal region's pixels it covers. Only
+    /// the rows the silhouette drew are read.
+    fn finish(&self, img: &[u8], dof: &[f32; N_DOF], free: u64) -> (f32, f32) {
         let n = self.goal_image.len();
-        assert_eq!(img.len(), n, "image size");
+        let w = self.cam.width;
         SCRATCH.with(|s| {
-            let (mask, depth) = &mut *s.borrow_mut();
-            if mask.len() != n {
-                mask.resize(n, 0);
-                depth.resize(n, f32::INFINITY);
+            let s = &mut *s.borrow_mut();
+            if s.depth.len() != n {
+                s.mask = vec![0; n];
+                s.depth = vec![f32::INFINITY; n];
+            } else {
+                let dirty = s.dirty.range(self.cam.height);
+                s.depth[dirty.start * w..dirty.end * w].fill(f32::INFINITY);
             }
-            self.silhouette(dof, mask, depth);
-            let (mut total, mut hidden) = (0u64, 0usize);
-            for ((((a, g), d), gm), r) in img.iter().zip(&self.goal_image).zip(depth.iter()).zip(&self.goal_mask).zip(&self.goal_region) {
-                let covered = d.is_finite();
-                if !covered && *gm == 0 {
-                    total += a.abs_diff(*g) as u64;
-                } else if covered && *r == 1 {
-                    hidden += 1;
+            let mut poses = [Pose::IDENTITY; HAND_BOXES];
+            hand_poses(&self.kin, &[dof[0], dof[1], dof[2], dof[3]], &[dof[4], dof[4]], &mut poses);
+            // Every row counts as drawn until the draw returns (a panic inside it leaves the
+            // next check clearing the whole buffer).
+            s.dirty = Rows::all(self.cam.height);
+            s.dirty = raster::draw_boxes(&self.cam, &self.hand, &poses, &mut s.mask, &mut s.depth);
+            let span = s.dirty.range(self.cam.height);
+            let span = span.start * w..span.end * w;
+            let (mut covered, mut hidden) = (0u64, 0usize);
+            for ((((a, g), d), k), r) in img[span.clone()]
+                .iter()
+                .zip(&self.goal_image[span.clone()])
+                .zip(&s.depth[span.clone()])
+                .zip(&self.goal_keep[span.clone()])
+                .zip(&self.goal_region[span])
+            {
+                if d.is_finite() {
+                    covered += (a.abs_diff(*g) & k) as u64;
+                    hidden += *r as usize;
                 }
             }
+            let total = free - covered;
             let hidden = if self.region_pixels == 0 { 0.0 } else { hidden as f32 / self.region_pixels as f32 };
             ((total as f64 / (255.0 * n as f64)) as f32, hidden)
         })
@@ -154,7 +242,15 @@ impl HandMaskedGoal {
     /// reaches [`Self::r_goal`] and the hand hides at most [`MAX_HIDDEN`] of where I_G shows
     /// the cube (a hand in front of the goal would otherwise hide the very pixels to compare).
     pub fn reached(&self, img: &[u8], dof: &[f32; N_DOF]) -> bool {
-        let (d, hidden) = self.distance(img, dof);
+        self.verdict(self.distance(img, dof))
+    }
+
+    /// [`Self::reached`] over a frame's drawn rows ([`Self::distance_over`]): the same verdict.
+    pub fn reached_over(&self, img: &[u8], dof: &[f32; N_DOF], rows: std::ops::Range<usize>, prefix: &[u64]) -> bool {
+        self.verdict(self.distance_over(img, dof, rows, prefix))
+    }
+
+    fn verdict(&self, (d, hidden): (f32, f32)) -> bool {
         -self.alpha_i * d >= self.r_goal && hidden <= MAX_HIDDEN
     }
 }
