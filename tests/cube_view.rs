@@ -87,3 +87,37 @@ fn the_world_writes_the_inputs_of_each_slots_frame() {
         assert_ne!(got[0], got[1], "the two cubes are seen apart");
     }
 }
+
+/// The inputs as first written (the silhouette drawn into fresh full buffers), against the
+/// engine's, which clears only the rows the previous silhouette drew: the same bits over every
+/// record of a demonstration (one silhouette after another on this thread).
+#[test]
+fn the_inputs_give_the_first_versions_bits() {
+    for path in ["scenes/push.toml", "scenes/pick_place.toml"] {
+        let scene = Scene::load(path).unwrap();
+        let view = viewteach::calibrate::cube_view(&scene);
+        let d = scripted_demos(&scene, &[scene_start(&scene)]).remove(0);
+        let (w, h) = (view.cam.width, view.cam.height);
+        let (mut mask, mut depth) = (vec![0u8; w * h], vec![0f32; w * h]);
+        for i in 0..d.len() {
+            let (img, dof) = (d.frame(i), d.dof_at(i));
+            vt_learning::masked::draw_hand(&view.cam, &view.hand, &view.kin, &dof, &mut mask, &mut depth);
+            let (mut count, mut sum_c, mut sum_r) = (0u64, 0u64, 0u64);
+            for p in 0..w * h {
+                if img[p] != view.background[p] && !depth[p].is_finite() {
+                    count += 1;
+                    sum_c += (p % w) as u64;
+                    sum_r += (p / w) as u64;
+                }
+            }
+            let got = view.inputs(img, &dof);
+            if count == 0 {
+                assert_eq!(got, [0.0; vt_core::CUBE_VIEW_INPUTS], "{path} record {i}");
+                continue;
+            }
+            let centre = |sum: u64, size: usize| ((sum as f64 / count as f64 + 0.5) / (size as f64 / 2.0) - 1.0) as f32;
+            let (c, r) = (centre(sum_c, w), centre(sum_r, h));
+            assert_eq!(got[..3], [c, r, count as f32 / (w * h) as f32 * vt_learning::cube_view::AREA_SCALE], "{path} record {i}");
+        }
+    }
+}

@@ -14,10 +14,8 @@
 //! the hand are taken out is where the camera sees the cube.
 //!
 //! View-based: the inputs come from the frame, the empty table (rendered once from the scene,
-//! no cube) and the hand's silhouette from its own DOFs ([`crate::masked::draw_hand`]), never
+//! no cube) and the hand's silhouette from its own DOFs ([`crate::masked::with_silhouette`]), never
 //! from the cube's pose or from which object the renderer drew at a pixel.
-
-use std::cell::RefCell;
 
 use bevy_ecs::prelude::*;
 use rayon::prelude::*;
@@ -43,11 +41,6 @@ pub struct CubeView {
     pub background: Vec<u8>,
 }
 
-thread_local! {
-    /// One silhouette image and depth buffer per rayon thread, grown once.
-    static SCRATCH: RefCell<(Vec<u8>, Vec<f32>)> = const { RefCell::new((Vec::new(), Vec::new())) };
-}
-
 impl CubeView {
     /// The inputs of one view `img` seen with the hand at `dof` (module docs): centroid column
     /// and row in [−1, 1], area share × [`AREA_SCALE`], and the centroid minus the palm centre's
@@ -57,13 +50,7 @@ impl CubeView {
         let n = w * h;
         assert_eq!(img.len(), n, "image size");
         assert_eq!(self.background.len(), n, "background size");
-        SCRATCH.with(|s| {
-            let (mask, depth) = &mut *s.borrow_mut();
-            if mask.len() != n {
-                mask.resize(n, 0);
-                depth.resize(n, f32::INFINITY);
-            }
-            crate::masked::draw_hand(&self.cam, &self.hand, &self.kin, dof, mask, depth);
+        crate::masked::with_silhouette(&self.cam, &self.hand, &self.kin, dof, |depth, _| {
             let (mut count, mut sum_c, mut sum_r) = (0u64, 0u64, 0u64);
             for (r, ((row, bg), d)) in img.chunks_exact(w).zip(self.background.chunks_exact(w)).zip(depth.chunks_exact(w)).enumerate() {
                 if row == bg {

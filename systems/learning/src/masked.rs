@@ -76,7 +76,7 @@ pub const MAX_HIDDEN: f32 = 0.1;
 thread_local! {
     /// One silhouette image and depth buffer per rayon thread, grown once, and the rows the
     /// last silhouette drew into: outside them the depth buffer holds +∞ (no hand), so the next
-    /// check clears only those rows instead of the whole 256 KB buffer.
+    /// silhouette clears only those rows instead of the whole 256 KB buffer.
     static SCRATCH: RefCell<Scratch> = const { RefCell::new(Scratch { mask: Vec::new(), depth: Vec::new(), dirty: Rows::EMPTY }) };
 }
 
@@ -84,6 +84,38 @@ struct Scratch {
     mask: Vec<u8>,
     depth: Vec<f32>,
     dirty: Rows,
+}
+
+/// Draws the hand alone at `dof` (as [`draw_hand`]) into this thread's scratch buffers and calls
+/// `f` with its depth buffer (`width × height`, finite exactly where the hand covers a pixel)
+/// and the rows it drew (every pixel outside them is +∞). The hot path of the per-step checks
+/// ([`HandMaskedGoal`], [`crate::cube_view::CubeView`]): only the rows the previous silhouette
+/// drew are cleared.
+pub fn with_silhouette<T>(
+    cam: &Intrinsics,
+    hand: &[BoxShape; HAND_BOXES],
+    kin: &KinematicParams,
+    dof: &[f32; N_DOF],
+    f: impl FnOnce(&[f32], std::ops::Range<usize>) -> T,
+) -> T {
+    let (w, h) = (cam.width, cam.height);
+    SCRATCH.with(|s| {
+        let s = &mut *s.borrow_mut();
+        if s.depth.len() != w * h {
+            s.mask = vec![0; w * h];
+            s.depth = vec![f32::INFINITY; w * h];
+        } else {
+            let dirty = s.dirty.range(h);
+            s.depth[dirty.start * w..dirty.end * w].fill(f32::INFINITY);
+        }
+        let mut poses = [Pose::IDENTITY; HAND_BOXES];
+        hand_poses(kin, &[dof[0], dof[1], dof[2], dof[3]], &[dof[4], dof[4]], &mut poses);
+        // Every row counts as drawn until the draw returns (a panic inside it leaves the next
+        // silhouette clearing the whole buffer).
+        s.dirty = Rows::all(h);
+        s.dirty = raster::draw_boxes(cam, hand, &poses, &mut s.mask, &mut s.depth);
+        f(&s.depth, s.dirty.range(h))
+    })
 }
 
 /// Σ |a − b| over the pixels where `keep` is 0xFF (`keep` is 0x00 or 0xFF), exactly. The
@@ -197,28 +229,13 @@ impl HandMaskedGoal {
     fn finish(&self, img: &[u8], dof: &[f32; N_DOF], free: u64) -> (f32, f32) {
         let n = self.goal_image.len();
         let w = self.cam.width;
-        SCRATCH.with(|s| {
-            let s = &mut *s.borrow_mut();
-            if s.depth.len() != n {
-                s.mask = vec![0; n];
-                s.depth = vec![f32::INFINITY; n];
-            } else {
-                let dirty = s.dirty.range(self.cam.height);
-                s.depth[dirty.start * w..dirty.end * w].fill(f32::INFINITY);
-            }
-            let mut poses = [Pose::IDENTITY; HAND_BOXES];
-            hand_poses(&self.kin, &[dof[0], dof[1], dof[2], dof[3]], &[dof[4], dof[4]], &mut poses);
-            // Every row counts as drawn until the draw returns (a panic inside it leaves the
-            // next check clearing the whole buffer).
-            s.dirty = Rows::all(self.cam.height);
-            s.dirty = raster::draw_boxes(&self.cam, &self.hand, &poses, &mut s.mask, &mut s.depth);
-            let span = s.dirty.range(self.cam.height);
-            let span = span.start * w..span.end * w;
+        with_silhouette(&self.cam, &self.hand, &self.kin, dof, |depth, rows| {
+            let span = rows.start * w..rows.end * w;
             let (mut covered, mut hidden) = (0u64, 0usize);
             for ((((a, g), d), k), r) in img[span.clone()]
                 .iter()
                 .zip(&self.goal_image[span.clone()])
-                .zip(&s.depth[span.clone()])
+                .zip(&depth[span.clone()])
                 .zip(&self.goal_keep[span.clone()])
                 .zip(&self.goal_region[span])
             {
