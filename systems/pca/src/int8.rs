@@ -16,9 +16,13 @@
 //! 255 · 127 · 2 would overflow, so each pixel byte is split as x = 2 (x >> 1) + (x & 1) and both
 //! halves go through `vpmaddubsw` (|127 · 127 · 2| and |1 · 127 · 2| fit in i16) and `vpmaddwd`
 //! (by 2 and by 1) into i32. Six instructions instead of one, measured in `viewteach bench
-//! --stages pca` (README, "Speed"). The AVX2 kernel (CPUs without AVX-512, e.g. AMD Zen 3) is
-//! the same emulation on 256-bit registers: a block of 16 components is two registers of 8
-//! lanes, so it runs twice the instructions of the BW kernel per quad.
+//! --stages pca` (README, "Speed"). The AVX2 kernel (CPUs without AVX-512, e.g. AMD Zen 3) has
+//! no saturating step at all: it multiplies i16 by i16 with `vpmaddwd` (two exact products
+//! into each i32 lane), on the weights widened once to i16 ([`Wide`], built on the kernel's
+//! first use, twice `packed`'s bytes) and the pixels zero-extended once per run of quads, not
+//! once per component block. A block of 16 components is two halves of 8 lanes; per quad and
+//! half, two multiplies and two adds (the byte split of the BW kernel took four and four, and
+//! measured 24 % slower in pushing's PCA stage on Zen 3, docs/experiments.md).
 //!
 //! Packing: quads of 4 consecutive pixels × blocks of 16 components, 64 bytes per (quad, block):
 //! `packed[((q * kb + j) * 16 + l) * 4 + t]` is q_{16j+l}(4q + t). One `vpdpbusd` multiplies a
@@ -60,6 +64,9 @@ const ROWS: usize = 4;
 const GROUP: usize = 4;
 /// The same on AVX2, whose block is two registers (ROWS × GROUP_AVX2 × 2 = 8 of its 16).
 const GROUP_AVX2: usize = 1;
+/// Quads the AVX2 kernel's zero-extended pixels hold per frame (on the stack: ROWS × 4 × this
+/// u16 = 8 KB).
+const WIDE_QUADS: usize = 256;
 /// Frames whose bands are found before one kernel pass over the basis tiles (their bands stay on
 /// the stack; the basis is streamed once per block, which costs nothing measurable next to the
 /// block's arithmetic).
@@ -85,6 +92,38 @@ pub struct QuantBasis {
     /// A 64-bit hash of the sizes and `packed`, so that a [`Background`] summed with another
     /// basis is recognised (equal bases give equal fingerprints).
     pub fingerprint: u64,
+    /// `packed` widened to i16 in the AVX2 kernel's order, made on the AVX2 kernel's first use
+    /// (module docs).
+    pub wide: Wide,
+}
+
+/// [`QuantBasis::packed`] as i16, laid out for `vpmaddwd` (AVX2 kernel, module docs):
+/// `[nq][kb][2 halves of 8 components][2 pixel pairs][8 components][2 pixels]`. Built once, on
+/// first use, from `packed`; a function of it, so it takes no part in equality.
+#[derive(Debug, Clone, Default)]
+pub struct Wide(std::sync::OnceLock<Vec<i16>>);
+
+impl PartialEq for Wide {
+    fn eq(&self, _: &Self) -> bool {
+        true
+    }
+}
+
+impl Wide {
+    /// The widened weights of `qb`, made on the first call.
+    pub fn of(qb: &QuantBasis) -> &[i16] {
+        qb.wide.0.get_or_init(|| {
+            let mut w = vec![0i16; qb.packed.len()];
+            for (qj, block) in qb.packed.chunks_exact(64).enumerate() {
+                for l in 0..16 {
+                    for t in 0..4 {
+                        w[qj * 64 + (l / 8) * 32 + (t / 2) * 16 + (l % 8) * 2 + t % 2] = block[l * 4 + t] as i16;
+                    }
+                }
+            }
+            w
+        })
+    }
 }
 
 impl QuantBasis {
@@ -118,7 +157,7 @@ impl QuantBasis {
             offset[i] = s * off;
         }
         let fingerprint = fingerprint(&packed, n_pixel, n_pc);
-        Ok(QuantBasis { n_pixel, n_pc, kb, nq, packed, scale, offset, fingerprint })
+        Ok(QuantBasis { n_pixel, n_pc, kb, nq, packed, scale, offset, fingerprint, wide: Wide::default() })
     }
 
     /// i32 accumulator lanes per frame (`kb × 16`): the scratch [`Self::project`] needs per frame.
@@ -486,7 +525,7 @@ mod vnni {
     //! outside FFI-free std calls: unaligned 64- and 32-byte loads and stores at offsets checked
     //! against the slice lengths below, and calls of `#[target_feature]` functions after
     //! [`super::kernel`] found the features on this CPU.
-    use super::{GROUP, GROUP_AVX2, Kernel, QuantBasis, ROWS};
+    use super::{GROUP, GROUP_AVX2, Kernel, QuantBasis, ROWS, WIDE_QUADS};
     use std::arch::x86_64::*;
 
     /// Calls `$f::<R, G>` for the run-time frame count `$n` (1..=4) and block count `$g` (1..=4).
@@ -521,6 +560,33 @@ mod vnni {
         // AVX2 holds a block in two registers: half the blocks per pass keep R·G·2 accumulators
         // within its 16 registers.
         let group = if kern == Kernel::Avx2 { GROUP_AVX2 } else { GROUP };
+        if kern == Kernel::Avx2 {
+            // The AVX2 kernel reads each quad's pixels as two pairs of zero-extended i16: widen
+            // the frames once per run of quads here, not once per component block in the kernel.
+            let mut wide = [0u16; ROWS * 4 * WIDE_QUADS];
+            let mut c0 = q0;
+            while c0 < q1 {
+                let c1 = (c0 + WIDE_QUADS).min(q1);
+                for r in 0..n {
+                    let src = &frames[r * qb.n_pixel + 4 * c0..r * qb.n_pixel + 4 * c1];
+                    for (d, &x) in wide[r * 4 * WIDE_QUADS..].iter_mut().zip(src) {
+                        *d = x as u16;
+                    }
+                }
+                let mut j = 0;
+                while j < qb.kb {
+                    let g = (qb.kb - j).min(group);
+                    // SAFETY: the CPU has AVX2 (checked by the caller through `kernel()`); the
+                    // kernel reads `wide` at r·4·WIDE_QUADS + 4(q − c0) + 3 < ROWS·4·WIDE_QUADS
+                    // for r < n ≤ ROWS, q < c1 ≤ c0 + WIDE_QUADS; weights and accumulator lanes
+                    // as below.
+                    unsafe { dispatch!(block_avx2, n, g, qb, &wide, acc, j, c0, c1) };
+                    j += g;
+                }
+                c0 = c1;
+            }
+            return;
+        }
         let mut j = 0;
         while j < qb.kb {
             let g = (qb.kb - j).min(group);
@@ -533,7 +599,7 @@ mod vnni {
                 match kern {
                     Kernel::Vnni => dispatch!(block, n, g, qb, frames, acc, j, q0, q1),
                     Kernel::Avx512Bw => dispatch!(block_bw, n, g, qb, frames, acc, j, q0, q1),
-                    Kernel::Avx2 => dispatch!(block_avx2, n, g, qb, frames, acc, j, q0, q1),
+                    Kernel::Avx2 => unreachable!("AVX2 runs above"),
                     Kernel::Portable => unreachable!("the portable kernel has no SIMD rows"),
                 }
             }
@@ -618,17 +684,28 @@ mod vnni {
         }
     }
 
-    /// [`block_bw`] on AVX2: each 16-component block is two 8-lane registers (weights bytes
-    /// 0..32 and 32..64 of the block), the same split of the pixel bytes, the same bits.
+    /// [`block`] on AVX2, exactly: the weights widened to i16 ([`super::Wide`]) and the pixels
+    /// zero-extended (`wide_px`: per frame r, the quads from `q0` at r · 4 · WIDE_QUADS, made by
+    /// [`rows`]), so that `vpmaddwd` adds two exact products into each i32 lane (no
+    /// saturating step to split around). Per quad and 8 components, two multiplies and two adds
+    /// instead of the byte split's four and four. Each 16-component block is two halves of 8
+    /// lanes, each half two registers of weights (pixels 0–1 and 2–3 of the quad).
     #[target_feature(enable = "avx2")]
     #[allow(clippy::needless_range_loop, reason = "register arrays indexed by row and block, unrolled")]
-    unsafe fn block_avx2<const R: usize, const G: usize>(qb: &QuantBasis, frames: &[u8], acc: &mut [i32], j: usize, q0: usize, q1: usize) {
-        let (p, kb, lanes) = (qb.n_pixel, qb.kb, qb.lanes());
-        let fp = frames.as_ptr();
-        let wp = qb.packed.as_ptr();
+    unsafe fn block_avx2<const R: usize, const G: usize>(
+        qb: &QuantBasis,
+        wide_px: &[u16],
+        acc: &mut [i32],
+        j: usize,
+        q0: usize,
+        q1: usize,
+    ) {
+        let (kb, lanes) = (qb.kb, qb.lanes());
+        let fp = wide_px.as_ptr();
+        let wide = super::Wide::of(qb);
+        assert_eq!(wide.len(), qb.packed.len(), "widened weights");
+        let wp = wide.as_ptr();
         let ap = acc.as_mut_ptr();
-        let ones = _mm256_set1_epi16(1);
-        let twos = _mm256_set1_epi16(2);
         let mut a = [[[_mm256_setzero_si256(); 2]; G]; R];
         for r in 0..R {
             for g in 0..G {
@@ -638,22 +715,22 @@ mod vnni {
             }
         }
         for q in q0..q1 {
-            let mut hi = [_mm256_setzero_si256(); R];
-            let mut lo = [_mm256_setzero_si256(); R];
+            let mut x01 = [_mm256_setzero_si256(); R];
+            let mut x23 = [_mm256_setzero_si256(); R];
             for r in 0..R {
-                let v = unsafe { (fp.add(r * p + 4 * q) as *const u32).read_unaligned() };
-                // x = 2 (x >> 1) + (x & 1), byte by byte.
-                hi[r] = _mm256_set1_epi32(((v >> 1) & 0x7f7f_7f7f) as i32);
-                lo[r] = _mm256_set1_epi32((v & 0x0101_0101) as i32);
+                // Pixels 0, 1 and 2, 3 of the quad, each a pair of zero-extended i16.
+                let px = unsafe { fp.add(r * 4 * super::WIDE_QUADS + 4 * (q - q0)) };
+                x01[r] = _mm256_set1_epi32(unsafe { (px as *const i32).read_unaligned() });
+                x23[r] = _mm256_set1_epi32(unsafe { (px.add(2) as *const i32).read_unaligned() });
             }
             let base = unsafe { wp.add((q * kb + j) * 64) };
             for g in 0..G {
                 for h in 0..2 {
-                    let w = unsafe { _mm256_loadu_si256(base.add(g * 64 + h * 32) as *const __m256i) };
+                    let w01 = unsafe { _mm256_loadu_si256(base.add(g * 64 + h * 32) as *const __m256i) };
+                    let w23 = unsafe { _mm256_loadu_si256(base.add(g * 64 + h * 32 + 16) as *const __m256i) };
                     for r in 0..R {
-                        let x2 = _mm256_madd_epi16(_mm256_maddubs_epi16(hi[r], w), twos);
-                        let x1 = _mm256_madd_epi16(_mm256_maddubs_epi16(lo[r], w), ones);
-                        a[r][g][h] = _mm256_add_epi32(a[r][g][h], _mm256_add_epi32(x2, x1));
+                        let s = _mm256_add_epi32(_mm256_madd_epi16(x01[r], w01), _mm256_madd_epi16(x23[r], w23));
+                        a[r][g][h] = _mm256_add_epi32(a[r][g][h], s);
                     }
                 }
             }
