@@ -106,7 +106,38 @@ pub fn clear(cam: &Intrinsics, image: &mut [u8], depth: &mut [f32]) {
 /// first) with z-buffer `depth`. Both buffers are `width × height` and owned by the caller.
 /// Returns the rows it wrote to (every row where a triangle covered a pixel, whether or not the
 /// depth test let it through): outside them both buffers are as they were.
+///
+/// On a CPU with AVX2 the same code runs compiled for it (wider spans; IEEE-exact f32
+/// arithmetic either way and no fused multiply-add, so the same bits: the golden images and
+/// `draws_the_same_bits_on_avx2` check it).
 pub fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) -> Rows {
+    #[cfg(target_arch = "x86_64")]
+    if std::arch::is_x86_feature_detected!("avx2") {
+        return avx2::draw_boxes(cam, shapes, poses, image, depth);
+    }
+    draw_boxes_body(cam, shapes, poses, image, depth)
+}
+
+#[cfg(target_arch = "x86_64")]
+#[allow(unsafe_code, reason = "a #[target_feature] function called after run-time feature detection")]
+mod avx2 {
+    //! [`super::draw_boxes`] compiled for AVX2, called only after run-time detection found it
+    //! (the only `unsafe` of the rasterizer).
+    use super::*;
+
+    pub(super) fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) -> Rows {
+        // SAFETY: the caller found AVX2 on this CPU.
+        unsafe { inner(cam, shapes, poses, image, depth) }
+    }
+
+    #[target_feature(enable = "avx2")]
+    unsafe fn inner(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) -> Rows {
+        draw_boxes_body(cam, shapes, poses, image, depth)
+    }
+}
+
+#[inline(always)]
+fn draw_boxes_body(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: &mut [u8], depth: &mut [f32]) -> Rows {
     assert_eq!(shapes.len(), poses.len(), "one pose per shape");
     assert_eq!(image.len(), cam.width * cam.height, "image size");
     assert_eq!(depth.len(), cam.width * cam.height, "depth size");
@@ -141,6 +172,7 @@ pub fn draw_boxes(cam: &Intrinsics, shapes: &[BoxShape], poses: &[Pose], image: 
 const W_NEAR: f32 = 1e-3;
 
 /// Clips a clip-space triangle against w ≥ near (z ≥ −w in GL terms) and fills the result.
+#[inline(always)]
 fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8], depth: &mut [f32], rows: &mut Rows) {
     let inside = |p: Vec4| p.z >= -p.w && p.w > W_NEAR;
     let n_in = v.iter().filter(|p| inside(**p)).count();
@@ -177,6 +209,7 @@ fn draw_clip_triangle(cam: &Intrinsics, v: [Vec4; 3], gray: u8, image: &mut [u8]
 }
 
 /// Fills a screen-space triangle with one gray level, depth-tested, adding its rows to `rows`.
+#[inline(always)]
 fn fill_shaded(cam: &Intrinsics, s: [Vec3; 3], gray: u8, image: &mut [u8], depth: &mut [f32], rows: &mut Rows) {
     let w = cam.width;
     let (mut r0, mut r1) = (usize::MAX, 0);
@@ -196,7 +229,7 @@ fn to_screen(cam: &Intrinsics, p: Vec4) -> Vec3 {
 
 /// Depth-tested fill of pixels `x0..x1` of one row with gray level `gray`; `z0` is the depth
 /// at the centre of pixel `x0` and `dzdx` its step per pixel.
-#[inline]
+#[inline(always)]
 fn shade_span(image_row: &mut [u8], depth_row: &mut [f32], x0: usize, x1: usize, z0: f32, dzdx: f32, gray: u8) {
     let d = &mut depth_row[x0..x1];
     let c = &mut image_row[x0..x1];
@@ -249,6 +282,7 @@ fn ceil(x: f32) -> f32 {
 /// Scan-converts a screen-space triangle (x, y in pixels, z depth) and calls
 /// `span(row, x0, x1, z_at_x0, dz_dx)` for every non-empty row span, clipped to the image.
 /// Exposed so coverage can be tested without shading (see the shared-edge test).
+#[inline(always)]
 pub fn fill_triangle(v: [Vec3; 3], width: usize, height: usize, mut span: impl FnMut(usize, usize, usize, f32, f32)) {
     let mut s = v;
     s.sort_by(|a, b| a.y.total_cmp(&b.y));
@@ -283,6 +317,56 @@ pub fn fill_triangle(v: [Vec3; 3], width: usize, height: usize, mut span: impl F
 #[cfg(test)]
 mod tests {
     use super::ceil;
+
+    /// The AVX2 build of [`super::draw_boxes`] against the baseline one: the same image, depth
+    /// (bit for bit) and rows, over many boxes seen from a perspective camera.
+    #[cfg(target_arch = "x86_64")]
+    #[test]
+    fn draws_the_same_bits_on_avx2() {
+        use super::*;
+        if !std::arch::is_x86_feature_detected!("avx2") {
+            eprintln!("no AVX2 on this CPU: nothing to compare");
+            return;
+        }
+        let (w, h) = (256, 256);
+        let eye = Vec3::new(0.1, -0.6, 0.5);
+        let view = glam::Mat4::look_at_rh(eye, Vec3::ZERO, Vec3::Z);
+        let proj = glam::Mat4::perspective_rh_gl(0.9, 1.0, 0.05, 5.0);
+        let cam = Intrinsics {
+            width: w,
+            height: h,
+            view_proj: proj * view,
+            eye,
+            light_dir: Vec3::new(0.3, -0.4, 0.87).normalize(),
+            ambient: 0.3,
+            background: 40,
+        };
+        let mut seed = 12345u64;
+        let mut next = || {
+            seed = seed.wrapping_mul(6364136223846793005).wrapping_add(1442695040888963407);
+            ((seed >> 40) as f32 / (1u64 << 24) as f32) - 0.5
+        };
+        let mut shapes = Vec::new();
+        let mut poses = Vec::new();
+        for _ in 0..40 {
+            shapes.push(BoxShape {
+                half_extents: Vec3::new(0.01 + 0.05 * next().abs(), 0.01 + 0.05 * next().abs(), 0.01 + 0.05 * next().abs()),
+                albedo: 0.5 + next(),
+            });
+            let rot = glam::Quat::from_euler(glam::EulerRot::XYZ, 3.0 * next(), 3.0 * next(), 3.0 * next());
+            poses.push(Pose { translation: Vec3::new(0.6 * next(), 0.6 * next(), 0.3 * next()), rotation: rot });
+        }
+        let (mut img_a, mut dep_a) = (vec![0u8; w * h], vec![0f32; w * h]);
+        let (mut img_b, mut dep_b) = (vec![0u8; w * h], vec![0f32; w * h]);
+        clear(&cam, &mut img_a, &mut dep_a);
+        clear(&cam, &mut img_b, &mut dep_b);
+        let ra = draw_boxes_body(&cam, &shapes, &poses, &mut img_a, &mut dep_a);
+        let rb = avx2::draw_boxes(&cam, &shapes, &poses, &mut img_b, &mut dep_b);
+        assert_eq!(ra, rb);
+        assert!(img_a.iter().filter(|&&p| p != 40).count() > 5000, "the boxes cover the view");
+        assert_eq!(img_a, img_b);
+        assert!(dep_a.iter().zip(&dep_b).all(|(a, b)| a.to_bits() == b.to_bits()));
+    }
 
     /// The pixel bounds use [`ceil`] as `f32::ceil` followed by the callers' clamp and cast.
     #[test]
