@@ -40,16 +40,11 @@ fn main() -> Result<(), String> {
         // The network on its own teaching signals.
         let set = teaching_signals(&scene, &m.pca, &m.policy, std::slice::from_ref(d));
         let na = m.policy.n_act();
-        let mut sc = vt_policy::Scratch::new(&m.policy.net);
-        let mut off = 0;
+        let off = viewteach::learn::keys_off(&m.policy, &set);
         let mut aliased = 0;
         for r in 0..set.len() {
             let x = &set.inputs[r * set.n_in..(r + 1) * set.n_in];
             let t = &set.targets[r * set.n_out..(r + 1) * set.n_out];
-            m.policy.net.forward(x, &mut sc);
-            if (0..na).any(|j| (sc.out[j] - t[j]).abs() > 0.5) {
-                off += 1;
-            }
             if (0..r)
                 .any(|q| set.inputs[q * set.n_in..(q + 1) * set.n_in] == *x && set.targets[q * set.n_out..q * set.n_out + na] != t[..na])
             {

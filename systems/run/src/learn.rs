@@ -250,21 +250,20 @@ pub fn train_supervised(
     }
     let plain: Vec<Demo> = demos.iter().map(|(_, d, _)| d.clone()).collect();
     let seeds = (derive_seed(seed, streams::INIT), derive_seed(seed, streams::SL_SHUFFLE));
-    // fit_supervised's steps, with `[learning] sl_max_epochs`' key check after sl_epochs.
-    let (pca, pca_warning) = fit_basis(scene, &images)?;
-    let policy = untrained_policy(scene, &pca, seeds.0);
-    let set = teaching_signals(scene, &pca, &policy, &plain);
     let epochs = scene.trainer.sl_epochs;
-    // One demonstration only: several rarely fit every key (two of them can show nearly the
-    // same view with different keys), so the check ran to the maximum and over-fitted them
-    // (five human-style pushing demonstrations: 21, 23, 36, 26 of 81 against 29, 34, 34, 31
-    // with sl_epochs; README, "Choices").
+    // `[learning] sl_max_epochs`' key check after sl_epochs, for one demonstration only:
+    // several rarely fit every key (two of them can show nearly the same view with different
+    // keys), so the check ran to the maximum and over-fitted them (five human-style pushing
+    // demonstrations: 21, 23, 36, 26 of 81 against 29, 34, 34, 31 with sl_epochs; README,
+    // "Choices").
     let max_epochs = if plain.len() == 1 { scene.supervised.max_epochs.unwrap_or(epochs).max(epochs) } else { epochs };
-    let (policy, curve) =
-        fit_network_until(scene, policy, &set, seeds.1, (epochs, max_epochs), scene.trainer.demo_fit_rate(plain.len()), |e, loss| {
+    let Supervised { pca, policy, loss_curve: curve, pca_warning } =
+        fit_supervised(scene, &plain, &images, seeds, (epochs, max_epochs), scene.trainer.demo_fit_rate(plain.len()), |e, loss| {
             progress(e, loss);
             if crate::app::stop_requested() {
-                return Err(format!("interrupted at epoch {e} of {epochs}: no model written (earlier files are untouched)"));
+                let of =
+                    if e <= epochs { format!("{epochs}") } else { format!("at most {max_epochs} (fitting on until every key is pressed)") };
+                return Err(format!("interrupted at epoch {e} of {of}: no model written (earlier files are untouched)"));
             }
             Ok(())
         })?;
@@ -306,9 +305,11 @@ pub struct Supervised {
     pub pca_warning: Option<String>,
 }
 
-/// §V's supervised fit: PCA (eq. 1) on `images`, a network drawn from `seeds.0`, and `epochs`
-/// of BPM on the teaching signals of `demos` (eqs. 2–3) shuffled from `seeds.1`, one epoch at a
-/// time; `progress(epoch, loss)` after each may stop it with an error. `train` fits on its
+/// §V's supervised fit: PCA (eq. 1) on `images`, a network drawn from `seeds.0`, and
+/// `epochs.0` of BPM on the teaching signals of `demos` (eqs. 2–3) shuffled from `seeds.1`,
+/// then on until the network presses every record's keys or `epochs.1` ([`fit_network_until`];
+/// `(e, e)` fits exactly e), one epoch at a time; `progress(epoch, loss)` after each may stop it
+/// with an error. `train` fits on its
 /// demonstrations' images; `vsil --components distill` on the demonstrations and the goal
 /// episodes a learner kept ([`fit_basis`], then [`fit_network`] once per member with `ensemble`).
 pub fn fit_supervised(
@@ -316,14 +317,14 @@ pub fn fit_supervised(
     demos: &[Demo],
     images: &[u8],
     seeds: (u64, u64),
-    epochs: usize,
+    epochs: (usize, usize),
     learning_rate: f32,
     progress: impl FnMut(usize, f32) -> Result<(), String>,
 ) -> Result<Supervised, String> {
     let (pca, pca_warning) = fit_basis(scene, images)?;
     let policy = untrained_policy(scene, &pca, seeds.0);
     let set = teaching_signals(scene, &pca, &policy, demos);
-    let (policy, loss_curve) = fit_network(scene, policy, &set, seeds.1, epochs, learning_rate, progress)?;
+    let (policy, loss_curve) = fit_network_until(scene, policy, &set, seeds.1, epochs, learning_rate, progress)?;
     Ok(Supervised { pca, policy, loss_curve, pca_warning })
 }
 
@@ -430,13 +431,22 @@ pub fn fit_network_until(
 /// network presses every record's keys (its keys playback rounds each output to the nearest
 /// press).
 pub fn presses_every_key(policy: &Policy, set: &TrainSet) -> bool {
-    let a = policy.n_act();
     let mut sc = vt_policy::Scratch::new(&policy.net);
-    (0..set.len()).all(|r| {
-        policy.net.forward(&set.inputs[r * set.n_in..(r + 1) * set.n_in], &mut sc);
-        let t = &set.targets[r * set.n_out..r * set.n_out + a];
-        sc.out[..a].iter().zip(t).all(|(o, t)| (o - t).abs() <= 0.5)
-    })
+    (0..set.len()).all(|r| presses_keys_of(policy, set, r, &mut sc))
+}
+
+/// How many rows of `set` `policy`'s actor misses by more than ½ key press in some output (0
+/// exactly when [`presses_every_key`]).
+pub fn keys_off(policy: &Policy, set: &TrainSet) -> usize {
+    let mut sc = vt_policy::Scratch::new(&policy.net);
+    (0..set.len()).filter(|&r| !presses_keys_of(policy, set, r, &mut sc)).count()
+}
+
+fn presses_keys_of(policy: &Policy, set: &TrainSet, r: usize, sc: &mut vt_policy::Scratch) -> bool {
+    let a = policy.n_act();
+    policy.net.forward(&set.inputs[r * set.n_in..(r + 1) * set.n_in], sc);
+    let t = &set.targets[r * set.n_out..r * set.n_out + a];
+    sc.out[..a].iter().zip(t).all(|(o, t)| (o - t).abs() <= 0.5)
 }
 
 /// The time limit a model's demonstrations need: ⌈[`T_MAX_PER_DEMO_STEP`] × the longest

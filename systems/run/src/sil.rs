@@ -1787,7 +1787,7 @@ fn refit_whole(
         demos,
         images,
         seeds,
-        scene.trainer.sl_epochs,
+        (scene.trainer.sl_epochs, scene.trainer.sl_epochs),
         scene.trainer.demo_fit_rate(demos.len()),
         |_, _| {
             if !announced {
