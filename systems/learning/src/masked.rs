@@ -74,15 +74,18 @@ pub fn draw_hand(
 pub const MAX_HIDDEN: f32 = 0.1;
 
 thread_local! {
-    /// One silhouette image and depth buffer per rayon thread, grown once, and the rows the
-    /// last silhouette drew into: outside them the depth buffer holds +∞ (no hand), so the next
-    /// silhouette clears only those rows instead of the whole 256 KB buffer.
-    static SCRATCH: RefCell<Scratch> = const { RefCell::new(Scratch { mask: Vec::new(), depth: Vec::new(), dirty: Rows::EMPTY }) };
+    /// One depth buffer per rayon thread (and the gray image the rasterizer also writes, never
+    /// read nor cleared), made for one camera size, and the rows the last silhouette drew
+    /// into: outside them the depth buffer holds +∞ (no hand), so the next silhouette clears
+    /// only those rows instead of the whole 256 KB buffer.
+    static SCRATCH: RefCell<Scratch> = const { RefCell::new(Scratch { mask: Vec::new(), depth: Vec::new(), size: (0, 0), dirty: Rows::EMPTY }) };
 }
 
 struct Scratch {
     mask: Vec<u8>,
     depth: Vec<f32>,
+    /// (width, height) the buffers were made for: another camera gets fresh ones.
+    size: (usize, usize),
     dirty: Rows,
 }
 
@@ -101,9 +104,10 @@ pub fn with_silhouette<T>(
     let (w, h) = (cam.width, cam.height);
     SCRATCH.with(|s| {
         let s = &mut *s.borrow_mut();
-        if s.depth.len() != w * h {
+        if s.size != (w, h) {
             s.mask = vec![0; w * h];
             s.depth = vec![f32::INFINITY; w * h];
+            s.size = (w, h);
         } else {
             let dirty = s.dirty.range(h);
             s.depth[dirty.start * w..dirty.end * w].fill(f32::INFINITY);
@@ -244,6 +248,9 @@ impl HandMaskedGoal {
                     hidden += *r as usize;
                 }
             }
+            // The covered pixels are a subset of the free ones (for `distance_over`, as long as
+            // the frame equals the layer outside its rows, which the renderer guarantees).
+            debug_assert!(covered <= free, "covered {covered} > free {free}");
             let total = free - covered;
             let hidden = if self.region_pixels == 0 { 0.0 } else { hidden as f32 / self.region_pixels as f32 };
             ((total as f64 / (255.0 * n as f64)) as f32, hidden)

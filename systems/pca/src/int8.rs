@@ -55,14 +55,15 @@
 
 use vt_camera::Rows;
 
-/// Pixel quads per tile: 256 quads × 7 blocks × 64 B = 115 KB of basis stays in L2 while every
-/// row block of the chunk passes over it.
+/// Pixel quads per tile: 256 quads × 7 blocks × 64 B = 115 KB of basis (230 KB of the AVX2
+/// kernel's i16 weights) stays in L2 while every row block of the chunk passes over it.
 const TILE_QUADS: usize = 256;
 /// Frames projected together by the kernel (one broadcast register each).
 const ROWS: usize = 4;
 /// Component blocks of 16 accumulated together (ROWS × GROUP = 16 accumulator registers).
 const GROUP: usize = 4;
-/// The same on AVX2, whose block is two registers (ROWS × GROUP_AVX2 × 2 = 8 of its 16).
+/// The same on AVX2, whose block is two registers (ROWS × GROUP_AVX2 × 2 = 8 accumulators and
+/// 8 pixel broadcasts; the compiler spills the weights' loads to memory operands).
 const GROUP_AVX2: usize = 1;
 /// Quads the AVX2 kernel's zero-extended pixels hold per frame (on the stack: ROWS × 4 × this
 /// u16 = 8 KB).
@@ -453,7 +454,7 @@ pub enum Kernel {
     Vnni,
     /// AVX-512 BW without VNNI (`vpmaddubsw` + `vpmaddwd` on split pixel bytes).
     Avx512Bw,
-    /// AVX2 without AVX-512: the BW kernel's emulation on 256-bit registers.
+    /// AVX2 without AVX-512: exact i16 × i16 `vpmaddwd` on widened weights and pixels.
     Avx2,
     /// Plain Rust.
     Portable,
@@ -513,7 +514,7 @@ pub fn kernel_name() -> &'static str {
     match kernel() {
         Kernel::Vnni => "u8×i8 AVX-512 VNNI",
         Kernel::Avx512Bw => "u8×i8 AVX-512 BW (no VNNI on this CPU)",
-        Kernel::Avx2 => "u8×i8 AVX2 (no AVX-512 on this CPU)",
+        Kernel::Avx2 => "u8×i8 AVX2, as i16 pairs (no AVX-512 on this CPU)",
         Kernel::Portable => "u8×i8 portable",
     }
 }
@@ -590,8 +591,8 @@ mod vnni {
         let mut j = 0;
         while j < qb.kb {
             let g = (qb.kb - j).min(group);
-            // SAFETY: the CPU has the features `kern` names (avx512f/bw and vnni, avx512f/bw, or
-            // avx2; checked by the caller through `kernel()`); every pointer offset the kernels
+            // SAFETY: the CPU has the features `kern` names (avx512f/bw and vnni, or avx512f/bw;
+            // checked by the caller through `kernel()`); every pointer offset the kernels
             // form is bounded by the asserts above: frame bytes r·P + 4q + 3 < n·P for
             // q < q1 ≤ P/4, weights ((q·kb + j + g')·64 + 63) < nq·kb·64, and accumulator lanes
             // (r·lanes + (j + g')·16 + 15) < n·lanes.
@@ -704,6 +705,7 @@ mod vnni {
         let fp = wide_px.as_ptr();
         let wide = super::Wide::of(qb);
         assert_eq!(wide.len(), qb.packed.len(), "widened weights");
+        assert!(q1 - q0 <= WIDE_QUADS && wide_px.len() >= R * 4 * WIDE_QUADS, "widened pixels");
         let wp = wide.as_ptr();
         let ap = acc.as_mut_ptr();
         let mut a = [[[_mm256_setzero_si256(); 2]; G]; R];
@@ -798,7 +800,8 @@ mod tests {
 
     /// Each emulating SIMD kernel (AVX-512 BW, AVX2) against the portable one on every CPU that
     /// has it, also where `project` would choose a faster one; the largest pixel and weight
-    /// values are included, where an unsplit `vpmaddubsw` would saturate.
+    /// values are included, where an unsplit `vpmaddubsw` (BW) would saturate and i16 pair sums
+    /// (AVX2) are largest.
     #[cfg(target_arch = "x86_64")]
     #[test]
     fn the_emulating_kernels_give_the_portable_bits() {

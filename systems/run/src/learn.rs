@@ -233,8 +233,10 @@ pub struct Trained {
 }
 
 /// Fits PCA on every demonstration image, builds the teaching signals and trains the network
-/// by BPM for `sl_epochs` at [`vt_policy::TrainerConfig::demo_fit_rate`], calling
-/// `progress(epoch, loss)` after each epoch.
+/// (BPM, or Adam by `trainer.fit`) for `sl_epochs` at
+/// [`vt_policy::TrainerConfig::demo_fit_rate`], with one demonstration on until it presses
+/// every key or `sl_max_epochs` ([`fit_supervised`]), calling `progress(epoch, loss)` after
+/// each epoch (counted from 0).
 pub fn train_supervised(
     scene: &Scene,
     demos: &[(String, Demo, String)],
@@ -262,7 +264,7 @@ pub fn train_supervised(
             progress(e, loss);
             if crate::app::stop_requested() {
                 let of =
-                    if e <= epochs { format!("{epochs}") } else { format!("at most {max_epochs} (fitting on until every key is pressed)") };
+                    if e < epochs { format!("{epochs}") } else { format!("at most {max_epochs} (fitting on until every key is pressed)") };
                 return Err(format!("interrupted at epoch {e} of {of}: no model written (earlier files are untouched)"));
             }
             Ok(())
