@@ -122,29 +122,6 @@ pub fn with_silhouette<T>(
     })
 }
 
-/// Σ |a − b| over the pixels where `keep` is 0xFF (`keep` is 0x00 or 0xFF), exactly. The
-/// same blocking as [`crate::reward::sad`], so the compiler vectorises it (u16 lanes for at
-/// most 256 blocks of 32).
-fn masked_sad(a: &[u8], b: &[u8], keep: &[u8]) -> u64 {
-    const LANES: usize = 32;
-    const GROUP: usize = 256 * LANES;
-    assert!(a.len() == b.len() && a.len() == keep.len(), "slice lengths");
-    let mut total = 0u64;
-    for ((ga, gb), gk) in a.chunks(GROUP).zip(b.chunks(GROUP)).zip(keep.chunks(GROUP)) {
-        let mut acc = [0u16; LANES];
-        let (xa, xb, xk) = (ga.chunks_exact(LANES), gb.chunks_exact(LANES), gk.chunks_exact(LANES));
-        let (ra, rb, rk) = (xa.remainder(), xb.remainder(), xk.remainder());
-        for ((x, y), k) in xa.zip(xb).zip(xk) {
-            for i in 0..LANES {
-                acc[i] += (x[i].abs_diff(y[i]) & k[i]) as u16;
-            }
-        }
-        total += acc.iter().map(|&v| v as u64).sum::<u64>();
-        total += ra.iter().zip(rb).zip(rk).map(|((&p, &g), &k)| (p.abs_diff(g) & k) as u64).sum::<u64>();
-    }
-    total
-}
-
 impl HandMaskedGoal {
     /// The check for goal image `goal_image` seen with the hand at `goal_dof`; `background`
     /// is the empty table as the camera draws it, `hand` the scene's render boxes of the palm
@@ -195,14 +172,7 @@ impl HandMaskedGoal {
     /// only a frame's drawn rows (as `reward::row_prefix` does for eq. 12's D_I).
     pub fn row_prefix(&self, layer: &[u8], prefix: &mut Vec<u64>) {
         assert_eq!(layer.len(), self.goal_image.len(), "layer and goal image sizes");
-        let w = self.cam.width;
-        prefix.clear();
-        prefix.push(0);
-        let mut total = 0;
-        for ((l, g), k) in layer.chunks(w).zip(self.goal_image.chunks(w)).zip(self.goal_keep.chunks(w)) {
-            total += masked_sad(l, g, k);
-            prefix.push(total);
-        }
+        crate::reward::row_prefix_where(layer, &self.goal_image, Some(&self.goal_keep), self.cam.width, prefix);
     }
 
     /// Eq. (12)'s D_I between `img` (seen with the hand at `dof`) and I_G over the pixels that
@@ -210,7 +180,7 @@ impl HandMaskedGoal {
     /// and the share of [`Self::goal_region`] the hand at `dof` covers.
     pub fn distance(&self, img: &[u8], dof: &[f32; N_DOF]) -> (f32, f32) {
         assert_eq!(img.len(), self.goal_image.len(), "image size");
-        let all = masked_sad(img, &self.goal_image, &self.goal_keep);
+        let all = crate::reward::masked_sad(img, &self.goal_image, &self.goal_keep);
         self.finish(img, dof, all)
     }
 
@@ -219,12 +189,8 @@ impl HandMaskedGoal {
     /// from `prefix` ([`Self::row_prefix`] of the same layer). The same integer sums, so the
     /// same bits (tested).
     pub fn distance_over(&self, img: &[u8], dof: &[f32; N_DOF], rows: std::ops::Range<usize>, prefix: &[u64]) -> (f32, f32) {
-        assert_eq!(img.len(), self.goal_image.len(), "image size");
-        let h = prefix.len() - 1;
-        let w = img.len() / h;
-        let (r0, r1) = if rows.is_empty() { (h, h) } else { (rows.start.min(h), rows.end.min(h)) };
-        let band = masked_sad(&img[r0 * w..r1 * w], &self.goal_image[r0 * w..r1 * w], &self.goal_keep[r0 * w..r1 * w]);
-        self.finish(img, dof, prefix[r0] + (prefix[h] - prefix[r1]) + band)
+        let free = crate::reward::band_sad(img, &self.goal_image, Some(&self.goal_keep), rows, prefix);
+        self.finish(img, dof, free)
     }
 
     /// From Σ |img − I_G| over every pixel the goal hand leaves free (`free`): takes away the

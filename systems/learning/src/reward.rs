@@ -12,29 +12,49 @@ pub fn image_distance(a: &[u8], goal: &[u8]) -> f32 {
 
 /// Running totals of the goal image's distance from the camera's static layer, row by row:
 /// `prefix[r]` = Σ over rows < r of Σ_j |layer_j − goal_j| (`height + 1` entries, `width`
-/// pixels a row). With them, [`image_distance_over`] needs only a frame's drawn rows.
-pub fn row_prefix(layer: &[u8], goal: &[u8], width: usize, prefix: &mut Vec<u64>) {
+/// pixels a row), over the pixels where `keep` is 0xFF if given ([`masked_sad`]). With them,
+/// [`image_distance_over`] and [`band_sad`] need only a frame's drawn rows.
+pub fn row_prefix_where(layer: &[u8], goal: &[u8], keep: Option<&[u8]>, width: usize, prefix: &mut Vec<u64>) {
     assert_eq!(layer.len(), goal.len(), "image sizes");
     prefix.clear();
     prefix.push(0);
     let mut total = 0;
-    for (l, g) in layer.chunks(width).zip(goal.chunks(width)) {
-        total += sad(l, g);
+    for (r, (l, g)) in layer.chunks(width).zip(goal.chunks(width)).enumerate() {
+        total += match keep {
+            Some(k) => masked_sad(l, g, &k[r * width..r * width + l.len()]),
+            None => sad(l, g),
+        };
         prefix.push(total);
     }
 }
 
-/// Eq. (12)'s D_I(a, goal) for a frame `a` that equals the static layer outside `rows` (the
-/// renderer's `vt_camera::FrameBatch::rows`): those rows are compared, the others come from
-/// `prefix` ([`row_prefix`] of the same layer and goal). The same integer sum as
-/// [`image_distance`], so the same bits (tested).
-pub fn image_distance_over(a: &[u8], goal: &[u8], rows: std::ops::Range<usize>, prefix: &[u64]) -> f32 {
+/// [`row_prefix_where`] over every pixel.
+pub fn row_prefix(layer: &[u8], goal: &[u8], width: usize, prefix: &mut Vec<u64>) {
+    row_prefix_where(layer, goal, None, width, prefix);
+}
+
+/// Σ |a − goal| (over the pixels where `keep` is 0xFF if given) for a frame `a` that equals
+/// the static layer outside `rows` (the renderer's `vt_camera::FrameBatch::rows`): those rows
+/// are compared, the others come from `prefix` ([`row_prefix_where`] of the same layer, goal
+/// and keep). The same integer sum as over the whole frame (tested).
+pub fn band_sad(a: &[u8], goal: &[u8], keep: Option<&[u8]>, rows: std::ops::Range<usize>, prefix: &[u64]) -> u64 {
     assert_eq!(a.len(), goal.len(), "image sizes");
     let h = prefix.len() - 1;
     let w = a.len() / h;
     let (r0, r1) = if rows.is_empty() { (h, h) } else { (rows.start.min(h), rows.end.min(h)) };
-    let total = prefix[r0] + (prefix[h] - prefix[r1]) + sad(&a[r0 * w..r1 * w], &goal[r0 * w..r1 * w]);
-    (total as f64 / (255.0 * a.len() as f64)) as f32
+    let band = r0 * w..r1 * w;
+    let drawn = match keep {
+        Some(k) => masked_sad(&a[band.clone()], &goal[band.clone()], &k[band]),
+        None => sad(&a[band.clone()], &goal[band]),
+    };
+    prefix[r0] + (prefix[h] - prefix[r1]) + drawn
+}
+
+/// Eq. (12)'s D_I(a, goal) for a frame `a` that equals the static layer outside `rows`
+/// ([`band_sad`] with `prefix` from [`row_prefix`]): the same integer sum as
+/// [`image_distance`], so the same bits (tested).
+pub fn image_distance_over(a: &[u8], goal: &[u8], rows: std::ops::Range<usize>, prefix: &[u64]) -> f32 {
+    (band_sad(a, goal, None, rows, prefix) as f64 / (255.0 * a.len() as f64)) as f32
 }
 
 /// Σ_j |a_j − b_j| over two equal-length 8-bit slices, exactly. Written so that the compiler
@@ -43,21 +63,49 @@ pub fn image_distance_over(a: &[u8], goal: &[u8], rows: std::ops::Range<usize>, 
 /// `map(abs_diff as u32).sum()` compiled to 4 bytes per step (measured 9.9 µs against 4.0 µs
 /// per 256 × 256 image, 2026-12-21, Zen 4 VM).
 pub fn sad(a: &[u8], b: &[u8]) -> u64 {
+    assert_eq!(a.len(), b.len(), "slice lengths");
+    blocked_sad(a, b, |_| None)
+}
+
+/// [`sad`] over the pixels where `keep` is 0xFF (`keep` holds 0x00 or 0xFF): the hand-masked
+/// goal check's D_I ([`crate::masked`]).
+pub fn masked_sad(a: &[u8], b: &[u8], keep: &[u8]) -> u64 {
+    assert!(a.len() == b.len() && a.len() == keep.len(), "slice lengths");
+    blocked_sad(a, b, |range| Some(&keep[range]))
+}
+
+/// The one blocked loop of [`sad`] and [`masked_sad`]: `keep_of(range)` gives the mask of the
+/// pixels `range` (taken once per group, so the inner loop has no branch).
+#[inline(always)]
+fn blocked_sad<'k>(a: &[u8], b: &[u8], keep_of: impl Fn(std::ops::Range<usize>) -> Option<&'k [u8]>) -> u64 {
     const LANES: usize = 32;
     const GROUP: usize = 256 * LANES;
-    assert_eq!(a.len(), b.len(), "slice lengths");
     let mut total = 0u64;
-    for (ga, gb) in a.chunks(GROUP).zip(b.chunks(GROUP)) {
+    for (gi, (ga, gb)) in a.chunks(GROUP).zip(b.chunks(GROUP)).enumerate() {
         let mut acc = [0u16; LANES];
         let (xa, xb) = (ga.chunks_exact(LANES), gb.chunks_exact(LANES));
         let (ra, rb) = (xa.remainder(), xb.remainder());
-        for (x, y) in xa.zip(xb) {
-            for i in 0..LANES {
-                acc[i] += x[i].abs_diff(y[i]) as u16;
+        match keep_of(gi * GROUP..gi * GROUP + ga.len()) {
+            None => {
+                for (x, y) in xa.zip(xb) {
+                    for i in 0..LANES {
+                        acc[i] += x[i].abs_diff(y[i]) as u16;
+                    }
+                }
+                total += ra.iter().zip(rb).map(|(&p, &g)| p.abs_diff(g) as u64).sum::<u64>();
+            }
+            Some(gk) => {
+                let xk = gk.chunks_exact(LANES);
+                let rk = xk.remainder();
+                for ((x, y), k) in xa.zip(xb).zip(xk) {
+                    for i in 0..LANES {
+                        acc[i] += (x[i].abs_diff(y[i]) & k[i]) as u16;
+                    }
+                }
+                total += ra.iter().zip(rb).zip(rk).map(|((&p, &g), &k)| (p.abs_diff(g) & k) as u64).sum::<u64>();
             }
         }
         total += acc.iter().map(|&v| v as u64).sum::<u64>();
-        total += ra.iter().zip(rb).map(|(&p, &g)| p.abs_diff(g) as u64).sum::<u64>();
     }
     total
 }
